@@ -141,9 +141,7 @@ def _energy_drift(model) -> float:
     return abs(model.energy((th[-1], om[-1]), inputs) - e0) / (e0 - e_rest)
 
 
-@pytest.mark.parametrize("preset", [p if p != "inuma_sprayer" else pytest.param(p, marks=pytest.mark.xfail(
-    strict=True, reason="boom_slope.models' fast cable kernel: Newton fails to close the chain after some "
-    "warm starts (reported to the models issue)")) for p in PRESETS])
+@pytest.mark.parametrize("preset", PRESETS)
 def test_undamped_plant_conserves_energy_over_600_s(preset):
     assert _energy_drift(_suspension(preset, damping=0.0)) < ENERGY_DRIFT_BOUND
 

@@ -24,6 +24,8 @@ Public API (stable; the simulator and the controller design build on it)
                                                      world (y, z) of tips and sensors
     ``boom_points``                                  tips and sensors in boom coordinates
     ``linearize() -> LinearModel``                   cached
+    ``reset()``                                      forget the warm starts (the cable's Newton): the
+                                                     same calls then give the same bits
     ``reference``                                    the generic mechanism's model (slow, exact)
     ``to_dict()``                                    for JSON
 
@@ -47,9 +49,11 @@ Each suspension is described once as a planar mechanism (``mechanism.py``: bodie
 links, the cylinder, cable halves wrapped on a pulley; closure solved numerically; Lagrange's
 equations with multipliers, exact derivatives from Taylor jets). That reference gives the linear
 model. The fast path (``kernels.py``: closed-form circle intersections for pendulum, trapezium and
-curved profile, warm-started Newton with an analytic Jacobian for the cable; scalar math) is what
-the simulator integrates; the tests prove the two equal to 1e-9. No small-angle approximation is
-made anywhere in the nonlinear model.
+curved profile; for the cable, Newton with an analytic Jacobian from a first-order predictor, solved
+to 1e-14 of the suspension's size with a bound from its quadratic convergence; scalar math) is what
+the simulator integrates; the tests prove the two equal to 1e-9 and that the fast closure succeeds
+wherever the generic one does. The predictor's warm start is the only state: ``reset()`` forgets
+it. No small-angle approximation is made anywhere in the nonlinear model.
 
 How frame roll reaches the boom: on the pendulum the rod hangs from a pivot on the frame, so frame
 roll acts through the pivot's motion and the joint damping only (θ/φ has no stiffness term when

@@ -7,8 +7,9 @@ coordinates), given the boom's roll relative to the frame θr and the actuator c
 * circle constraints |n c + e^{iθr} b - A(u)| = L(u), i.e. c lies on a circle: pendulum (rod and
   cylinder), trapezium (two arms, one hung from an actuated crank), curved profile (roller on the
   arc of an actuated profile, connecting rod). Closed form: intersection of two circles.
-* cable halves wrapped on a pulley: no closed form; Newton, warm-started from the last solution,
-  with the analytic Jacobian (the unit vectors along the free cable parts).
+* cable halves wrapped on a pulley: no closed form; Newton with the analytic Jacobian (the unit
+  vectors along the free cable parts), started from a predictor (the last solution moved along its
+  derivatives), stopped by a bound from its quadratic convergence (see CLOSURE_TOL).
 
 First derivatives of c (∂c/∂θr, ∂c/∂u) and the velocity-product part of its second derivative
 follow by implicit differentiation of the same two equations. With them, the boom's equation of
@@ -26,9 +27,10 @@ from __future__ import annotations
 
 import cmath
 import math
+import sys
 from typing import NamedTuple
 
-from .mechanism import GRAVITY, ClosureError, cable_length
+from .mechanism import GRAVITY, ClosureError
 
 TWO_PI = 2.0 * math.pi
 
@@ -45,14 +47,6 @@ class Inputs(NamedTuple):
     roll_accel: float = 0.0
     accel_y: float = 0.0
     accel_z: float = 0.0
-
-
-def _solve2(w1: complex, w2: complex, r1: float, r2: float) -> complex:
-    """z with Re(w1 z) = r1 and Re(w2 z) = r2."""
-    det = w1.imag * w2.real - w1.real * w2.imag
-    if det == 0.0:
-        raise ClosureError("singular configuration: the two closure constraints are parallel")
-    return complex((w1.imag * r2 - w2.imag * r1) / det, (w1.real * r2 - w2.real * r1) / det)
 
 
 class CrankAnchor:
@@ -72,6 +66,8 @@ class CrankAnchor:
         self.sign = 1.0 if diff >= 0.0 else -1.0
         self.rest_delta = self.base + self.sign * eta0
         self.rest_u = u0
+        self._at = None  # the last u and its (A, A', A''): a pure function's memo, not state
+        self._last = (0j, 0j, 0j)
 
     def _cos_eta(self, u: float) -> float:
         return (self.k * self.k + self.f * self.f - u * u) / (2.0 * self.k * self.f)
@@ -81,6 +77,8 @@ class CrankAnchor:
 
     def __call__(self, u: float) -> tuple[complex, complex, complex]:
         """A(u), A'(u), A''(u)."""
+        if u == self._at:  # the integrator asks for the same u several times (stages, poses)
+            return self._last
         ce = self._cos_eta(u)
         if not -1.0 < ce < 1.0:
             raise ClosureError(f"the actuated crank cannot close at u={u!r} m")
@@ -92,11 +90,14 @@ class CrankAnchor:
         d1 *= self.sign
         d2 *= self.sign
         rel = self.arm * cmath.exp(1j * (self.base + self.sign * eta - self.rest_delta))
-        return self.pivot + rel, 1j * rel * d1, complex(-d1 * d1, d2) * rel
+        self._last = (self.pivot + rel, 1j * rel * d1, complex(-d1 * d1, d2) * rel)
+        self._at = u
+        return self._last
 
 
 class CircleKernel:
-    """Two circle constraints |n_i c + e^{iθr} b_i - A_i(u)| = L_i(u) (L_i = u for the cylinder)."""
+    """Two circle constraints |n_i c + e^{iθr} b_i - A_i(u)| = L_i(u) (L_i = u for the cylinder).
+    Closed form: no state (`reset()` is there for the kernels' common protocol)."""
 
     def __init__(self, constraints, rest_c: complex, rest_u: float):
         # constraints: sequences (n, b, anchor, length) with anchor a complex point or a CrankAnchor,
@@ -106,39 +107,57 @@ class CircleKernel:
             fixed = not callable(anchor)
             self.cons.append((complex(n), complex(b), anchor if fixed else None, None if fixed else anchor,
                               length))
+        if len(self.cons) != 2:
+            raise ValueError("a circle kernel has two constraints")
+        (self._n1, self._b1, self._fix1, self._crank1, self._len1), \
+            (self._n2, self._b2, self._fix2, self._crank2, self._len2) = self.cons
+        self._an1, self._an2 = abs(self._n1), abs(self._n2)
+        self._cyl1, self._cyl2 = self._len1 is None, self._len2 is None
+        self._u_at = None
+        self._anchors_at = ()
         self.sigma = 1.0
         c = self.closure(0.0, rest_u)
         if abs(c - rest_c) > 1e-9 * (1.0 + abs(rest_c)):
             self.sigma = -1.0
-        self.last_c = rest_c
+        self.rest_c = rest_c
 
-    def _terms(self, i: int, u: float, r: complex):
-        n, b, a_fixed, crank, length = self.cons[i]
-        if crank is None:
-            A, A1, A2 = a_fixed, 0j, 0j
+    def reset(self) -> None:
+        """Nothing to forget: the closure is in closed form."""
+
+    def _anchors(self, u: float):
+        """(A1, A1', A1'', L1, A2, A2', A2'', L2) at u (memo of the last u: a pure function)."""
+        if u == self._u_at:
+            return self._anchors_at
+        if self._crank1 is None:
+            A1, A1d, A1dd = self._fix1, 0j, 0j
         else:
-            A, A1, A2 = crank(u)
-        L = u if length is None else length
-        return n, b * r, A, A1, A2, L, length is None
+            A1, A1d, A1dd = self._crank1(u)
+        if self._crank2 is None:
+            A2, A2d, A2dd = self._fix2, 0j, 0j
+        else:
+            A2, A2d, A2dd = self._crank2(u)
+        out = (A1, A1d, A1dd, u if self._cyl1 else self._len1, A2, A2d, A2dd, u if self._cyl2 else self._len2)
+        self._u_at, self._anchors_at = u, out
+        return out
 
     def closure(self, th_r: float, u: float) -> complex:
         r = complex(math.cos(th_r), math.sin(th_r))
-        n1, rb1, A1, _, _, L1, _ = self._terms(0, u, r)
-        n2, rb2, A2, _, _, L2, _ = self._terms(1, u, r)
-        return self._intersect(n1, rb1, A1, L1, n2, rb2, A2, L2)
+        A1, _, _, L1, A2, _, _, L2 = self._anchors(u)
+        return self._intersect(self._b1 * r, A1, L1, self._b2 * r, A2, L2)
 
-    def _intersect(self, n1, rb1, A1, L1, n2, rb2, A2, L2) -> complex:
-        x1 = (A1 - rb1) / n1
-        x2 = (A2 - rb2) / n2
-        r1 = L1 / abs(n1)
-        r2 = L2 / abs(n2)
+    def _intersect(self, rb1, A1, L1, rb2, A2, L2) -> complex:
+        x1 = (A1 - rb1) / self._n1
+        x2 = (A2 - rb2) / self._n2
+        r1 = L1 / self._an1
+        r2 = L2 / self._an2
         d = x2 - x1
         dd = d.real * d.real + d.imag * d.imag
         if dd == 0.0:
             raise ClosureError("singular: the boom's roll does not fix the chain (the two closure circles "
                                "coincide, e.g. parallel arms)")
-        a = (r1 * r1 - r2 * r2 + dd) / (2.0 * dd)
-        h2 = r1 * r1 / dd - a * a
+        r11 = r1 * r1
+        a = (r11 - r2 * r2 + dd) / (2.0 * dd)
+        h2 = r11 / dd - a * a
         if h2 < 0.0:
             raise ClosureError("the chain cannot close: the links do not reach")
         return x1 + d * complex(a, self.sigma * math.sqrt(h2))
@@ -146,13 +165,15 @@ class CircleKernel:
     def kin(self, th_r: float, u: float, thd: float, ud: float):
         """(c, ∂c/∂θr, ∂c/∂u, velocity-product part of c'') for relative roll θr, actuator u."""
         r = complex(math.cos(th_r), math.sin(th_r))
-        n1, rb1, A1, A1d, A1dd, L1, cyl1 = self._terms(0, u, r)
-        n2, rb2, A2, A2d, A2dd, L2, cyl2 = self._terms(1, u, r)
-        c = self._intersect(n1, rb1, A1, L1, n2, rb2, A2, L2)
-        v1 = n1 * c + rb1 - A1
-        v2 = n2 * c + rb2 - A2
-        w1 = v1.conjugate() * n1
-        w2 = v2.conjugate() * n2
+        A1, A1d, A1dd, L1, A2, A2d, A2dd, L2 = self._anchors(u)
+        n1, n2 = self._n1, self._n2
+        rb1 = self._b1 * r
+        rb2 = self._b2 * r
+        c = self._intersect(rb1, A1, L1, rb2, A2, L2)
+        v1 = (n1 * c + rb1 - A1).conjugate()
+        v2 = (n2 * c + rb2 - A2).conjugate()
+        w1 = v1 * n1
+        w2 = v2 * n2
         # the three solves share the matrix [Re w1 ·; Re w2 ·]: invert it once
         det = w1.imag * w2.real - w1.real * w2.imag
         if det == 0.0:
@@ -160,104 +181,207 @@ class CircleKernel:
         inv = 1.0 / det
         w1r, w1i, w2r, w2i = w1.real * inv, w1.imag * inv, w2.real * inv, w2.imag * inv
         # ∂/∂θr: Re(w c_θ) = -Re(v̄ i r b) = Im(v̄ r b)
-        r1 = (v1.conjugate() * rb1).imag
-        r2 = (v2.conjugate() * rb2).imag
+        r1 = (v1 * rb1).imag
+        r2 = (v2 * rb2).imag
         c_th = complex(w1i * r2 - w2i * r1, w1r * r2 - w2r * r1)
         # ∂/∂u: Re(w c_u) = L L' + Re(v̄ A')
-        r1 = (u if cyl1 else 0.0) + (v1.conjugate() * A1d).real
-        r2 = (u if cyl2 else 0.0) + (v2.conjugate() * A2d).real
+        r1 = (v1 * A1d).real
+        r2 = (v2 * A2d).real
+        if self._cyl1:
+            r1 += u
+        if self._cyl2:
+            r2 += u
         c_u = complex(w1i * r2 - w2i * r1, w1r * r2 - w2r * r1)
         cd = c_th * thd + c_u * ud
         vd1 = n1 * cd + 1j * rb1 * thd - A1d * ud
         vd2 = n2 * cd + 1j * rb2 * thd - A2d * ud
         t2 = thd * thd
         u2 = ud * ud
-        r1 = (u2 if cyl1 else 0.0) - (vd1.real * vd1.real + vd1.imag * vd1.imag) \
-            + (v1.conjugate() * (rb1 * t2 + A1dd * u2)).real
-        r2 = (u2 if cyl2 else 0.0) - (vd2.real * vd2.real + vd2.imag * vd2.imag) \
-            + (v2.conjugate() * (rb2 * t2 + A2dd * u2)).real
+        r1 = (v1 * (rb1 * t2 + A1dd * u2)).real - (vd1.real * vd1.real + vd1.imag * vd1.imag)
+        r2 = (v2 * (rb2 * t2 + A2dd * u2)).real - (vd2.real * vd2.real + vd2.imag * vd2.imag)
+        if self._cyl1:
+            r1 += u2
+        if self._cyl2:
+            r2 += u2
         return c, c_th, c_u, complex(w1i * r2 - w2i * r1, w1r * r2 - w2r * r1)
 
 
+# The cable's closure is solved by Newton's method to CLOSURE_TOL of the kernel's size (R + the
+# attachments' reach). Newton converges quadratically here, with a bound that costs nothing: the
+# Jacobian's rows are the unit vectors e_i along the free cable parts (so |J⁻¹| <= √2 / |det J|) and
+# each length's curvature is at most 1 / (its free length w_i), so after a step δ the error left in
+# c is at most |δ|² / (|det J| min w_i) (to third order). The iteration stops on the first step whose
+# bound is within CLOSURE_TOL, or that is within the residual's own rounding floor (a few ulp of the
+# cable length over |det J|), below which no step can be resolved: the former test, |δ| < 1e-15 ·
+# scale, asked for less than that floor and could leave the iteration hopping between two
+# neighbouring floats, refusing a chain that does close.
+CLOSURE_TOL = 1e-14
+NEWTON_MAX_ITER = 30
+EPS = sys.float_info.epsilon
+
+
 class CableKernel:
-    """Two cable halves over a pulley of radius R centred at Q (frame coordinates)."""
+    """Two cable halves over a pulley of radius R centred at Q (frame coordinates).
 
-    def __init__(self, centre: complex, radius: float, halves, rest_c: complex):
+    The closure is solved by Newton's method from a predictor: the last solution moved along its
+    first derivatives to the new (θr, u) (c + c_θ Δθr + c_u Δu), which usually leaves one Newton
+    step to take. That warm start is the kernel's only state: `reset()` returns it to the drawn
+    rest configuration, after which the same calls give the same bits. When Newton fails from the
+    predictor it restarts from the last solution, then from rest, before refusing the chain."""
+
+    def __init__(self, centre: complex, radius: float, halves, rest_c: complex, rest_u: float = 0.0):
         # halves: (boom point a, sense s, clamp angle at rest, length, wrap at rest)
-        self.q = centre
-        self.R = radius
+        self.q = complex(centre)
+        self.R = float(radius)
         self.halves = [(complex(a), float(s), float(k), float(length), float(w)) for a, s, k, length, w in halves]
-        self.last_c = rest_c
-        self.rest_c = rest_c
-
-    def _residual(self, i: int, v: complex, u: float):
-        _, s, clamp, length, wrap_rest = self.halves[i]
+        if len(self.halves) != 2:
+            raise ValueError("a cable suspension has two cable halves")
+        (a1, s1, k1, l1, w1), (a2, s2, k2, l2, w2) = self.halves
         R = self.R
-        rho2 = v.real * v.real + v.imag * v.imag
-        if rho2 <= R * R:
-            raise ClosureError("a cable attachment point has entered the pulley")
-        w = math.sqrt(rho2 - R * R)
-        value, wrap = cable_length(v.real, v.imag, R, int(s), clamp + u, wrap_rest)
-        if wrap <= 0.0:
-            raise ClosureError("the cable has unwound from the pulley")
-        e = (w * v + s * R * 1j * v) / rho2  # unit vector along the free part, towards the boom
-        return value - length, e, w, rho2
+        self._a1, self._a2, self._s1, self._s2 = a1, a2, s1, s2
+        self._sr1, self._sr2 = s1 * R, s2 * R
+        self._free1, self._free2 = l1 - R * w1, l2 - R * w2  # free lengths at rest
+        self._wrap1, self._wrap2 = w1, w2
+        # e^{-i(clamp + s·wrap)}: turns the direction of the point where the cable leaves the pulley
+        # at rest onto the real axis, so that the wrap's change is one atan2 near zero (accurate)
+        self._k1 = cmath.exp(-1j * (k1 + s1 * w1))
+        self._k2 = cmath.exp(-1j * (k2 + s2 * w2))
+        self.scale = R + max(abs(a1), abs(a2))
+        self._tol = CLOSURE_TOL * self.scale
+        self._floor = 16.0 * EPS * max(l1, l2)
+        self.rest_c = complex(rest_c)
+        self.rest_u = float(rest_u)
+        self._eu_at = None
+        self._eu = 1.0 + 0j
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the warm start: the next solve starts from the drawn rest configuration."""
+        self._c = self.rest_c
+        self._th = 0.0
+        self._u = self.rest_u
+        self._c_th = 0j
+        self._c_u = 0j
+
+    @property
+    def last_c(self) -> complex:
+        """The last solution (the warm start of the next solve)."""
+        return self._c
+
+    def _newton(self, c: complex, b1: complex, b2: complex, eu: complex):
+        """Newton from c for the centre of gravity; b_i = e^{iθr} a_i - Q, eu = e^{-iu}. Returns
+        (c, v1, e1, free1, ρ1², v2, e2, free2, ρ2², det) at the solution, or None when it did not
+        converge."""
+        R = self.R
+        R2 = R * R
+        s1, s2, sr1, sr2 = self._s1, self._s2, self._sr1, self._sr2
+        f1, f2 = self._free1, self._free2
+        k1, k2 = self._k1 * eu, self._k2 * eu
+        tol, floor = self._tol, self._floor
+        sqrt, atan2 = math.sqrt, math.atan2
+        for _ in range(NEWTON_MAX_ITER):
+            v1 = c + b1
+            v2 = c + b2
+            p1 = v1.real * v1.real + v1.imag * v1.imag
+            p2 = v2.real * v2.real + v2.imag * v2.imag
+            if p1 <= R2 or p2 <= R2:
+                raise ClosureError("a cable attachment point has entered the pulley")
+            l1 = sqrt(p1 - R2)
+            l2 = sqrt(p2 - R2)
+            # where each half leaves the pulley, relative to where it left at rest: v (R - i s w) / ρ²
+            t1 = v1 * complex(R, -s1 * l1) * k1
+            t2 = v2 * complex(R, -s2 * l2) * k2
+            d1 = atan2(t1.imag, t1.real)
+            d2 = atan2(t2.imag, t2.real)
+            g1 = (l1 - f1) + sr1 * d1
+            g2 = (l2 - f2) + sr2 * d2
+            # unit vectors along the free parts, towards the boom: the rows of the Jacobian
+            e1 = v1 * complex(l1, sr1) / p1
+            e2 = v2 * complex(l2, sr2) / p2
+            det = e1.real * e2.imag - e1.imag * e2.real
+            if det == 0.0:
+                raise ClosureError("singular configuration: the two cable halves are parallel")
+            sx = (e1.imag * g2 - e2.imag * g1) / det
+            sy = (e2.real * g1 - e1.real * g2) / det
+            c += complex(sx, sy)
+            step2 = sx * sx + sy * sy
+            adet = det if det > 0.0 else -det
+            if step2 <= adet * (l1 if l1 < l2 else l2) * tol or step2 * adet * adet <= floor * floor:
+                if self._wrap1 + s1 * d1 <= 0.0 or self._wrap2 + s2 * d2 <= 0.0:
+                    raise ClosureError("the cable has unwound from the pulley")
+                # the unit vectors and free lengths at the solution, for the derivatives
+                v1 = c + b1
+                v2 = c + b2
+                p1 = v1.real * v1.real + v1.imag * v1.imag
+                p2 = v2.real * v2.real + v2.imag * v2.imag
+                l1 = sqrt(p1 - R2)
+                l2 = sqrt(p2 - R2)
+                e1 = v1 * complex(l1, sr1) / p1
+                e2 = v2 * complex(l2, sr2) / p2
+                det = e1.real * e2.imag - e1.imag * e2.real
+                if det == 0.0:
+                    raise ClosureError("singular configuration: the two cable halves are parallel")
+                return c, v1, e1, l1, p1, v2, e2, l2, p2, det
+            if not (abs(c.real) + abs(c.imag) < 1e6 * self.scale):  # diverged (or NaN)
+                return None
+        return None
+
+    def _expu(self, u: float) -> complex:
+        if u != self._eu_at:
+            self._eu = complex(math.cos(u), -math.sin(u))
+            self._eu_at = u
+        return self._eu
+
+    def _close(self, th_r: float, u: float, r: complex):
+        b1 = self._a1 * r - self.q
+        b2 = self._a2 * r - self.q
+        eu = self._expu(u)
+        last = self._c
+        guess = last + self._c_th * (th_r - self._th) + self._c_u * (u - self._u)
+        reason = "Newton did not converge"
+        for start in (guess, last, self.rest_c):
+            try:
+                out = self._newton(start, b1, b2, eu)
+            except ClosureError as exc:
+                reason, out = str(exc), None
+            if out is not None:
+                self._c, self._th, self._u = out[0], th_r, u
+                return out
+        raise ClosureError(f"the cable suspension does not close at θr={th_r!r} rad, u={u!r} rad ({reason})")
 
     def closure(self, th_r: float, u: float) -> complex:
-        r = complex(math.cos(th_r), math.sin(th_r))
-        c = self.last_c
-        a1, a2 = self.halves[0][0] * r, self.halves[1][0] * r
-        q = self.q
-        scale = self.R + abs(a1)
-        for start in (c, self.rest_c):
-            c = start
-            for _ in range(30):
-                g1, e1, _, _ = self._residual(0, c + a1 - q, u)
-                g2, e2, _, _ = self._residual(1, c + a2 - q, u)
-                step = _solve2(e1.conjugate(), e2.conjugate(), -g1, -g2)
-                c += step
-                if abs(step) < 1e-15 * scale:
-                    self.last_c = c
-                    return c
-        raise ClosureError(f"the cable suspension does not close at θr={th_r!r} rad, u={u!r} rad")
+        return self._close(th_r, u, complex(math.cos(th_r), math.sin(th_r)))[0]
 
     def kin(self, th_r: float, u: float, thd: float, ud: float):
-        c = self.closure(th_r, u)
         r = complex(math.cos(th_r), math.sin(th_r))
-        q = self.q
-        sR = self.R
-        ra1 = self.halves[0][0] * r
-        ra2 = self.halves[1][0] * r
-        v1 = c + ra1 - q
-        v2 = c + ra2 - q
-        _, e1, wl1, p1 = self._residual(0, v1, u)
-        _, e2, wl2, p2 = self._residual(1, v2, u)
-        s1 = self.halves[0][1]
-        s2 = self.halves[1][1]
-        w1 = e1.conjugate()
-        w2 = e2.conjugate()
-        det = w1.imag * w2.real - w1.real * w2.imag
-        if det == 0.0:
-            raise ClosureError("singular configuration: the two cable halves are parallel")
+        c, v1, e1, wl1, p1, v2, e2, wl2, p2, det = self._close(th_r, u, r)
+        ra1 = self._a1 * r
+        ra2 = self._a2 * r
+        # the three solves share the matrix [Re(ē1 ·); Re(ē2 ·)]: its inverse's entries
         inv = 1.0 / det
-        w1r, w1i, w2r, w2i = w1.real * inv, w1.imag * inv, w2.real * inv, w2.imag * inv
-        r1, r2 = (w1 * ra1).imag, (w2 * ra2).imag  # -Re(w i r a)
-        c_th = complex(w1i * r2 - w2i * r1, w1r * r2 - w2r * r1)
-        r1, r2 = sR * s1, sR * s2
-        c_u = complex(w1i * r2 - w2i * r1, w1r * r2 - w2r * r1)
+        e1r, e1i, e2r, e2i = e1.real * inv, e1.imag * inv, e2.real * inv, e2.imag * inv
+        # Re(ē c_θ) = Im(ē r a)
+        x1 = e1.real * ra1.imag - e1.imag * ra1.real
+        x2 = e2.real * ra2.imag - e2.imag * ra2.real
+        c_th = complex(e2i * x1 - e1i * x2, e1r * x2 - e2r * x1)
+        # Re(ē c_u) = R s
+        x1, x2 = self._sr1, self._sr2
+        c_u = complex(e2i * x1 - e1i * x2, e1r * x2 - e2r * x1)
+        self._c_th, self._c_u = c_th, c_u
         cd = c_th * thd + c_u * ud
         vd1 = cd + 1j * ra1 * thd
         vd2 = cd + 1j * ra2 * thd
         t2 = thd * thd
-
-        def quad(v, vd, e, wl, rho2):
-            vv = v.real * vd.real + v.imag * vd.imag
-            ev = e.real * vd.real + e.imag * vd.imag
-            return (vv * vv / wl + wl * (vd.real * vd.real + vd.imag * vd.imag)) / rho2 - 2.0 * ev * vv / rho2
-
-        r1 = (w1 * ra1).real * t2 - quad(v1, vd1, e1, wl1, p1)
-        r2 = (w2 * ra2).real * t2 - quad(v2, vd2, e2, wl2, p2)
-        return c, c_th, c_u, complex(w1i * r2 - w2i * r1, w1r * r2 - w2r * r1)
+        # Re(ē c_vv) = Re(ē r a) θ'² - (the length's second derivative along v')
+        vv = v1.real * vd1.real + v1.imag * vd1.imag
+        ev = e1.real * vd1.real + e1.imag * vd1.imag
+        x1 = (e1.real * ra1.real + e1.imag * ra1.imag) * t2 - (
+            (vv * vv / wl1 + wl1 * (vd1.real * vd1.real + vd1.imag * vd1.imag)) - 2.0 * ev * vv) / p1
+        vv = v2.real * vd2.real + v2.imag * vd2.imag
+        ev = e2.real * vd2.real + e2.imag * vd2.imag
+        x2 = (e2.real * ra2.real + e2.imag * ra2.imag) * t2 - (
+            (vv * vv / wl2 + wl2 * (vd2.real * vd2.real + vd2.imag * vd2.imag)) - 2.0 * ev * vv) / p2
+        return c, c_th, c_u, complex(e2i * x1 - e1i * x2, e1r * x2 - e2r * x1)
 
 
 class FastModel:
@@ -272,6 +396,12 @@ class FastModel:
         # dampers: (frame point f, boom point d (boom coordinates), coefficient)
         self.dampers = [(complex(f), complex(d), float(k)) for f, d, k in dampers]
         self.g = float(gravity)
+        self._phi_at = None  # memo of the last frame roll's cos and sin (stages share their inputs)
+        self._cs_phi = (1.0, 0.0)
+
+    def reset(self) -> None:
+        """Forget the kernel's warm start."""
+        self.kernel.reset()
 
     def _damping(self, c, r, c_th, c_u, thd, ud):
         """Generalized damping forces (Q_θ, Q_u) of the joint damping and the dampers."""
@@ -297,21 +427,22 @@ class FastModel:
         th_r = theta - phi
         thd = theta_dot - phid
         c, c_th, c_u, acc = self.kernel.kin(th_r, u, thd, ud)
-        cd = c_th * thd + c_u * ud
-        cphi, sphi = math.cos(phi), math.sin(phi)
-        g = self.g
+        if phi != self._phi_at:
+            self._cs_phi = (math.cos(phi), math.sin(phi))
+            self._phi_at = phi
+        cphi, sphi = self._cs_phi
         # frame-coordinate acceleration of the reference point, minus gravity
-        w = complex(cphi * ay + sphi * az + g * sphi, -sphi * ay + cphi * az + g * cphi)
-        w += -phid * phid * c + 2j * phid * cd + 1j * phidd * c + acc + c_u * udd - c_th * phidd
+        gz = az + self.g
+        w = (complex(cphi * ay + sphi * gz, cphi * gz - sphi * ay) + complex(-phid * phid, phidd) * c
+             + 2j * phid * (c_th * thd + c_u * ud) + acc + c_u * udd - c_th * phidd)
         m = self.m
         if self.dampers:
             q_th, q_u = self._damping(c, complex(math.cos(th_r), math.sin(th_r)), c_th, c_u, thd, ud)
         else:
             q_th, q_u = -self.c_joint * thd, 0.0
-        mass = self.inertia + m * (c_th.real * c_th.real + c_th.imag * c_th.imag)
-        thdd = (q_th - m * (c_th.real * w.real + c_th.imag * w.imag)) / mass
-        a = w + c_th * thdd
-        force = m * (c_u.real * a.real + c_u.imag * a.imag) - q_u
+        cr, ci = c_th.real, c_th.imag
+        thdd = (q_th - m * (cr * w.real + ci * w.imag)) / (self.inertia + m * (cr * cr + ci * ci))
+        force = m * (c_u.real * (w.real + cr * thdd) + c_u.imag * (w.imag + ci * thdd)) - q_u
         return thdd, force
 
     def derivatives(self, t, state, inputs):

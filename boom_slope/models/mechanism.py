@@ -296,6 +296,10 @@ class ReferenceModel:
         self.mech = mechanism
         self._guess: np.ndarray | None = None
 
+    def reset(self) -> None:
+        """Forget the warm start of the position solve."""
+        self._guess = None
+
     def configuration(self, theta, theta_dot, u, u_dot, phi, phi_dot, origin=(0.0, 0.0), frame_velocity=(0.0, 0.0)):
         q = self.mech.solve_positions(theta, u, phi, origin, guess=self._guess)
         self._guess = q

@@ -245,6 +245,7 @@ class Suspension:
                                    joint_damping=P["joint_damping"], gravity=self.gravity)
         self.reference = ReferenceModel(self.mechanism)
         self._check_rest()
+        self.reset()  # the checks above moved the warm starts: a new Suspension starts as a reset one
 
     def _length(self, key_a: str, key_b: str, a: complex, b: complex) -> float:
         length = abs(b - a)
@@ -413,6 +414,13 @@ class Suspension:
         return theta if abs(self.fast.evaluate((theta, 0.0), Inputs(u))[0]) < 1e-10 else None
 
     # ---- public model --------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the warm starts (the cable kernel's Newton, the generic mechanism's guess): every
+        call after a reset gives the same bits as on a new Suspension. The simulator resets its
+        plant at the start of every run, so a seed reproduces a run bit for bit."""
+        self.kernel.reset()
+        self.reference.reset()
+
     @property
     def actuator_range(self) -> tuple[float, float]:
         a = self.actuator

@@ -60,16 +60,10 @@ class Machine:
     source: Path | None = None  # the preset's parameter file (its node sections configure the cores)
     designs: dict = field(default_factory=dict, repr=False)  # controller designs made for it, by timing
 
-    def fresh(self) -> Machine:
-        """The same machine with a plant of its own: the models' kernels keep a warm start between
-        calls (hidden state), so every run starts from a new one and a seed reproduces it exactly."""
-        if self.shared is None:
-            return self
-        from boom_slope.models import suspension_from_dict
-
-        plant = SimPlant(suspension_from_dict(self.shared, name=self.name), self.name)
-        return Machine(self.name, plant, self.actuator, self.potentiometer, self.sensor, self.linear, self.shared,
-                       self.source, self.designs)
+    def reset(self) -> None:
+        """Forget the plant's warm starts (the cable kernel's Newton): after a reset a seed reproduces
+        a run bit for bit. `run_variant` resets the machine at the start of every run."""
+        self.plant.reset()
 
 
 def _preset_sections(preset: str | Path) -> tuple[str, dict, Path]:
@@ -415,7 +409,7 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
     """One run. `controller` / `estimator` objects replace the composed ones (plug-in parts)."""
     seed = scenario.seed if seed is None else int(seed)
     timing = timing or loop_timing(machine, scenario)
-    machine = machine.fresh()
+    machine.reset()
     if variant == "dampers":
         if machine.shared is None:
             raise ParameterError("variant", "the 'dampers' variant needs a machine from a preset")

@@ -42,7 +42,8 @@ class MachineSimulator:
                  seed: int | None = None, timing: LoopTiming | None = None, state_rate: float = 50.0,
                  error_control: bool = True, tolerance: Tolerance | None = None):
         self.scenario = scenario
-        self.machine = (machine or load_machine(preset)).fresh()
+        self.machine = machine or load_machine(preset)
+        self.machine.reset()
         self.seed = scenario.seed if seed is None else int(seed)
         self.timing = timing or scenario.timing
         self.sensors = make_sensors(self.machine, scenario)

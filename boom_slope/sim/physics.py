@@ -57,6 +57,7 @@ class Physics:
     def __init__(self, plant, actuator, potentiometer, sensors, ol: OpenLoop, pot_rng: np.random.Generator,
                  tolerance: Tolerance | None = None, error_control: bool = True, initial_u: float | None = None):
         self.plant, self.actuator, self.pot, self.sensors, self.ol = plant, actuator, potentiometer, sensors, ol
+        plant.reset()  # the plant's warm starts from before (e.g. a settled start's search) must not count
         self.h = ol.h
         self.n = ol.n_steps
         self.tol = tolerance or Tolerance()

@@ -10,6 +10,7 @@ and its rates, world acceleration of the frame's reference point without gravity
     boom_pose(θ, u, roll, origin)            world positions of the sensors and tips (BoomPose-like)
     energy(state, inputs, origin, frame_velocity)
     boom_points, frame_height, actuator_range, actuator_unit, name
+    reset()                                  (optional) forget warm starts, called at every run's start
 
 `RotaryPendulum` is a small exact model of its own (a slow-active pendulum whose actuator turns the
 boom against the rod), used for the simulator's own tests beside the models issue's suspensions: its
@@ -133,6 +134,13 @@ class SimPlant:
         pose = model.boom_pose(self.rest_state[0], self.rest_u, 0.0, (0.0, self.frame_height))
         # the sensors' height over level ground at rest: the nominal height of their footprint
         self.sensor_rest_height = 0.5 * (pose.sensor_left[1] + pose.sensor_right[1])
+
+    def reset(self) -> None:
+        """Forget the model's warm starts (its `reset()`, when it keeps any): the same calls then give
+        the same bits. The simulator calls it at the start of every run."""
+        reset = getattr(self.model, "reset", None)
+        if reset is not None:
+            reset()
 
     def energy(self, state, inputs, origin=(0.0, 0.0), frame_velocity=(0.0, 0.0)) -> float:
         return self.model.energy(state, inputs, origin, frame_velocity)
