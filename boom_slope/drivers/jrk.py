@@ -495,31 +495,44 @@ class JrkDevice:
         s = self.settings
         if s.serial_timeout > 0 and t - self._last_valid_command > s.serial_timeout:
             self._raise(JrkError.SERIAL_TIMEOUT)
-        if self._last_pid is None or t - self._last_pid > 100 * s.pid_period:
-            self._last_pid = t - s.pid_period  # first call, or a jump in time: no long catch-up
-        while t - self._last_pid >= s.pid_period:
-            self._last_pid += s.pid_period
+        period = s.pid_period
+        last = self._last_pid
+        if last is None or t - last > 100 * period:
+            last = self._last_pid = t - period  # first call, or a jump in time: no long catch-up
+        while t - last >= period:
+            last = self._last_pid = last + period
             self._pid_step()
         return self.duty_cycle
 
     def _pid_step(self) -> None:
+        # scaled_feedback, coefficient() and motor_enabled written out: this runs every PID period
         s = self.settings
         self.pid_period_count = (self.pid_period_count + 1) & 0xFFFF
-        error = self.scaled_feedback - self.target
-        if self.force_mode == 0:
-            self.integral = max(-s.integral_limit, min(s.integral_limit, self.integral + error))
+        feedback = self.feedback
+        span = s.feedback_maximum - s.feedback_minimum
+        if span == 0:
+            scaled = 0
+        else:
+            scaled = round((feedback - s.feedback_minimum) * COUNTS_MAX / span)
+            scaled = 0 if scaled < 0 else COUNTS_MAX if scaled > COUNTS_MAX else scaled
+        error = scaled - self.target
+        force_mode = self.force_mode
+        if force_mode == 0:
+            limit = s.integral_limit
+            self.integral = integral = max(-limit, min(limit, self.integral + error))
             derivative = 0 if self._last_error is None else error - self._last_error
-            pid = (s.coefficient(s.proportional) * error + s.coefficient(s.integral) * self.integral
-                   + s.coefficient(s.derivative) * derivative)
+            (pm, pe), (im, ie), (dm, de) = s.proportional, s.integral, s.derivative
+            pid = (pm / float(1 << pe) * error + im / float(1 << ie) * integral + dm / float(1 << de) * derivative)
             # Positive duty drives the feedback up, so a feedback above the target needs negative duty.
             self.duty_cycle_target = int(max(-DUTY_MAX, min(DUTY_MAX, round(-pid))))
-        elif self.force_mode == 1:
+        elif force_mode == 1:
             self.integral = 0
             self.duty_cycle_target = self._forced_duty
         self._last_error = error
-        if not self.motor_enabled:
-            self.duty_cycle = 0
-        elif self.force_mode == 2:
+        halting = self._latched | self._conditions | (self._awaiting << JrkError.AWAITING_COMMAND)
+        if halting or not s.feedback_error_minimum <= feedback <= s.feedback_error_maximum:
+            self.duty_cycle = 0  # the motor may run only while error_flags_halting == 0
+        elif force_mode == 2:
             self.duty_cycle = self._forced_duty
         else:
             limit = s.max_duty_cycle

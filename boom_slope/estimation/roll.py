@@ -307,12 +307,16 @@ def _slope(points: list[tuple[float, float]]) -> float:
     """Least-squares slope of (t, value) points (t relative to the newest, for conditioning)."""
     t_ref = points[-1][0]
     n = len(points)
-    mean_t = sum(p[0] - t_ref for p in points) / n
-    mean_v = sum(p[1] for p in points) / n
-    stt = sum((p[0] - t_ref - mean_t) ** 2 for p in points)
+    # sum() of lists rather than of generators: the same additions in the same order (sum() is
+    # compensated on Python >= 3.12, so it stays sum()), fewer interpreter frames
+    dt = [p[0] - t_ref for p in points]
+    mean_t = sum(dt) / n
+    mean_v = sum([p[1] for p in points]) / n
+    dt = [x - mean_t for x in dt]
+    stt = sum([x ** 2 for x in dt])
     if stt <= 0.0:
         return 0.0
-    return sum((p[0] - t_ref - mean_t) * (p[1] - mean_v) for p in points) / stt
+    return sum([x * (p[1] - mean_v) for x, p in zip(dt, points)]) / stt
 
 
 class RollEstimator:
@@ -327,6 +331,13 @@ class RollEstimator:
         }
         self._pairs: deque[tuple[float, float, float]] = deque()  # (stamp, roll, mean height)
         self._imu: tuple[float, float] | None = None  # (stamp, boom roll)
+        # What estimate(t) returns depends on t only through staleness and the IMU's freshness: the
+        # answer is kept for the inputs seen so far (`_version` counts them) and those two flags.
+        self._version = 0
+        self._rates_version = -1
+        self._rates = (0.0, 0.0)
+        self._answer_key: tuple | None = None
+        self._answer: RollEstimate | None = None
 
     def update(self, side: str, range_m: float, stamp: float) -> bool:
         """A range sample (metres, or a REP 117 code) of side 'left' or 'right' taken at `stamp`.
@@ -335,6 +346,7 @@ class RollEstimator:
             filt = self.sides[side]
         except KeyError:
             raise ValueError(f"side must be 'left' or 'right', got {side!r}") from None
+        self._version += 1  # even a refused sample changes counters and freshness
         accepted = filt.update(float(range_m), float(stamp))
         if accepted:
             self._add_pair()
@@ -344,6 +356,7 @@ class RollEstimator:
         """Absolute roll of the boom [rad] (REP 103, gravity as reference) at `stamp`."""
         if math.isfinite(boom_roll) and (self._imu is None or stamp >= self._imu[0]):
             self._imu = (float(stamp), float(boom_roll))
+            self._version += 1
 
     def _add_pair(self) -> None:
         left, right = self.sides["left"], self.sides["right"]
@@ -381,6 +394,9 @@ class RollEstimator:
                 imu_fused=imu_fresh, boom_roll=boom_roll, field_slope=nan)
         stamp = max(left.stamp, right.stamp)
         stale = t - left.stamp > cfg.timeout or t - right.stamp > cfg.timeout
+        key = (self._version, stale, imu_fresh)
+        if key == self._answer_key:
+            return self._answer
         if stale:
             status = STATUS_STALE
         elif (abs(left.stamp - right.stamp) > cfg.max_pair_age or not left.last_accepted
@@ -391,22 +407,33 @@ class RollEstimator:
         valid = not stale
         if valid:
             roll = math.atan2(left.height - right.height, cfg.baseline)
-            recent = [p for p in self._pairs if p[0] >= self._pairs[-1][0] - cfg.rate_window]
-            if len(recent) < 2:
-                recent = list(self._pairs)[-2:]
-            roll_rate = _slope([(p[0], p[1]) for p in recent])
-            height_rate = _slope([(p[0], p[2]) for p in recent])
+            roll_rate, height_rate = self._pair_rates()
             difference = left.height - right.height
             mean = 0.5 * (left.height + right.height)
         else:
             roll = roll_rate = height_rate = difference = mean = nan
-        return RollEstimate(
+        answer = RollEstimate(
             stamp=stamp, valid=valid, status=status, roll_to_ground=roll, roll_to_ground_rate=roll_rate,
             height_left=left.height, height_right=right.height, height_difference=difference,
             height_mean=mean, height_rate=height_rate, age_left=stamp - left.stamp,
             age_right=stamp - right.stamp, rejected_left=rejected[0], rejected_right=rejected[1],
             imu_fused=imu_fresh, boom_roll=boom_roll,
             field_slope=boom_roll - roll if (imu_fresh and valid) else nan)
+        self._answer_key, self._answer = key, answer
+        return answer
+
+    def _pair_rates(self) -> tuple[float, float]:
+        """Least-squares rates of roll_to_ground and height_mean over the last rate_window of pairs
+        (recomputed only when a sample came in)."""
+        if self._rates_version != self._version:
+            pairs = self._pairs
+            horizon = pairs[-1][0] - self.config.rate_window
+            recent = [p for p in pairs if p[0] >= horizon]
+            if len(recent) < 2:
+                recent = list(pairs)[-2:]
+            self._rates = (_slope([(p[0], p[1]) for p in recent]), _slope([(p[0], p[2]) for p in recent]))
+            self._rates_version = self._version
+        return self._rates
 
     def counters(self) -> dict[str, dict[str, int]]:
         return {side: dict(f.counters.__dict__) for side, f in self.sides.items()}

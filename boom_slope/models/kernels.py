@@ -262,6 +262,8 @@ class CableKernel:
         self._u = self.rest_u
         self._c_th = 0j
         self._c_u = 0j
+        self._c_vv = 0j  # c'' of the last solve along its velocities (θr', u') = self._vel
+        self._vel = (0.0, 0.0)
 
     @property
     def last_c(self) -> complex:
@@ -337,7 +339,15 @@ class CableKernel:
         b2 = self._a2 * r - self.q
         eu = self._expu(u)
         last = self._c
-        guess = last + self._c_th * (th_r - self._th) + self._c_u * (u - self._u)
+        dth, du = th_r - self._th, u - self._u
+        guess = last + self._c_th * dth + self._c_u * du
+        # second order along the last solve's velocities: the integrator's next stage lies nearly on
+        # that line, so c(τ) = c + c' τ + c'' τ²/2 with τ the displacement's projection on it
+        vth, vu = self._vel
+        vv = vth * vth + vu * vu
+        if vv > 0.0:
+            tau = (dth * vth + du * vu) / vv
+            guess += (0.5 * tau * tau) * self._c_vv
         reason = "Newton did not converge"
         for start in (guess, last, self.rest_c):
             try:
@@ -367,7 +377,7 @@ class CableKernel:
         # Re(ē c_u) = R s
         x1, x2 = self._sr1, self._sr2
         c_u = complex(e2i * x1 - e1i * x2, e1r * x2 - e2r * x1)
-        self._c_th, self._c_u = c_th, c_u
+        self._c_th, self._c_u, self._vel = c_th, c_u, (thd, ud)
         cd = c_th * thd + c_u * ud
         vd1 = cd + 1j * ra1 * thd
         vd2 = cd + 1j * ra2 * thd
@@ -381,7 +391,9 @@ class CableKernel:
         ev = e2.real * vd2.real + e2.imag * vd2.imag
         x2 = (e2.real * ra2.real + e2.imag * ra2.imag) * t2 - (
             (vv * vv / wl2 + wl2 * (vd2.real * vd2.real + vd2.imag * vd2.imag)) - 2.0 * ev * vv) / p2
-        return c, c_th, c_u, complex(e2i * x1 - e1i * x2, e1r * x2 - e2r * x1)
+        acc = complex(e2i * x1 - e1i * x2, e1r * x2 - e2r * x1)
+        self._c_vv = acc
+        return c, c_th, c_u, acc
 
 
 class FastModel:

@@ -438,7 +438,7 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
     return SimResult(
         scenario=scenario.name, variant=variant, preset=machine.name, seed=seed, h=timing.h,
         duration=ol.duration, series=out["series"], pings=out["pings"], integrator=out["integrator"],
-        wall_time=out["wall_time"], parts=parts,
+        wall_time=out["wall_time"], cpu_time=out["cpu_time"], parts=parts,
         machine={"max_power": machine.actuator.max_power, "max_speed": machine.actuator.max_speed,
                  "stroke": list(machine.plant.actuator_range), "actuator_unit": machine.plant.actuator_unit,
                  "sensor_rate": sensors["left"].rate, "dropout_probability": sensors["left"].dropout_probability,

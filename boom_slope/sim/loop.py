@@ -91,6 +91,7 @@ class ClosedLoop:
     def run(self, ol: OpenLoop, pot_rng: np.random.Generator, initial_u: float | None = None) -> dict:
         """Run the loop over the open-loop signals; returns the recorded series, pings and statistics."""
         wall0 = time.perf_counter()
+        cpu0 = time.process_time()
         timing = self.timing
         h = ol.h
         if abs(h - timing.h) > 1e-12:
@@ -107,15 +108,18 @@ class ClosedLoop:
         ctrl_period = 1.0 / timing.controller_rate
         drv_period = 1.0 / timing.driver_rate
         ctrl_j = drv_j = 0
-        next_ctrl = next_drv = 0
+        next_ctrl = next_drv = next_rec = 0
         rec_every = 1 if timing.record_rate <= 0 else max(1, round(timing.plant_rate / timing.record_rate))
         d_cmd = round(timing.command_delay / h)
         d_state = round(timing.state_delay / h)
         delays = [round((timing.range_delay + self.sensors[side].latency) / h) for side in SIDES]
         latencies = [self.sensors[side].latency for side in SIDES]
+        # messages in flight, (due step, ...) in the order sent; `never` past the last step
+        never = n + 1
         ranges: deque = deque()
         commands: deque = deque()
         states: deque = deque()
+        next_range = next_command = next_state = never
         feedback_position = driver.position
         estimate = None
         command = None
@@ -127,6 +131,12 @@ class ClosedLoop:
         nan = math.nan
         range_drivers = [self.range_drivers[side] for side in SIDES]
         frames = [self.sensors[side].frame for side in SIDES]
+        # bound once: what runs every step
+        update_estimator, estimate_at, controller_step = estimator.update, estimator.estimate, controller.step
+        driver_command, driver_feedback, driver_step = driver.command, driver.feedback, driver.step
+        target_counts = driver.target_counts
+        set_feedback, set_target, device_update = device.set_feedback, device.set_target, device.update
+        feedback_counts, advance, truth = phys.feedback_counts, phys.advance, phys.truth
 
         for k in range(n + 1):
             t = k * h
@@ -141,34 +151,44 @@ class ClosedLoop:
                     for append, value in zip(ping_record[si], (t, reported, true_range, height,
                                                                float(phys.ping_outcome(si, i)))):
                         append(value)
-            while ranges and ranges[0][0] <= k:
-                _, side, value, stamp = ranges.popleft()
-                estimator.update(side, value, stamp)
-            while states and states[0][0] <= k:
-                feedback_position = states.popleft()[1]
-            while commands and commands[0][0] <= k:
-                c = commands.popleft()[1]
-                driver.command(c.mode, c.position, c.velocity, c.max_velocity, t)
+                next_range = ranges[0][0] if ranges else never
+            if next_range <= k:
+                while ranges and ranges[0][0] <= k:
+                    _, side, value, stamp = ranges.popleft()
+                    update_estimator(side, value, stamp)
+                next_range = ranges[0][0] if ranges else never
+            if next_state <= k:
+                while states and states[0][0] <= k:
+                    feedback_position = states.popleft()[1]
+                next_state = states[0][0] if states else never
+            if next_command <= k:
+                while commands and commands[0][0] <= k:
+                    c = commands.popleft()[1]
+                    driver_command(c.mode, c.position, c.velocity, c.max_velocity, t)
+                next_command = commands[0][0] if commands else never
             # -- actuator driver: read the device's feedback, send the next target --------------------
             if k == next_drv:
-                driver.feedback(device.scaled_feedback, t)
+                driver_feedback(device.scaled_feedback, t)
                 states.append((k + d_state, driver.position))
-                target = driver.step(t)
+                next_state = states[0][0]
+                target = driver_step(t)
                 if target is not None:
-                    device.set_target(driver.target_counts(target))
+                    set_target(target_counts(target))
                 drv_j += 1
                 next_drv = round(drv_j * drv_period / h)
             # -- controller ----------------------------------------------------------------------
             if k == next_ctrl:
-                estimate = estimator.estimate(t)
-                out = controller.step(t, estimate, feedback_position)
+                estimate = estimate_at(t)
+                out = controller_step(t, estimate, feedback_position)
                 command = out[0] if isinstance(out, tuple) else out
                 commands.append((k + d_cmd, command))
+                next_command = commands[0][0]
                 ctrl_j += 1
                 next_ctrl = round(ctrl_j * ctrl_period / h)
             # -- record (the state at t) ------------------------------------------------------------
-            if k % rec_every == 0:
-                for append, value in zip(record, phys.truth()):
+            if k == next_rec:
+                next_rec = k + rec_every
+                for append, value in zip(record, truth()):
                     append(value)
                 for append, value in zip(record_command, (
                         command.position if command is not None else nan,
@@ -179,8 +199,8 @@ class ClosedLoop:
             if k == n:
                 break
             # -- motor controller, actuator and plant ------------------------------------------------
-            device.set_feedback(phys.feedback_counts())
-            phys.advance(device.update(t))
+            set_feedback(feedback_counts())
+            advance(device_update(t))
 
         return {
             "series": {name: np.frombuffer(values, dtype=float).copy() for name, values in rec.items()},
@@ -188,6 +208,7 @@ class ClosedLoop:
                       for side, r in pings_rec.items()},
             "integrator": phys.integrator_stats(),
             "wall_time": time.perf_counter() - wall0,
+            "cpu_time": time.process_time() - cpu0,
         }
 
 

@@ -17,7 +17,7 @@ from array import array
 import numpy as np
 
 from boom_slope.sim.actuator import ActuatorState
-from boom_slope.sim.integrate import StepStats, Tolerance, controlled_step, rk4_step
+from boom_slope.sim.integrate import StepStats, Tolerance, controlled_step
 from boom_slope.sim.signals import SIDES, OpenLoop
 from boom_slope.sim.ultrasonic import first_echo_range
 
@@ -75,6 +75,14 @@ class Physics:
         self.lines = [(ol.line_y[name], self.st[f"{name}_z"], self.st[f"{name}_slope"])
                       for name in ("sensor_left", "sensor_right", "tip_left", "tip_right")]
         self.baseline = plant.sensor_y[0] - plant.sensor_y[1]
+        # bound once: the step's callees
+        self._evaluate = plant.evaluate
+        self._actuator_step = actuator.step
+        self._load_inertia = plant.load_inertia
+        self._counts = potentiometer.counts
+        self._world_points = getattr(plant, "world_points", None) or self._pose_points
+        self._pose_k = -1
+        self._pose_at = ()
         # initial state: the boom at rest on the first frame sample, unless the scenario releases it
         self.k = 0
         u = plant.rest_u if initial_u is None else float(initial_u)
@@ -103,6 +111,11 @@ class Physics:
         self._next_ping = 0
         self.next_ping_step = schedule[0][0]  # the step of the next ping (cheap to test every step)
 
+    def _pose_points(self, theta, u, roll, origin_y, origin_z):
+        """world_points for a plant that only has boom_pose."""
+        pose = self.plant.boom_pose(theta, u, roll, (origin_y, origin_z))
+        return tuple(complex(*getattr(pose, k)) for k in ("sensor_left", "sensor_right", "tip_left", "tip_right"))
+
     @property
     def t(self) -> float:
         return self.k * self.h
@@ -126,13 +139,23 @@ class Physics:
         self.next_ping_step = schedule[self._next_ping][0]
         return out
 
+    def _pose(self):
+        """World positions (y + i z) of sensors and tips now; computed once per step (pings and the
+        truth of the same step share it)."""
+        if self._pose_k != self.k:
+            j = 2 * self.k
+            self._pose_at = self._world_points(self.theta, self.act.position, self.roll[j], self.frame_y[j],
+                                               self.frame_z[j])
+            self._pose_k = self.k
+        return self._pose_at
+
     def ping(self, si: int, i: int) -> tuple[float, float, float]:
         """(reported range, true first-echo range, true vertical height) of ping i of side si now;
         the report in whole millimetres (the device's resolution) or a REP 117 infinity."""
         is_left, sensor, half_angle, k_y, line_z, line_slope, canopy, outcome, noise, fraction, echo = self._sides[si]
-        k, j = self.k, 2 * self.k
-        pose = self.plant.boom_pose(self.theta, self.act.position, self.roll[j], (self.frame_y[j], self.frame_z[j]))
-        sy, sz = pose.sensor_left if is_left else pose.sensor_right
+        k = self.k
+        p = self._pose()[0 if is_left else 1]
+        sy, sz = p.real, p.imag
         ls = line_slope[k]
         height = sz - (line_z[k] + (sy - k_y) * math.tan(ls))
         target = height - canopy[k] if echo[i] else height
@@ -148,36 +171,57 @@ class Physics:
     # -- actuator feedback ------------------------------------------------------------------------
     def feedback_counts(self) -> int:
         """The potentiometer's reading now (0..4095, with its noise)."""
-        return self.pot.counts(self.act.position, self.pot_noise[self.k])
+        return self._counts(self.act.position, self.pot_noise[self.k])
 
     # -- one plant step -----------------------------------------------------------------------------
     def advance(self, duty: float) -> None:
-        """Move the actuator at `duty` (-1..1) and integrate the plant over one step."""
+        """Move the actuator at `duty` (-1..1) and integrate the plant over one step.
+
+        The step is `integrate.rk4_step` written out (the same arithmetic in the same order, so the
+        same bits; the tests check it), with the actuator's cubic (`ActuatorState.at`) inline."""
         h, k = self.h, self.k
         j = 2 * k
         act = self.act
-        self.actuator.step(act, duty, h, self.force, self.plant.load_inertia)
-        alpha = self.alpha if act.continuous else None
+        self._actuator_step(act, duty, h, self.force, self._load_inertia)
         roll, roll_r, roll_a, acc_y, acc_z = self.roll, self.roll_r, self.roll_a, self.acc_y, self.acc_z
-        in0 = (act.u0, act.w0, act.a0, roll[j], roll_r[j], roll_a[j], acc_y[j], acc_z[j])
-        um, wm, am = act.at(0.5 * h)
-        j1 = j + 1
-        in_mid = (um, wm, am, roll[j1], roll_r[j1], roll_a[j1], acc_y[j1], acc_z[j1])
-        ue, we, ae = act.at(h)
-        j2 = j + 2
-        in1 = (ue, we, ae, roll[j2], roll_r[j2], roll_a[j2], acc_y[j2], acc_z[j2])
-        evaluate = self.plant.evaluate
+        evaluate = self._evaluate
         theta, omega = self.theta, self.omega
-        th1, om1, alpha5, force5, e_th, e_om, used = rk4_step(evaluate, theta, omega, h, in0, in_mid, in1, alpha)
+        u0, w0, a0 = act.u0, act.w0, act.a0
+        da, ah = act.a1 - a0, act.h
+        if act.continuous:
+            alpha1 = self.alpha
+            used = 4
+        else:
+            alpha1 = evaluate((theta, omega), (u0, w0, a0, roll[j], roll_r[j], roll_a[j], acc_y[j], acc_z[j]))[0]
+            used = 5
+        hh = 0.5 * h
+        j1 = j + 1
+        in_mid = (u0 + hh * (w0 + hh * (0.5 * a0 + hh * da / (6.0 * ah))), w0 + hh * (a0 + 0.5 * hh * da / ah),
+                  a0 + da * hh / ah, roll[j1], roll_r[j1], roll_a[j1], acc_y[j1], acc_z[j1])
+        j2 = j + 2
+        in1 = (u0 + h * (w0 + h * (0.5 * a0 + h * da / (6.0 * ah))), w0 + h * (a0 + 0.5 * h * da / ah),
+               a0 + da * h / ah, roll[j2], roll_r[j2], roll_a[j2], acc_y[j2], acc_z[j2])
+        w2 = omega + hh * alpha1
+        alpha2 = evaluate((theta + hh * omega, w2), in_mid)[0]
+        w3 = omega + hh * alpha2
+        alpha3 = evaluate((theta + hh * w2, w3), in_mid)[0]
+        w4 = omega + h * alpha3
+        alpha4 = evaluate((theta + h * w3, w4), in1)[0]
+        h6 = h / 6.0
+        th1 = theta + h6 * (omega + 2.0 * (w2 + w3) + w4)
+        om1 = omega + h6 * (alpha1 + 2.0 * (alpha2 + alpha3) + alpha4)
+        alpha5, force5 = evaluate((th1, om1), in1)
         stats = self.stats
         stats.evaluations += used
         if self.error_control:
             tol = self.tol
+            e_th = h6 * (w4 - om1)
+            e_om = h6 * (alpha4 - alpha5)
             e = max(abs(e_th) / (tol.atol_angle + tol.rtol * abs(th1)), abs(e_om) / (tol.atol_rate + tol.rtol * abs(om1)))
             if e > 1.0:
                 # rejected: two error-controlled half steps
                 stats.rejected += 1
-                hh = 0.5 * h
+                alpha = alpha1 if act.continuous else None
                 inputs_at = self._stage_inputs(j)
                 th_m, om_m, al_m, _ = controlled_step(evaluate, theta, omega, hh, inputs_at, tol, stats, alpha, 1)
                 th1, om1, alpha5, force5 = controlled_step(
@@ -214,10 +258,8 @@ class Physics:
         """Values of TRUTH_FIELDS now."""
         k, j = self.k, 2 * self.k
         act, theta = self.act, self.theta
-        pose = self.plant.boom_pose(theta, act.position, self.roll[j], (self.frame_y[j], self.frame_z[j]))
         tan = math.tan
-        heights = [lz - (zs[k] + (ly - y0) * tan(ss[k])) for (ly, lz), (y0, zs, ss) in
-                   zip((pose.sensor_left, pose.sensor_right, pose.tip_left, pose.tip_right), self.lines)]
+        heights = [p.imag - (zs[k] + (p.real - y0) * tan(ss[k])) for p, (y0, zs, ss) in zip(self._pose(), self.lines)]
         st = self.st
         fs = st["field_slope"][k]
         return (self.t, st["distance"][k], st["speed"][k], fs, self.roll[j], self.roll_r[j], theta, self.omega,

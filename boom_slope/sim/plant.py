@@ -8,6 +8,7 @@ and its rates, world acceleration of the frame's reference point without gravity
     evaluate(state, inputs) -> (θ'', F)       F: generalized force the actuator delivers (N or N m)
     rest_state, rest_u                       the boom at rest with the frame level
     boom_pose(θ, u, roll, origin)            world positions of the sensors and tips (BoomPose-like)
+    kernel.closure(θr, u) (optional)         the boom's centre of gravity: a fast pose (world_points)
     energy(state, inputs, origin, frame_velocity)
     boom_points, frame_height, actuator_range, actuator_unit, name
     reset()                                  (optional) forget warm starts, called at every run's start
@@ -26,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 GRAVITY = 9.80665
+POINT_ORDER = ("sensor_left", "sensor_right", "tip_left", "tip_right")  # of SimPlant.world_points
 
 
 @dataclass(frozen=True)
@@ -115,7 +117,9 @@ class SimPlant:
     def __init__(self, model, name: str | None = None):
         self.model = model
         self.name = name or getattr(model, "name", type(model).__name__)
-        self.evaluate = model.evaluate
+        # a boom_slope.models Suspension forwards evaluate() to its fast path: call that directly
+        fast = getattr(model, "fast", None)
+        self.evaluate = fast.evaluate if callable(getattr(fast, "evaluate", None)) else model.evaluate
         self.rest_state = tuple(model.rest_state)
         self.rest_u = float(model.rest_u)
         self.boom_pose = model.boom_pose
@@ -134,6 +138,24 @@ class SimPlant:
         pose = model.boom_pose(self.rest_state[0], self.rest_u, 0.0, (0.0, self.frame_height))
         # the sensors' height over level ground at rest: the nominal height of their footprint
         self.sensor_rest_height = 0.5 * (pose.sensor_left[1] + pose.sensor_right[1])
+        # world_points: the closure and the boom's points directly when the model has a kernel
+        # (the same arithmetic as Suspension.boom_pose, without building the pose)
+        kernel = getattr(model, "kernel", None)
+        self._closure = kernel.closure if callable(getattr(kernel, "closure", None)) else None
+        self._points = tuple(complex(float(points[k][0]), float(points[k][1])) for k in POINT_ORDER)
+
+    def world_points(self, theta: float, u: float, roll: float, origin_y: float, origin_z: float):
+        """World positions y + i z of the left and right sensors and the left and right tips for boom
+        roll θ, actuator u, frame roll φ and the frame's reference point; equal to `boom_pose`'s."""
+        closure = self._closure
+        if closure is None:
+            pose = self.boom_pose(theta, u, roll, (origin_y, origin_z))
+            return tuple(complex(*getattr(pose, k)) for k in POINT_ORDER)
+        c = closure(theta - roll, u)
+        cg = complex(float(origin_y), float(origin_z)) + complex(math.cos(roll), math.sin(roll)) * c
+        boom = complex(math.cos(theta), math.sin(theta))
+        sl, sr, tl, tr = self._points
+        return cg + boom * sl, cg + boom * sr, cg + boom * tl, cg + boom * tr
 
     def reset(self) -> None:
         """Forget the model's warm starts (its `reset()`, when it keeps any): the same calls then give

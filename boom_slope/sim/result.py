@@ -27,10 +27,16 @@ class SimResult:
     machine: dict
     notes: dict = field(default_factory=dict)
     frequency: np.ndarray | None = None
+    cpu_time: float = math.nan  # the loop's process CPU time: less disturbed by a busy machine
 
     @property
     def realtime_factor(self) -> float:
         return self.duration / self.wall_time if self.wall_time > 0 else math.inf
+
+    @property
+    def cpu_realtime_factor(self) -> float:
+        """Simulated seconds per second of the process's CPU time."""
+        return self.duration / self.cpu_time if self.cpu_time > 0 else math.inf
 
     def settling_time(self, band: float = SETTLE_BAND) -> float:
         """Time after which |roll to ground| stays within `band` (inf if it never does)."""
@@ -80,6 +86,7 @@ class SimResult:
         out = {
             "scenario": self.scenario, "variant": self.variant, "preset": self.preset, "seed": self.seed,
             "plant_step": self.h, "duration": self.duration, "wall_time": self.wall_time,
+            "cpu_time": self.cpu_time,
             "metrics": self.metrics(), "integrator": self.integrator, "parts": self.parts,
             "machine": self.machine, "notes": self.notes,
         }
