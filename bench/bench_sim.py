@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
-import timeit
 
 import numpy as np
 
@@ -48,12 +48,25 @@ def linearised_loop_rate(machine, n: int, h: float) -> float:
 
 
 def evaluation_cost(machine) -> float:
-    """Microseconds per evaluation of the plant's fast path, away from rest."""
+    """Microseconds (process CPU time, best of 7) per evaluation of the plant's fast path along a
+    moving trajectory: every call a new state and new inputs, as the integrator's stages are."""
     p = machine.plant
-    state = (p.rest_state[0] + 0.02, 0.01)
-    inputs = (p.rest_u + 0.001, 0.01, 0.1, 0.01, 0.02, 0.1, 0.1, 0.2)
-    n = 20000
-    return timeit.timeit(lambda: p.evaluate(state, inputs), number=n) / n * 1e6
+    hi = p.actuator_range[1]
+    calls = []
+    for k in range(5000):
+        t = k * 0.0025
+        calls.append(((p.rest_state[0] + 0.02 * math.sin(1.3 * t), 0.026 * math.cos(1.3 * t)),
+                      (p.rest_u + 0.3 * (hi - p.rest_u) * math.sin(0.5 * t), 0.01, 0.1, 0.01 * math.sin(3.0 * t),
+                       0.02, 0.1, 0.1, 0.2)))
+    p.reset()
+    evaluate = p.evaluate
+    best = math.inf
+    for _ in range(7):
+        t0 = time.process_time()
+        for state, inputs in calls:
+            evaluate(state, inputs)
+        best = min(best, time.process_time() - t0)
+    return best / len(calls) * 1e6
 
 
 def main(argv=None) -> int:
@@ -71,6 +84,9 @@ def main(argv=None) -> int:
     h = scenario.timing.h
     n = round(args.duration / h)
     print(f"sim.scenario: hill_drive {args.duration:g} s at {1 / h:g} Hz ({n} plant steps)")
+    # the machine is shared: wall-time factors suffer most from its load, CPU-time ones least
+    print(f"sim.load_average_1min: {os.getloadavg()[0]:.2f} (cores: {os.cpu_count()})")
+    print(f"sim.us_per_step_at_goal: {1e6 * h / GOAL:.1f}")
     best = 0.0
     for preset in args.presets.split(","):
         machine = load_machine(preset)
@@ -94,6 +110,7 @@ def main(argv=None) -> int:
         cost = evaluation_cost(machine)
         evals = result.integrator["evaluations_per_step"]
         print(f"sim.{preset}.realtime_factor: {loop:.0f}")
+        print(f"sim.{preset}.realtime_factor_cpu_time: {result.cpu_realtime_factor:.0f}")
         print(f"sim.{preset}.realtime_factor_with_setup: {args.duration / total:.0f}")
         print(f"sim.{preset}.hour_of_field_s: {3600.0 / loop:.1f}")
         print(f"sim.{preset}.goal_ratio: {loop / GOAL:.3f}")
@@ -102,7 +119,11 @@ def main(argv=None) -> int:
         print(f"sim.{preset}.us_per_step: {per_step:.1f}")
         print(f"sim.{preset}.plant_evaluation_us: {cost:.2f}")
         print(f"sim.{preset}.evaluations_per_step: {evals:.3f}")
-        print(f"sim.{preset}.plant_share_of_step: {min(1.0, evals * cost / per_step):.2f}")
+        per_step_cpu = result.cpu_time / steps * 1e6
+        print(f"sim.{preset}.us_per_step_cpu_time: {per_step_cpu:.1f}")
+        print(f"sim.{preset}.plant_share_of_step: {min(1.0, evals * cost / per_step_cpu):.2f}")
+        print(f"sim.{preset}.plant_us_per_step: {evals * cost:.1f}")
+        print(f"sim.{preset}.rest_of_loop_us_per_step: {max(0.0, per_step_cpu - evals * cost):.1f}")
         print(f"sim.{preset}.rejected_steps: {result.integrator['rejected']}")
         fixed = run_variant(scenario, machine, variant, error_control=False)
         drift = np.max(np.abs(fixed.series["boom_roll"] - result.series["boom_roll"]))
@@ -112,6 +133,7 @@ def main(argv=None) -> int:
     pend = machine_from_plant(RotaryPendulum(mass=25.0, inertia=33.3, rod_length=0.5, joint_damping=5.0))
     result = run_variant(scenario, pend, "controller")
     print(f"sim.reference_pendulum.realtime_factor: {result.realtime_factor:.0f}")
+    print(f"sim.reference_pendulum.realtime_factor_cpu_time: {result.cpu_realtime_factor:.0f}")
     print(f"sim.reference_pendulum.us_per_step: {result.wall_time / result.integrator['steps'] * 1e6:.1f}")
     print(f"sim.reference_pendulum.plant_evaluation_us: {evaluation_cost(pend):.2f}")
     print(f"sim.best_preset_goal_ratio: {best / GOAL:.3f}")

@@ -251,6 +251,8 @@ class CableKernel:
         self._floor = 16.0 * EPS * max(l1, l2)
         self.rest_c = complex(rest_c)
         self.rest_u = float(rest_u)
+        self.solves = 0  # statistics (the benchmark's): closures solved and Newton steps taken
+        self.iterations = 0
         self._eu_at = None
         self._eu = 1.0 + 0j
         self.reset()
@@ -281,7 +283,8 @@ class CableKernel:
         k1, k2 = self._k1 * eu, self._k2 * eu
         tol, floor = self._tol, self._floor
         sqrt, atan2 = math.sqrt, math.atan2
-        for _ in range(NEWTON_MAX_ITER):
+        self.solves += 1
+        for iteration in range(1, NEWTON_MAX_ITER + 1):
             v1 = c + b1
             v2 = c + b2
             p1 = v1.real * v1.real + v1.imag * v1.imag
@@ -309,6 +312,7 @@ class CableKernel:
             step2 = sx * sx + sy * sy
             adet = det if det > 0.0 else -det
             if step2 <= adet * (l1 if l1 < l2 else l2) * tol or step2 * adet * adet <= floor * floor:
+                self.iterations += iteration
                 if self._wrap1 + s1 * d1 <= 0.0 or self._wrap2 + s2 * d2 <= 0.0:
                     raise ClosureError("the cable has unwound from the pulley")
                 # the unit vectors and free lengths at the solution, for the derivatives
@@ -325,7 +329,9 @@ class CableKernel:
                     raise ClosureError("singular configuration: the two cable halves are parallel")
                 return c, v1, e1, l1, p1, v2, e2, l2, p2, det
             if not (abs(c.real) + abs(c.imag) < 1e6 * self.scale):  # diverged (or NaN)
+                self.iterations += iteration
                 return None
+        self.iterations += NEWTON_MAX_ITER
         return None
 
     def _expu(self, u: float) -> complex:
