@@ -73,6 +73,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--duration", type=float, default=600.0, help="simulated seconds of hill_drive")
     parser.add_argument("--presets", default="lab_cable,paper_pendulum,trapezium_example")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per preset; the fastest counts (a busy "
+                        "machine only ever slows a run down)")
+    parser.add_argument("--plot", help="draw the cost of a step per preset against the goal's budget (PNG)")
     args = parser.parse_args(argv)
 
     from boom_slope.params import ParameterError
@@ -88,6 +91,7 @@ def main(argv=None) -> int:
     print(f"sim.load_average_1min: {os.getloadavg()[0]:.2f} (cores: {os.cpu_count()})")
     print(f"sim.us_per_step_at_goal: {1e6 * h / GOAL:.1f}")
     best = 0.0
+    costs = []  # (name, plant us/step, rest us/step, CPU-time real-time factor)
     for preset in args.presets.split(","):
         machine = load_machine(preset)
         variant = "controller"
@@ -100,6 +104,10 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             result = run_variant(scenario, machine, variant)
         total = time.perf_counter() - t0
+        for _ in range(args.repeats - 1):
+            again = run_variant(scenario, machine, variant)
+            assert np.array_equal(again.series["boom_roll"], result.series["boom_roll"])  # a seed's run
+            result = min(result, again, key=lambda r: r.wall_time)
         print(f"sim.{preset}.variant: {variant}")
         print(f"sim.{preset}.parts: " + ", ".join(f"{k}={v}" for k, v in result.parts.items()))
         loop = result.realtime_factor
@@ -125,19 +133,54 @@ def main(argv=None) -> int:
         print(f"sim.{preset}.plant_us_per_step: {evals * cost:.1f}")
         print(f"sim.{preset}.rest_of_loop_us_per_step: {max(0.0, per_step_cpu - evals * cost):.1f}")
         print(f"sim.{preset}.rejected_steps: {result.integrator['rejected']}")
+        costs.append((preset, evals * cost, max(0.0, per_step_cpu - evals * cost), result.cpu_realtime_factor))
         fixed = run_variant(scenario, machine, variant, error_control=False)
         drift = np.max(np.abs(fixed.series["boom_roll"] - result.series["boom_roll"]))
         print(f"sim.{preset}.realtime_factor_without_error_control: {fixed.realtime_factor:.0f}")
         print(f"sim.{preset}.max_roll_difference_without_error_control_rad: {drift:.2e}")
     # the loop itself, with a plant that costs next to nothing (the simulator's reference pendulum)
     pend = machine_from_plant(RotaryPendulum(mass=25.0, inertia=33.3, rod_length=0.5, joint_damping=5.0))
-    result = run_variant(scenario, pend, "controller")
+    result = min((run_variant(scenario, pend, "controller") for _ in range(args.repeats)), key=lambda r: r.wall_time)
+    cost = evaluation_cost(pend)
+    per_step_cpu = result.cpu_time / result.integrator["steps"] * 1e6
     print(f"sim.reference_pendulum.realtime_factor: {result.realtime_factor:.0f}")
     print(f"sim.reference_pendulum.realtime_factor_cpu_time: {result.cpu_realtime_factor:.0f}")
     print(f"sim.reference_pendulum.us_per_step: {result.wall_time / result.integrator['steps'] * 1e6:.1f}")
-    print(f"sim.reference_pendulum.plant_evaluation_us: {evaluation_cost(pend):.2f}")
+    print(f"sim.reference_pendulum.us_per_step_cpu_time: {per_step_cpu:.1f}")
+    print(f"sim.reference_pendulum.plant_evaluation_us: {cost:.2f}")
     print(f"sim.best_preset_goal_ratio: {best / GOAL:.3f}")
+    evals = result.integrator["evaluations_per_step"]
+    costs.append(("reference pendulum", evals * cost, max(0.0, per_step_cpu - evals * cost),
+                  result.cpu_realtime_factor))
+    if args.plot:
+        plot_costs(costs, 1e6 * h / GOAL, args.plot)
     return 0 if math.isfinite(best) else 1
+
+
+def plot_costs(costs, budget: float, path: str) -> None:
+    """Stacked bars: the plant's evaluations and the rest of the loop, CPU microseconds per plant
+    step, against the goal's budget."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8.0, 0.9 + 0.7 * len(costs)), layout="constrained")
+    names = [c[0] for c in costs][::-1]
+    plant = np.array([c[1] for c in costs][::-1])
+    rest = np.array([c[2] for c in costs][::-1])
+    ax.barh(names, plant, color="tab:blue", label="plant: RK4's evaluations of the nonlinear model")
+    ax.barh(names, rest, left=plant, color="tab:orange", label="rest of the loop: sensors, drivers, estimator, "
+            "controller, Jrk, actuator, integrator, recording")
+    for y, (p_, r_, factor) in enumerate(zip(plant, rest, [c[3] for c in costs][::-1])):
+        ax.text(p_ + r_ + 0.5, y, f"{factor:.0f}x real time", va="center")
+    ax.axvline(budget, color="k", ls="--", lw=1.2)
+    ax.text(budget, len(costs) - 0.45, f" goal 1000x: {budget:.0f} us a step", va="bottom")
+    ax.set_xlabel("CPU time per 10 ms plant step [us]")
+    ax.set_xlim(0, 1.3 * max(plant + rest))
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("In-process closed loop, hill_drive at 100 Hz: where a step's time goes")
+    fig.savefig(path, dpi=120)
 
 
 if __name__ == "__main__":

@@ -62,7 +62,8 @@ class Machine:
 
     def reset(self) -> None:
         """Forget the plant's warm starts (the cable kernel's Newton): after a reset a seed reproduces
-        a run bit for bit. `run_variant` resets the machine at the start of every run."""
+        a run bit for bit. `run_variant` resets the machine at the start of every run; a machine
+        (its plant) serves one run at a time."""
         self.plant.reset()
 
 

@@ -12,6 +12,8 @@ random number was drawn before the loop (`signals`), so a seed reproduces a run 
 
 The plant step is RK4 with the embedded error estimate of `integrate`; the actuator's cubic and the
 frame's motion (tabulated at the half steps) give every stage its inputs.
+
+The run returns its wall time and its process CPU time (a busy machine disturbs the first most).
 """
 from __future__ import annotations
 

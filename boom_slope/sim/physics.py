@@ -8,6 +8,10 @@ embedded error estimate (`boom_slope.sim.integrate`), the actuator's cubic and t
 (tabulated at half steps) giving each stage its inputs. Between steps: `due_pings()` lists the
 sensors' pings at this step and `ping()` answers one from the present pose; `feedback_counts()`
 is the potentiometer's reading; `truth()` the ground truth (`SuspensionState`'s fields).
+
+State: the plant is reset (`SimPlant.reset`: the models' warm starts) when a Physics is made, so
+the same signals and duties give the same bits. The pose of the boom (sensors and tips, from
+`SimPlant.world_points`) is computed once per step and shared by that step's pings and truth.
 """
 from __future__ import annotations
 
