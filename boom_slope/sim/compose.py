@@ -60,16 +60,11 @@ class Machine:
     source: Path | None = None  # the preset's parameter file (its node sections configure the cores)
     designs: dict = field(default_factory=dict, repr=False)  # controller designs made for it, by timing
 
-    def fresh(self) -> Machine:
-        """The same machine with a plant of its own: the models' kernels keep a warm start between
-        calls (hidden state), so every run starts from a new one and a seed reproduces it exactly."""
-        if self.shared is None:
-            return self
-        from boom_slope.models import suspension_from_dict
-
-        plant = SimPlant(suspension_from_dict(self.shared, name=self.name), self.name)
-        return Machine(self.name, plant, self.actuator, self.potentiometer, self.sensor, self.linear, self.shared,
-                       self.source, self.designs)
+    def reset(self) -> None:
+        """Forget the plant's warm starts (the cable kernel's Newton): after a reset a seed reproduces
+        a run bit for bit. `run_variant` resets the machine at the start of every run; a machine
+        (its plant) serves one run at a time."""
+        self.plant.reset()
 
 
 def _preset_sections(preset: str | Path) -> tuple[str, dict, Path]:
@@ -439,7 +434,7 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
     """One run. `controller` / `estimator` objects replace the composed ones (plug-in parts)."""
     seed = scenario.seed if seed is None else int(seed)
     timing = timing or loop_timing(machine, scenario)
-    machine = machine.fresh()
+    machine.reset()
     if variant == "dampers":
         if machine.shared is None:
             raise ParameterError("variant", "the 'dampers' variant needs a machine from a preset")
@@ -468,7 +463,7 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
     return SimResult(
         scenario=scenario.name, variant=variant, preset=machine.name, seed=seed, h=timing.h,
         duration=ol.duration, series=out["series"], pings=out["pings"], integrator=out["integrator"],
-        wall_time=out["wall_time"], parts=parts,
+        wall_time=out["wall_time"], cpu_time=out["cpu_time"], parts=parts,
         machine={"max_power": machine.actuator.max_power, "max_speed": machine.actuator.max_speed,
                  "stroke": list(machine.plant.actuator_range), "actuator_unit": machine.plant.actuator_unit,
                  "sensor_rate": sensors["left"].rate, "dropout_probability": sensors["left"].dropout_probability,
