@@ -141,7 +141,7 @@ def csv_file(tmp_path, data):
 def test_identify_a_csv_by_column_names(csv_file, tmp_path, capsys):
     out = tmp_path / "csv.yaml"
     rc = main(["identify", str(csv_file), "--input", "gamma", "--output", "theta", "--period", str(PERIOD),
-               "-o", str(out), "--fmax", "1.5", "--preset", str(csv_file)])
+               "-o", str(out), "--fmax", "1.5", "--preset", "lab_cable", "--input-resolution", "0"])
     assert rc == 0, capsys.readouterr().err
     model = read_model_file(out)
     fn_zeta_within_4_sigma(model)

@@ -9,6 +9,11 @@ dampers: held, with a pair of dampers) unless --variants says otherwise.
 
   boom-slope simulate slanted_step --preset lab_cable --plot fig11.png
   boom-slope simulate hill_drive --preset inuma_sprayer --duration 600 --json
+  boom-slope simulate identification --preset lab_cable --record runs/ident/bag
+
+--record writes each run as a rosbag2 bag with the graph's topics (boom_slope.sim.record): the ground
+truth on sim/state and, for the identification scenario's excitation variant, actuator/state,
+roll/estimate and the ranges as the nodes publish them, which `boom-slope identify` reads.
 """
 from __future__ import annotations
 
@@ -38,6 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--series", action="store_true", help="with --json: include the recorded series")
     parser.add_argument("--plot", metavar="FILE.png", type=Path, help="draw the variants' time histories")
+    parser.add_argument("--record", metavar="DIR", type=Path,
+                        help="write the run as a rosbag2 bag DIR (DIR/<variant> for several variants)")
 
 
 def _fmt(value: float, unit: str, scale: float = 1.0, digits: int = 3) -> str:
@@ -107,6 +114,12 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"controller file '{args.controller}' does not exist")
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise CommandError(f"--plot wants a .png file, got '{args.plot}'")
+    bags = None
+    if args.record is not None:
+        bags = {v: args.record if len(variants) == 1 else args.record / v for v in variants}
+        taken = [str(b) for b in bags.values() if b.exists()]
+        if taken:
+            raise CommandError(f"bag directory '{taken[0]}' exists already; choose a new --record")
     machine = load_machine(args.preset)
     try:
         results = [run_variant(scenario, machine, v, controller_file=args.controller) for v in variants]
@@ -114,6 +127,12 @@ def run(args: argparse.Namespace) -> int:
         if isinstance(exc, ParameterError):
             raise
         raise CommandError(str(exc)) from exc
+    if bags is not None:
+        from boom_slope.sim.record import write_bag
+
+        for r in results:
+            bags[r.variant].parent.mkdir(parents=True, exist_ok=True)
+            write_bag(r, bags[r.variant], sensor=machine.sensor)
     if args.plot is not None:
         # draw to a temporary file and move it into place: nothing is left half-written
         args.plot.parent.mkdir(parents=True, exist_ok=True)
@@ -131,4 +150,6 @@ def run(args: argparse.Namespace) -> int:
         print(report(results))
         if args.plot is not None:
             print(f"plot: {args.plot}")
+        for variant, bag in (bags or {}).items():
+            print(f"bag ({variant}): {bag}")
     return 0

@@ -13,10 +13,20 @@ Crest factor: random phases give about 3–4 (max |x| / rms). The iterative clip
 Ouderaa, Schoukens & Renneboog (1988) (clip the time signal, keep only the phases of its excited
 lines, repeat) brings it to about 2, and an L_p-norm descent on the phases with p rising towards
 the peak norm (Guillaume, Schoukens, Pintelon & Kollár, 1991) to about 1.7 for a flat spectrum;
-the best of a few seeded random starts is kept. It works on whichever signal binds the actuator (position
-against the stroke, or velocity against the speed limit), because the amplitude scale is set by the
-tighter limit and a lower crest factor of that signal buys amplitude, i.e. signal-to-noise, on every
-line.
+the best of a few seeded random starts is kept. It works on every signal that is limited at once
+(position against the stroke, velocity against the speed, the boom's roll through a prior model
+against a safe swing): the amplitude scale is set by the tightest, and lowering the largest of the
+peak-to-limit ratios buys amplitude, i.e. signal-to-noise, on every line. (Lowering only the
+signal that binds at random phases would let another one bind instead.)
+
+The boom's roll. At the resonance a lightly damped boom answers the actuator many times over its
+DC gain: a quarter of the lab actuator's stroke swings the 4 m beam by ±10°, a 24 m boom's tips
+by metres. With a prior model (the preset's linearised suspension, before anything is measured),
+`peak_output` caps the boom's predicted peak roll and `shape='prior'` lowers the lines where the
+prior amplifies (within ±15 % of its resonance, which an analytic model may miss by that much)
+and keeps the rest at full amplitude: the boom stays in its small-signal range, where the
+linear model to be identified holds, and the lines the output hardly sees keep their
+signal-to-noise.
 """
 from __future__ import annotations
 
@@ -217,63 +227,131 @@ def _crest(x: np.ndarray) -> float:
     return float(np.max(np.abs(x)) / np.sqrt(np.mean(x ** 2)))
 
 
+@dataclass(frozen=True)
+class Constraint:
+    """One signal the excitation must keep below `limit`: Σ_k A_k gain_k cos(ω_k t + φ_k + shift_k),
+    e.g. the position (gain 1, shift 0), the speed (ω, π/2), the acceleration (ω², π), or the boom's
+    roll through a prior model G (|G|, ∠G)."""
+
+    name: str
+    gain: np.ndarray
+    shift: np.ndarray
+    limit: float
+
+    def peak(self, harmonics, amplitudes, phases, n: int) -> float:
+        return float(np.max(np.abs(_dense_signal(harmonics, amplitudes * self.gain, phases + self.shift, n))))
+
+
+def _dense_size(harmonics) -> int:
+    return max(256, 16 * 2 * int(np.max(harmonics)))
+
+
 def lower_crest_factor(harmonics, weight, phases, *, iterations: int = 30,
-                       norms=(4, 16, 64, 256)) -> np.ndarray:
-    """Phases of Σ weight_k cos(2π k n / N + φ_k) with a lower crest factor: iterative clipping
-    (Van der Ouderaa, Schoukens & Renneboog 1988), then the L_p-norm descent of Guillaume et al.
-    (1991) with p rising towards the peak norm, by L-BFGS with the gradient from one FFT."""
+                       norms=(4, 16, 64, 256), constraints: list[Constraint] | None = None) -> np.ndarray:
+    """Phases that lower the peak of Σ weight_k cos(2π k n / N + φ_k), or with `constraints` the
+    largest of their peaks over their limits (the signals of a multisine of amplitudes `weight`):
+    iterative clipping (Van der Ouderaa, Schoukens & Renneboog 1988) of the most binding signal,
+    then the L_p-norm descent of Guillaume et al. (1991) with p rising towards the peak norm, over
+    every constrained signal at once (their normalised samples in one L_p norm), by L-BFGS with the
+    gradient from one FFT per signal."""
     from scipy.optimize import minimize
 
     harmonics = np.asarray(harmonics, dtype=int)
     weight = np.asarray(weight, dtype=float)
-    n = max(256, 16 * 2 * int(harmonics.max()))
-    best, best_cf = np.asarray(phases, dtype=float), math.inf
+    if constraints is None:
+        constraints = [Constraint("signal", np.ones(harmonics.size), np.zeros(harmonics.size), 1.0)]
+    n = _dense_size(harmonics)
+
+    def worst(phi) -> float:
+        return max(c.peak(harmonics, weight, phi, n) / c.limit for c in constraints)
+
+    best = np.asarray(phases, dtype=float)
+    best_cost = worst(best)
     ph = best
     for _ in range(int(iterations)):
-        x = _dense_signal(harmonics, weight, ph, n)
-        cf = _crest(x)
-        if cf < best_cf:
-            best, best_cf = ph, cf
+        # clip the signal that binds now; keep its lines' phases (shifted back to the position's)
+        c = max(constraints, key=lambda c: c.peak(harmonics, weight, ph, n) / c.limit)
+        x = _dense_signal(harmonics, weight * c.gain, ph + c.shift, n)
         peak = np.max(np.abs(x))
-        ph = np.angle(np.fft.rfft(np.clip(x, -0.8 * peak, 0.8 * peak))[harmonics])
+        ph = np.angle(np.fft.rfft(np.clip(x, -0.8 * peak, 0.8 * peak))[harmonics]) - c.shift
+        cost = worst(ph)
+        if cost < best_cost:
+            best, best_cost = ph, cost
     ph = best
     for p in norms:
-        def cost(phi, p=p):
-            x = _dense_signal(harmonics, weight, phi, n)
-            peak = np.max(np.abs(x))
-            xs = x / peak  # scaled so |xs|^p stays finite for large p
-            mean = np.mean(np.abs(xs) ** p)
-            g = np.fft.rfft(np.abs(xs) ** (p - 1) * np.sign(xs))[harmonics]
-            # ∂x_n/∂φ_k = −w_k sin(2π k n / N + φ_k); Σ_n g_n sin(...) = Im(e^{jφ_k} conj(G_k))
-            grad = -mean ** (1 / p - 1) * weight * np.imag(np.exp(1j * phi) * np.conj(g)) / n
-            return peak * mean ** (1 / p), grad
+        # the signals within reach of binding (a signal at under half its limit will not get there
+        # by the phase changes of one stage; the final check below takes them all)
+        ratios = [c.peak(harmonics, weight, ph, n) / c.limit for c in constraints]
+        active = [c for c, r in zip(constraints, ratios) if r >= 0.5 * max(ratios)]
+
+        def cost(phi, p=p, active=active):
+            xs = [_dense_signal(harmonics, weight * c.gain / c.limit, phi + c.shift, n) for c in active]
+            peak = max(float(np.max(np.abs(x))) for x in xs)
+            total = 0.0
+            grad = np.zeros(harmonics.size)
+            for c, x in zip(active, xs):
+                xn = x / peak  # scaled so |xn|^p stays finite for large p
+                total += np.mean(np.abs(xn) ** p)
+                g = np.fft.rfft(np.abs(xn) ** (p - 1) * np.sign(xn))[harmonics]
+                # ∂x_n/∂φ_k = −w_k sin(2π k n / N + φ_k + s_k); Σ_n g_n sin(...) = Im(e^{j(φ_k+s_k)} conj(G_k))
+                grad -= weight * c.gain / c.limit * np.imag(np.exp(1j * (phi + c.shift)) * np.conj(g)) / n
+            return peak * total ** (1 / p), total ** (1 / p - 1) * grad
 
         ph = minimize(cost, ph, jac=True, method="L-BFGS-B", options={"maxiter": 200}).x
-        cf = _crest(_dense_signal(harmonics, weight, ph, n))
-        if cf < best_cf:
-            best, best_cf = ph, cf
+        value = worst(ph)
+        if value < best_cost:
+            best, best_cost = ph, value
     return np.mod(best, 2 * np.pi)
+
+
+def prior_shape(frequencies_hz: np.ndarray, response, tolerance: float = 0.15) -> np.ndarray:
+    """Relative line amplitudes that hold the boom's response down where a prior model `response`
+    (callable f -> complex G) amplifies: 1 / max(1, |G|max / |G(f_1)|), |G|max the largest |G| within
+    ±`tolerance` of each line's frequency (the prior's resonance may be that far off: the paper's
+    analytic model missed it by 15 %), f_1 the lowest line. Never more than 1: lines near the
+    anti-resonance keep the full amplitude, they are the ones the output hardly sees."""
+    f = np.asarray(frequencies_hz, dtype=float)
+    ref = abs(complex(np.asarray(response(f[:1]))[0]))
+    if not (math.isfinite(ref) and ref > 0):
+        raise IdentificationError("prior model: its response at the lowest line is zero or not finite")
+    out = np.empty(f.size)
+    for i, fi in enumerate(f):
+        window = np.geomspace(fi / (1 + tolerance), fi * (1 + tolerance), 41)
+        g = np.abs(np.asarray(response(window)))
+        if not np.all(np.isfinite(g)):
+            raise IdentificationError(f"prior model: its response near {fi:.4g} Hz is not finite")
+        out[i] = 1.0 / max(1.0, float(g.max()) / ref)
+    return out
 
 
 def design_multisine(f_min_hz: float, f_max_hz: float, period_s: float, *, lines: int = 60,
                      peak_position: float, peak_speed: float | None = None,
-                     peak_acceleration: float | None = None, offset: float = 0.0,
-                     spacing: str = "log", shape: str | np.ndarray = "flat", odd_only: bool = False,
-                     seed: int = 0, trials: int = 3, iterations: int = 30, margin: float = 0.95
-                     ) -> Multisine:
+                     peak_acceleration: float | None = None, peak_output: float | None = None,
+                     output_response=None, offset: float = 0.0, spacing: str = "log",
+                     shape: str | np.ndarray = "flat", odd_only: bool = False, seed: int = 0, trials: int = 3,
+                     iterations: int = 30, margin: float = 0.95, prior_tolerance: float = 0.15) -> Multisine:
     """A multisine from f_min to f_max with `lines` harmonics of `period_s` (module docstring).
 
     The amplitudes follow `shape` ('flat': equal position amplitudes; 'flat_velocity': ∝ 1/f, equal
-    speed on every line; or an array, one relative amplitude per line) and are scaled by the largest
-    factor that keeps |x − offset| ≤ margin·peak_position, |ẋ| ≤ margin·peak_speed and
-    |ẍ| ≤ margin·peak_acceleration (those given). Seeded: the same arguments give the same signal."""
+    speed on every line; 'prior': flat but held down where the prior model amplifies, see
+    `prior_shape`; or an array, one relative amplitude per line) and are scaled by the largest
+    factor that keeps |x − offset| ≤ margin·peak_position, |ẋ| ≤ margin·peak_speed,
+    |ẍ| ≤ margin·peak_acceleration and the output predicted by the prior model `output_response`
+    (callable f -> complex response, output per input unit) ≤ margin·peak_output (those given); the
+    phases minimise the largest of these ratios. Seeded: the same arguments give the same signal."""
     for name, value in (("f_min_hz", f_min_hz), ("f_max_hz", f_max_hz), ("period_s", period_s),
                         ("peak_position", peak_position)):
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise IdentificationError(f"multisine: {name} must be positive and finite, got {value!r}")
-    for name, value in (("peak_speed", peak_speed), ("peak_acceleration", peak_acceleration)):
+    for name, value in (("peak_speed", peak_speed), ("peak_acceleration", peak_acceleration),
+                        ("peak_output", peak_output)):
         if value is not None and not (math.isfinite(value) and value > 0):
             raise IdentificationError(f"multisine: {name} must be positive and finite, got {value!r}")
+    needs_prior = peak_output is not None or (isinstance(shape, str) and shape == "prior")
+    if needs_prior and output_response is None:
+        raise IdentificationError("multisine: peak_output and shape 'prior' need the prior model (output_response)")
+    if not (0 < prior_tolerance < 1):
+        raise IdentificationError(f"multisine: prior_tolerance must lie in (0, 1), got {prior_tolerance!r}")
     if f_max_hz <= f_min_hz:
         raise IdentificationError(f"multisine: f_max_hz {f_max_hz} must exceed f_min_hz {f_min_hz}")
     if not (0 < margin <= 1):
@@ -301,41 +379,46 @@ def design_multisine(f_min_hz: float, f_max_hz: float, period_s: float, *, lines
     else:
         raise IdentificationError(f"multisine: spacing must be 'log' or 'linear', got {spacing!r}")
     freqs = harmonics / period_s
+    prior = None
+    if output_response is not None:
+        prior = np.asarray(output_response(freqs), dtype=complex)
+        if prior.shape != freqs.shape or not np.all(np.isfinite(prior)):
+            raise IdentificationError("multisine: the prior model's response must be finite, one value per line")
     if isinstance(shape, str):
         if shape == "flat":
             rel = np.ones(harmonics.size)
         elif shape == "flat_velocity":
             rel = freqs[0] / freqs
+        elif shape == "prior":
+            rel = prior_shape(freqs, output_response, prior_tolerance)
         else:
-            raise IdentificationError(f"multisine: shape must be 'flat', 'flat_velocity' or an array, got {shape!r}")
+            raise IdentificationError(f"multisine: shape must be 'flat', 'flat_velocity', 'prior' or an array, "
+                                      f"got {shape!r}")
     else:
         rel = np.asarray(shape, dtype=float)
         if rel.shape != harmonics.shape or not np.all(np.isfinite(rel)) or (rel < 0).any() or not rel.any():
             raise IdentificationError(f"multisine: a shape array needs {harmonics.size} finite non-negative "
                                       "values, not all zero (one per line)")
     omega = 2 * np.pi * freqs
-    limits = [(0, peak_position)]
+    zeros = np.zeros(harmonics.size)
+    constraints = [Constraint("position", np.ones(harmonics.size), zeros, peak_position)]
     if peak_speed is not None:
-        limits.append((1, peak_speed))
+        constraints.append(Constraint("speed", omega, zeros + np.pi / 2, peak_speed))
     if peak_acceleration is not None:
-        limits.append((2, peak_acceleration))
+        constraints.append(Constraint("acceleration", omega ** 2, zeros + np.pi, peak_acceleration))
+    if peak_output is not None:
+        constraints.append(Constraint("output", np.abs(prior), np.angle(prior), peak_output))
+    n = _dense_size(harmonics)
     rng = np.random.default_rng(seed)
     best = None
     for _ in range(max(1, int(trials))):
-        phases = rng.uniform(0, 2 * np.pi, harmonics.size)
-        trial = Multisine(period_s, harmonics, rel, phases, offset)
-        # the constraint that binds at this scale decides which signal's crest factor to lower
-        binding = min(limits, key=lambda lim: lim[1] / trial.peak(lim[0]))[0]
-        # optimise the binding signal's phases (its lines are shifted by a quarter turn per derivative)
-        shifted = lower_crest_factor(harmonics, rel * omega ** binding, phases + binding * np.pi / 2,
-                                     iterations=int(iterations))
-        phases = np.mod(shifted - binding * np.pi / 2, 2 * np.pi)
-        trial = Multisine(period_s, harmonics, rel, phases, offset)
-        scale = min(margin * limit / trial.peak(d) for d, limit in limits)
+        phases = lower_crest_factor(harmonics, rel, rng.uniform(0, 2 * np.pi, harmonics.size),
+                                    iterations=int(iterations), constraints=constraints)
+        scale = min(margin * c.limit / c.peak(harmonics, rel, phases, n) for c in constraints)
         if best is None or scale > best[0]:
-            best = (scale, trial)
-    scale, trial = best
-    return Multisine(period_s, harmonics, rel * scale, trial.phases, offset)
+            best = (scale, phases)
+    scale, phases = best
+    return Multisine(period_s, harmonics, rel * scale, phases, offset)
 
 
 def multisine_for_actuator(limits: ActuatorLimits, f_min_hz: float, f_max_hz: float, period_s: float, *,
@@ -344,7 +427,9 @@ def multisine_for_actuator(limits: ActuatorLimits, f_min_hz: float, f_max_hz: fl
     """A multisine around `centre` (default: the middle of the range) that uses at most
     `amplitude_fraction` of the distance to the nearer end stop, and stays below the actuator's
     speed. A quarter by default: identification wants the small-signal (linear) behaviour about
-    rest, and the end stops must never be met. `options` as `design_multisine`."""
+    rest, and the end stops must never be met. `options` as `design_multisine`, e.g. a prior model
+    of the boom (`output_response`) with `peak_output` (the boom's predicted peak roll, rad) and
+    `shape='prior'`: a long boom swinging at its resonance must not reach the ground."""
     if not (0 < amplitude_fraction <= 1):
         raise IdentificationError(f"amplitude_fraction must lie in (0, 1], got {amplitude_fraction!r}")
     c = limits.centre if centre is None else float(centre)

@@ -135,8 +135,34 @@ def _floor_variance(variance: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray
     return np.where(low, floor, variance), bool(low.any())
 
 
+# Detected lines: a drop of this much between consecutive powers (sorted) that also puts the lines
+# below it this far under the median of those above separates the excitation from the actuator's
+# distortion (a servo's dead zone and a worm gear's stops at reversal put periodic power 25-40 dB
+# below the excitation's on lines it never excited).
+DISTORTION_STEP_DB = 10.0
+DISTORTION_GAP_DB = 20.0
+
+
+def excitation_lines(power: np.ndarray) -> np.ndarray:
+    """Which of the lines with periodic input power `power` are the excitation's (bool mask): all,
+    unless the sorted powers drop by DISTORTION_STEP_DB at a point below which every line lies
+    DISTORTION_GAP_DB under the median of the lines above it."""
+    power = np.asarray(power, dtype=float)
+    level = 10 * np.log10(np.maximum(power, np.finfo(float).tiny))
+    order = np.argsort(level)[::-1]
+    ranked = level[order]
+    for i in range(ranked.size - 1):
+        if (ranked[i] - ranked[i + 1] >= DISTORTION_STEP_DB
+                and ranked[i + 1] <= np.median(ranked[: i + 1]) - DISTORTION_GAP_DB):
+            keep = np.zeros(power.size, dtype=bool)
+            keep[order[: i + 1]] = True
+            return keep
+    return np.ones(power.size, dtype=bool)
+
+
 def periodic_frf(u, y, sample_rate: float, period_samples: int, *, harmonics=None, skip_periods: int = 0,
                  input_response=None, output_response=None, min_snr: float = 100.0,
+                 input_floor: float = 0.0, output_floor: float = 0.0,
                  input_name: str = "input", output_name: str = "output") -> FrequencyResponse:
     """The FRF of a periodic experiment on a uniform grid (module docstring).
 
@@ -146,7 +172,9 @@ def periodic_frf(u, y, sample_rate: float, period_samples: int, *, harmonics=Non
     `skip_periods`: leading periods dropped (transient); `input_response`, `output_response`: callables
     f -> (complex) response of the resampling at the excited lines, divided out of the spectra there
     (the lines are detected first: the detection compares each line with its own scatter, which no
-    scale changes)."""
+    scale changes); `input_floor`, `output_floor`: a variance of every line's mean spectrum that the
+    averaging over periods does not lower, added to the scatter's (a converter's resolution: a
+    periodic signal quantized the same way every period has the same error every period)."""
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
     if u.shape != y.shape or u.ndim != 1:
@@ -192,6 +220,13 @@ def periodic_frf(u, y, sample_rate: float, period_samples: int, *, harmonics=Non
                 f"input '{input_name}' carries no periodic excitation with period {period:.6g} s: no line "
                 f"stands {10 * math.log10(min_snr):.0f} dB above its period-to-period scatter; check the "
                 "period, and that the excitation was running")
+        keep = excitation_lines(np.abs(u_mean[lines]) ** 2)
+        if not keep.all():
+            warnings.append(
+                f"{int((~keep).sum())} line(s) with periodic input power {DISTORTION_GAP_DB:.0f} dB or more below "
+                "the excitation's (the actuator's own distortion, periodic like the excitation) are not used as "
+                "excited lines; give the excitation's description (--excitation) to name its lines exactly")
+            lines = lines[keep]
     else:
         lines = np.unique(np.asarray(harmonics, dtype=int))
         if lines.size == 0 or lines[0] < 1 or lines[-1] >= (nyquist if n % 2 == 0 else nyquist + 1):
@@ -207,7 +242,10 @@ def periodic_frf(u, y, sample_rate: float, period_samples: int, *, harmonics=Non
             warnings.append(f"{int(dead.sum())} of the given excited lines carry no input power; dropped")
             lines = lines[~dead]
     uu, yy = u_mean[lines], y_mean[lines]
-    vu, vy, cyu = var_u[lines], var_y[lines], cov_yu[lines]
+    for name, value in (("input_floor", input_floor), ("output_floor", output_floor)):
+        if not (math.isfinite(value) and value >= 0):
+            raise IdentificationError(f"{name} must be a finite variance ≥ 0, got {value!r}")
+    vu, vy, cyu = var_u[lines] + input_floor, var_y[lines] + output_floor, cov_yu[lines]
     ru = np.ones(lines.size) if input_response is None else np.asarray(input_response(freqs[lines]))
     ry = np.ones(lines.size) if output_response is None else np.asarray(output_response(freqs[lines]))
     uu, yy = uu / ru, yy / ry
@@ -302,12 +340,14 @@ def welch_frf(u, y, sample_rate: float, segment_samples: int, *, estimator: str 
     f, puu = signal.welch(u, **kwargs)
     _, pyy = signal.welch(y, **kwargs)
     _, puy = signal.csd(u, y, **kwargs)  # E[conj(U) Y]
+    # a measured U' = r_u U (resampling, sample composition: complex) gives S_u'u' = |r_u|² S_uu and
+    # S_u'y = conj(r_u) S_uy; likewise for the output
     if input_response is not None:
         ru = np.asarray(input_response(f))
-        puu, puy = puu / ru ** 2, puy / ru
+        puu, puy = puu / np.abs(ru) ** 2, puy / np.conj(ru)
     if output_response is not None:
         ry = np.asarray(output_response(f))
-        pyy, puy = pyy / ry ** 2, puy / ry
+        pyy, puy = pyy / np.abs(ry) ** 2, puy / ry
     if frequency_range is None:
         keep = (f > 0) & (puu >= 1e-3 * puu[1:].max())
     else:

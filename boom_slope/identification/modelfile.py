@@ -20,7 +20,9 @@ model:
   damping_ratio: ...
   damping_ratio_std: ...
   antiresonance_hz: ...         # dominant zero pair (null if none)
+  antiresonance_std_hz: ...
   antiresonance_damping: ...
+  antiresonance_damping_std: ...
   dc_gain: ...                  # output unit per input unit (null for a pole at 0)
   zeros: [[re, im], ...]
   poles: [[re, im], ...]
@@ -98,7 +100,9 @@ def model_document(fit: RationalFit, *, input_name: str = "actuator_position", o
         "damping_ratio": None if res is None else float(res.damping_ratio),
         "damping_ratio_std": None if res is None else _finite_or_none(res.damping_std),
         "antiresonance_hz": None if anti is None else float(anti.frequency_hz),
+        "antiresonance_std_hz": None if anti is None else _finite_or_none(anti.frequency_std_hz),
         "antiresonance_damping": None if anti is None else float(anti.damping_ratio),
+        "antiresonance_damping_std": None if anti is None else _finite_or_none(anti.damping_std),
         "dc_gain": _finite_or_none(fit.dc_gain),
         "zeros": _pairs(fit.zeros),
         "poles": _pairs(fit.poles),

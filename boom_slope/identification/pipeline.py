@@ -10,7 +10,13 @@ import numpy as np
 from boom_slope.identification.errors import IdentificationError
 from boom_slope.identification.frf import FrequencyResponse, periodic_frf, resolution_warnings, welch_frf
 from boom_slope.identification.rational import RationalFit, fit_rational
-from boom_slope.identification.signals import UniformSignal, check_series, common_grid, resample
+from boom_slope.identification.signals import (
+    SampleComposition,
+    UniformSignal,
+    check_series,
+    common_grid,
+    resample,
+)
 
 
 @dataclass(frozen=True)
@@ -23,20 +29,41 @@ class Identification:
     warnings: tuple[str, ...] = field(default=())
 
 
+def _composition(name: str, samples: int, composition: SampleComposition | None, delay: float
+                 ) -> SampleComposition | None:
+    if not math.isfinite(delay):
+        raise IdentificationError(f"the delay of '{name}' must be finite, got {delay!r}")
+    if composition is None:
+        return SampleComposition.delay(samples, delay) if delay != 0.0 else None
+    return composition.delayed(delay) if delay != 0.0 else composition
+
+
 def estimate_frf(t_u, u, t_y, y, *, period: float | None = None, harmonics=None, skip_periods: int = 1,
                  estimator: str = "auto", segment_s: float | None = None, sample_rate: float | None = None,
                  frequency_range: tuple[float, float] | None = None, max_gap: float | None = None,
+                 input_composition: SampleComposition | None = None,
+                 output_composition: SampleComposition | None = None, input_delay: float = 0.0,
+                 output_delay: float = 0.0, input_resolution: float = 0.0, output_resolution: float = 0.0,
                  input_name: str = "input", output_name: str = "output"
                  ) -> tuple[FrequencyResponse, UniformSignal, UniformSignal, str]:
     """The FRF from u(t_u) to y(t_y), each sampled at its own times.
 
-    With an excitation `period` (seconds): the periodic estimator over whole periods after
-    `skip_periods` transient ones (`harmonics`: excited lines, else detected). Without: Welch H1
+    With an excitation `period` (seconds): the periodic estimator over the record's last whole
+    periods but `skip_periods` transient ones (`harmonics`: excited lines, else detected). Without: Welch H1
     (`estimator` 'H2' for H2) over segments of `segment_s` (default: an eighth of the record, so
     about 15 averages with 50 % overlap). Both signals are first put on one uniform grid
-    (`boom_slope.identification.signals`) and the resampling's response divided out."""
+    (`boom_slope.identification.signals`) and the resampling's response divided out, with how
+    each sample was made (`*_composition`: e.g. the roll estimator's pairs of ranges) and a known
+    delay between the quantity and its time stamps (`*_delay`, seconds: e.g. a sensor's latency).
+    `*_resolution`: the step of the signal's converter (e.g. the potentiometer's, in its unit). A
+    periodic signal is quantized the same way every period, so that error does not average out and
+    the periods' scatter cannot see it; its variance on each line of one period's spectrum,
+    Δ²/(3 N) for N native samples per period (white noise of Δ²/12), is added to the periodic
+    estimator's variances (the errors-in-variables fit then weighs it)."""
     t_u, u = check_series(input_name, t_u, u)
     t_y, y = check_series(output_name, t_y, y)
+    comp_u = _composition(input_name, t_u.size, input_composition, float(input_delay))
+    comp_y = _composition(output_name, t_y.size, output_composition, float(output_delay))
     est = estimator.lower()
     if est not in ("auto", "periodic", "h1", "h2"):
         raise IdentificationError(f"estimator must be auto, periodic, H1 or H2, got {estimator!r}")
@@ -47,16 +74,24 @@ def estimate_frf(t_u, u, t_y, y, *, period: float | None = None, harmonics=None,
     else:
         period_for_grid = period
     grid = common_grid([(input_name, t_u), (output_name, t_y)], sample_rate=sample_rate, period=period_for_grid)
-    su = resample(input_name, t_u, u, grid, max_gap=max_gap)
-    sy = resample(output_name, t_y, y, grid, max_gap=max_gap)
+    su = resample(input_name, t_u, u, grid, max_gap=max_gap, composition=comp_u)
+    sy = resample(output_name, t_y, y, grid, max_gap=max_gap, composition=comp_y)
     if np.ptp(su.values) == 0:
         raise IdentificationError(f"input '{input_name}' is constant ({su.values[0]:.6g}): there is no excitation")
     if period_for_grid is not None:
         per = round(period * grid.sample_rate)
         used = grid.samples // per - skip_periods
-        first, count = skip_periods * per, max(used, 0) * per
-        frf = periodic_frf(su.values, sy.values, grid.sample_rate, per, harmonics=harmonics,
-                           skip_periods=skip_periods,
+        # the periods are cut back from the record's end: the part of a period left over goes to the
+        # transient at the start, not to the settled end
+        lead = grid.samples - (grid.samples // per) * per
+        first, count = lead + skip_periods * per, max(used, 0) * per
+        floors = []
+        for what, step, sig in (("input", input_resolution, su), ("output", output_resolution, sy)):
+            if not (math.isfinite(step) and step >= 0):
+                raise IdentificationError(f"the {what} resolution must be finite and ≥ 0, got {step!r}")
+            floors.append(step ** 2 / (3.0 * sig.native_rate * period))
+        frf = periodic_frf(su.values[lead:], sy.values[lead:], grid.sample_rate, per, harmonics=harmonics,
+                           skip_periods=skip_periods, input_floor=floors[0], output_floor=floors[1],
                            input_response=lambda f: su.tone_response(f, first, count),
                            output_response=lambda f: sy.tone_response(f, first, count),
                            input_name=input_name, output_name=output_name)
@@ -96,7 +131,7 @@ def identify(t_u, u, t_y, y, *, orders: tuple[int, int] = (2, 2), stable: bool =
         # only for a damping the data determine; otherwise the poor-determination warning says it
         warnings += resolution_warnings(frf, res.frequency_hz, res.damping_ratio)
     for sig in (su, sy):
-        loss = 1 - float(np.min(sig.interpolation_response(frf.frequency_hz)))
+        loss = 1 - float(np.min(np.sinc(frf.frequency_hz / sig.native_rate) ** 2)) if sig.interpolated else 0.0
         if loss > 0.1:
             warnings.append(f"signal '{sig.name}' is sampled at only {sig.native_rate:.3g} Hz: its linear "
                             f"interpolation attenuates the top line by {100 * loss:.0f} % (corrected, to first "

@@ -80,7 +80,9 @@ def plot_frf_fit(path: str | Path, frf: FrequencyResponse, fit: RationalFit, *, 
         lines.append(f"resonance {res.frequency_hz:.5g}{std_f} Hz, ζ = {res.damping_ratio:.3g}{std_z}")
     anti = fit.antiresonance
     if anti is not None:
-        lines.append(f"anti-resonance {anti.frequency_hz:.4g} Hz, ζ = {anti.damping_ratio:.3g}")
+        std_f = f" ± {anti.frequency_std_hz:.2g}" if anti.frequency_std_hz is not None else ""
+        std_z = f" ± {anti.damping_std:.2g}" if anti.damping_std is not None else ""
+        lines.append(f"anti-resonance {anti.frequency_hz:.4g}{std_f} Hz, ζ = {anti.damping_ratio:.3g}{std_z}")
     if fit.cost_std is not None:
         lines.append(f"cost {fit.cost:.4g}, expected {fit.expected_cost:.4g} ± {fit.cost_std:.2g}")
     elif np.isfinite(fit.expected_cost):

@@ -265,6 +265,29 @@ def _pair_of(poly_desc: np.ndarray):
     return wn, zeta, d_wn, d_zeta
 
 
+def leading_normalised_modal_values(poly_desc, covariance) -> ModalValues | None:
+    """`modal_values` of a polynomial whose every coefficient is free (descending, e.g. a numerator
+    a_n s^n + … + a_0), with `covariance` over all of them: the 1σ go through the normalisation
+    c_j = a_j / a_n (∂c_j/∂a_j = 1/a_n, ∂c_j/∂a_n = −a_j/a_n²)."""
+    poly = np.asarray(poly_desc, dtype=float)
+    pair = _pair_of(poly)
+    if pair is None:
+        return None
+    wn, zeta, d_wn, d_zeta = pair
+    lead = poly[0]
+    asc = poly[::-1]  # a_0 … a_n
+    deg = asc.size - 1
+    jac = np.zeros((deg, deg + 1))  # ∂c_j / ∂a_k, k ascending
+    for j in range(deg):
+        jac[j, j] = 1.0 / lead
+        jac[j, deg] = -asc[j] / lead ** 2
+    cov_asc = np.asarray(covariance)[::-1, ::-1]
+    g_wn, g_zeta = jac.T @ d_wn, jac.T @ d_zeta
+    f_std = math.sqrt(max(float(g_wn @ cov_asc @ g_wn), 0.0)) / (2 * math.pi)
+    z_std = math.sqrt(max(float(g_zeta @ cov_asc @ g_zeta), 0.0))
+    return ModalValues(wn / (2 * math.pi), float(zeta), f_std, z_std)
+
+
 def modal_values(num_or_den, covariance=None, index=None) -> ModalValues | None:
     """Natural frequency and damping of the dominant factor of a polynomial (descending powers),
     with their 1σ from `covariance` over the coefficients at positions `index` (ascending, below the
@@ -345,8 +368,11 @@ class RationalFit:
 
     @property
     def antiresonance(self) -> ModalValues | None:
-        """The dominant zero pair (the anti-resonance of the boom suspensions), without its 1σ."""
-        return modal_values(np.trim_zeros(self.num, "f"))
+        """The dominant zero pair (the anti-resonance of the boom suspensions) with its 1σ."""
+        num = np.trim_zeros(self.num, "f")
+        lead = self.num.size - num.size  # leading coefficients that are exactly zero
+        cov = self.covariance[lead:self.num.size, lead:self.num.size]
+        return leading_normalised_modal_values(num, cov)
 
     @property
     def natural_frequency_hz(self) -> float | None:

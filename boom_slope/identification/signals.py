@@ -22,6 +22,15 @@ excitation period). This is said plainly because it is not free:
   it is: no interpolation, no correction.
 * A gap longer than `max_gap` (default five median intervals) is refused rather than bridged by a
   straight line that would invent data.
+* A sample need not be the signal at its own time stamp. The roll estimator pairs the latest left
+  and right ranges, which were taken up to a ping period apart, stamps the pair with the newer one,
+  and each range was taken a sensor latency before its stamp: its roll is
+  w_L θ(t − a_L − λ) + w_R θ(t − a_R − λ) with the ages a_L, a_R it publishes. Left uncorrected
+  that is a delay of about half a ping period plus the latency (40 ms on the lab set-up) and an
+  attenuation cos(ω (a_L − a_R) / 2): enough to put the anti-resonance's zeros into the right
+  half-plane. A `SampleComposition` (per sample the lags, and the weights) describes it; the tone
+  responses above then sample each tone as the signal was composed, so the FRF is that of the
+  underlying signal. A known transport delay is the one-lag case (`SampleComposition.delay`).
 """
 from __future__ import annotations
 
@@ -63,6 +72,55 @@ def check_series(name: str, t, x) -> tuple[np.ndarray, np.ndarray]:
 
 
 @dataclass(frozen=True)
+class SampleComposition:
+    """How each sample of a signal is made of the underlying signal x: sample i is
+    Σ_m weights[m] · x(t_i − lags[i, m]), t_i its time stamp (module docstring). `weights` sum to 1
+    for a signal in the same unit as x."""
+
+    lags: np.ndarray  # s, shape (samples, terms)
+    weights: np.ndarray  # shape (terms,)
+    description: str = ""
+
+    def __post_init__(self):
+        lags = np.asarray(self.lags, dtype=float)
+        if lags.ndim == 1:
+            lags = lags[:, None]
+        weights = np.atleast_1d(np.asarray(self.weights, dtype=float))
+        object.__setattr__(self, "lags", lags)
+        object.__setattr__(self, "weights", weights)
+        if lags.ndim != 2 or lags.shape[1] != weights.size:
+            raise IdentificationError(f"sample composition: lags of shape {lags.shape} do not match "
+                                      f"{weights.size} weight(s)")
+        if not (np.all(np.isfinite(lags)) and np.all(np.isfinite(weights))):
+            bad = int(np.argmax(~np.isfinite(lags).all(axis=1))) if not np.all(np.isfinite(lags)) else None
+            where = f" (the first at sample {bad})" if bad is not None else ""
+            raise IdentificationError(f"sample composition: non-finite lags or weights{where}")
+
+    @classmethod
+    def delay(cls, samples: int, delay: float) -> SampleComposition:
+        """Every sample is the signal `delay` seconds before its stamp (a known transport delay)."""
+        return cls(np.full((int(samples), 1), float(delay)), np.ones(1), f"delayed {delay:.4g} s")
+
+    def delayed(self, delay: float) -> SampleComposition:
+        """The same composition with every lag `delay` seconds longer."""
+        return SampleComposition(self.lags + float(delay), self.weights,
+                                 f"{self.description}, delayed {delay:.4g} s" if self.description
+                                 else f"delayed {delay:.4g} s")
+
+    def select(self, keep) -> SampleComposition:
+        return SampleComposition(self.lags[keep], self.weights, self.description)
+
+    def tone(self, omega: float, t: np.ndarray, t_ref: float) -> np.ndarray:
+        """The samples a unit tone exp(jω (τ − t_ref)) gives at stamps `t`."""
+        return np.exp(1j * omega * (t - t_ref)) * (np.exp(-1j * omega * self.lags) @ self.weights)
+
+    def mean_response(self, frequency_hz) -> np.ndarray:
+        """The composition's average response at `frequency_hz`: mean_i Σ_m w_m exp(−jω lag_im)."""
+        f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+        return np.array([np.mean(np.exp(-2j * np.pi * fi * self.lags) @ self.weights) for fi in f])
+
+
+@dataclass(frozen=True)
 class UniformSignal:
     """A signal on a uniform grid `start + k / sample_rate`, and how it got there."""
 
@@ -74,32 +132,38 @@ class UniformSignal:
     jitter: float  # std of the original intervals over their median
     interpolated: bool  # False when the original samples already lay on the grid
     native_times: np.ndarray | None = None  # s, the original sample times when interpolated
+    composition: SampleComposition | None = None  # how each original sample was made (None: x(t_i))
 
     def interpolation_response(self, frequency_hz) -> np.ndarray:
         """Mean frequency response of the resampling at `frequency_hz`: sinc²(f / native_rate) when
-        interpolated linearly, else 1."""
+        interpolated linearly (else 1), times the composition's mean response (complex) if any."""
         f = np.asarray(frequency_hz, dtype=float)
-        if not self.interpolated:
-            return np.ones_like(f)
-        return np.sinc(f / self.native_rate) ** 2
+        out = np.sinc(f / self.native_rate) ** 2 if self.interpolated else np.ones_like(f)
+        if self.composition is not None:
+            out = out * self.composition.mean_response(f).reshape(np.shape(f))
+        return out
 
     def tone_response(self, frequency_hz, first: int, count: int) -> np.ndarray:
         """Exact response of the resampling to a unit tone at each of `frequency_hz`, as seen by the
         DFT of grid samples first … first+count−1 (whole periods of those tones): the tone is sampled
-        at the native times, interpolated onto the grid as the signal was, and correlated with the
-        tone on the grid. 1 when the signal was not interpolated."""
+        at the native times (composed as the samples were), interpolated onto the grid as the signal
+        was, and correlated with the tone on the grid. 1 for a signal taken as it was."""
         f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
-        if not self.interpolated:
+        if not self.interpolated and self.composition is None:
             return np.ones(f.size, dtype=complex)
         grid_t = self.start + np.arange(first, first + count) / self.sample_rate
-        tn = self.native_times
+        tn = self.native_times if self.interpolated else grid_t
+        comp = self.composition
+        if comp is not None and not self.interpolated:
+            comp = comp.select(slice(first, first + count))
         out = np.empty(f.size, dtype=complex)
         for i, fi in enumerate(f):
             w = 2 * np.pi * fi
             # relative to the grid's first sample, so the phases stay accurate for long records
-            re = np.interp(grid_t, tn, np.cos(w * (tn - grid_t[0])))
-            im = np.interp(grid_t, tn, np.sin(w * (tn - grid_t[0])))
-            out[i] = np.mean((re + 1j * im) * np.exp(-1j * w * (grid_t - grid_t[0])))
+            tone = np.exp(1j * w * (tn - grid_t[0])) if comp is None else comp.tone(w, tn, grid_t[0])
+            if self.interpolated:
+                tone = np.interp(grid_t, tn, tone.real) + 1j * np.interp(grid_t, tn, tone.imag)
+            out[i] = np.mean(tone * np.exp(-1j * w * (grid_t - grid_t[0])))
         return out
 
 
@@ -141,11 +205,15 @@ def common_grid(series: list[tuple[str, np.ndarray]], *, sample_rate: float | No
     return Grid(start, fs, samples)
 
 
-def resample(name: str, t: np.ndarray, x: np.ndarray, grid: Grid, *, max_gap: float | None = None
-             ) -> UniformSignal:
+def resample(name: str, t: np.ndarray, x: np.ndarray, grid: Grid, *, max_gap: float | None = None,
+             composition: SampleComposition | None = None) -> UniformSignal:
     """`x(t)` on `grid`: taken as it is when its samples already lie on the grid, else linearly
-    interpolated at its true sample times (module docstring)."""
+    interpolated at its true sample times (module docstring). `composition`: how each sample was
+    made, one row of lags per sample of `t`."""
     t, x = check_series(name, t, x)
+    if composition is not None and composition.lags.shape[0] != t.size:
+        raise IdentificationError(f"signal '{name}': its sample composition has {composition.lags.shape[0]} "
+                                  f"rows for {t.size} samples")
     dt = np.diff(t)
     median_dt = float(np.median(dt))
     rate = 1.0 / median_dt
@@ -169,8 +237,9 @@ def resample(name: str, t: np.ndarray, x: np.ndarray, grid: Grid, *, max_gap: fl
     sel = index[first:first + grid.samples]
     if (sel.size == grid.samples and on_grid[first:first + grid.samples].all()
             and np.array_equal(sel, np.arange(grid.samples))):
+        comp = None if composition is None else composition.select(slice(first, first + grid.samples))
         return UniformSignal(name, grid.start, grid.sample_rate, x[first:first + grid.samples].copy(),
-                             rate, jitter, interpolated=False)
+                             rate, jitter, interpolated=False, composition=comp)
     values = np.interp(grid.times, t, x)
     return UniformSignal(name, grid.start, grid.sample_rate, values, rate, jitter, interpolated=True,
-                         native_times=t)
+                         native_times=t, composition=composition)

@@ -375,7 +375,7 @@ def controller_from_file(path: str | Path, machine: Machine) -> tuple[Any, float
 
 def make_controller(machine: Machine, variant: str, timing: LoopTiming, controller_file: str | Path | None = None,
                     sensors: dict[str, UltrasonicSensor] | None = None):
-    if variant in ("passive", "dampers"):
+    if variant in ("passive", "dampers", "excitation"):  # excitation: the controller off, see sim.excitation
         return PassiveController()
     if controller_file is not None:
         return controller_from_file(controller_file, machine)[0]
@@ -458,6 +458,15 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
     driver, device = make_driver(machine, initial_u), make_device(machine, initial_u)
     if variant in ("passive", "dampers"):
         device = MotorOff(device)
+    experiment = None
+    if variant == "excitation":  # the motor controller's input plays the multisine; keep what the nodes publish
+        from boom_slope.sim.excitation import ExcitationParts
+
+        if scenario.excitation is None:
+            raise ParameterError("variant", f"the 'excitation' variant needs a scenario with an 'excitation:' "
+                                 f"section; {scenario.name} has none")
+        experiment = ExcitationParts(scenario.excitation, machine, timing.h)
+        device, driver, estimator = experiment.wrap(device, driver, estimator)
     range_drivers = make_range_drivers(machine, sensors)
     loop = ClosedLoop(machine.plant, machine.actuator, machine.potentiometer, sensors, estimator, controller,
                       driver, device, timing, tolerance, error_control, range_drivers)
@@ -465,7 +474,7 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
     parts = {"ranges": _name(range_drivers["left"]), "estimator": _name(estimator),
              "controller": _name(controller), "driver": _name(driver), "device": _name(device),
              "plant": type(machine.plant.model).__name__}
-    return SimResult(
+    result = SimResult(
         scenario=scenario.name, variant=variant, preset=machine.name, seed=seed, h=timing.h,
         duration=ol.duration, series=out["series"], pings=out["pings"], integrator=out["integrator"],
         wall_time=out["wall_time"], parts=parts,
@@ -477,6 +486,7 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
         notes={k: float(v) for k, v in ol.notes.items()},
         frequency=ol.steps.get("frequency"),
     )
+    return result if experiment is None else experiment.result(result)
 
 
 def _rest_tip_height(machine: Machine) -> float:

@@ -55,6 +55,13 @@ class MachineSimulator:
         counts = self.physics.feedback_counts()
         self.jrk, self.duty_max = make_jrk(m, counts)
         self.jrk.set_feedback(counts)
+        # an identification scenario: the Jrk's target from the excitation (its input mode analog),
+        # the actuator driver's targets ignored (boom_slope.sim.excitation)
+        self.excitation = None
+        if scenario.excitation is not None:
+            from boom_slope.sim.excitation import MotorControllerInput
+
+            self.excitation = MotorControllerInput(scenario.excitation, m, self.timing.h)
         self.h = self.timing.h
         self.state_every = max(1, round(1.0 / (state_rate * self.h)))
         self._pending: deque[tuple[int, Output]] = deque()  # frames on their way out of the sensors
@@ -108,6 +115,8 @@ class MachineSimulator:
         if k % self.state_every == 0:
             out.append(Output("state", t, truth=phys.truth()))
         self.jrk.set_feedback(phys.feedback_counts())
+        if self.excitation is not None:
+            self.excitation.drive(self.jrk, k, t)
         duty = self.jrk.update(t) / self.duty_max
         phys.advance(duty)
         return out

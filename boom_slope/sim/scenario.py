@@ -18,10 +18,14 @@ A scenario file says what happens to the machine, not what the machine is (that 
                                # field at t = 0 (as an operator leaves it; clipped at the end stops)
     dampers: 200.0             # N s/m: each damper of the 'dampers' variant, or instead
     dampers_damping_ratio: 0.5 # the passive damping ratio the pair of dampers gives this machine
+    excitation: {...}          # the motor controller's input plays a multisine: an identification
+                               # experiment (boom_slope.sim.excitation; the duration defaults to its own)
 
 Variants: `controller` runs the slope controller; `passive` holds the actuator (the suspension
 alone); `dampers` holds it too and adds a pair of dampers (the reference paper's Fig. 11 compares
-the three). Every value is checked against its range; an unknown key is an error.
+the three); `excitation` (needs the `excitation:` section) switches the controller off and drives
+the actuator open-loop along the multisine. Every value is checked against its range; an unknown
+key is an error.
 """
 from __future__ import annotations
 
@@ -40,11 +44,11 @@ from boom_slope.sim.tractor import Tractor
 from boom_slope.sim.ultrasonic import UltrasonicSensor
 
 KINDS = ("field_drive", "shaker", "plates", "slant")
-VARIANTS = ("controller", "passive", "dampers")
+VARIANTS = ("controller", "passive", "dampers", "excitation")
 SECTIONS = {"field_drive": ("field", "tractor"), "shaker": ("shaker",), "plates": ("plates",),
             "slant": ("slant",)}
 TOP_KEYS = {"description", "kind", "duration", "seed", "sensor", "timing", "variants", "dampers",
-            "dampers_damping_ratio", "start", "field", "tractor", "shaker", "plates", "slant"}
+            "dampers_damping_ratio", "start", "field", "tractor", "shaker", "plates", "slant", "excitation"}
 MAX_DURATION = 24 * 3600.0
 
 
@@ -90,6 +94,7 @@ class Scenario:
     dampers_damping_ratio: float = 0.0
     start: str = "rest"
     tractor: Tractor | None = None
+    excitation: Any = None  # boom_slope.sim.excitation.Excitation
     source: str = ""
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -158,6 +163,16 @@ def _from_mapping(data: dict, name: str, source: str) -> Scenario:
     if "dampers" in variants and dampers <= 0.0 and ratio <= 0.0:
         raise ParameterError("dampers", "the 'dampers' variant needs a damper coefficient > 0 N s/m or a "
                              "dampers_damping_ratio > 0")
+    excitation = None
+    if data.get("excitation") is not None:
+        from boom_slope.sim.excitation import Excitation
+
+        base = Path(source).parent if source else ""
+        excitation = Excitation.from_mapping(data["excitation"], "excitation", base)
+        if "duration" not in data:
+            duration = excitation.duration
+    if "excitation" in variants and excitation is None:
+        raise ParameterError("variants", "the 'excitation' variant needs an 'excitation:' section")
     start = data.get("start", "rest")
     if start not in ("rest", "settled"):
         raise ParameterError("start", f"{start!r} is not one of 'rest', 'settled'")
@@ -174,4 +189,4 @@ def _from_mapping(data: dict, name: str, source: str) -> Scenario:
     else:
         setup = Slant.from_mapping(data.get("slant"), "slant")
     return Scenario(name, description, kind, duration, seed, setup, sensor, sensor_overrides, timing,
-                    tuple(variants), dampers, ratio, start, tractor, source, data)
+                    tuple(variants), dampers, ratio, start, tractor, excitation, source, data)
