@@ -3,7 +3,7 @@ warnings. What `boom-slope identify` runs, and what a simulator experiment calls
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -74,28 +74,60 @@ def estimate_frf(t_u, u, t_y, y, *, period: float | None = None, harmonics=None,
     else:
         period_for_grid = period
     grid = common_grid([(input_name, t_u), (output_name, t_y)], sample_rate=sample_rate, period=period_for_grid)
-    su = resample(input_name, t_u, u, grid, max_gap=max_gap, composition=comp_u)
-    sy = resample(output_name, t_y, y, grid, max_gap=max_gap, composition=comp_y)
+    periodic = period_for_grid is not None
+    su = resample(input_name, t_u, u, grid, max_gap=max_gap, composition=comp_u, allow_gaps=periodic)
+    sy = resample(output_name, t_y, y, grid, max_gap=max_gap, composition=comp_y, allow_gaps=periodic)
     if np.ptp(su.values) == 0:
         raise IdentificationError(f"input '{input_name}' is constant ({su.values[0]:.6g}): there is no excitation")
-    if period_for_grid is not None:
+    gap_note = ""
+    if periodic:
         per = round(period * grid.sample_rate)
-        used = grid.samples // per - skip_periods
+        total = grid.samples // per
         # the periods are cut back from the record's end: the part of a period left over goes to the
         # transient at the start, not to the settled end
-        lead = grid.samples - (grid.samples // per) * per
-        first, count = lead + skip_periods * per, max(used, 0) * per
+        lead = grid.samples - total * per
+        starts = [lead + j * per for j in range(skip_periods, total)]
+        gaps = [(sig.name, a, b) for sig in (su, sy) for a, b in sig.gaps]
+        if gaps:
+            # a period with a gap in either signal is dropped whole: the others are experiments of their own
+            def hit(start: int) -> bool:
+                t0 = grid.start + start / grid.sample_rate
+                t1 = grid.start + (start + per) / grid.sample_rate
+                return any(a < t1 and b > t0 for _, a, b in gaps)
+
+            kept = [a for a in starts if not hit(a)]
+            name, a, b = max(gaps, key=lambda g: g[2] - g[1])
+            more = f" (and {len(gaps) - 1} shorter)" if len(gaps) > 1 else ""
+            limit = f"{max_gap:g} s" if max_gap is not None else "five median intervals"
+            where = f"signal '{name}' has a gap of {b - a:.3g} s at t = {a:.6g} s{more}, beyond max_gap ({limit})"
+            if len(kept) < 2:
+                raise IdentificationError(
+                    f"{where}: only {len(kept)} of the {len(starts)} periods after the {skip_periods} skipped hold no "
+                    "gap; the estimate needs 2 or more (better 4): record again, or allow longer gaps (max_gap)")
+            if len(kept) < len(starts):
+                gap_note = f"{len(starts) - len(kept)} of {len(starts)} periods dropped for {where}"
+            starts = kept
+        used = len(starts)
+        index = np.concatenate([np.arange(a, a + per) for a in starts]) if starts else np.zeros(0, dtype=int)
         floors = []
         for what, step, sig in (("input", input_resolution, su), ("output", output_resolution, sy)):
             if not (math.isfinite(step) and step >= 0):
                 raise IdentificationError(f"the {what} resolution must be finite and ≥ 0, got {step!r}")
             floors.append(step ** 2 / (3.0 * sig.native_rate * period))
-        frf = periodic_frf(su.values[lead:], sy.values[lead:], grid.sample_rate, per, harmonics=harmonics,
-                           skip_periods=skip_periods, input_floor=floors[0], output_floor=floors[1],
-                           input_response=lambda f: su.tone_response(f, first, count),
-                           output_response=lambda f: sy.tone_response(f, first, count),
+        if used < 2:
+            index = np.arange(lead, grid.samples)  # too few: periodic_frf says so, with the numbers
+            skip, starts = skip_periods, [lead]
+        else:
+            skip = 0
+        frf = periodic_frf(su.values[index], sy.values[index], grid.sample_rate, per, harmonics=harmonics,
+                           skip_periods=skip, input_floor=floors[0], output_floor=floors[1],
+                           input_response=lambda f: su.tone_response(f, starts, per),
+                           output_response=lambda f: sy.tone_response(f, starts, per),
                            input_name=input_name, output_name=output_name)
-        desc = (f"periodic, period {period:.6g} s, {used} periods averaged ({skip_periods} skipped), "
+        if gap_note:
+            frf = replace(frf, warnings=(*frf.warnings, gap_note))
+        desc = (f"periodic, period {period:.6g} s, {used} periods averaged ({skip_periods} skipped"
+                f"{f', {total - skip_periods - used} with gaps dropped' if gap_note else ''}), "
                 f"{frf.lines} excited lines")
     else:
         seg = segment_s if segment_s is not None else grid.samples / grid.sample_rate / 8

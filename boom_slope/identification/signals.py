@@ -21,7 +21,8 @@ excitation period). This is said plainly because it is not free:
 * A signal already sampled on the grid (a uniform CSV, the simulator at a fixed rate) is taken as
   it is: no interpolation, no correction.
 * A gap longer than `max_gap` (default five median intervals) is refused rather than bridged by a
-  straight line that would invent data.
+  straight line that would invent data; the periodic estimator instead drops the periods it falls
+  in (`allow_gaps`: the gaps are reported, and every period is a complete experiment of its own).
 * A sample need not be the signal at its own time stamp. The roll estimator pairs the latest left
   and right ranges, which were taken up to a ping period apart, stamps the pair with the newer one,
   and each range was taken a sensor latency before its stamp: its roll is
@@ -133,6 +134,7 @@ class UniformSignal:
     interpolated: bool  # False when the original samples already lay on the grid
     native_times: np.ndarray | None = None  # s, the original sample times when interpolated
     composition: SampleComposition | None = None  # how each original sample was made (None: x(t_i))
+    gaps: tuple[tuple[float, float], ...] = ()  # s, intervals without samples longer than max_gap
 
     def interpolation_response(self, frequency_hz) -> np.ndarray:
         """Mean frequency response of the resampling at `frequency_hz`: sinc²(f / native_rate) when
@@ -143,19 +145,21 @@ class UniformSignal:
             out = out * self.composition.mean_response(f).reshape(np.shape(f))
         return out
 
-    def tone_response(self, frequency_hz, first: int, count: int) -> np.ndarray:
+    def tone_response(self, frequency_hz, first, count: int) -> np.ndarray:
         """Exact response of the resampling to a unit tone at each of `frequency_hz`, as seen by the
-        DFT of grid samples first … first+count−1 (whole periods of those tones): the tone is sampled
-        at the native times (composed as the samples were), interpolated onto the grid as the signal
-        was, and correlated with the tone on the grid. 1 for a signal taken as it was."""
+        DFT of grid samples first … first+count−1 (whole periods of those tones; `first` may be a
+        sequence of such starts, `count` samples each): the tone is sampled at the native times
+        (composed as the samples were), interpolated onto the grid as the signal was, and correlated
+        with the tone on the grid. 1 for a signal taken as it was."""
         f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
         if not self.interpolated and self.composition is None:
             return np.ones(f.size, dtype=complex)
-        grid_t = self.start + np.arange(first, first + count) / self.sample_rate
+        index = np.concatenate([np.arange(a, a + count) for a in np.atleast_1d(first)])
+        grid_t = self.start + index / self.sample_rate
         tn = self.native_times if self.interpolated else grid_t
         comp = self.composition
         if comp is not None and not self.interpolated:
-            comp = comp.select(slice(first, first + count))
+            comp = comp.select(index)
         out = np.empty(f.size, dtype=complex)
         for i, fi in enumerate(f):
             w = 2 * np.pi * fi
@@ -206,10 +210,11 @@ def common_grid(series: list[tuple[str, np.ndarray]], *, sample_rate: float | No
 
 
 def resample(name: str, t: np.ndarray, x: np.ndarray, grid: Grid, *, max_gap: float | None = None,
-             composition: SampleComposition | None = None) -> UniformSignal:
+             composition: SampleComposition | None = None, allow_gaps: bool = False) -> UniformSignal:
     """`x(t)` on `grid`: taken as it is when its samples already lie on the grid, else linearly
     interpolated at its true sample times (module docstring). `composition`: how each sample was
-    made, one row of lags per sample of `t`."""
+    made, one row of lags per sample of `t`. A gap longer than `max_gap` is refused, or with
+    `allow_gaps` listed in the result (the caller must not use the grid samples within it)."""
     t, x = check_series(name, t, x)
     if composition is not None and composition.lags.shape[0] != t.size:
         raise IdentificationError(f"signal '{name}': its sample composition has {composition.lags.shape[0]} "
@@ -223,7 +228,10 @@ def resample(name: str, t: np.ndarray, x: np.ndarray, grid: Grid, *, max_gap: fl
     lo = max(int(np.searchsorted(t, grid.start, side="right")) - 1, 0)
     hi = min(int(np.searchsorted(t, grid_end, side="left")), t.size - 1)
     inside = dt[lo:hi]
-    if inside.size and inside.max() > limit:
+    gaps: tuple[tuple[float, float], ...] = ()
+    if inside.size and inside.max() > limit and allow_gaps:
+        gaps = tuple((float(t[i]), float(t[i + 1])) for i in lo + np.flatnonzero(inside > limit))
+    elif inside.size and inside.max() > limit:
         i = lo + int(np.argmax(inside))
         raise IdentificationError(
             f"signal '{name}' has a gap of {dt[i]:.3g} s at t = {t[i]:.6g} s ({dt[i] / median_dt:.0f}× "
@@ -239,7 +247,7 @@ def resample(name: str, t: np.ndarray, x: np.ndarray, grid: Grid, *, max_gap: fl
             and np.array_equal(sel, np.arange(grid.samples))):
         comp = None if composition is None else composition.select(slice(first, first + grid.samples))
         return UniformSignal(name, grid.start, grid.sample_rate, x[first:first + grid.samples].copy(),
-                             rate, jitter, interpolated=False, composition=comp)
+                             rate, jitter, interpolated=False, composition=comp, gaps=gaps)
     values = np.interp(grid.times, t, x)
     return UniformSignal(name, grid.start, grid.sample_rate, values, rate, jitter, interpolated=True,
-                         native_times=t, composition=composition)
+                         native_times=t, composition=composition, gaps=gaps)
