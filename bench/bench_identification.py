@@ -8,7 +8,18 @@ Levy's at 20 % noise, under 20 ms per fit. The speed baseline, measured in the s
 scipy.optimize.least_squares (MINPACK LM, finite-difference Jacobian) on the same ML cost from the
 same Levy start; it also confirms the optimum independently.
 
-    .venv/bin/python bench/bench_identification.py [--runs 500] [--seed 1]
+End to end in the simulator (issue 5, item 6; `--e2e-runs 0` skips it): the identification scenario
+on lab_cable, in process, for `--e2e-runs` seeds (sensor noise, dropouts, potentiometer noise; the
+same multisine), each bag identified by `boom-slope identify` as the test does (estimate-based,
+with the pairing and latency corrections), by the ground truth (sim/state: the nonlinear plant's
+best linear approximation for this excitation), and without the corrections (the baseline). It
+prints, against the simulator's own linearisation: the mean and RMS of (fit − linear) / σ (the
+fit's stated σ; an RMS near 1 says the σ is honest), the nonlinear share, the cost over its
+expectation, and the truth's shift at two more amplitudes of the boom's roll (max_roll 1.5° and
+6°: a nonlinear share grows as the amplitude squared). `--graph` also runs the scenario through
+the whole node graph (`boom-slope sim --mode off`, real time: ten minutes) and compares.
+
+    .venv/bin/python bench/bench_identification.py [--runs 500] [--seed 1] [--e2e-runs 6] [--graph]
 """
 from __future__ import annotations
 
@@ -53,6 +64,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=500)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--e2e-runs", type=int, default=6, help="seeds of the in-simulator experiment (0: skip)")
+    parser.add_argument("--graph", action="store_true", help="also run the experiment through the node graph")
     args = parser.parse_args()
     if args.runs < 300:
         print("the goals are judged on at least 300 runs", file=sys.stderr)
@@ -139,7 +152,160 @@ def main() -> int:
                 print(f"{name}: {'met' if met else 'missed'}")
                 if not met:
                     missed.append(name)
+    if args.e2e_runs > 0:
+        missed += end_to_end(args.e2e_runs, args.graph)
     return 1 if missed else 0
+
+
+# -- end to end in the simulator ----------------------------------------------------------------
+
+QUANTITIES = (("fn", "natural_frequency_hz", "natural_frequency_std_hz"),
+              ("zeta", "damping_ratio", "damping_ratio_std"),
+              ("anti", "antiresonance_hz", "antiresonance_std_hz"))
+
+
+def _identify(*argv) -> dict:
+    import contextlib
+    import io
+    import json
+
+    from boom_slope.cli import main as cli
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = cli(["identify", *argv, "--json", "--no-plot"])
+    if rc != 0:
+        raise RuntimeError(err.getvalue())
+    return json.loads(out.getvalue())
+
+
+def _stamp_delay(machine, scenario) -> float:
+    """The simulated sensor's ping -> stamp delay (its latency less the frame's transmission)."""
+    from boom_slope.drivers.ultrasonic import UltrasonicConfig
+    from boom_slope.sim import compose
+
+    sensor = compose.make_sensors(machine, scenario)["left"]
+    driver = UltrasonicConfig.from_params(compose.range_driver_values(machine, sensor, "left"))
+    return sensor.latency - len(sensor.frame(1.0)) * driver.byte_time
+
+
+def end_to_end(runs: int, graph: bool) -> list[str]:
+    import tempfile
+    from pathlib import Path
+
+    from boom_slope.models import load_suspension
+    from boom_slope.sim import compose
+    from boom_slope.sim.record import write_bag
+    from boom_slope.sim.scenario import load_scenario, scenario_from_mapping
+
+    lin = load_suspension("lab_cable").linearize()
+    linear = {"fn": lin.natural_frequency / (2 * math.pi), "zeta": lin.damping_ratio,
+              "anti": lin.anti_resonance / (2 * math.pi)}
+    scenario = load_scenario("identification")
+    machine = compose.load_machine("lab_cable")
+    delay = _stamp_delay(machine, scenario)
+    ms_dir = Path(tempfile.mkdtemp(prefix="bench_ident_"))
+    ms_file = ms_dir / "ms.yaml"
+    scenario.excitation.multisine(machine).write(ms_file)
+    print(f"e2e.runs: {runs}")
+    print(f"e2e.linear_fn_hz: {linear['fn']:.6f}")
+    print(f"e2e.linear_zeta: {linear['zeta']:.6f}")
+    print(f"e2e.linear_anti_hz: {linear['anti']:.6f}")
+    print(f"e2e.output_delay_s: {delay:.5f}")
+    fits = {"measured": [], "truth": [], "raw": []}
+    cpu = 0.0
+    roll_max = []
+    for k in range(runs):
+        t0 = time.process_time()
+        result = compose.run_variant(scenario, machine, "excitation", seed=scenario.seed + k)
+        cpu += time.process_time() - t0
+        roll_max.append(float(np.max(np.abs(result.series["boom_roll"]))))
+        bag = ms_dir / f"bag{k}"
+        write_bag(result, bag, sensor=machine.sensor)
+        common = (str(bag), "--excitation", str(ms_file), "-o", str(ms_dir / f"m{k}.yaml"))
+        fits["measured"].append(_identify(*common, "--preset", "lab_cable", "--output-delay", repr(delay)))
+        fits["truth"].append(_identify(*common, "--sim-truth"))
+        fits["raw"].append(_identify(*common, "--preset", "lab_cable", "--no-pairing-correction"))
+    print(f"e2e.sim_cpu_s_per_run: {cpu / runs:.1f}")
+    print(f"e2e.realtime_factor: {scenario.duration * runs / cpu:.1f}")
+    print(f"e2e.boom_roll_max_deg: {math.degrees(max(roll_max)):.3f}")
+    print(f"e2e.max_roll_deg: {math.degrees(scenario.excitation.max_roll):.3f}")
+    missed = []
+    within = True
+    for key, value, std in QUANTITIES:
+        for name in ("measured", "raw"):
+            z = np.array([(f[value] - linear[key]) / f[std] for f in fits[name]])
+            print(f"e2e.{name}.{key}_z_mean: {np.mean(z):+.3f}")
+            print(f"e2e.{name}.{key}_z_rms: {math.sqrt(np.mean(z ** 2)):.3f}")
+        m = fits["measured"]
+        spread = np.std([f[value] for f in m], ddof=1) if runs > 1 else math.nan
+        stated = float(np.mean([f[std] for f in m]))
+        nonlinear = np.array([f[value] - linear[key] for f in fits["truth"]])
+        print(f"e2e.measured.{key}_std_stated: {stated:.4e}")
+        print(f"e2e.measured.{key}_std_across_seeds: {spread:.4e}")
+        print(f"e2e.measured.{key}_spread_over_stated: {spread / stated:.3f}")
+        print(f"e2e.truth.{key}_shift: {np.mean(nonlinear):+.4e}")
+        print(f"e2e.truth.{key}_shift_relative: {np.mean(nonlinear) / linear[key]:+.3e}")
+        for f, t in zip(m, fits["truth"]):
+            within &= abs(f[value] - linear[key]) <= 3 * f[std] + abs(t[value] - linear[key])
+    for name in ("measured", "raw"):
+        ratio = [f["cost"] / f["expected_cost"] for f in fits[name]]
+        zc = [(f["cost"] - f["expected_cost"]) / f["cost_std"] for f in fits[name]]
+        print(f"e2e.{name}.cost_over_expected_mean: {np.mean(ratio):.3f}")
+        print(f"e2e.{name}.cost_z_max: {np.max(zc):+.2f}")
+        anti_z = [f["antiresonance_damping"] / f["antiresonance_damping_std"] for f in fits[name]]
+        print(f"e2e.{name}.anti_damping_z_mean: {np.mean(anti_z):+.2f}")
+    raw_bias = abs(np.mean([f["antiresonance_damping"] for f in fits["raw"]]))
+    ours_bias = abs(np.mean([f["antiresonance_damping"] for f in fits["measured"]]))
+    print(f"e2e.anti_damping_bias_over_uncorrected: {ours_bias / raw_bias:.3f}")
+    goals = [("goal.e2e_linearisation_within_3_sigma_plus_nonlinear_share", within),
+             ("goal.e2e_corrections_cut_the_anti_damping_bias_5x", ours_bias <= 0.2 * raw_bias)]
+    # the nonlinear share against the boom's amplitude: the truth's fit at 1.5 and 6 degrees
+    for deg in (1.5, 6.0):
+        raw = dict(scenario.raw)
+        raw["excitation"] = {**raw["excitation"], "max_roll": math.radians(deg)}
+        sc = scenario_from_mapping(raw, f"identification_{deg:g}deg")
+        ms_k = ms_dir / f"ms_{deg:g}.yaml"
+        sc.excitation.multisine(machine).write(ms_k)
+        result = compose.run_variant(sc, machine, "excitation")
+        bag = ms_dir / f"bag_{deg:g}deg"
+        write_bag(result, bag, sensor=machine.sensor)
+        t = _identify(str(bag), "--excitation", str(ms_k), "--sim-truth", "-o", str(ms_dir / f"t_{deg:g}.yaml"))
+        print(f"e2e.truth_at_{deg:g}deg.boom_roll_max_deg: {math.degrees(np.max(np.abs(result.series['boom_roll']))):.3f}")
+        print(f"e2e.truth_at_{deg:g}deg.fn_shift_relative: {(t['natural_frequency_hz'] / linear['fn'] - 1):+.3e}")
+        print(f"e2e.truth_at_{deg:g}deg.zeta_shift_relative: {(t['damping_ratio'] / linear['zeta'] - 1):+.3e}")
+    if graph:
+        goals += _graph_comparison(ms_dir, ms_file, delay, linear, fits["measured"][0])
+    for name, met in goals:
+        print(f"{name}: {'met' if met else 'missed'}")
+        if not met:
+            missed.append(name)
+    return missed
+
+
+def _graph_comparison(work, ms_file, delay, linear, inproc) -> list[tuple[str, bool]]:
+    """The same experiment through every node as its own process (real time), identified alike."""
+    import subprocess
+
+    bag = work / "graph" / "bag"
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "boom_slope.cli", "sim", "--scenario", "identification", "--preset",
+                           "lab_cable", "--mode", "off", "--record", str(bag), "--no-analyze"],
+                          capture_output=True, text=True, cwd=work)
+    print(f"e2e.graph.wall_s: {time.monotonic() - t0:.0f}")
+    if proc.returncode != 0:
+        print(f"e2e.graph.error: {proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else proc.returncode}")
+        return [("goal.e2e_graph_agrees_with_in_process", False)]
+    g = _identify(str(bag), "--excitation", str(ms_file), "--preset", "lab_cable", "--output-delay", repr(delay),
+                  "-o", str(work / "graph.yaml"))
+    agree = True
+    for key, value, std in QUANTITIES:
+        both = math.hypot(g[std], inproc[std])
+        print(f"e2e.graph.{key}: {g[value]:.6g}")
+        print(f"e2e.graph.{key}_minus_in_process_over_sigma: {(g[value] - inproc[value]) / both:+.2f}")
+        agree &= abs(g[value] - inproc[value]) <= 3 * both
+    print(f"e2e.graph.cost_over_expected: {g['cost'] / g['expected_cost']:.3f}")
+    return [("goal.e2e_graph_agrees_with_in_process", agree)]
 
 
 if __name__ == "__main__":

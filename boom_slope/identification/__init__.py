@@ -6,15 +6,24 @@ fitting, excitation design, and the identified-model file.
                                                    modelfile (write/read) ◀───────┘
 
 * `excitation.design_multisine`: random-phase multisine, log grid, low crest factor, within the
-  actuator's stroke and speed.
+  actuator's stroke and speed and, with a prior model, the boom's predicted roll (`shape='prior'`
+  holds the lines down where the prior amplifies); `multisine_for_actuator` from a preset.
 * `frf.periodic_frf` (exact per-line estimate over whole periods, with noise variances) and
   `frf.welch_frf` (H1/H2, coherence) for random excitation; `signals` puts signals sampled at
-  different rates with jitter onto one grid first, and says how.
+  different rates with jitter onto one grid first, and says how; a `signals.SampleComposition`
+  says how each sample was made (the roll estimator's pair of left and right ranges at their ages,
+  a sensor's latency), and the FRF is then that of the underlying signal.
 * `rational.fit_rational`: Levy → Sanathanan–Koerner → maximum likelihood (Levenberg–Marquardt),
   covariance, natural frequency and damping, cost against its expected value;
   `rational.fisher_covariance` for the Cramér–Rao bound.
 * `pipeline.identify`: all of the above from two sampled signals.
 * `modelfile.write_model_file` / `read_model_file`: the YAML that `boom-slope design` reads.
+
+End to end: `boom_slope.sim.excitation` plays the excitation on a simulated machine (the
+`identification` scenario), `boom-slope identify` reads the bag; the workflow from designing the
+excitation to simulating with the controller designed from the model file is in
+`boom_slope.commands.identify`'s help, and test/test_identification_e2e.py checks that it recovers
+the simulator's own linearised model within the fit's stated uncertainty.
 
 Pure Python (numpy/scipy): no rclpy, no clock.
 """
@@ -29,6 +38,7 @@ from boom_slope.identification.modelfile import (
 )
 from boom_slope.identification.pipeline import Identification, estimate_frf, identify
 from boom_slope.identification.rational import RationalFit, fisher_covariance, fit_rational
+from boom_slope.identification.signals import SampleComposition
 
 __all__ = [
     "FrequencyResponse",
@@ -38,6 +48,7 @@ __all__ = [
     "ModelFileError",
     "Multisine",
     "RationalFit",
+    "SampleComposition",
     "design_multisine",
     "estimate_frf",
     "fisher_covariance",

@@ -105,7 +105,7 @@ def estimate_frf(t_u, u, t_y, y, *, period: float | None = None, harmonics=None,
                     f"{where}: only {len(kept)} of the {len(starts)} periods after the {skip_periods} skipped hold no "
                     "gap; the estimate needs 2 or more (better 4): record again, or allow longer gaps (max_gap)")
             if len(kept) < len(starts):
-                gap_note = f"{len(starts) - len(kept)} of {len(starts)} periods dropped for {where}"
+                gap_note = f"{len(starts) - len(kept)} of {len(starts)} periods dropped: {where}"
             starts = kept
         used = len(starts)
         index = np.concatenate([np.arange(a, a + per) for a in starts]) if starts else np.zeros(0, dtype=int)

@@ -31,6 +31,15 @@ stepped), `loop.ClosedLoop` (with `LoopTiming`: rates and transport delays), `pa
 of estimator, controller, driver and motor controller, and stand-ins), `compose` (presets and
 scenarios to runs), `machine.MachineSimulator` (byte-level devices for the node), `scenario`
 (`config/scenarios/*.yaml` by name).
+
+Identification experiments: `excitation` (a scenario's `excitation:` section; the variant
+`excitation` drives the motor controller's input along a multisine with the controller off, in the
+in-process loop and in `MachineSimulator` alike, and keeps what the nodes would publish) and
+`record.write_bag` (a run as a rosbag2 bag with the graph's topics, `boom-slope simulate --record`),
+which `boom-slope identify` reads::
+
+    r = run_variant(load_scenario("identification"), load_machine("lab_cable"), "excitation")
+    r.measured["roll_estimate"]; r.multisine; write_bag(r, "runs/ident/bag")
 """
 from boom_slope.sim.compose import Machine, load_machine, machine_from_plant, run_variant, simulate
 from boom_slope.sim.result import SimResult, plot

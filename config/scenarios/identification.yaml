@@ -22,24 +22,28 @@
 # settles the transient (zeta omega_n = 0.07 1/s: e^-6.7 after a period; identify skips it with its
 # default --skip-periods 1), five more are averaged: 602 s in all (2 s for the estimator's first pairs).
 #
-# Run it and identify it:
+# Run it and identify it (the excitation file names its lines; --period 100 alone finds them too):
+#   boom-slope identify --design-excitation ms.yaml --preset lab_cable --scenario identification
 #   boom-slope simulate identification --preset lab_cable --record runs/ident/bag
 #   boom-slope sim --scenario identification --preset lab_cable --mode off --record runs/ident_graph/bag
-#   boom-slope identify runs/ident/bag --period 100 --preset lab_cable --output-delay 0.01375 -o lab_model.yaml
+#   boom-slope identify runs/ident/bag --excitation ms.yaml --preset lab_cable --output-delay 0.01375 \
+#       -o lab_model.yaml
 # (--output-delay: the ultrasonic sensor's latency from its ping to the stamp its driver gives the
-# range: the simulated sensor's 20 ms to the frame's end, less the frame's 6.25 ms at 9600 baud.)
+# range: the simulated sensor's 20 ms to the frame's end, less the frame's 6.25 ms at 9600 baud.
+# The graph runs in real time: at a higher --rate-factor on a loaded machine the actuator driver's
+# reads time out and its state comes with gaps; identify drops the periods they fall in.)
 #
 # On the real machine instead: stand it on level ground (the lab: the shaker held still), the
-# slope controller OFF (`boom-slope param /boom/slope_controller ...` or its set_mode service), write
-# the excitation for the machine with
+# slope controller OFF (its mode_on_start, OFF unless a parameter file says otherwise, or the
+# controller/set_mode service), write the excitation for the machine with
 #   boom-slope identify --design-excitation ms.yaml --preset lab_cable --period 100 --fmin 0.02 --fmax 2
 #       --lines 100 --shape prior --max-roll 0.0524
 # set the motor controller to follow it (Jrk G2: input mode analog, its input scaling calibrated to
 # the potentiometer's feedback counts; a signal source or DAQ output plays ms.yaml's waveform,
 # `--waveform ms.csv` writes one period of it), record with `boom-slope record -o runs/lab/bag` for
 # six periods, set the Jrk back to serial input, and identify with `--excitation ms.yaml` and the
-# sensors' datasheet latency as --output-delay. Watch the boom during the first period: the swing
-# follows the prior model, which a real boom's damping may undercut.
+# sensors' datasheet latency as --output-delay. Watch the boom during the first period: its swing
+# is the prior model's prediction, and a boom damped less than the model swings more.
 description: identification - the actuator driven open-loop along a multisine, controller off, level ground
 kind: slant
 seed: 6
