@@ -15,8 +15,8 @@ with the pairing and latency corrections), by the ground truth (sim/state: the n
 best linear approximation for this excitation), and without the corrections (the baseline). It
 prints, against the simulator's own linearisation: the mean and RMS of (fit − linear) / σ (the
 fit's stated σ; an RMS near 1 says the σ is honest), the nonlinear share, the cost over its
-expectation, and the truth's shift at two more amplitudes of the boom's roll (max_roll 1.5° and
-6°: a nonlinear share grows as the amplitude squared). `--graph` also runs the scenario through
+expectation, and the truth's shift at a quarter, half and twice the amplitude (the stroke's share and the
+boom's roll limit together): the nonlinear share vanishes with the amplitude. `--graph` also runs the scenario through
 the whole node graph (`boom-slope sim --mode off`, real time: ten minutes) and compares.
 
     .venv/bin/python bench/bench_identification.py [--runs 500] [--seed 1] [--e2e-runs 6] [--graph]
@@ -260,20 +260,25 @@ def end_to_end(runs: int, graph: bool) -> list[str]:
     print(f"e2e.anti_damping_bias_over_uncorrected: {ours_bias / raw_bias:.3f}")
     goals = [("goal.e2e_linearisation_within_3_sigma_plus_nonlinear_share", within),
              ("goal.e2e_corrections_cut_the_anti_damping_bias_5x", ours_bias <= 0.2 * raw_bias)]
-    # the nonlinear share against the boom's amplitude: the truth's fit at 1.5 and 6 degrees
-    for deg in (1.5, 6.0):
+    # the nonlinear share against the amplitude: the truth's fit (two averaged periods) with the
+    # stroke's share and the boom's roll limit halved, and doubled, from the scenario's
+    base = scenario.excitation
+    for factor in (0.25, 0.5, 2.0):
         raw = dict(scenario.raw)
-        raw["excitation"] = {**raw["excitation"], "max_roll": math.radians(deg)}
-        sc = scenario_from_mapping(raw, f"identification_{deg:g}deg")
-        ms_k = ms_dir / f"ms_{deg:g}.yaml"
+        raw["excitation"] = {**raw["excitation"], "amplitude_fraction": factor * base.amplitude_fraction,
+                             "max_roll": factor * base.max_roll, "periods": 2}
+        sc = scenario_from_mapping(raw, f"identification_x{factor:g}")
+        ms_k = ms_dir / f"ms_x{factor:g}.yaml"
         sc.excitation.multisine(machine).write(ms_k)
         result = compose.run_variant(sc, machine, "excitation")
-        bag = ms_dir / f"bag_{deg:g}deg"
+        bag = ms_dir / f"bag_x{factor:g}"
         write_bag(result, bag, sensor=machine.sensor)
-        t = _identify(str(bag), "--excitation", str(ms_k), "--sim-truth", "-o", str(ms_dir / f"t_{deg:g}.yaml"))
-        print(f"e2e.truth_at_{deg:g}deg.boom_roll_max_deg: {math.degrees(np.max(np.abs(result.series['boom_roll']))):.3f}")
-        print(f"e2e.truth_at_{deg:g}deg.fn_shift_relative: {(t['natural_frequency_hz'] / linear['fn'] - 1):+.3e}")
-        print(f"e2e.truth_at_{deg:g}deg.zeta_shift_relative: {(t['damping_ratio'] / linear['zeta'] - 1):+.3e}")
+        t = _identify(str(bag), "--excitation", str(ms_k), "--sim-truth", "-o", str(ms_dir / f"t_x{factor:g}.yaml"))
+        tag = f"e2e.truth_at_{factor:g}x_amplitude"
+        print(f"{tag}.actuator_peak: {np.max(np.abs(result.series['actuator_position'])):.4f}")
+        print(f"{tag}.boom_roll_max_deg: {math.degrees(np.max(np.abs(result.series['boom_roll']))):.3f}")
+        print(f"{tag}.fn_shift_relative: {(t['natural_frequency_hz'] / linear['fn'] - 1):+.3e}")
+        print(f"{tag}.zeta_shift_relative: {(t['damping_ratio'] / linear['zeta'] - 1):+.3e}")
     if graph:
         goals += _graph_comparison(ms_dir, ms_file, delay, linear, fits["measured"][0])
     for name, met in goals:

@@ -18,8 +18,8 @@ the simulator's own linearised model (`load_suspension('lab_cable').linearize()`
 that share measured, not assumed: the same bag's ground truth (sim/state: the exact actuator
 position and boom roll, which no sensor, estimator or potentiometer touched) fitted the same way is
 the best linear approximation of the nonlinear plant for this excitation, and its difference from
-the linearisation is what the amplitude explains (a test below holds it small: the excitation keeps
-the boom within its predicted 3°). The ML cost must lie within K of its standard deviations from its
+the linearisation is what the amplitude explains (a test below holds it small; the bench shows it
+vanishing with the amplitude). The ML cost must lie within K of its standard deviations from its
 expected value. Then the same bag identified without the corrections (the estimator's pairing of
 left and right samples of different ages, the sensors' latency) must fail that: the agreement above
 is the corrections' doing. The pieces get unit checks of their own against closed forms at the end.
@@ -147,9 +147,10 @@ def test_the_cost_is_near_its_expected_value(experiment):
 
 
 def test_the_nonlinear_share_is_small(experiment, linear):
-    """At 3° the cable suspension is close to linear: its best linear approximation for this
-    excitation (the ground truth's fit) lies within 0.1 % of the linearised resonance and
-    anti-resonance and within 1 % of its damping ratio."""
+    """At a quarter of the stroke (±0.21 rad of pulley) and 3° of boom roll the cable suspension is
+    close to linear: its best linear approximation for this excitation (the ground truth's fit) lies
+    within 0.1 % of the linearised resonance and anti-resonance (0.03 % and 0.01 % here, shrinking
+    to 0.002 % at a quarter of the amplitude: bench) and within 1 % of its damping ratio."""
     t = experiment["truth"]
     assert abs(t["natural_frequency_hz"] / linear["fn"] - 1) < 1e-3
     assert abs(t["damping_ratio"] / linear["zeta"] - 1) < 1e-2

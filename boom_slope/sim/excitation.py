@@ -108,7 +108,7 @@ class Excitation:
         """The excitation for `machine` (a `boom_slope.sim.compose.Machine`), in its actuator
         coordinate about its rest position: read from `file`, or designed (and kept: a design takes
         seconds, and the graph's simulator and the in-process loop must play the same one)."""
-        key = (self, _machine_key(machine))
+        key = (self, str(self.path.resolve()) if self.file else "", _machine_key(machine))
         if key not in _DESIGNS:
             _DESIGNS[key] = self.design(actuator_limits_of(machine), float(machine.plant.rest_u),
                                         prior_response(machine), machine.name)
