@@ -383,3 +383,16 @@ def test_a_bad_excitation_request_is_a_clear_error(tmp_path, capsys):
     assert not (tmp_path / "ms.yaml").exists()
     with pytest.raises(IdentificationError, match="composition"):
         SampleComposition(np.zeros((3, 2)), [0.5])
+
+
+def test_the_excitation_figure_and_waveform_for_a_signal_source(experiment, tmp_path):
+    ms_file, png, csv = tmp_path / "ms.yaml", tmp_path / "ms.png", tmp_path / "ms.csv"
+    rc = main(["identify", "--design-excitation", str(ms_file), "--preset", PRESET, "--scenario", "identification",
+               "--plot", str(png), "--waveform", str(csv), "--waveform-rate", "50"])
+    assert rc == 0
+    ms = Multisine.read(ms_file)
+    np.testing.assert_array_equal(ms.phases, experiment["excitation"].phases)  # the scenario's, again
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert data.shape == (50 * 100, 2)
+    np.testing.assert_allclose(data[:, 1], ms.position(data[:, 0]), atol=1e-8)
+    assert png.stat().st_size > 20_000

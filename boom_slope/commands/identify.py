@@ -82,7 +82,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out = parser.add_argument_group("output")
     out.add_argument("-o", "--out", default="model.yaml", metavar="FILE",
                      help="model file to write (default: %(default)s)")
-    out.add_argument("--plot", metavar="FILE.png", help="FRF figure (default: the model file's name with _frf.png)")
+    out.add_argument("--plot", metavar="FILE.png", help="FRF figure (default: the model file's name with _frf.png); "
+                     "with --design-excitation, the excitation's figure (none unless asked)")
     out.add_argument("--no-plot", action="store_true", help="do not draw the figure")
     out.add_argument("--json", action="store_true", help="print the fitted parameters and their 1σ as JSON")
     bag = parser.add_argument_group("signals from a bag")
@@ -370,6 +371,15 @@ def _design_excitation(args) -> int:
     for out in outputs:
         if not out.parent.exists():
             raise CommandError(f"directory '{out.parent}' for '{out}' does not exist")
+    plot_path = Path(args.plot) if args.plot and not args.no_plot else None
+    if plot_path is not None:  # the figure first: a failure leaves no file behind
+        from boom_slope.identification.plot import plot_excitation
+
+        if not plot_path.parent.exists():
+            raise CommandError(f"directory '{plot_path.parent}' for '{plot_path}' does not exist")
+        _write_atomically(plot_path, lambda tmp: plot_excitation(
+            tmp, ms, unit=limits.unit, position_range=(limits.position_min, limits.position_max),
+            speed_limit=limits.speed, prior=prior, max_roll=spec.max_roll or None))
     _write_atomically(outputs[0], ms.write)
     if args.waveform:
         t, x = ms.sample(args.waveform_rate, 1)
@@ -392,7 +402,8 @@ def _design_excitation(args) -> int:
             "centre": ms.offset, "peak_deviation": ms.peak(0), "peak_speed": ms.peak(1),
             "crest_factor": ms.crest_factor(), "unit": limits.unit, "speed_limit": limits.speed,
             "predicted_peak_roll": roll, "shape": spec.shape, "max_roll": spec.max_roll or None,
-            "waveform": str(outputs[1]) if args.waveform else None}
+            "waveform": str(outputs[1]) if args.waveform else None,
+            "plot": str(plot_path) if plot_path is not None else None}
     if args.json:
         print(json.dumps(info, indent=2))
     else:
@@ -402,6 +413,8 @@ def _design_excitation(args) -> int:
               + (f", boom roll up to {roll:.3g} rad by the preset's linear model" if roll is not None else ""))
         if args.waveform:
             print(f"wrote {outputs[1]}: one period at {args.waveform_rate:g} Hz")
+        if plot_path is not None:
+            print(f"wrote {plot_path}")
     return 0
 
 

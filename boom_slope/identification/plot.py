@@ -97,3 +97,68 @@ def plot_frf_fit(path: str | Path, frf: FrequencyResponse, fit: RationalFit, *, 
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def plot_excitation(path: str | Path, ms, *, unit: str = "rad", position_range: tuple[float, float] | None = None,
+                    speed_limit: float | None = None, prior=None, max_roll: float | None = None,
+                    title: str | None = None) -> Path:
+    """The excitation before it is played: one period of the actuator's position (with its end
+    stops) and speed (with its limit), the boom's roll the prior model predicts (with its limit),
+    and the line amplitudes against frequency beside the prior's |G|. PNG, Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    t = np.linspace(0.0, ms.period_s, max(4000, 40 * int(ms.harmonics.max())), endpoint=False)
+    rows = 4 if prior is not None else 3
+    fig, axes = plt.subplots(rows, 1, figsize=(9, 2.4 * rows + 0.6), constrained_layout=True)
+    ax = axes[0]
+    ax.plot(t, ms.position(t), lw=0.8, color="tab:blue", label="position")
+    if position_range is not None:
+        for i, v in enumerate(position_range):
+            ax.axhline(v, color="tab:red", ls="--", lw=0.8, label="end stops" if i == 0 else None)
+    ax.axhline(ms.offset, color="0.5", lw=0.6, ls=":", label="centre (rest)")
+    ax.set_ylabel(f"actuator [{unit}]")
+    ax.legend(loc="upper right", fontsize=8, ncol=3, framealpha=0.85)
+    ax.set_title(title or f"excitation: {ms.harmonics.size} lines {ms.frequencies_hz[0]:.3g}..{ms.frequencies_hz[-1]:.3g} Hz, "
+                 f"period {ms.period_s:g} s, crest factor {ms.crest_factor():.2f}")
+    ax = axes[1]
+    ax.plot(t, ms.velocity(t), lw=0.8, color="tab:green", label="speed")
+    if speed_limit is not None:
+        ax.axhline(speed_limit, color="tab:red", ls="--", lw=0.8, label="speed limit")
+        ax.axhline(-speed_limit, color="tab:red", ls="--", lw=0.8)
+    ax.set_ylabel(f"speed [{unit}/s]")
+    ax.legend(loc="upper right", fontsize=8, ncol=2, framealpha=0.85)
+    f = ms.frequencies_hz
+    if prior is not None:
+        g = np.asarray(prior(f))
+        arg = np.multiply.outer(t, 2 * np.pi * f) + ms.phases + np.angle(g)
+        roll = np.cos(arg) @ (ms.amplitudes * np.abs(g))
+        ax = axes[2]
+        ax.plot(t, np.degrees(roll), lw=0.8, color="tab:purple", label="boom roll by the prior model")
+        if max_roll:
+            ax.axhline(np.degrees(max_roll), color="tab:red", ls="--", lw=0.8, label="limit")
+            ax.axhline(-np.degrees(max_roll), color="tab:red", ls="--", lw=0.8)
+        ax.set_ylabel("boom roll [°]")
+        ax.legend(loc="upper right", fontsize=8, ncol=2, framealpha=0.85)
+    axes[-2 if prior is None else 2].set_xlabel("time in the period [s]")
+    ax = axes[-1]
+    ax.semilogx(f, ms.amplitudes, "o", ms=3, color="tab:blue", label=f"line amplitude [{unit}]")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel(f"amplitude [{unit}]")
+    ax.grid(True, which="both", alpha=0.3)
+    if prior is not None:
+        dense = np.geomspace(f[0], f[-1], 600)
+        twin = ax.twinx()
+        twin.semilogx(dense, np.abs(np.asarray(prior(dense))), color="tab:purple", lw=1.0, label="prior |G| (θ/u)")
+        twin.set_ylabel("prior |G| [rad/unit]")
+        lines = ax.get_legend_handles_labels()
+        more = twin.get_legend_handles_labels()
+        ax.legend(lines[0] + more[0], lines[1] + more[1], loc="upper right", fontsize=8, framealpha=0.85)
+    else:
+        ax.legend(loc="upper right", fontsize=8)
+    path = Path(path)
+    fig.savefig(path, dpi=110, format="png")
+    plt.close(fig)
+    return path
