@@ -349,6 +349,8 @@ def test_the_scenario_checks_its_excitation():
     no_section = {k: v for k, v in raw.items() if k != "excitation"}
     with pytest.raises(ParameterError, match=r"'excitation' variant needs an 'excitation:' section"):
         scenario_from_mapping(no_section, "bad")
+    with pytest.raises(ParameterError, match=r"runs the 'excitation' variant alone"):
+        scenario_from_mapping({**raw, "variants": ["excitation", "passive"]}, "bad")
     sc = scenario_from_mapping(raw, "identification")
     assert sc.duration == pytest.approx((1 + 5) * 100.0 + 2.0)
 

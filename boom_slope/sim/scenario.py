@@ -23,9 +23,10 @@ A scenario file says what happens to the machine, not what the machine is (that 
 
 Variants: `controller` runs the slope controller; `passive` holds the actuator (the suspension
 alone); `dampers` holds it too and adds a pair of dampers (the reference paper's Fig. 11 compares
-the three); `excitation` (needs the `excitation:` section) switches the controller off and drives
-the actuator open-loop along the multisine. Every value is checked against its range; an unknown
-key is an error.
+the three); `excitation` (needs the `excitation:` section, and is then the only variant: the graph's
+simulator plays it whatever the controller does) switches the controller off and drives the
+actuator open-loop along the multisine. Every value is checked against its range; an unknown key
+is an error.
 """
 from __future__ import annotations
 
@@ -173,6 +174,10 @@ def _from_mapping(data: dict, name: str, source: str) -> Scenario:
             duration = excitation.duration
     if "excitation" in variants and excitation is None:
         raise ParameterError("variants", "the 'excitation' variant needs an 'excitation:' section")
+    if excitation is not None and list(variants) != ["excitation"]:
+        # the graph's simulator plays the excitation whatever the controller does: one variant only
+        raise ParameterError("variants", f"a scenario with an 'excitation:' section runs the 'excitation' variant "
+                             f"alone, got {variants!r}")
     start = data.get("start", "rest")
     if start not in ("rest", "settled"):
         raise ParameterError("start", f"{start!r} is not one of 'rest', 'settled'")
