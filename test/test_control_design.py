@@ -68,7 +68,11 @@ def _check_requirements(analyzer: Analyzer, result, envelope_amplitude=None):
     assert analyzer.refusal(a, envelope_amplitude) is None
     assert a.margins.gain_margin_db >= o.min_gain_margin_db
     assert a.margins.phase_margin_deg >= o.min_phase_margin_deg
-    assert a.noise_velocity_rms <= o.noise_velocity_fraction * analyzer.plant.actuator.max_velocity
+    # sensor noise alone moves the actuator by at most the design step's change a minute
+    assert a.noise_velocity_rms <= analyzer.noise_budget
+    assert a.noise_travel_ratio <= o.noise_travel_per_minute
+    # above twice the resonance the passive suspension filters
+    assert a.tilt_follow_ratio <= o.tilt_follow and a.sensitivity_above <= o.sensitivity_allowance
     assert math.isfinite(a.linear_step.settling_time)
     # integral action: no steady-state slope error, |S| -> 0 as the frequency does
     assert integral_gain(result.design) * analyzer.plant.theta_u.dc_gain() > 0
@@ -77,13 +81,33 @@ def _check_requirements(analyzer: Analyzer, result, envelope_amplitude=None):
     assert S[1] < 1e-4 and S[1] < S[0] / 50
 
 
-def test_paper_style_design_meets_its_requirements_and_adds_damping(lab, lab_set):
+def _resonance_peak(design, plant):
+    wp, _ = plant.resonance()
+    w = np.geomspace(0.5 * wp, 2 * wp, 400)
+    return float(np.max(transmissibility(design, plant, w)))
+
+
+def test_paper_style_design_meets_its_requirements(lab, lab_set):
     analyzer = Analyzer(lab, lab_set.options)
     result = lab_set.results["paper_lead"]
     _check_requirements(analyzer, result)
     a = result.analysis
     assert a.speed_ratio <= 1.0 and a.stroke_ratio <= 1.0
-    assert a.dominant_damping > 2 * lab.resonance()[1]
+    assert _resonance_peak(result.design, lab) <= _resonance_peak(None, lab)
+
+
+def test_paper_style_design_adds_damping_on_the_lab_preset():
+    """The lab cable preset (the frame rolling about the ground, the sensors' noise held between their
+    pings): the lead brings the resonance's transmissibility peak down, within the noise budget."""
+    from boom_slope.control.plant import plant_from_preset
+
+    plant = plant_from_preset("lab_cable")
+    options = DesignOptions()
+    analyzer = Analyzer(plant, options)
+    result = design_paper_lead(plant, options, analyzer)
+    _check_requirements(analyzer, result)
+    assert _resonance_peak(result.design, plant) < 0.7 * _resonance_peak(None, plant)
+    assert result.analysis.dominant_damping > plant.resonance()[1]
 
 
 def test_lqg_design_meets_its_requirements(lab, lab_set):
@@ -91,25 +115,61 @@ def test_lqg_design_meets_its_requirements(lab, lab_set):
     result = lab_set.results["lqg"]
     _check_requirements(analyzer, result, lab_set.options.small_signal_amplitude)
     assert result.analysis.dominant_damping >= lab_set.options.target_damping
+    assert _resonance_peak(result.design, lab) < 0.3 * _resonance_peak(None, lab)
+
+
+def test_noise_bounds_the_gain_and_the_bound_is_named(lab, lab_set):
+    """Each design says which requirement it uses most and why a loop 1.5 dB stronger is refused; the
+    noise budget is what holds the paper-style design back: loosened, it is used beyond the default."""
+    from dataclasses import replace
+
+    from boom_slope.control.design import bounds
+
+    analyzer = Analyzer(lab, lab_set.options)
+    for result in lab_set.results.values():
+        b = bounds(analyzer, result)
+        assert set(b["used"]) >= {"sensor_noise_travel", "above_resonance_tilt_follow", "gain_margin"}
+        assert b["used"][b["binding"]] == max(b["used"].values())
+        assert 0.0 < b["used"]["sensor_noise_travel"] <= 1.0
+    loose = replace(lab_set.options, noise_travel_per_minute=4.0)
+    relaxed = design_paper_lead(lab, loose)
+    assert relaxed.analysis.noise_travel_ratio > lab_set.options.noise_travel_per_minute
+    assert relaxed.analysis.dominant_damping >= lab_set.results["paper_lead"].analysis.dominant_damping
 
 
 def test_a_design_that_cannot_be_met_says_which_requirement_bound(lab):
     from dataclasses import replace
 
-    tiny = replace(lab, actuator=replace(lab.actuator, position_min=-0.01, position_max=0.01))
-    with pytest.raises(DesignError, match="stroke"):
-        design_paper_lead(tiny, DesignOptions())
+    slow = replace(lab, actuator=replace(lab.actuator, max_velocity=1e-4))
+    with pytest.raises(DesignError, match="speed"):
+        design_paper_lead(slow, DesignOptions())
+    with pytest.raises(DesignError, match="sensor noise"):
+        design_paper_lead(lab.with_loop(noise_std=0.5), DesignOptions())
+
+
+def test_a_step_beyond_the_stroke_is_made_smaller_and_says_so(lab):
+    from dataclasses import replace
+
+    from boom_slope.control.design import step_actuator_change
+
+    short = replace(lab, actuator=replace(lab.actuator, position_min=-0.05, position_max=0.05))
+    options = DesignOptions()
+    step, why = options.design_step(short)
+    reach = abs(0.05 / step_actuator_change(short, options.scenario.amplitude)) * options.scenario.amplitude
+    assert step.amplitude == pytest.approx(options.stroke_use * reach)
+    assert "stroke" in why and f"{math.degrees(step.amplitude):.2f}" in why
+    assert options.design_step(lab) == (options.scenario, "")
 
 
 def test_default_is_the_better_design_measured(lab_set):
+    from boom_slope.control.design import score
+
     ds = lab_set
     assert set(ds.results) == {"paper_lead", "lqg"} and not ds.failures
+    scores = {k: score(r, ds.measured[k], ds.step.tolerance) for k, r in ds.results.items()}
     other = "paper_lead" if ds.default == "lqg" else "lqg"
-    best, rest = ds.measured[ds.default].metrics, ds.measured[other].metrics
-    if (ds.results[ds.default].analysis.dominant_damping >= 0.4) == (ds.results[other].analysis.dominant_damping >= 0.4):
-        assert best.settling_time <= rest.settling_time
-    else:
-        assert ds.results[ds.default].analysis.dominant_damping >= 0.4
+    assert scores[ds.default].key() <= scores[other].key()
+    assert ds.default in ds.choice and other in ds.choice
     assert math.isinf(ds.measured["passive"].metrics.settling_time)  # the passive boom stays level
 
 
@@ -125,6 +185,9 @@ def test_closed_loop_transmissibility_matches_python_control(lab_set, lab):
     expected = np.abs(lab.theta_phi(1j * w) / (1 + L))
     np.testing.assert_allclose(transmissibility(design, lab, w), expected, rtol=1e-5)
     np.testing.assert_allclose(transmissibility(None, lab, w), np.abs(lab.theta_phi(1j * w)), rtol=1e-12)
+    # on the shaker the ground rolls with the frame: S θ/φ + T
+    shaker = np.abs((lab.theta_phi(1j * w) + L) / (1 + L))
+    np.testing.assert_allclose(transmissibility(design, lab, w, ground_follows_frame=True), shaker, rtol=1e-5)
 
 
 def test_the_papers_machine_gets_both_designs():
@@ -140,3 +203,5 @@ def test_the_papers_machine_gets_both_designs():
         assert ds.measured[kind].metrics.peak_power <= plant.actuator.max_power * (1 + 1e-6)
         assert sp.delay_samples == plant.delay_samples
     assert ds.results["lqg"].analysis.dominant_damping >= 0.4
+    # the paper's undamped frequency response is singular on its resonance: margins still come out
+    assert math.isfinite(ds.results["lqg"].analysis.margins.phase_margin_deg)

@@ -121,8 +121,8 @@ def test_sections_keep_the_frequency_response_of_a_high_order_filter(lab):
     wp, _ = lab.resonance()
     d = lqg_design(lab, 1.0, 1.0, 0.5 * wp, 1.0 * wp)
     w = np.geomspace(0.01, 0.99 * math.pi / lab.period, 200)
-    np.testing.assert_allclose(sos_freqresp(d.sos, w, lab.period), d.increment.freqresp(w), rtol=1e-8)
-    back = ss_from_sos(d.sos, lab.period)
+    np.testing.assert_allclose(sos_freqresp(d.sections(), w, lab.period), d.increment.freqresp(w), rtol=1e-8)
+    back = ss_from_sos(d.sections(), lab.period)
     np.testing.assert_allclose(back.freqresp(w), d.increment.freqresp(w), rtol=1e-8)
 
 

@@ -13,6 +13,7 @@ from boom_slope.control.plant import (
     Plant,
     PlantError,
     Rational,
+    frame_roll_paths,
     plant_from_model_file,
     plant_from_preset,
 )
@@ -179,13 +180,50 @@ def test_preset_adapter_uses_the_suspension_models():
     assert plant.name == "paper_pendulum"
     s = 1.3j
     assert complex(plant.theta_u(s)) == pytest.approx(complex(control.evalfr(linear.theta_u, s)))
-    assert plant.theta_phi is None  # identically zero for the undamped pendulum on its pivot
+    # the frame rolls about the ground, its reference point frame_height above it: θ/φ - h s² θ/a_y
+    h = suspension.params["frame_height"]
+    expected = control.evalfr(linear.theta_phi, s) - h * s * s * control.evalfr(linear.theta_accel_y, s)
+    assert complex(plant.theta_phi(s)) == pytest.approx(complex(expected))
+    # on its own pivot the undamped pendulum feels no frame roll at all
+    assert frame_roll_paths(linear, 0.0) == (None, frame_roll_paths(linear, 0.0)[1])
     # a cylinder: limits in the deviation from its rest length, flow-limited (no power line)
     cap = suspension.actuator_capability
     assert plant.actuator.position_min == pytest.approx(cap.position_min - suspension.rest_u)
     assert plant.actuator.position_max == pytest.approx(cap.position_max - suspension.rest_u)
     assert plant.actuator.max_velocity == cap.no_load_speed and plant.actuator.max_power is None
-    assert plant.actuator.unit == "m"
+    assert plant.actuator.unit == "m" and plant.rest_position == suspension.rest_u
+
+
+@pytest.mark.parametrize("preset", ["lab_cable", "paper_pendulum"])
+def test_frame_roll_path_matches_the_simulated_machine(preset):
+    """A small slanted step (frame and ground rolling about the ground) in the nonlinear simulator, the
+    machine passive, against the linear θ/φ of the design plant: they agree to the linearisation's
+    order, and θ/φ without the lateral-acceleration term does not."""
+    from boom_slope.control.evaluate import SlantedStep, _lsim
+    from boom_slope.sim.compose import load_machine, run_variant
+    from boom_slope.sim.scenario import scenario_from_mapping
+
+    amplitude = math.radians(0.2)
+    sc = scenario_from_mapping({"kind": "slant", "duration": 12.0, "slant": {"slope": amplitude, "ramp_time": 1.0},
+                                "sensor": {"dropout_probability": 0.0, "false_echo_probability": 0.0}}, "small")
+    machine = load_machine(preset)
+    r = run_variant(sc, machine, "passive")
+    t, theta = r.series["t"], r.series["boom_roll"] - r.series["boom_roll"][0]
+    plant = plant_from_preset(preset)
+    phi = SlantedStep(amplitude, 1.0).angle(t)
+    linear = _lsim(plant.theta_phi, t, phi)
+    scale = np.max(np.abs(linear))
+    assert scale > 0.01 * amplitude  # the pendulum barely feels it: 2 % of the step
+    assert np.max(np.abs(theta - linear)) < 0.02 * scale
+    alone = suspension_tf(preset)
+    if alone is not None:
+        assert np.max(np.abs(theta - _lsim(alone, t, phi))) > 0.1 * scale
+
+
+def suspension_tf(preset):
+    from boom_slope.control.plant import frame_roll_paths
+
+    return frame_roll_paths(load_suspension(preset).linearize(), 0.0)[0]
 
 
 def test_unknown_preset_is_a_plant_error():

@@ -123,7 +123,8 @@ def test_runs_in_auto_on_fresh_estimates_and_echoes_their_stamps(probe, start_no
         stamps = set(machine.stamps)
     assert all((c.header.stamp.sec, c.header.stamp.nanosec) in stamps for c in position)
     # left tip high (roll > 0): the controller lowers it, i.e. drives the actuator negative
-    assert position[-1].position < position[0].position <= 0.0
+    # (never positive; a stale estimate on a loaded machine may restart it from the actuator, bumpless)
+    assert max(c.position for c in position) <= 1e-12 and position[-1].position < 0.0
     assert all(c.max_velocity == pytest.approx(0.8) for c in position)
     s = latest(machine.status)
     assert (s.mode, s.requested_mode, s.design, s.reason) == (ControllerStatus.MODE_AUTO,

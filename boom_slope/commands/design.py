@@ -1,10 +1,13 @@
 """Design the slope controller for a machine: the paper's root-locus lead design and an LQG design
-beside it, both under the actuator's stroke, speed and power limits; the better one, measured on a
-slanted step with those limits, goes into a ROS parameter file for the slope_controller node.
+beside it, both under the actuator's stroke, speed and power limits, the sensor noise and the loop's
+delays; the better one, measured on a slanted step in the machine's in-process simulator (the same
+cores the node graph runs), goes into a ROS parameter file for the slope_controller node. It is the
+design `boom-slope simulate` runs for the preset's controller variant.
 
 MODEL is a machine preset (`lab_cable`, or a parameter file), an identified model file (the YAML
-`boom-slope identify` writes; its `preset:` gives the actuator limits, or give them here), or one of
-the reference plants of known structure (`reference:paper_pendulum`, `reference:lab_cable`).
+`boom-slope identify` writes; its `preset:` gives the actuator limits and the simulator it is measured
+in, or give the limits here), or one of the reference plants of known structure
+(`reference:paper_pendulum`, `reference:lab_cable`; measured on the linear plant).
 
     boom-slope design lab_cable -o config/lab_cable_controller.yaml --plots runs/design
     ros2 run boom_slope slope_controller --ros-args --params-file config/lab_cable_controller.yaml
@@ -30,9 +33,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the full design report as JSON")
     parser.add_argument("--plots", type=Path, metavar="DIR", help="write root locus, Bode, step and "
                         "transmissibility figures (PNG) here")
-    parser.add_argument("--loop-rate", type=float, help="controller rate, Hz (default: the model's, 50)")
-    parser.add_argument("--delay", type=float, help="measurement + compute delay, s (default 0.05)")
-    parser.add_argument("--noise-std", type=float, help="roll measurement noise, rad (default 0.002)")
+    parser.add_argument("--loop-rate", type=float, help="controller rate, Hz (default: the preset's loop, 50)")
+    parser.add_argument("--delay", type=float, help="measurement + compute + transport delay, s (default: the "
+                        "preset's sensors and loop)")
+    parser.add_argument("--noise-std", type=float, help="roll measurement noise, rad (default: the preset's "
+                        "sensors)")
+    parser.add_argument("--linear", action="store_true", help="measure the designs on the linear plant with "
+                        "the actuator's limits instead of the simulator (faster, less faithful)")
     parser.add_argument("--step-deg", type=float, default=5.0, help="slanted design step, degrees (default 5)")
     parser.add_argument("--noise-bandwidth-hz", type=float, help="low-pass / dominant-pole bound, Hz "
                         "(default: 4x the resonance)")
@@ -43,16 +50,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def load_plant(model: str, args: argparse.Namespace | None = None):
-    """MODEL -> Plant (see the module docstring)."""
-    from boom_slope.control.plant import ActuatorLimits, PlantError, plant_from_model_file, plant_from_preset
+    """MODEL -> (Plant, the simulator's Machine to measure it in or None); see the module docstring."""
+    from boom_slope.control.plant import ActuatorLimits, PlantError, plant_from_model_file
     from boom_slope.control.reference import REFERENCE_PLANTS, reference_plant
+    from boom_slope.params import ParameterError
 
     try:
         if model.startswith("reference:"):
             name = model.split(":", 1)[1]
             if name not in REFERENCE_PLANTS:
                 raise CommandError(f"unknown reference plant '{name}'; known: {', '.join(REFERENCE_PLANTS)}")
-            return reference_plant(name)
+            return reference_plant(name), None
+        from boom_slope.sim.compose import design_plant, load_machine
+
         path = Path(model)
         if path.suffix in (".yaml", ".yml") and path.is_file() and _is_model_file(path):
             actuator = None
@@ -61,16 +71,29 @@ def load_plant(model: str, args: argparse.Namespace | None = None):
                     raise CommandError("give both --stroke MIN MAX and --max-velocity (and --max-power)")
                 actuator = ActuatorLimits(position_min=args.stroke[0], position_max=args.stroke[1],
                                           max_velocity=args.max_velocity, max_power=args.max_power)
-            return plant_from_model_file(path, actuator=actuator)
-        return plant_from_preset(model)
+            plant = plant_from_model_file(path, actuator=actuator)
+            preset = _model_preset(path)
+            return plant, (load_machine(preset) if preset else None)
+        machine = load_machine(model)
+        return design_plant(machine, name=Path(model).stem, source=f"preset {model}"), machine
     except PlantError as exc:
         raise CommandError(str(exc)) from exc
+    except (ParameterError, ValueError) as exc:
+        raise CommandError(f"{model}: {exc}") from exc
     except Exception as exc:
         from boom_slope.config import ConfigError
 
         if isinstance(exc, ConfigError):
             raise CommandError(str(exc)) from exc
         raise
+
+
+def _model_preset(path: Path) -> str | None:
+    import yaml
+
+    data = yaml.safe_load(path.read_text())
+    preset = data.get("preset") if isinstance(data, dict) else None
+    return str(preset) if preset else None
 
 
 def _is_model_file(path: Path) -> bool:
@@ -96,10 +119,11 @@ def run(args: argparse.Namespace) -> int:
     )
     from boom_slope.control.plant import PlantError
     from boom_slope.control.report import report, summary
+    from boom_slope.control.simulated import design_machine
 
     if args.output is None and not args.json and args.plots is None:
         raise CommandError("nothing to do: give -o FILE.yaml, --json or --plots DIR")
-    plant = load_plant(args.model, args)
+    plant, machine = load_plant(args.model, args)
     try:
         plant = plant.with_loop(args.loop_rate, args.delay, args.noise_std)
     except PlantError as exc:
@@ -110,7 +134,10 @@ def run(args: argparse.Namespace) -> int:
         scenario=SlantedStep(amplitude=math.radians(args.step_deg)),
         noise_bandwidth=2 * math.pi * args.noise_bandwidth_hz if args.noise_bandwidth_hz else None)
     try:
-        ds = design_all(plant, options)
+        if machine is not None and not args.linear:
+            ds = design_machine(machine, plant, options, measure_passive=True)
+        else:
+            ds = design_all(plant, options)
         chosen = ds.design(None if args.design == "best" else args.design)
     except DesignError as exc:
         raise CommandError(str(exc)) from exc
@@ -133,8 +160,9 @@ def run(args: argparse.Namespace) -> int:
             f"dominant closed-loop damping {a.dominant_damping:.3f}; gain margin {m.gain_margin_db:.1f} dB, "
             f"phase margin {m.phase_margin_deg:.1f} deg, delay margin {m.delay_margin * 1e3:.0f} ms, "
             f"sensitivity peak {m.sensitivity_peak_db:.1f} dB",
-            f"slanted {args.step_deg:g} deg step with the actuator's limits: settles in "
-            f"{ds.measured[chosen.kind].metrics.settling_time:.2f} s",
+            f"slanted {math.degrees(abs(ds.step.amplitude)):.2f} deg step in the {ds.evaluator}: settles in "
+            f"{ds.measured[chosen.kind].metrics.settling_time:.2f} s" + (f" ({ds.step_bound})" if ds.step_bound else ""),
+            f"chosen: {ds.choice}",
         ])
         args.output.parent.mkdir(parents=True, exist_ok=True)
         write_param_file(args.output, values, header=header)

@@ -1,5 +1,6 @@
 """Controller design for a slow active suspension: the paper's root-locus lead design and an LQG
-design beside it, both under the same actuator limits, analysed the same way.
+design beside it, both under the same actuator limits and requirements, analysed the same way, and
+measured (on the machine's simulator when there is one) to pick the default.
 
 Structure (both designs). The loop must have zero steady-state slope error, so it needs an
 integrator. The paper's velocity-commanded DC motor had one of its own; our actuator driver takes
@@ -8,21 +9,35 @@ end: the controller computes a position increment per period and accumulates it 
 That is the same loop the paper had, and it makes anti-windup exact (clip the increment to the
 speed, the target to the stroke; see boom_slope.control.runtime). D(z) = K(z) / (1 - z^-1).
 
+Requirements (`DesignOptions`, checked by `Analyzer.refusal`; a refused candidate is tallied by the
+requirement that bound it, and a design that none meets says so):
+- stable loop and a stable increment filter (anti-windup), every closed-loop pole at least as damped
+  as the passive suspension, gain and phase margins of the sampled loop with its delay;
+- the design step (frame and field roll together, `DesignOptions.scenario`, at most `stroke_use` of
+  what the stroke can reach) inside the actuator's stroke, speed and force-speed line;
+- sensor noise (the plant's noise_std, held between the sensors' pings) moves the actuator by at most
+  `noise_travel_per_minute` times the design step's actuator change per minute: no chatter;
+- from `above_resonance` times the resonance up the passive suspension filters: a ground tilt there
+  moves the actuator at most `tilt_follow` times what following it at standstill would, and the
+  loop's sensitivity |S| stays within `sensitivity_allowance`: the tractor-roll transmissibility on a
+  flat field (S θ/φ) and the roll to ground on the shaker (S (θ/φ - 1)) no worse than the passive
+  suspension's.
+
 Paper-style design (section 4, eq. 18). C(s) = k (s² + 2ζc ωc s + ωc²) / (s (s + p)) · ωf / (s + ωf):
 eq. (18)'s second-order structure with one pole at the origin (the integrator) and the other a lead
-pole, plus the first-order low-pass against sensor noise at the noise bandwidth ωf. The integrator
-alone pushes the lightly damped suspension poles into the right half-plane (their departure angle is
-90° + the controller's phase at resonance, so the controller must lead there by more than 90°); the
-zero pair below the resonance and the pole above it attract the locus into the left half-plane. Poles,
-zeros and gain are chosen by search for the best damping of the dominant closed-loop poles, within the
-actuator's envelope on the design step and the noise budget. Discretised by Tustin prewarped at the
-resonance.
+pole, plus the first-order low-pass against sensor noise. The integrator alone pushes the lightly
+damped suspension poles into the right half-plane (their departure angle is 90° + the controller's
+phase at resonance, so the controller must lead there by more than 90°); the zero pair below the
+resonance and the pole above it attract the locus into the left half-plane. Poles, zeros and gain are
+chosen by search for the best damping of the dominant closed-loop poles that meets the requirements;
+among the nearly best damped, the quickest. Discretised by Tustin prewarped at the resonance.
 
 LQG design. A discrete LQ regulator with a steady-state Kalman filter (current-estimator form) on the
-sampled plant (servo included), augmented with the loop delay and the target accumulator, so the
-delay is designed for rather than approximated. The weights on the roll error, its rate and the
-Kalman filter's process-noise ratio are searched for the shortest linear settling time on the design
-step with dominant damping >= target_damping, the same margins, envelope and noise budget.
+sampled plant (servo included) in incremental form, augmented with the loop delay, so the delay is
+designed for rather than approximated, and with a second-order roll-off on its output inside the
+design model, so that the controller stops acting above the resonance and its lag is designed for.
+The weights, decay rates and roll-off are searched; the candidates that meet the requirements and
+settle the linear design step soonest are run with the actuator's limits and the quickest is chosen.
 
 Dominant closed-loop poles: those below the noise bandwidth (what is faster is filtering, not boom
 motion). Margins are those of the sampled loop with its delay.
@@ -54,6 +69,7 @@ from boom_slope.control.lti import (
     loop_response,
     margins,
     sample_plant,
+    series,
     sos_from_ss,
     ss_from_zinv,
     trim_zinv,
@@ -75,13 +91,17 @@ class DesignOptions:
     scenario: SlantedStep = field(default_factory=SlantedStep)  # the design step (and the benchmark's)
     small_signal_amplitude: float = math.radians(1.0)  # the LQG stays inside the envelope up to this step
     paper_envelope_amplitude: float | None = None      # the paper-style design does up to this; None: the step
+    stroke_use: float = 0.9                   # the design step needs at most this share of the stroke
     noise_bandwidth: float | None = None      # rad/s; None: 4x the suspension's resonance
-    noise_velocity_fraction: float = 0.1      # RMS actuator speed from sensor noise <= this x max_velocity
+    noise_travel_per_minute: float = 1.0      # sensor noise moves the actuator <= this x the step's change a minute
+    above_resonance: float = 2.0              # from this x the resonance up, the passive suspension filters:
+    tilt_follow: float = 1.0                  # actuator motion per ground tilt <= this x following it at rest
+    sensitivity_allowance: float = 1.1        # |S|: transmissibility <= this x the passive suspension's
     min_gain_margin_db: float = 6.0
     min_phase_margin_deg: float = 30.0
     min_damping_all: float | None = None      # no closed-loop pole worse damped; None: the suspension's own
-    target_damping: float = 0.45              # dominant damping the LQG design must reach
-    finalists: int = 5                        # LQG candidates measured on the design step with limits
+    target_damping: float = 0.42              # dominant damping the LQG design must reach
+    finalists: int = 4                        # LQG candidates measured on the design step with limits
     horizon: float | None = None              # s; None: default_horizon(plant)
 
     def bandwidth(self, plant: Plant) -> float:
@@ -94,6 +114,53 @@ class DesignOptions:
             return float(self.min_damping_all)
         return min(plant.resonance()[1], 0.3)
 
+    def design_step(self, plant: Plant) -> tuple[SlantedStep, str]:
+        """The design step: `scenario`, made smaller where the stroke cannot reach it or the sensors
+        cannot see it (`stroke_use` of the slope the stroke reaches, of the roll to ground the sensors
+        measure: right after the ramp the boom is that far from the ground), and why (empty when it is
+        as asked)."""
+        step = self.scenario
+        asked = abs(step.amplitude)
+        limits = []
+        change = step_actuator_change(plant, step.amplitude)
+        act = plant.actuator
+        end = act.position_max if change > 0 else act.position_min
+        if change != 0.0 and end != 0.0:
+            limits.append((abs(end / change) * asked, "the stroke reaches a {:.2f}° slope"))
+        if plant.roll_range is not None:
+            # before the loop can act the boom is as far from the ground as the passive one
+            swing = passive_swing(plant, step)
+            limits.append((plant.roll_range / swing, "the sensors measure {:.2f}° of slope (the "
+                           f"passive boom swings {swing:.2f}x the step from the ground before the loop acts; "
+                           "beyond, one sensor is inside its minimum range)"))
+        if not limits:
+            return step, ""
+        reach, why = min(limits)
+        if self.stroke_use * reach >= asked:
+            return step, ""
+        smaller = replace(step, amplitude=math.copysign(self.stroke_use * reach, step.amplitude))
+        return smaller, (why.format(math.degrees(reach)) + f": the design step is "
+                         f"{math.degrees(abs(smaller.amplitude)):.2f}° instead of {math.degrees(asked):.2f}°")
+
+
+def passive_swing(plant: Plant, step: SlantedStep) -> float:
+    """Largest roll to ground of the passive suspension over the step's amplitude, within the ramp and
+    a quarter of the resonance's period after it (the time the loop needs to act)."""
+    from boom_slope.control.evaluate import _lsim
+
+    wp, _ = plant.resonance()
+    t = np.linspace(0.0, step.ramp_time + 0.5 * math.pi / wp, 400)
+    phi = step.angle(t) / step.amplitude
+    theta = _lsim(plant.theta_phi, t, phi) if plant.theta_phi is not None else np.zeros_like(t)
+    return max(1.0, float(np.max(np.abs(theta - phi))))
+
+
+def step_actuator_change(plant: Plant, amplitude: float) -> float:
+    """The actuator change (deviation from rest) that puts the boom parallel to a slope of `amplitude`
+    on which the frame stands: θ/u(0) u = (1 - θ/φ(0)) amplitude."""
+    phi0 = plant.theta_phi.dc_gain() if plant.theta_phi is not None else 0.0
+    return (1.0 - phi0) * amplitude / plant.theta_u.dc_gain()
+
 
 @dataclass(frozen=True)
 class ControllerDesign:
@@ -104,7 +171,7 @@ class ControllerDesign:
     kind: str                                  # "paper_lead" or "lqg"
     plant: Plant
     increment: DiscreteSS = field(compare=False)
-    sos: np.ndarray = field(compare=False)
+    sos: np.ndarray | None = field(default=None, compare=False)   # None: from `increment` when first needed
     continuous: Rational | None = None         # C(s), the integrator included (paper_lead)
     prewarp: float | None = None
     parameters: dict[str, Any] = field(default_factory=dict, compare=False)
@@ -118,23 +185,27 @@ class ControllerDesign:
         d = with_accumulator(self.increment)
         return DiscreteSS(d.A, d.B, gain * d.C, gain * d.D, d.period)
 
+    def sections(self) -> np.ndarray:
+        if self.sos is None:
+            object.__setattr__(self, "sos", sos_from_ss(self.increment))
+        return self.sos
+
     def increment_filter(self) -> IncrementFilter:
-        return IncrementFilter(self.name, self.loop_rate, tuple(tuple(float(c) for c in row) for row in self.sos))
+        return IncrementFilter(self.name, self.loop_rate, tuple(tuple(float(c) for c in row) for row in self.sections()))
 
     def scaled(self, gain: float, name: str | None = None) -> ControllerDesign:
         inc = self.increment
         cont = None
         if self.continuous is not None:
             cont = Rational(tuple(gain * np.asarray(self.continuous.num)), self.continuous.den)
-        sos = np.array(self.sos, float)
+        sos = np.array(self.sections(), float)
         sos[0, :3] *= gain
         return replace(self, name=name or self.name, continuous=cont, sos=sos,
                        increment=DiscreteSS(inc.A, inc.B, gain * inc.C, gain * inc.D, inc.period))
 
 
 def _design_from_increment(name: str, kind: str, plant: Plant, increment: DiscreteSS, **kwargs) -> ControllerDesign:
-    return ControllerDesign(name=name, kind=kind, plant=plant, increment=increment, sos=sos_from_ss(increment),
-                            **kwargs)
+    return ControllerDesign(name=name, kind=kind, plant=plant, increment=increment, **kwargs)
 
 
 def integral_gain(design: ControllerDesign) -> float:
@@ -161,6 +232,9 @@ class LoopAnalysis:
     speed_ratio: float             # peak |u'| / max_velocity on the design step (linear)
     stroke_ratio: float            # peak excursion / stroke on the design step
     envelope_ratio: float          # peak force / what the motor gives at that speed (nan: no model)
+    noise_travel_ratio: float = math.nan   # noise-driven travel a minute / the design step's actuator change
+    tilt_follow_ratio: float = math.nan    # above resonance: actuator motion per ground tilt / following at rest
+    sensitivity_above: float = math.nan    # above resonance: max |S|, transmissibility / the passive one
 
     def as_dict(self) -> dict[str, Any]:
         m = self.margins
@@ -176,8 +250,11 @@ class LoopAnalysis:
                 if np.isfinite(p.real) and p.imag >= 0
             ],
             "noise_velocity_rms": self.noise_velocity_rms,
+            "noise_travel_per_minute_over_step_change": self.noise_travel_ratio,
             "speed_ratio": self.speed_ratio, "stroke_ratio": self.stroke_ratio,
             "envelope_ratio": self.envelope_ratio,
+            "above_resonance_tilt_follow_ratio": self.tilt_follow_ratio,
+            "above_resonance_sensitivity": self.sensitivity_above,
         }
         if m is not None:
             out.update({
@@ -227,8 +304,13 @@ def _sample_scenario(plant: Plant, scenario: SlantedStep, horizon: float) -> _Sc
     return _Scenario(t, phi, theta_phi - phi, force)
 
 
+MINUTE = 60.0
+MEAN_ABS_OVER_RMS = math.sqrt(2.0 / math.pi)  # E|x| / RMS of a zero-mean Gaussian
+
+
 class Analyzer:
-    """Analyses candidate controllers for one plant (the sampled plant and the scenario computed once)."""
+    """Analyses candidate controllers for one plant (the sampled plant, the design step and the
+    frequency grids computed once)."""
 
     def __init__(self, plant: Plant, options: DesignOptions):
         self.plant = plant
@@ -236,7 +318,21 @@ class Analyzer:
         self.sampled: SampledPlant = sample_plant(plant)
         self.bandwidth = options.bandwidth(plant)
         self.horizon = options.horizon or default_horizon(plant)
-        self.scenario = _sample_scenario(plant, options.scenario, self.horizon)
+        self.step, self.step_bound = options.design_step(plant)
+        self.scenario = _sample_scenario(plant, self.step, self.horizon)
+        self.step_change = abs(step_actuator_change(plant, self.step.amplitude))
+        # sensor noise may move the actuator by this much RMS speed (the travel budget as a speed)
+        self.noise_budget = (options.noise_travel_per_minute * self.step_change / MINUTE / MEAN_ABS_OVER_RMS)
+        wp, _ = plant.resonance()
+        top = 0.5 * math.pi / plant.period
+        lo = options.above_resonance * wp
+        self.omega_above = np.geomspace(lo, top, 160) if lo < top else np.array([])
+        self.servo_above = np.abs(plant.actuator.servo()(1j * self.omega_above))
+        self.static_gain = abs(plant.theta_u.dc_gain())
+
+    @property
+    def design_step_amplitude(self) -> float:
+        return self.step.amplitude
 
     def poles(self, controller: DiscreteSS, gain: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         pz = closed_loop(controller, self.sampled, gain).poles()
@@ -278,7 +374,7 @@ class Analyzer:
         the most of the actuator). None means: worth the full analysis."""
         n = max(10, int(fraction * len(self.scenario.t)))
         sig = self.linear_signals(design.controller(), n)
-        scale = 1.0 if envelope_amplitude is None else abs(envelope_amplitude / self.options.scenario.amplitude)
+        scale = 1.0 if envelope_amplitude is None else abs(envelope_amplitude / self.step.amplitude)
         speed, stroke, envelope = self._envelope(sig)
         if not np.all(np.isfinite(sig["roll_to_ground"])) or max(speed, stroke) * scale > 1.0:
             return f"design step needs {max(speed, stroke) * scale:.2f}x the actuator's speed or stroke"
@@ -287,14 +383,34 @@ class Analyzer:
         return None
 
     def noise_rms(self, controller: DiscreteSS) -> float:
-        """RMS actuator speed from white measurement noise of the plant's noise_std: the H2 norm of the
-        noise-to-speed system, from its discrete Lyapunov equation."""
+        """RMS actuator speed from the measurement noise: noise_std held over `noise_hold` loop periods
+        (a sensor that pings slower than the loop). Its spectrum is that of a moving sum of N = hold
+        samples of white noise of variance σ²/N, so this is the H2 norm of that filter followed by the
+        noise-to-speed loop, from its discrete Lyapunov equation."""
         cl = closed_loop(controller, self.sampled)
-        c = cl.C[LOOP_VELOCITY:LOOP_VELOCITY + 1]
-        d = cl.D[LOOP_VELOCITY, 0]
-        X = linalg.solve_discrete_lyapunov(cl.A, cl.B @ cl.B.T)
-        var = float((c @ X @ c.T)[0, 0] + d * d)
-        return float(self.plant.noise_std * math.sqrt(max(var, 0.0)))
+        velocity = DiscreteSS(cl.A, cl.B, cl.C[LOOP_VELOCITY:LOOP_VELOCITY + 1], cl.D[LOOP_VELOCITY:LOOP_VELOCITY + 1],
+                              cl.period)
+        hold = self.plant.noise_hold
+        if hold > 1:
+            velocity = series(ss_from_zinv(np.ones(hold), [1.0], cl.period), velocity)
+        X = linalg.solve_discrete_lyapunov(velocity.A, velocity.B @ velocity.B.T)
+        var = float((velocity.C @ X @ velocity.C.T)[0, 0] + velocity.D[0, 0] ** 2)
+        return float(self.plant.noise_std * math.sqrt(max(var, 0.0) / hold))
+
+    def above_resonance(self, controller: DiscreteSS) -> tuple[float, float]:
+        """(tilt follow ratio, sensitivity), the worst over the band from `above_resonance` times the
+        resonance to half the Nyquist frequency: a ground tilt σ moves the actuator by |servo D S| σ,
+        against σ / |θ/u(0)| to follow it at standstill; |S| is the closed loop's tractor-roll
+        transmissibility on a flat field over the passive suspension's, and its roll to ground on the
+        shaker (the ground rolling with the frame) over the passive one."""
+        w = self.omega_above
+        if w.size == 0:
+            return 0.0, 0.0
+        D = controller.freqresp(w)
+        L = D * self.sampled.loop.freqresp(w, output=OUT_THETA)
+        S = 1.0 / (1.0 + L)
+        follow = float(np.max(self.servo_above * np.abs(D * S))) * self.static_gain
+        return follow, float(np.max(np.abs(S)))
 
     def analyse(self, design: ControllerDesign, gain: float = 1.0, with_margins: bool = True) -> LoopAnalysis:
         controller = design.controller(gain)
@@ -305,23 +421,26 @@ class Analyzer:
         if not stable:
             return LoopAnalysis(pz, ps, zeta, dominant, minimum, slowest, False, increment_stable, None,
                                 math.inf, None, math.inf, math.inf, math.inf)
+        noise = self.noise_rms(controller)
+        follow, trans = self.above_resonance(controller)
         sig = self.linear_signals(controller)
         theta = sig["roll_to_ground"] + self.scenario.slope
         power = sig["velocity"] * sig["force"] if "force" in sig else None
-        metrics = step_metrics(self.scenario.t, theta, self.scenario.slope, self.options.scenario,
-                               self.options.scenario.amplitude, sig["position"], sig["velocity"], power)
+        metrics = step_metrics(self.scenario.t, theta, self.scenario.slope, self.step, self.step.amplitude,
+                               sig["position"], sig["velocity"], power)
         speed_ratio, stroke_ratio, envelope = self._envelope(sig)
+        travel = noise * MEAN_ABS_OVER_RMS * MINUTE / self.step_change if self.step_change > 0 else math.inf
         return LoopAnalysis(
             pz, ps, zeta, dominant, minimum, slowest, True, increment_stable,
             margins(controller, self.sampled) if with_margins else None,
-            self.noise_rms(controller), metrics, speed_ratio, stroke_ratio, envelope)
+            noise, metrics, speed_ratio, stroke_ratio, envelope, travel, follow, trans)
 
     def refusal(self, analysis: LoopAnalysis, envelope_amplitude: float | None = None) -> str | None:
         """Why this loop is not acceptable (None: acceptable). The actuator's envelope must hold on a
         step of `envelope_amplitude` (default: the design step); the loop is linear, so the ratios
         found on the design step scale."""
         o = self.options
-        scale = 1.0 if envelope_amplitude is None else abs(envelope_amplitude / o.scenario.amplitude)
+        scale = 1.0 if envelope_amplitude is None else min(1.0, abs(envelope_amplitude / self.step.amplitude))
         floor = o.damping_floor(self.plant)
         if not analysis.stable:
             return "closed loop unstable"
@@ -329,6 +448,15 @@ class Analyzer:
             return "increment filter unstable (no anti-windup)"
         if analysis.min_damping < floor - 1e-9:
             return f"a closed-loop pole is damped {analysis.min_damping:.3f} < {floor:.3f}"
+        if analysis.noise_velocity_rms > self.noise_budget:
+            return (f"sensor noise moves the actuator {analysis.noise_travel_ratio:.2f}x the design step's change "
+                    f"a minute > {o.noise_travel_per_minute}x")
+        if analysis.tilt_follow_ratio > o.tilt_follow:
+            return (f"above {o.above_resonance:g}x the resonance a ground tilt moves the actuator "
+                    f"{analysis.tilt_follow_ratio:.2f}x as much as following it at rest > {o.tilt_follow}x")
+        if analysis.sensitivity_above > o.sensitivity_allowance:
+            return (f"above {o.above_resonance:g}x the resonance the loop amplifies by {analysis.sensitivity_above:.2f} "
+                    f"(transmissibility over the passive suspension's) > {o.sensitivity_allowance}")
         if analysis.speed_ratio * scale > 1.0:
             return f"design step needs {analysis.speed_ratio * scale:.2f}x the actuator's speed"
         if analysis.stroke_ratio * scale > 1.0:
@@ -336,9 +464,6 @@ class Analyzer:
         if math.isfinite(analysis.envelope_ratio) and analysis.envelope_ratio * scale > 1.0:
             return (f"design step needs {analysis.envelope_ratio * scale:.2f}x the force the motor has "
                     "at that speed")
-        budget = o.noise_velocity_fraction * self.plant.actuator.max_velocity
-        if analysis.noise_velocity_rms > budget:
-            return f"sensor noise moves the actuator at {analysis.noise_velocity_rms:.3g} RMS > {budget:.3g}"
         if analysis.linear_step is not None and not math.isfinite(analysis.linear_step.settling_time):
             return f"design step not settled within {self.horizon:.0f} s"
         m = analysis.margins
@@ -350,6 +475,35 @@ class Analyzer:
             if m.phase_margin_deg < o.min_phase_margin_deg:
                 return f"phase margin {m.phase_margin_deg:.1f}° < {o.min_phase_margin_deg}°"
         return None
+
+    def with_margins(self, design: ControllerDesign, analysis: LoopAnalysis, gain: float = 1.0) -> LoopAnalysis:
+        """An analysis made without margins, with them."""
+        return replace(analysis, margins=margins(design.controller(gain), self.sampled))
+
+    def frequency_refusal(self, controller: DiscreteSS) -> str | None:
+        """The noise and above-resonance requirements of a stable loop (cheap: no step simulation)."""
+        o = self.options
+        noise = self.noise_rms(controller)
+        if noise > self.noise_budget:
+            ratio = noise * MEAN_ABS_OVER_RMS * MINUTE / self.step_change
+            return (f"sensor noise moves the actuator {ratio:.2f}x the design step's change a minute > "
+                    f"{o.noise_travel_per_minute}x")
+        follow, sensitivity = self.above_resonance(controller)
+        if follow > o.tilt_follow:
+            return (f"above {o.above_resonance:g}x the resonance a ground tilt moves the actuator "
+                    f"{follow:.2f}x as much as following it at rest > {o.tilt_follow}x")
+        if sensitivity > o.sensitivity_allowance:
+            return (f"above {o.above_resonance:g}x the resonance the loop amplifies by {sensitivity:.2f} "
+                    f"(transmissibility over the passive suspension's) > {o.sensitivity_allowance}")
+        return None
+
+    def quick_refusal(self, design: ControllerDesign) -> str | None:
+        """Stability, noise and the above-resonance requirements alone (cheap: no step simulation)."""
+        controller = design.controller()
+        pz = self.poles(controller)[0]
+        if not np.all(np.abs(pz) < 1.0 - 1e-12):
+            return "closed loop unstable"
+        return self.frequency_refusal(controller)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -400,46 +554,73 @@ def _tally(refused: dict[str, int], reason: str) -> None:
     refused[key] = refused.get(key, 0) + 1
 
 
+PAPER_GRID = {  # x the resonance, but the zero pair's damping
+    "zero_frequency": (0.2, 0.35, 0.6, 0.9),
+    "zero_damping": (0.3, 0.6),
+    "lead_pole": (2.0, 4.0, 8.0, 16.0),
+    "filter_frequency": (1.5, 2.0, 3.0, 4.0),   # up to the noise bandwidth
+}
+
+
 def design_paper_lead(plant: Plant, options: DesignOptions | None = None,
                       analyzer: Analyzer | None = None) -> DesignResult:
     """Root-locus lead design (see the module docstring): over a grid of zero pairs, lead poles and
-    low-pass corners (up to the noise bandwidth), the gain along each root locus; the placement and gain
-    with the best dominant damping among those that keep the design step inside the actuator's
-    envelope, the noise budget and the margins and settle it; among the nearly best damped (within
-    0.02), the quickest."""
+    low-pass corners (above the resonance, up to the noise bandwidth), the gain along each root locus;
+    the placement and gain with the best dominant damping among those that meet the requirements
+    (the envelope on the whole design step, as the paper designed within its actuator's limits);
+    among the nearly best damped (within 0.02), the quickest."""
     options = options or DesignOptions()
     analyzer = analyzer or Analyzer(plant, options)
     wp, _ = plant.resonance()
     floor = options.damping_floor(plant)
     sign = 1.0 if plant.theta_u.dc_gain() > 0 else -1.0
     gain0 = sign * wp / abs(plant.theta_u.dc_gain())  # integral gain putting crossover near the resonance
-    gains = gain0 * np.geomspace(1e-2, 30.0, 60)
+    gains = gain0 * np.geomspace(1e-2, 30.0, 40)
     loci = []
-    for wc_r, zc, p_r, wf_r in itertools.product((0.1, 0.2, 0.35, 0.6, 0.9), (0.3, 0.5, 0.8),
-                                                 (2.0, 4.0, 8.0, 16.0, 32.0), (1.0, 0.5, 0.25)):
-        wf = wf_r * analyzer.bandwidth
+    cut: dict[str, int] = {}
+    corners = sorted({min(r * wp, analyzer.bandwidth) for r in PAPER_GRID["filter_frequency"]})
+    for wc_r, zc, p_r, wf in itertools.product(PAPER_GRID["zero_frequency"], PAPER_GRID["zero_damping"],
+                                               PAPER_GRID["lead_pole"], corners):
         if wf <= wp:
             continue
         base = paper_lead_design(plant, 1.0, wc_r * wp, zc, p_r * wp, wf).controller()
+        points = []
         for g in gains:
             pz, ps, zeta = analyzer.poles(base, g)
             if not np.all(np.abs(pz) < 1.0 - 1e-12):
                 continue
             dominant, minimum, _ = _dominant(ps, zeta, analyzer.bandwidth)
-            if minimum < floor - 1e-9:
-                continue
-            loci.append((dominant, g, wc_r, zc, p_r, wf))
+            if minimum >= floor - 1e-9:
+                points.append((dominant, g))
+        # noise, ground-tilt following and |S| above the resonance grow with the gain: the admissible
+        # part of the locus ends at the largest gain that meets them (bisection)
+        lo, hi = 0, len(points)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            g = points[mid][1]
+            if analyzer.frequency_refusal(DiscreteSS(base.A, base.B, g * base.C, g * base.D, base.period)) is None:
+                lo = mid + 1
+            else:
+                hi = mid
+        loci.extend((dominant, g, wc_r, zc, p_r, wf) for dominant, g in points[:lo])
+        if lo < len(points):  # what ends this locus (counted once per placement)
+            g = points[lo][1]
+            _tally(cut, analyzer.frequency_refusal(DiscreteSS(base.A, base.B, g * base.C, g * base.D, base.period))
+                   or "")
     loci.sort(key=lambda x: -x[0])
-    refused: dict[str, int] = {}
+    refused: dict[str, int] = {f"locus ends: {k}": v for k, v in cut.items()}
     accepted: list[tuple[float, float, ControllerDesign, LoopAnalysis]] = []
+    env = options.paper_envelope_amplitude
     for checked, (dominant, g, wc_r, zc, p_r, wf) in enumerate(loci):
-        if (accepted and dominant < accepted[0][0] - 0.02) or len(accepted) >= 12 or checked >= 1500:
+        if (accepted and dominant < accepted[0][0] - 0.02) or len(accepted) >= 12 or checked >= 3000:
             break
         design = paper_lead_design(plant, g, wc_r * wp, zc, p_r * wp, wf)
-        env = options.paper_envelope_amplitude
-        reason = analyzer.screen(design, env) or analyzer.refusal(analyzer.analyse(design, with_margins=False), env)
+        reason = analyzer.screen(design, env)
         if reason is None:
-            analysis = analyzer.analyse(design)
+            analysis = analyzer.analyse(design, with_margins=False)
+            reason = analyzer.refusal(analysis, env)
+        if reason is None:
+            analysis = analyzer.with_margins(design, analysis)
             reason = analyzer.refusal(analysis, env)
         if reason is not None:
             _tally(refused, reason)
@@ -447,7 +628,7 @@ def design_paper_lead(plant: Plant, options: DesignOptions | None = None,
         accepted.append((dominant, analysis.linear_step.settling_time, design, analysis))
     if not accepted:
         raise DesignError(f"paper-style design for '{plant.name}': no placement meets the requirements "
-                          f"({len(loci)} stable root-locus points; refused: {refused})")
+                          f"({len(loci)} admissible root-locus points; refused: {refused})")
     best = min(accepted, key=lambda x: (x[1], -x[0]))
     return DesignResult(best[2], best[3], len(loci), refused)
 
@@ -484,9 +665,16 @@ def _incremental(sampled: SampledPlant) -> _Incremental:
     return _Incremental(A, B, C, B.copy(), Cr)
 
 
+def rolloff_filter(frequency: float, period: float) -> DiscreteSS:
+    """F(z) = ((1 - a) / (1 - a z^-1))², a = e^(-ω T): two real poles at ω (matched), unit static gain."""
+    a = math.exp(-frequency * period)
+    return ss_from_zinv([(1.0 - a) ** 2], [1.0, -2.0 * a, a * a], period)
+
+
 def lqg_design(plant: Plant, error_weight: float, rate_weight: float, regulator_decay: float,
                observer_decay: float, noise_ratio: float = 10.0, name: str | None = None,
-               sampled: SampledPlant | None = None, amplitude: float = math.radians(5.0)) -> ControllerDesign:
+               sampled: SampledPlant | None = None, amplitude: float = math.radians(5.0),
+               rolloff: float | None = None) -> ControllerDesign:
     """The LQG increment filter for given weights, on the incremental model (see `_incremental`).
 
     Regulator: LQ with weights normalised (the roll error by the step amplitude, its rate by amplitude x
@@ -495,12 +683,19 @@ def lqg_design(plant: Plant, error_weight: float, rate_weight: float, regulator_
     Estimator: a steady-state Kalman filter in current-estimator form in which the roll to ground walks
     (slope changes) at noise_ratio x the measurement noise per period and the plant's input is disturbed
     as much (in its static gain), every estimator pole decaying at least at `observer_decay` (1/s): the
-    Kalman filter alone would leave the lightly damped suspension mode nearly where it is."""
+    Kalman filter alone would leave the lightly damped suspension mode nearly where it is. The
+    measurement noise is the plant's noise_std held over its noise_hold periods, taken as white noise
+    of the same low-frequency spectrum (σ² x hold per period).
+    Roll-off: with `rolloff` (rad/s) the increments pass a second-order low-pass (`rolloff_filter`)
+    that is part of the design model, so the regulator and estimator account for its lag."""
     sampled = sampled or sample_plant(plant)
+    T = plant.period
+    F = rolloff_filter(rolloff, T) if rolloff is not None else None
+    if F is not None:
+        sampled = replace(sampled, loop=series(F, sampled.loop))
     inc = _incremental(sampled)
     A, B, C = inc.A, inc.B, inc.C
     n = A.shape[0]
-    T = plant.period
     wp, _ = plant.resonance()
     Q = error_weight * (C.T @ C) / amplitude ** 2 + rate_weight * (inc.Cr.T @ inc.Cr) / (amplitude * wp) ** 2
     R = np.array([[1.0 / (plant.actuator.max_velocity * T) ** 2]])
@@ -509,7 +704,7 @@ def lqg_design(plant: Plant, error_weight: float, rate_weight: float, regulator_
     K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ Ar)
     # A_r - B K_r stable with K_r = e^(αT) K... K above is for A_r; the law for A is K / e^(αT) * e^(αT):
     K = K / math.exp(regulator_decay * T)
-    sigma_v = plant.noise_std
+    sigma_v = plant.noise_std * math.sqrt(plant.noise_hold)
     sigma_d = noise_ratio * sigma_v
     sigma_w = sigma_d / abs(plant.theta_u.dc_gain())
     W = sigma_w ** 2 * (inc.Bd @ inc.Bd.T) + 1e-14 * np.eye(n)
@@ -525,37 +720,49 @@ def lqg_design(plant: Plant, error_weight: float, rate_weight: float, regulator_
     Cc = -K @ IMC
     Dc = -K @ M
     increment = DiscreteSS(Ac, -Bc, Cc, -Dc, T)
+    if F is not None:
+        increment = series(increment, F)
     return _design_from_increment(
         name or f"lqg_{plant.name}", "lqg", plant, increment,
         parameters={"error_weight": error_weight, "rate_weight": rate_weight,
                     "regulator_decay": regulator_decay, "observer_decay": observer_decay,
-                    "noise_ratio": noise_ratio})
+                    "noise_ratio": noise_ratio, "rolloff": rolloff})
+
+
+LQG_GRID = {
+    "rolloff": (1.0, 1.5, 2.0),              # x the resonance
+    "regulator_decay": (0.25, 0.5, 1.0),     # x the resonance
+    "observer_decay": (0.25, 0.5, 1.0),      # x the resonance
+    "error_weight": (0.003, 0.01, 0.03),     # against the increment's weight (speed x period)
+}
+LQG_NOISE_RATIO = 0.03  # the slope walks at this x the measurement noise per period
 
 
 def design_lqg(plant: Plant, options: DesignOptions | None = None, analyzer: Analyzer | None = None,
                evaluator=None) -> DesignResult:
-    """LQG over a grid of regulator and estimator weights and decay rates: those with dominant damping
-    >= target that keep a small-signal step (options.small_signal_amplitude) inside the actuator's
-    envelope and meet the noise budget and margins; the `finalists` that settle the linear design step
-    soonest are then run on the design step with the actuator's real limits (`evaluator`, by default
-    LinearPlantEvaluator) and the one that settles soonest there is chosen: it may saturate the
-    actuator on the large step, which the runtime's anti-windup is for."""
+    """LQG over a grid of roll-off, regulator and estimator weights and decay rates (`LQG_GRID`):
+    those with dominant damping >= target that keep a small-signal step (options.small_signal_amplitude)
+    inside the actuator's envelope and meet the other requirements; the `finalists` that settle the
+    linear design step soonest are then run on the design step with the actuator's real limits
+    (`evaluator`, by default LinearPlantEvaluator) and the one that settles soonest there is chosen: it
+    may saturate the actuator on the large step, which the runtime's anti-windup is for."""
     from boom_slope.control.evaluate import LinearPlantEvaluator
 
     options = options or DesignOptions()
     analyzer = analyzer or Analyzer(plant, options)
     evaluator = evaluator or LinearPlantEvaluator()
-    amplitude = abs(options.scenario.amplitude)
+    amplitude = abs(analyzer.step.amplitude)
     wp, _ = plant.resonance()
     refused: dict[str, int] = {}
-    passed: list[tuple[float, float, ControllerDesign]] = []
+    passed: list[tuple[float, float, ControllerDesign, LoopAnalysis]] = []
     considered = 0
-    for ar, ao, qe, qd in itertools.product((0.0, 0.25, 0.5, 0.75, 1.0), (0.5, 1.0, 2.0),
-                                            np.geomspace(1e-2, 1e2, 5), (0.0, 1.0, 10.0)):
+    g = LQG_GRID
+    for wr, ar, ao, qe in itertools.product(g["rolloff"], g["regulator_decay"], g["observer_decay"],
+                                            g["error_weight"]):
         considered += 1
         try:
-            design = lqg_design(plant, float(qe), float(qd), ar * wp, ao * wp, sampled=analyzer.sampled,
-                                amplitude=amplitude)
+            design = lqg_design(plant, float(qe), 0.0, ar * wp, ao * wp, noise_ratio=LQG_NOISE_RATIO,
+                                sampled=analyzer.sampled, amplitude=amplitude, rolloff=wr * wp)
         except (np.linalg.LinAlgError, ValueError) as exc:
             _tally(refused, f"riccati failed {exc}")
             continue
@@ -563,7 +770,7 @@ def design_lqg(plant: Plant, options: DesignOptions | None = None, analyzer: Ana
         if _dominant(ps, zeta, analyzer.bandwidth)[0] < options.target_damping:
             _tally(refused, "dominant damping low")
             continue
-        reason = analyzer.screen(design, options.small_signal_amplitude)
+        reason = analyzer.quick_refusal(design) or analyzer.screen(design, options.small_signal_amplitude)
         if reason is not None:
             _tally(refused, reason)
             continue
@@ -574,18 +781,18 @@ def design_lqg(plant: Plant, options: DesignOptions | None = None, analyzer: Ana
             continue
         itae = float(np.sum(analyzer.scenario.t * np.abs(analyzer.linear_signals(design.controller())
                                                           ["roll_to_ground"])))
-        passed.append((cheap.linear_step.settling_time, itae, design))
+        passed.append((cheap.linear_step.settling_time, itae, design, cheap))
     passed.sort(key=lambda x: (x[0], x[1]))
     finalists: list[tuple[float, float, ControllerDesign, LoopAnalysis]] = []
-    for _, _, design in passed:
+    for _, _, design, cheap in passed:
         if len(finalists) >= options.finalists:
             break
-        full = analyzer.analyse(design)
+        full = analyzer.with_margins(design, cheap)
         reason = analyzer.refusal(full, options.small_signal_amplitude)
         if reason is not None:
             _tally(refused, reason)
             continue
-        measured = evaluator.slanted_step(plant, design.increment_filter(), None, options.scenario,
+        measured = evaluator.slanted_step(plant, design.increment_filter(), None, analyzer.step,
                                           analyzer.horizon).metrics
         finalists.append((measured.settling_time, measured.overshoot, design, full))
     if not finalists:
@@ -596,12 +803,52 @@ def design_lqg(plant: Plant, options: DesignOptions | None = None, analyzer: Ana
 
 
 # ---------------------------------------------------------------------------------------------
+# What bound a design
+
+MORE_GAIN_DB = 1.5  # one step of the operator's sensitivity
+
+
+def envelope_amplitude(kind: str, options: DesignOptions) -> float | None:
+    """The step up to which a design of this kind must stay inside the actuator's envelope."""
+    return options.small_signal_amplitude if kind == "lqg" else options.paper_envelope_amplitude
+
+
+def bounds(analyzer: Analyzer, result: DesignResult) -> dict[str, Any]:
+    """How much of each requirement the design uses (value / limit: 1 is the limit) and why a loop
+    MORE_GAIN_DB more aggressive would be refused (None: it would not)."""
+    o = analyzer.options
+    a = result.analysis
+    kind = result.design.kind
+    amp = envelope_amplitude(kind, o)
+    scale = 1.0 if amp is None else min(1.0, abs(amp / analyzer.step.amplitude))
+    used = {
+        "sensor_noise_travel": a.noise_travel_ratio / o.noise_travel_per_minute,
+        "above_resonance_tilt_follow": a.tilt_follow_ratio / o.tilt_follow,
+        "above_resonance_sensitivity": a.sensitivity_above / o.sensitivity_allowance,
+        "actuator_speed": a.speed_ratio * scale,
+        "actuator_stroke": a.stroke_ratio * scale,
+    }
+    if math.isfinite(a.envelope_ratio):
+        used["actuator_force_speed_line"] = a.envelope_ratio * scale
+    if a.margins is not None:
+        used["gain_margin"] = 10 ** ((o.min_gain_margin_db - a.margins.gain_margin_db) / 20.0)
+        used["phase_margin"] = o.min_phase_margin_deg / a.margins.phase_margin_deg if a.margins.phase_margin_deg > 0 \
+            else math.inf
+    more = result.design.scaled(10 ** (MORE_GAIN_DB / 20.0))
+    reason = analyzer.refusal(analyzer.analyse(more), amp)
+    return {"used": used, "binding": max(used, key=lambda k: used[k]),
+            f"refused_at_plus_{MORE_GAIN_DB:g}_db": reason}
+
+
+# ---------------------------------------------------------------------------------------------
 # Frequency-domain figures of merit
 
 def transmissibility(design: ControllerDesign | None, plant: Plant, omega: np.ndarray,
-                     dampers: bool = False) -> np.ndarray:
-    """|θ/φ| of the tractor's roll to the boom's: passive (design None) or in closed loop (the loop
-    gain of the sampled loop; good below Nyquist)."""
+                     dampers: bool = False, ground_follows_frame: bool = False) -> np.ndarray:
+    """|θ/φ| of the tractor's roll to the boom's (the frame rolling about the ground): passive (design
+    None) or in closed loop (the loop gain of the sampled loop; good below Nyquist). On a flat field
+    the closed loop gives S θ/φ; with `ground_follows_frame` (the shaker, whose plates roll with it)
+    S θ/φ + T, the boom following the ground as far as the loop does."""
     tf = plant.theta_phi_with_dampers if dampers else plant.theta_phi
     if tf is None:
         raise ValueError(f"plant '{plant.name}' has no frame-roll model")
@@ -609,7 +856,8 @@ def transmissibility(design: ControllerDesign | None, plant: Plant, omega: np.nd
     if design is None:
         return np.abs(open_)
     L = loop_response(design.controller(), sample_plant(plant), omega)
-    return np.abs(open_ / (1.0 + L))
+    S = 1.0 / (1.0 + L)
+    return np.abs(S * open_ + (1.0 - S)) if ground_follows_frame else np.abs(S * open_)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -617,12 +865,14 @@ def transmissibility(design: ControllerDesign | None, plant: Plant, omega: np.nd
 
 DESIGN_KINDS = ("paper_lead", "lqg")
 DAMPING_GOAL = 0.4
+TRAVEL_GOAL = 3.0  # a design step may take at most this x the actuator change it needs (no chatter)
 
 
 @dataclass
 class DesignSet:
     """The paper-style and the LQG design for one plant, each analysed and measured on the design step
-    with the actuator's limits, and which one is the default (the better one, measured)."""
+    with the actuator's limits (by `evaluator`: the simulator of the machine when there is one), and
+    which one is the default (the better one, measured: see `score` and `better`)."""
 
     plant: Plant
     options: DesignOptions
@@ -631,6 +881,10 @@ class DesignSet:
     failures: dict[str, str]
     measured: dict[str, Any]           # kind or "passive"/"passive_with_dampers" -> StepResponse
     default: str
+    evaluator: str = ""
+    step: SlantedStep | None = None    # the design step as measured
+    step_bound: str = ""               # why it is smaller than asked ("" when it is not)
+    choice: str = ""                   # why the default is the default
 
     def design(self, kind: str | None = None) -> ControllerDesign:
         kind = kind or self.default
@@ -639,17 +893,57 @@ class DesignSet:
         return self.results[kind].design
 
 
-def better(a: tuple[float, float], b: tuple[float, float]) -> bool:
-    """(dominant damping, settling time) a is better than b: meeting the damping goal first, then the
-    shorter settling time."""
-    ok_a, ok_b = a[0] >= DAMPING_GOAL, b[0] >= DAMPING_GOAL
-    if ok_a != ok_b:
-        return ok_a
-    return a[1] < b[1]
+@dataclass(frozen=True)
+class Score:
+    """A design's measured figures that choose the default: settled on the design step, without
+    chatter (travel within TRAVEL_GOAL x what the step needs), meeting the damping goal, and how soon."""
+
+    settled: bool
+    travel_ratio: float
+    dominant_damping: float
+    settling_time: float
+
+    def key(self) -> tuple:
+        return (not self.settled, self.travel_ratio > TRAVEL_GOAL, self.dominant_damping < DAMPING_GOAL,
+                self.settling_time)
+
+    def describe(self) -> str:
+        parts = ["settles" if self.settled else "does not settle"]
+        if math.isfinite(self.travel_ratio):
+            parts.append(f"travel {self.travel_ratio:.1f}x what the step needs")
+        parts.append(f"dominant damping {self.dominant_damping:.2f}")
+        if math.isfinite(self.settling_time):
+            parts.append(f"settling {self.settling_time:.1f} s")
+        return ", ".join(parts)
+
+
+def score(result: DesignResult, response, tolerance: float) -> Score:
+    m = response.metrics
+    extra = getattr(response, "extra", {}) or {}
+    travel = extra.get("travel")
+    need = extra.get("travel_needed")
+    ratio = travel / need if travel is not None and need else math.nan
+    settled = math.isfinite(m.settling_time) and abs(m.final_error) <= tolerance
+    return Score(settled, ratio, result.analysis.dominant_damping, m.settling_time)
+
+
+def better(a, b) -> bool:
+    """Score a is better than b (Score.key order). Kept for (dominant damping, settling time) pairs:
+    meeting the damping goal first, then the shorter settling time."""
+    if isinstance(a, tuple):
+        ok_a, ok_b = a[0] >= DAMPING_GOAL, b[0] >= DAMPING_GOAL
+        if ok_a != ok_b:
+            return ok_a
+        return a[1] < b[1]
+    return a.key() < b.key()
 
 
 def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=None,
-               kinds: tuple[str, ...] = DESIGN_KINDS) -> DesignSet:
+               kinds: tuple[str, ...] = DESIGN_KINDS, measure_passive: bool = True) -> DesignSet:
+    """Both designs for a plant, each measured on the design step by `evaluator` (default
+    LinearPlantEvaluator; `boom_slope.control.simulated.SimulatorEvaluator` for a simulated machine),
+    and the better one, measured (`score`), as the default; the passive suspension (and with dampers)
+    measured beside them unless `measure_passive` is false."""
     from boom_slope.control.evaluate import LinearPlantEvaluator
 
     options = options or DesignOptions()
@@ -658,7 +952,7 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
     results: dict[str, DesignResult] = {}
     failures: dict[str, str] = {}
     makers = {"paper_lead": lambda: design_paper_lead(plant, options, analyzer),
-              "lqg": lambda: design_lqg(plant, options, analyzer, evaluator)}
+              "lqg": lambda: design_lqg(plant, options, analyzer)}
     for kind in kinds:
         try:
             results[kind] = makers[kind]()
@@ -666,19 +960,20 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
             failures[kind] = str(exc)
     if not results:
         raise DesignError("; ".join(failures.values()))
+    step = analyzer.step
     measured: dict[str, Any] = {}
-    if plant.theta_phi is not None:
-        measured["passive"] = evaluator.slanted_step(plant, None, None, options.scenario, analyzer.horizon)
-        if plant.theta_phi_with_dampers is not None:
-            measured["passive_with_dampers"] = evaluator.slanted_step(plant, None, None, options.scenario,
-                                                                      analyzer.horizon, dampers=True)
+    linear = isinstance(evaluator, LinearPlantEvaluator)
+    if measure_passive and (plant.theta_phi is not None or not linear):
+        measured["passive"] = evaluator.slanted_step(plant, None, None, step, analyzer.horizon)
+        if plant.theta_phi_with_dampers is not None or not linear:
+            measured["passive_with_dampers"] = evaluator.slanted_step(plant, None, None, step, analyzer.horizon,
+                                                                      dampers=True)
     for kind, result in results.items():
-        measured[kind] = evaluator.slanted_step(plant, result.design.increment_filter(), None, options.scenario,
+        measured[kind] = evaluator.slanted_step(plant, result.design.increment_filter(), None, step,
                                                 analyzer.horizon)
-    scores = {kind: (r.analysis.dominant_damping, measured[kind].metrics.settling_time)
-              for kind, r in results.items()}
-    default = next(iter(results))
-    for kind in results:
-        if better(scores[kind], scores[default]):
-            default = kind
-    return DesignSet(plant, options, analyzer.horizon, results, failures, measured, default)
+    scores = {kind: score(r, measured[kind], step.tolerance) for kind, r in results.items()}
+    default = min(results, key=lambda kind: scores[kind].key())
+    name = getattr(evaluator, "name", type(evaluator).__name__)
+    choice = "; ".join(f"{kind}: {scores[kind].describe()}" for kind in results)
+    return DesignSet(plant, options, analyzer.horizon, results, failures, measured, default, evaluator=name,
+                     step=step, step_bound=analyzer.step_bound, choice=f"measured by the {name}: {choice}")

@@ -249,6 +249,8 @@ class LinearPlantEvaluator:
 
         controller = self.controller_factory(design, settings, mode=MODE_AUTO)
         delay = plant.delay_samples
+        hold = plant.noise_hold
+        noise = 0.0
         # the measurement reaches the controller `delay` periods late; before t = 0 all was at rest
         pending: deque[tuple[float, float]] = deque((-(delay - i) * T, 0.0) for i in range(delay))
         X = np.zeros(n)
@@ -266,7 +268,8 @@ class LinearPlantEvaluator:
             t = k * T
             theta = float(c_theta @ X) + theta_phi[k_fine]
             r_true = theta - float(phi[k_fine])
-            noise = rng.normal(0.0, plant.noise_std) if self.noise else 0.0
+            if k % hold == 0:  # a fresh measurement (the sensors ping slower than the loop runs)
+                noise = rng.normal(0.0, plant.noise_std) if self.noise else 0.0
             pending.append((t, r_true + noise))
             stamp, measured = pending.popleft()
             command = controller.step(t, RollEstimate(stamp, measured, True), float(X[0]))

@@ -115,9 +115,14 @@ class DiscreteSS:
         d = self.D[output, input]
         if n == 0:
             return np.full(omega.shape, d, dtype=complex)
-        M = z[:, None, None] * np.eye(n)[None] - self.A[None]
         rhs = np.broadcast_to(self.B[:, input].astype(complex), (len(z), n))[..., None]
-        x = np.linalg.solve(M, rhs)[..., 0]
+        try:
+            x = np.linalg.solve(z[:, None, None] * np.eye(n)[None] - self.A[None], rhs)[..., 0]
+        except np.linalg.LinAlgError:
+            # a pole on the unit circle exactly at one of these frequencies (an undamped suspension):
+            # the response is unbounded there; take it a hair off the circle
+            z = z * (1.0 + 1e-9)
+            x = np.linalg.solve(z[:, None, None] * np.eye(n)[None] - self.A[None], rhs)[..., 0]
         return x @ self.C[output].astype(complex) + d
 
     def simulate(self, inputs: np.ndarray, block: int = 64) -> np.ndarray:
@@ -386,7 +391,7 @@ class Margins:
 
 
 def margins(controller: DiscreteSS, sampled: SampledPlant, gain: float = 1.0,
-            omega_min: float = 1e-3, points: int = 3000) -> Margins:
+            omega_min: float = 1e-3, points: int = 1500) -> Margins:
     """Stability margins of the sampled loop, from its frequency response up to Nyquist, crossings
     refined by bisection."""
     T = sampled.period
@@ -397,16 +402,23 @@ def margins(controller: DiscreteSS, sampled: SampledPlant, gain: float = 1.0,
     def L_at(w: float) -> complex:
         return complex(loop_response(controller, sampled, np.array([w]), gain)[0])
 
-    def refine(f, lo, hi, iters=50):
-        flo = f(lo)
+    def refine(f, lo, hi, iters=40):
+        """A sign change of f in [lo, hi]: regula falsi, Illinois variant, in log frequency."""
+        a, b = math.log(lo), math.log(hi)
+        fa, fb = f(lo), f(hi)
         for _ in range(iters):
-            mid = math.sqrt(lo * hi)
-            fm = f(mid)
-            if (fm > 0) == (flo > 0):
-                lo, flo = mid, fm
+            if fb == fa:
+                break
+            c = (a * fb - b * fa) / (fb - fa)
+            fc = f(math.exp(c))
+            if fc == 0.0 or abs(c - b) < 1e-13:
+                return math.exp(c)
+            if (fc > 0) != (fb > 0):
+                a, fa = b, fb   # [c, b] brackets the root
             else:
-                hi = mid
-        return math.sqrt(lo * hi)
+                fa *= 0.5       # the same end kept again: halve it so the estimate moves
+            b, fb = c, fc
+        return math.exp(b)
 
     upper, lower = math.inf, 0.0
     im = L.imag

@@ -39,12 +39,12 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("estimate_timeout", 0.25, "an older roll estimate puts the controller in HOLD", "s", 0.01, 5.0),
     ParamSpec("max_lead_time", 0.5, "the target never leads the actuator by more than max_velocity x this",
               "s", 0.05, 10.0),
-    ParamSpec("limits.position_min", -1.0, "actuator stroke, lower end (assumed until a design sets it)",
-              "rad or m", -10.0, 0.0),
-    ParamSpec("limits.position_max", 1.0, "actuator stroke, upper end (assumed until a design sets it)",
-              "rad or m", 0.0, 10.0),
-    ParamSpec("limits.max_velocity", 0.5, "actuator speed limit (assumed until a design sets it)",
-              "rad/s or m/s", 1e-4, 10.0),
+    ParamSpec("limits.position_min", -1.0, "actuator stroke, lower end, in the position the actuator driver "
+              "reports (the design file sets it from the machine's end stops)", "rad or m", -10.0, 10.0),
+    ParamSpec("limits.position_max", 1.0, "actuator stroke, upper end (the design file sets it from the "
+              "machine's end stops)", "rad or m", -10.0, 10.0),
+    ParamSpec("limits.max_velocity", 0.5, "actuator speed limit (the design file sets it: the actuator's "
+              "no-load speed)", "rad/s or m/s", 1e-4, 10.0),
     ParamSpec("design.name", "", "name of the controller design ('' none)"),
     ParamSpec("design.kind", "", "paper_lead or lqg"),
     ParamSpec("design.increment_sos", NO_DESIGN,
@@ -57,6 +57,8 @@ SPECS: tuple[ParamSpec, ...] = (
               "rad/s", 0.1, 1000.0),
     ParamSpec("plant.servo_damping", 0.8, "actuator position servo damping ratio", "", 0.05, 5.0),
     ParamSpec("plant.delay", 0.05, "measurement + compute + transport delay of the loop", "s", 0.0, 2.0),
+    ParamSpec("plant.rest_position", 0.0, "actuator position the plant's linear model is taken about (the "
+              "machine at rest); the stroke limits must contain it", "rad or m", -10.0, 10.0),
     ParamSpec("min_gain_margin_db", 3.0, "refuse a change that leaves less gain margin than this", "dB", 0.0, 20.0),
     ParamSpec("min_phase_margin_deg", 20.0, "refuse a change that leaves less phase margin than this",
               "deg", 0.0, 89.0),
@@ -93,14 +95,15 @@ def plant_from_values(values: Mapping[str, Any]):
     num = list(values["plant.theta_u_num"])
     if _is_none(num):
         return None
-    act = ActuatorLimits(position_min=float(values["limits.position_min"]),
-                         position_max=float(values["limits.position_max"]),
+    rest = float(values["plant.rest_position"])
+    act = ActuatorLimits(position_min=float(values["limits.position_min"]) - rest,
+                         position_max=float(values["limits.position_max"]) - rest,
                          max_velocity=float(values["limits.max_velocity"]),
                          servo_bandwidth=float(values["plant.servo_bandwidth"]),
                          servo_damping=float(values["plant.servo_damping"]))
     theta_u = Rational(tuple(num), tuple(values["plant.theta_u_den"]))
     return Plant(name=str(values["plant.name"]) or "plant", theta_u=theta_u, actuator=act,
-                 loop_rate=float(values["loop_rate"]), delay=float(values["plant.delay"]))
+                 loop_rate=float(values["loop_rate"]), delay=float(values["plant.delay"]), rest_position=rest)
 
 
 def loop_check(filt: IncrementFilter, plant, gain: float, min_gain_margin_db: float,
@@ -163,27 +166,43 @@ def validate_values(values: Mapping[str, Any]) -> str | None:
 # ---------------------------------------------------------------------------------------------
 # The parameter file `boom-slope design` writes
 
-def design_parameters(design, settings_overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Flat parameter values for a ControllerDesign (boom_slope.control.design)."""
-    plant = design.plant
+def plant_values(plant) -> dict[str, Any]:
+    """The parameters that describe the plant a design is for and the actuator's limits (in the
+    position the actuator driver reports: the plant's deviations plus its rest position)."""
     act = plant.actuator
-    values: dict[str, Any] = {
-        "loop_rate": float(design.loop_rate),
-        "design.name": design.name,
-        "design.kind": design.kind,
-        "design.increment_sos": [float(c) for c in design.increment_filter().flat()],
+    return {
+        "loop_rate": float(plant.loop_rate),
         "plant.name": plant.name,
         "plant.theta_u_num": [float(c) for c in plant.theta_u.num],
         "plant.theta_u_den": [float(c) for c in plant.theta_u.den],
         "plant.servo_bandwidth": float(act.servo_bandwidth),
         "plant.servo_damping": float(act.servo_damping),
         "plant.delay": float(plant.delay),
-        "limits.position_min": float(act.position_min),
-        "limits.position_max": float(act.position_max),
+        "plant.rest_position": float(plant.rest_position),
+        "limits.position_min": float(plant.rest_position + act.position_min),
+        "limits.position_max": float(plant.rest_position + act.position_max),
         "limits.max_velocity": float(act.max_velocity),
     }
+
+
+def design_parameters(design, settings_overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Flat parameter values for a ControllerDesign (boom_slope.control.design)."""
+    values = plant_values(design.plant)
+    values.update({
+        "loop_rate": float(design.loop_rate),
+        "design.name": design.name,
+        "design.kind": design.kind,
+        "design.increment_sos": [float(c) for c in design.increment_filter().flat()],
+    })
     values.update(settings_overrides or {})
     return values
+
+
+def settings_for(plant, **overrides) -> ControllerSettings:
+    """The node's settings for a plant: its defaults, the plant's limits, then `overrides`."""
+    values = complete_values(plant_values(plant))
+    values.update(overrides)
+    return settings_from_values(values)
 
 
 def complete_values(values: Mapping[str, Any]) -> dict[str, Any]:

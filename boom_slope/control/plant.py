@@ -158,7 +158,13 @@ class Plant:
                these are usually improper (inertia: s^2 terms), relative degree at least -2
     theta_phi_with_dampers: the same machine with its passive dampers fitted, actuator held
     loop_rate: controller rate (Hz); delay: measurement + compute + transport delay (s);
-    noise_std: standard deviation of the roll-to-ground measurement noise at the loop rate (rad)
+    noise_std: standard deviation of the roll-to-ground measurement noise (rad), a fresh draw every
+               1/measurement_rate s and held in between (the sensors ping slower than the loop runs;
+               measurement_rate None: a fresh draw every loop period)
+    rest_position: the actuator position (its own coordinate, as its driver reports it) about which
+               the linear model is taken; the stroke limits above are deviations from it
+    roll_range: the largest roll to ground (rad) the two sensors measure, at rest over flat ground:
+               beyond it the lower sensor is inside its minimum range (None: not limited)
     """
 
     name: str
@@ -171,6 +177,9 @@ class Plant:
     loop_rate: float = 50.0
     delay: float = 0.05
     noise_std: float = 2e-3
+    measurement_rate: float | None = None
+    rest_position: float = 0.0
+    roll_range: float | None = None
     source: str = ""
     notes: tuple[str, ...] = field(default=(), compare=False)
 
@@ -204,6 +213,14 @@ class Plant:
             raise PlantError(f"plant '{self.name}': delay {self.delay} s outside [0, 2]")
         if not (math.isfinite(self.noise_std) and self.noise_std > 0.0):
             raise PlantError(f"plant '{self.name}': noise_std must be > 0 rad, got {self.noise_std}")
+        if self.measurement_rate is not None and not (math.isfinite(self.measurement_rate)
+                                                      and 0.0 < self.measurement_rate <= self.loop_rate):
+            raise PlantError(f"plant '{self.name}': measurement_rate {self.measurement_rate} Hz must be in "
+                             f"(0, loop_rate = {self.loop_rate}] Hz")
+        if self.roll_range is not None and not (math.isfinite(self.roll_range) and self.roll_range > 0.0):
+            raise PlantError(f"plant '{self.name}': roll_range must be > 0 rad (or absent), got {self.roll_range}")
+        if not math.isfinite(self.rest_position):
+            raise PlantError(f"plant '{self.name}': rest_position must be finite, got {self.rest_position}")
 
     @classmethod
     def from_coefficients(cls, name: str, num: Sequence[float], den: Sequence[float],
@@ -221,11 +238,20 @@ class Plant:
         estimate cannot act before the next tick's transport)."""
         return max(1, math.ceil(self.delay * self.loop_rate - 1e-9))
 
+    @property
+    def noise_hold(self) -> int:
+        """Loop periods over which one measurement's noise is held (1: fresh every period)."""
+        if self.measurement_rate is None:
+            return 1
+        return max(1, round(self.loop_rate / self.measurement_rate))
+
     def with_loop(self, loop_rate: float | None = None, delay: float | None = None,
                   noise_std: float | None = None) -> Plant:
         changes: dict[str, Any] = {}
         if loop_rate is not None:
             changes["loop_rate"] = float(loop_rate)
+            if self.measurement_rate is not None and self.measurement_rate > float(loop_rate):
+                changes["measurement_rate"] = float(loop_rate)
         if delay is not None:
             changes["delay"] = float(delay)
         if noise_std is not None:
@@ -257,6 +283,8 @@ class Plant:
                 "servo_damping": self.actuator.servo_damping,
             },
             "loop_rate": self.loop_rate, "delay": self.delay, "noise_std": self.noise_std,
+            "measurement_rate": self.measurement_rate, "rest_position": self.rest_position,
+            "roll_range": self.roll_range,
             "source": self.source,
         }
         for name in ("theta_phi", "force_u", "force_phi", "theta_phi_with_dampers"):
@@ -308,16 +336,16 @@ def plant_from_model_file(path: str | Path, actuator: ActuatorLimits | None = No
     if actuator is None and not preset:
         raise PlantError(f"model file '{path}' names no preset: give the actuator limits "
                          "(stroke, max velocity, max power) explicitly")
+    loop: dict[str, Any] = {}
     if preset:
         # The preset's machine gives the actuator's limits (about its rest, like the identified
-        # deviations), the frame-roll path and the force model that identification does not measure.
+        # deviations), the frame-roll path and the force model that identification does not measure,
+        # and the loop it runs in (rate, delays, sensor noise, servo) as the simulator composes it.
         from boom_slope.config import ConfigError
-        from boom_slope.models import load_suspension
         from boom_slope.params import ParameterError
 
         try:
-            suspension = load_suspension(preset)
-            machine = plant_from_suspension(suspension)
+            machine = plant_from_preset(preset)
         except (ConfigError, ParameterError, PlantError) as exc:
             raise PlantError(f"model file '{path}': preset {preset!r}: {exc}") from exc
         if machine.actuator.unit != unit:
@@ -325,7 +353,12 @@ def plant_from_model_file(path: str | Path, actuator: ActuatorLimits | None = No
                              f"moves in {machine.actuator.unit}")
         actuator = actuator or machine.actuator
         theta_phi, force_u, force_phi = machine.theta_phi, machine.force_u, machine.force_phi
-        notes.append(f"actuator limits, θ/φ and force model from preset {preset!r}")
+        loop = {"loop_rate": machine.loop_rate, "delay": machine.delay, "noise_std": machine.noise_std,
+                "measurement_rate": machine.measurement_rate, "rest_position": machine.rest_position,
+                "roll_range": machine.roll_range}
+        notes.append(f"actuator limits, θ/φ, force model and loop from preset {preset!r}")
+    loop.update(kwargs)
+    kwargs = loop
     name = str(kwargs.pop("name", None) or preset or path.stem)
     return Plant(name=name, theta_u=Rational(tuple(model["num"]), tuple(model["den"])), actuator=actuator,
                  theta_phi=theta_phi, force_u=force_u, force_phi=force_phi, source=str(path),
@@ -353,32 +386,71 @@ def actuator_limits_from_capability(capability, rest: float = 0.0) -> ActuatorLi
                           unit=capability.unit)
 
 
-def plant_from_suspension(suspension, **kwargs) -> Plant:
-    """A `boom_slope.models.Suspension` as a Plant (deviation coordinates about its rest)."""
+def frame_roll_paths(linear, roll_axis_depth: float) -> tuple[Rational | None, Rational | None]:
+    """θ/φ and (F - F0)/φ of a `boom_slope.models.LinearModel` for a frame that rolls about an axis
+    `roll_axis_depth` below its reference point (a tractor on its tyres rolls about the ground: the
+    frame's height). The reference point then moves sideways, y = -h φ, so a_y = -h φ'' and
+
+        θ/φ|ground = θ/φ - h s² θ/a_y,     F/φ|ground = F/φ - h s² F/a_y,
+
+    with F/a_y = (F's θ polynomial · θ/a_y's numerator + m p_u,y · den) / den. This is what the
+    simulator's frame does in every scenario (field, shaker table, slant); the boom on a frame rolling
+    about its own reference point (h = 0) sees θ/φ alone."""
+    h = float(roll_axis_depth)
+    den = np.asarray(linear.den, float)
+    num_phi = np.asarray(linear.num_phi, float)
+    ay = float(linear.num_ay)
+    num_theta = np.polysub(num_phi, h * np.array([ay, 0.0, 0.0]))
+    force_theta = np.asarray(linear.force_theta, float)
+    force_phi = np.polyadd(np.polymul(force_theta, num_phi),
+                           np.polymul(np.asarray(linear.force_phi_direct, float), den))
+    force_ay = np.polyadd(force_theta * ay, float(linear.force_accel[0]) * den)
+    force_num = np.polysub(force_phi, h * np.polymul([1.0, 0.0, 0.0], force_ay))
+
+    def rational(num) -> Rational | None:  # None: identically zero (a pendulum on its pivot, h = 0)
+        num = np.asarray(num, float)
+        return Rational(tuple(num), tuple(den)) if np.any(num != 0.0) else None
+
+    return rational(num_theta), rational(force_num)
+
+
+def plant_from_suspension(suspension, roll_axis_depth: float | None = None, **kwargs) -> Plant:
+    """A `boom_slope.models.Suspension` as a Plant (deviation coordinates about its rest). The frame
+    rolls about the ground (`roll_axis_depth` below the frame's reference point; default the frame's
+    height, see `frame_roll_paths`). Other Plant fields (loop_rate, delay, noise_std, ...) as keywords."""
     try:
         linear = suspension.linearize()
         actuator = actuator_limits_from_capability(suspension.actuator_capability, suspension.rest_u)
+        depth = float(suspension.params["frame_height"] if roll_axis_depth is None else roll_axis_depth)
+        theta_phi, force_phi = frame_roll_paths(linear, depth)
     except PlantError:
         raise
     except Exception as exc:
         raise PlantError(f"{suspension.name}: the suspension model failed: {exc}") from exc
+    servo = {k: kwargs.pop(k) for k in ("servo_bandwidth", "servo_damping") if k in kwargs}
+    if servo:
+        actuator = replace(actuator, **servo)
     kwargs.setdefault("name", suspension.name)
     kwargs.setdefault("source", f"suspension model {suspension.name}")
-    return Plant(theta_u=Rational.from_tf(linear.theta_u), actuator=actuator,
-                 theta_phi=_rational_or_none(linear.theta_phi), force_u=_rational_or_none(linear.force_u),
-                 force_phi=_rational_or_none(linear.force_phi), **kwargs)
+    kwargs.setdefault("rest_position", float(suspension.rest_u))
+    return Plant(theta_u=Rational.from_tf(linear.theta_u), actuator=actuator, theta_phi=theta_phi,
+                 force_u=_rational_or_none(linear.force_u), force_phi=force_phi, **kwargs)
 
 
 def plant_from_preset(preset: str | Path, **kwargs) -> Plant:
-    """A machine preset (`lab_cable`, `paper_pendulum`, or a parameter file's path)."""
+    """A machine preset (`lab_cable`, `paper_pendulum`, or a parameter file's path) in the loop the
+    simulator composes for it (`boom_slope.sim.compose.design_plant`: the controller's rate, the
+    sensors' noise and rate, the transport delays, the motor controller's servo), so that `boom-slope
+    design PRESET` designs for what `boom-slope simulate` runs. Plant fields as keywords override."""
     from boom_slope.config import ConfigError
-    from boom_slope.models import load_suspension
     from boom_slope.params import ParameterError
 
     try:
-        suspension = load_suspension(preset)
+        from boom_slope.sim.compose import design_plant, load_machine
+
+        machine = load_machine(preset)
+        kwargs.setdefault("name", Path(str(preset)).stem)
+        kwargs.setdefault("source", f"preset {preset}")
+        return design_plant(machine, **kwargs)
     except (ConfigError, ParameterError) as exc:
         raise PlantError(f"preset {str(preset)!r}: {exc}") from exc
-    kwargs.setdefault("name", Path(str(preset)).stem)
-    kwargs.setdefault("source", f"preset {preset}")
-    return plant_from_suspension(suspension, **kwargs)

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from boom_slope.control.design import DesignSet, integral_gain, transmissibility
+from boom_slope.control.design import Analyzer, DesignSet, bounds, integral_gain, transmissibility
 
 
 def _finite(x: float) -> float | str:
@@ -28,49 +28,65 @@ def _clean(obj: Any) -> Any:
     return obj
 
 
-def _transmissibility_summary(ds: DesignSet, design) -> dict[str, float]:
+def _transmissibility_summary(ds: DesignSet, design, ground_follows_frame: bool = False) -> dict[str, float]:
     plant = ds.plant
     wp, _ = plant.resonance()
     omega = np.geomspace(wp / 20, 0.5 * math.pi / plant.period, 1500)
-    mag = transmissibility(design, plant, omega)
+    mag = transmissibility(design, plant, omega, ground_follows_frame=ground_follows_frame)
     k = int(np.argmax(mag))
-    above = omega >= 2 * wp
+    above = omega >= ds.options.above_resonance * wp
     return {"peak": float(mag[k]), "peak_hz": float(omega[k] / (2 * math.pi)),
             "at_resonance": float(np.interp(wp, omega, mag)),
-            "mean_above_2x_resonance": float(np.mean(mag[above])) if np.any(above) else math.nan}
+            f"max_above_{ds.options.above_resonance:g}x_resonance": float(np.max(mag[above])) if np.any(above)
+            else math.nan}
 
 
 def report(ds: DesignSet) -> dict[str, Any]:
     plant = ds.plant
     wp, zp = plant.resonance()
     zeros = plant.theta_u.zeros()
+    step = ds.step or ds.options.scenario
+    analyzer = Analyzer(plant, ds.options)
+    o = ds.options
     out: dict[str, Any] = {
         "plant": {
             "name": plant.name, "source": plant.source, "loop_rate_hz": plant.loop_rate, "delay_s": plant.delay,
             "delay_samples": plant.delay_samples, "noise_std_rad": plant.noise_std,
+            "measurement_rate_hz": plant.measurement_rate, "rest_position": plant.rest_position,
             "resonance_hz": wp / (2 * math.pi), "resonance_damping": zp,
             "zeros_hz": sorted({round(float(abs(z)) / (2 * math.pi), 9) for z in zeros}),
             "static_gain": plant.theta_u.dc_gain(),
             "actuator": plant.to_dict()["actuator"],
             "notes": list(plant.notes),
         },
-        "design_step": {"amplitude_deg": math.degrees(ds.options.scenario.amplitude),
-                        "ramp_s": ds.options.scenario.ramp_time,
-                        "tolerance_deg": math.degrees(ds.options.scenario.tolerance), "horizon_s": ds.horizon},
-        "noise_bandwidth_hz": ds.options.bandwidth(plant) / (2 * math.pi),
+        "design_step": {"amplitude_deg": math.degrees(step.amplitude),
+                        "asked_deg": math.degrees(o.scenario.amplitude), "bound": ds.step_bound,
+                        "ramp_s": step.ramp_time, "tolerance_deg": math.degrees(step.tolerance),
+                        "horizon_s": ds.horizon, "actuator_change": analyzer.step_change},
+        "requirements": {
+            "noise_travel_per_minute_over_step_change": o.noise_travel_per_minute,
+            "above_resonance_from_x": o.above_resonance, "tilt_follow": o.tilt_follow,
+            "sensitivity_allowance": o.sensitivity_allowance, "min_gain_margin_db": o.min_gain_margin_db,
+            "min_phase_margin_deg": o.min_phase_margin_deg, "damping_floor": o.damping_floor(plant),
+            "lqg_target_damping": o.target_damping, "noise_speed_budget_rms": analyzer.noise_budget,
+        },
+        "noise_bandwidth_hz": o.bandwidth(plant) / (2 * math.pi),
+        "evaluator": ds.evaluator,
         "default": ds.default,
+        "choice": ds.choice,
         "designs": {},
         "failures": ds.failures,
-        "measured": {k: v.metrics.as_dict() for k, v in ds.measured.items()},
+        "measured": {k: v.metrics.as_dict() | _travel(v) for k, v in ds.measured.items()},
     }
     if plant.theta_phi is not None:
         out["transmissibility"] = {"passive": _transmissibility_summary(ds, None)}
+        out["shaker_transmissibility"] = {"passive": _transmissibility_summary(ds, None)}
     for kind, result in ds.results.items():
         d = result.design
         entry = {
             "name": d.name, "parameters": d.parameters, "integral_gain": integral_gain(d),
-            "increment_sections": len(d.sos), "analysis": result.analysis.as_dict(),
-            "considered": result.considered, "refused": result.refused,
+            "increment_sections": len(d.sections()), "analysis": result.analysis.as_dict(),
+            "bounds": bounds(analyzer, result), "considered": result.considered, "refused": result.refused,
         }
         if d.continuous is not None:
             entry["continuous"] = d.continuous.as_dict()
@@ -78,7 +94,13 @@ def report(ds: DesignSet) -> dict[str, Any]:
         out["designs"][kind] = entry
         if plant.theta_phi is not None:
             out["transmissibility"][kind] = _transmissibility_summary(ds, d)
+            out["shaker_transmissibility"][kind] = _transmissibility_summary(ds, d, ground_follows_frame=True)
     return _clean(out)
+
+
+def _travel(response) -> dict[str, float]:
+    extra = getattr(response, "extra", None) or {}
+    return {k: float(extra[k]) for k in ("travel", "travel_needed") if k in extra}
 
 
 def _fmt(x: Any, spec: str, unit: str = "") -> str:
@@ -89,20 +111,31 @@ def summary(ds: DesignSet) -> str:
     rep = report(ds)
     p = rep["plant"]
     lines = [f"plant {p['name']}: resonance {p['resonance_hz']:.3f} Hz, damping {p['resonance_damping']:.3f}, "
-             f"loop {p['loop_rate_hz']:g} Hz, {p['delay_samples']} samples of delay"]
+             f"loop {p['loop_rate_hz']:g} Hz, {p['delay_samples']} samples of delay "
+             f"({p['delay_s'] * 1e3:.0f} ms), roll noise {p['noise_std_rad'] * 1e3:.2f} mrad"]
+    step = rep["design_step"]
+    lines.append(f"  design step {step['amplitude_deg']:.2f}° (measured by the {rep['evaluator']})"
+                 + (f"; {step['bound']}" if step["bound"] else ""))
     for key, m in rep["measured"].items():
         a = rep["designs"].get(key, {}).get("analysis", {})
         line = (f"  {key:22s} settling {_fmt(m['settling_time'], '.1f', ' s'):>8s}  overshoot "
                 f"{100 * m['overshoot']:5.1f} %  peak power {_fmt(m['peak_power'], '.1f', ' W')}")
+        if "travel" in m and m.get("travel_needed"):
+            line += f"  travel {m['travel'] / m['travel_needed']:.1f}x"
         if a:
             line += (f"  damping {a['dominant_damping']:.2f}  GM {_fmt(a['gain_margin_db'], '.1f', ' dB')}  "
                      f"PM {_fmt(a['phase_margin_deg'], '.0f', '°')}  Ms {_fmt(a['sensitivity_peak_db'], '.1f', ' dB')}")
         lines.append(line)
+    for kind, entry in rep["designs"].items():
+        b = entry["bounds"]
+        more = next(v for k, v in b.items() if k.startswith("refused_at"))
+        lines.append(f"  {kind} bound by {b['binding']} ({b['used'][b['binding']]:.2f} of its limit)"
+                     + (f"; more gain refused: {more}" if more else ""))
     trans = rep.get("transmissibility", {})
     if trans:
         lines.append("  tractor-roll transmissibility peak: " + ", ".join(
             f"{k} {v['peak']:.2f} at {v['peak_hz']:.2f} Hz" for k, v in trans.items()))
-    lines.append(f"  default: {rep['default']}")
+    lines.append(f"  default: {rep['default']} ({rep['choice']})")
     for kind, why in rep["failures"].items():
         lines.append(f"  {kind} failed: {why}")
     return "\n".join(lines)

@@ -164,7 +164,8 @@ class SosState:
 
 @dataclass(frozen=True)
 class ControllerSettings:
-    """Operator and safety settings (the node's parameters of the same names)."""
+    """Operator and safety settings (the node's parameters of the same names). Positions are the
+    actuator's own coordinate as its driver reports it (the filter only ever adds increments)."""
 
     position_min: float
     position_max: float
@@ -185,7 +186,6 @@ class ControllerSettings:
             (self.setpoint_rate > 0, "setpoint_rate must be > 0"),
             (self.estimate_timeout > 0, "estimate_timeout must be > 0"),
             (self.max_lead_time > 0, "max_lead_time must be > 0"),
-            (self.position_min <= 0.0 <= self.position_max, "the stroke must contain 0"),
         ]
         for value in (self.position_min, self.position_max, self.max_velocity, self.sensitivity,
                       self.deadband, self.manual_tilt, self.setpoint_rate, self.estimate_timeout,

@@ -36,7 +36,6 @@ from boom_slope.sim.parts import (
     JrkDeviceCore,
     MotorOff,
     PassiveController,
-    RelativeController,
     UltrasonicDriverCore,
     jrk_coefficient,
 )
@@ -288,65 +287,127 @@ def loop_delay(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: L
     return sensor.latency + timing.range_delay + 0.5 * sensor.period + timing.command_delay
 
 
-def control_plant(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
-    """boom_slope.control's Plant of this machine, in the actuator's deviation from rest."""
-    from boom_slope.control.plant import ActuatorLimits, Plant, Rational
+def servo_model(machine: Machine) -> tuple[float, float]:
+    """(natural frequency rad/s, damping ratio) of the motor controller's position loop for small
+    errors, as `servo_loop` tunes it: a DC motor's PID with its back-EMF damping, or a cylinder's
+    proportional loop through its valve's lag (u'' τ + u' = v_max kp c e)."""
+    act = machine.actuator
+    pot = machine.potentiometer
+    kp, kd = servo_gains(act, machine.plant.load_inertia, pot.counts_per_unit)
+    c = pot.counts_per_unit
+    if isinstance(act, HydraulicCylinder):
+        gain = act.max_speed * kp * c
+        w = math.sqrt(gain / act.time_constant)
+        return w, 1.0 / (2.0 * act.time_constant * w)
+    inertia = act.rotor_inertia + machine.plant.load_inertia
+    w = math.sqrt(act.stall_torque * kp * c / inertia)
+    return w, act.stall_torque * (1.0 / act.no_load_speed + kd * c) / (2.0 * w * inertia)
 
-    lin = machine.linear
-    u0 = machine.plant.rest_u
-    lo, hi = machine.plant.actuator_range
-    actuator = ActuatorLimits(position_min=lo - u0, position_max=hi - u0, max_velocity=machine.actuator.max_speed,
-                              max_power=machine.actuator.max_power, unit=machine.plant.actuator_unit)
-    def rational(tf):  # None for a transfer function that is identically zero (e.g. an undamped θ/φ)
-        return Rational.from_tf(tf) if any(float(c) != 0.0 for c in tf.num[0][0]) else None
 
-    return Plant(name=machine.name, theta_u=Rational.from_tf(lin.theta_u), actuator=actuator,
-                 theta_phi=rational(lin.theta_phi), force_u=rational(lin.force_u), force_phi=rational(lin.force_phi),
-                 loop_rate=timing.controller_rate, delay=loop_delay(machine, sensors, timing),
-                 source=f"boom_slope.sim machine {machine.name}")
+def roll_noise(machine: Machine, sensor: UltrasonicSensor) -> float:
+    """Standard deviation of one roll-to-ground estimate from the two sensors' range noise
+    (independent, σ each): √2 σ over their baseline."""
+    y_left, y_right = machine.plant.sensor_y
+    return math.sqrt(2.0) * max(sensor.noise_std, 1e-4) / abs(y_left - y_right)
 
 
-def designed_controller(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
-    """The default design of boom_slope.control (`design_all`: the measured better of the paper-style
-    lead and the LQG design) for this machine, as its runtime SlopeController in AUTO. Designed once
-    per machine and loop timing."""
-    from boom_slope.control.design import design_all
-    from boom_slope.control.runtime import MODE_AUTO, ControllerSettings, SlopeController
+def control_plant(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, **kwargs):
+    """boom_slope.control's Plant of this machine (`plant_from_suspension`, in the actuator's deviation
+    from rest, the frame rolling about the ground) in this loop: the controller's rate, the loop's
+    delay (`loop_delay`), the sensors' noise and ping rate, the motor controller's servo. Plant fields
+    as keywords override."""
+    from boom_slope.control.plant import plant_from_suspension
 
-    key = (timing.controller_rate, round(loop_delay(machine, sensors, timing), 9))
+    sensor = sensors["left"]
+    bandwidth, damping = servo_model(machine)
+    # the lower sensor reaches its minimum range at this roll to ground (flat ground, boom at rest)
+    clearance = machine.plant.sensor_rest_height - sensor.min_range
+    roll_range = math.atan2(clearance, max(abs(y) for y in machine.plant.sensor_y)) if clearance > 0 else None
+    values = {"name": machine.name, "source": f"boom_slope.sim machine {machine.name}",
+              "loop_rate": timing.controller_rate, "delay": loop_delay(machine, sensors, timing),
+              "noise_std": roll_noise(machine, sensor), "measurement_rate": min(sensor.rate, timing.controller_rate),
+              "servo_bandwidth": bandwidth, "servo_damping": min(damping, 4.9), "roll_range": roll_range}
+    values.update(kwargs)
+    return plant_from_suspension(machine.plant.model, roll_axis_depth=machine.plant.frame_height, **values)
+
+
+def design_plant(machine: Machine, scenario: Scenario | None = None, **kwargs):
+    """The Plant `boom-slope design` designs for: this machine in the loop of `scenario` (its sensor
+    and timing overrides), or of none (the sensors and the loop as the preset and the nodes' defaults
+    give them): what `designed_controller` designs for in a run without overrides."""
+    if scenario is None:
+        sensor = UltrasonicSensor.from_mapping(dict(machine.sensor), "sensor")
+        sensors = {"left": sensor, "right": sensor}
+        from boom_slope.drivers.actuator import PARAMS as DRIVER_PARAMS
+
+        rate = float(node_values(machine, "actuator_driver", DRIVER_PARAMS)[0]["rate"])
+        timing = LoopTiming.from_mapping({"driver_rate": rate}, "timing")
+    else:
+        sensors, timing = make_sensors(machine, scenario), loop_timing(machine, scenario)
+    return control_plant(machine, sensors, timing, **kwargs)
+
+
+class NamedController:
+    """A SlopeController under the name the run's `parts` reports."""
+
+    def __init__(self, controller, name: str):
+        self.controller = controller
+        self.name = name
+        self.step = controller.step
+
+
+def controller_from_values(values: dict[str, Any], name: str) -> NamedController:
+    """The SlopeController the slope_controller node runs for these parameter values (its filter, its
+    settings and limits, in AUTO): one reading of a design, for the node, a file and the simulator."""
+    from boom_slope.control.params import complete_values, filter_from_values, settings_from_values
+    from boom_slope.control.runtime import MODE_AUTO, SlopeController
+
+    values = complete_values(values)
+    design = filter_from_values(values)
+    if design is None:
+        raise ParameterError("controller", f"{name} holds no controller design (design.increment_sos)")
+    return NamedController(SlopeController(design, settings_from_values(values), mode=MODE_AUTO), name)
+
+
+def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
+    """boom_slope.control's default design for this machine in this loop: `design_machine` (the
+    paper-style lead and the stronger design, both measured in this simulator, the better one the
+    default), designed once per machine and loop timing. `boom-slope design PRESET` makes the same."""
+    key = (timing.controller_rate, round(loop_delay(machine, sensors, timing), 9),
+           round(roll_noise(machine, sensors["left"]), 12), sensors["left"].rate)
     cache = machine.designs
     if key not in cache:
         from boom_slope.control.design import DesignError
         from boom_slope.control.plant import PlantError
+        from boom_slope.control.simulated import design_machine
 
         try:
-            cache[key] = design_all(control_plant(machine, sensors, timing)).design()
+            cache[key] = design_machine(machine, control_plant(machine, sensors, timing)).design()
         except (DesignError, PlantError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
             raise ParameterError("controller", f"boom_slope.control could not design a controller for "
                                  f"{machine.name} ({type(exc).__name__}: {exc}); give one with --controller, "
                                  "or run the passive variant") from exc
-    design = cache[key]
-    u0 = machine.plant.rest_u
-    lo, hi = machine.plant.actuator_range
-    settings = ControllerSettings(lo - u0, hi - u0, machine.actuator.max_speed)
-    controller = SlopeController(design.increment_filter(), settings, mode=MODE_AUTO)
-    return RelativeController(controller, u0, f"boom_slope.control {design.kind} design '{design.name}'")
+    return cache[key]
+
+
+def designed_controller(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
+    """The default design (`default_design`) as the slope_controller node would run it from the file
+    `boom-slope design` writes (`controller_from_values` of its parameters)."""
+    from boom_slope.control.params import design_parameters
+
+    design = default_design(machine, sensors, timing)
+    return controller_from_values(design_parameters(design),
+                                  f"boom_slope.control {design.kind} design '{design.name}'")
 
 
 def controller_from_file(path: str | Path, machine: Machine) -> tuple[Any, float]:
     """The SlopeController a `boom-slope design` parameter file describes, and its loop rate."""
-    from boom_slope.control.params import SPECS, filter_from_values, read_param_file, settings_from_values
-    from boom_slope.control.runtime import MODE_AUTO, SlopeController
-    from boom_slope.params import defaults
+    from boom_slope.control.params import read_param_file
 
-    values = defaults(SPECS)
-    values.update(read_param_file(path))
-    design = filter_from_values(values)
-    if design is None:
-        raise ParameterError("controller", f"'{path}' holds no controller design (design.increment_sos)")
-    controller = SlopeController(design, settings_from_values(values), mode=MODE_AUTO)
-    return (RelativeController(controller, machine.plant.rest_u, f"boom_slope.control '{design.name}' from {path}"),
-            float(values["loop_rate"]))
+    values = read_param_file(path)
+    controller = controller_from_values(values, f"'{path}'")
+    controller.name = f"boom_slope.control '{controller.controller.design.name}' from {path}"
+    return controller, float(controller.controller.design.loop_rate)
 
 
 def make_controller(machine: Machine, variant: str, timing: LoopTiming, controller_file: str | Path | None = None,
