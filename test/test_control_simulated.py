@@ -63,7 +63,8 @@ def test_slanted_step_ends_parallel_to_the_field_without_chatter(lab, lab_design
     after = s["t"] >= settled
     assert np.max(np.abs(s["roll_to_ground"][after])) <= HALF_DEGREE
     # actuator travel a small multiple of what the slope change needs, within the motor's envelope
-    assert best.extra["travel"] <= 2.0 * best.extra["travel_needed"]
+    assert best.extra["actuator_travel"] <= 2.0 * best.extra["travel_needed"]
+    assert best.extra["travel"] <= 2.0 * best.extra["travel_needed"]  # what the controller asked for
     assert np.max(s["motor_power"]) <= lab.actuator.max_power * (1 + 1e-9)
     # the passive machines do not end parallel to the field
     for passive in ("passive", "passive_with_dampers"):

@@ -366,6 +366,8 @@ class Analyzer:
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratio = np.where(available > 0, np.abs(f) / np.where(available > 0, available, 1.0), np.inf)
             envelope = float(np.max(ratio))
+        elif "force" in sig and act.max_force is not None:  # a cylinder: its relief pressure's force
+            envelope = float(np.max(np.abs(sig["force"]))) / act.max_force
         return speed_ratio, stroke_ratio, envelope
 
     def screen(self, design: ControllerDesign, envelope_amplitude: float | None = None,
@@ -896,7 +898,8 @@ class DesignSet:
 @dataclass(frozen=True)
 class Score:
     """A design's measured figures that choose the default: settled on the design step, without
-    chatter (travel within TRAVEL_GOAL x what the step needs), meeting the damping goal, and how soon."""
+    chatter (the commanded travel within TRAVEL_GOAL x the actuator change the step needs), meeting
+    the damping goal, and how soon."""
 
     settled: bool
     travel_ratio: float

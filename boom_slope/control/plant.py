@@ -101,7 +101,8 @@ class ActuatorLimits:
     `servo_bandwidth` (rad/s) and `servo_damping`, never faster than `max_velocity`. A DC motor's
     force falls linearly with speed, so its mechanical power peaks at half the no-load speed:
     taking `max_velocity` as the no-load speed and `max_power` as that peak, the stall force is
-    4 * max_power / max_velocity (used by the evaluator; None means no power limit)."""
+    4 * max_power / max_velocity (used by the evaluator; None means no power limit). A flow-limited
+    cylinder has instead a flat `max_force` (its relief pressure's) up to its speed limit."""
 
     position_min: float
     position_max: float
@@ -110,6 +111,7 @@ class ActuatorLimits:
     unit: str = "rad"
     servo_bandwidth: float | None = 2 * math.pi * 2.0
     servo_damping: float = 0.8
+    max_force: float | None = None
 
     def __post_init__(self):
         for name in ("position_min", "position_max", "max_velocity"):
@@ -126,6 +128,8 @@ class ActuatorLimits:
             raise PlantError(f"actuator max_velocity must be > 0, got {self.max_velocity}")
         if self.max_power is not None and not (math.isfinite(self.max_power) and self.max_power > 0):
             raise PlantError(f"actuator max_power must be > 0 W (or absent), got {self.max_power}")
+        if self.max_force is not None and not (math.isfinite(self.max_force) and self.max_force > 0):
+            raise PlantError(f"actuator max_force must be > 0 (or absent), got {self.max_force}")
         if self.unit not in ("rad", "m"):
             raise PlantError(f"actuator unit must be 'rad' or 'm', got {self.unit!r}")
         if self.servo_bandwidth is not None and not (math.isfinite(self.servo_bandwidth)
@@ -280,7 +284,7 @@ class Plant:
                 "position_min": self.actuator.position_min, "position_max": self.actuator.position_max,
                 "max_velocity": self.actuator.max_velocity, "max_power": self.actuator.max_power,
                 "unit": self.actuator.unit, "servo_bandwidth": self.actuator.servo_bandwidth,
-                "servo_damping": self.actuator.servo_damping,
+                "servo_damping": self.actuator.servo_damping, "max_force": self.actuator.max_force,
             },
             "loop_rate": self.loop_rate, "delay": self.delay, "noise_std": self.noise_std,
             "measurement_rate": self.measurement_rate, "rest_position": self.rest_position,
@@ -383,7 +387,7 @@ def actuator_limits_from_capability(capability, rest: float = 0.0) -> ActuatorLi
     motor = capability.kind == "dc_motor_pulley"
     return ActuatorLimits(position_min=capability.position_min - rest, position_max=capability.position_max - rest,
                           max_velocity=capability.no_load_speed, max_power=capability.peak_power if motor else None,
-                          unit=capability.unit)
+                          unit=capability.unit, max_force=None if motor else capability.stall_force)
 
 
 def frame_roll_paths(linear, roll_axis_depth: float) -> tuple[Rational | None, Rational | None]:

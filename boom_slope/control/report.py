@@ -100,7 +100,7 @@ def report(ds: DesignSet) -> dict[str, Any]:
 
 def _travel(response) -> dict[str, float]:
     extra = getattr(response, "extra", None) or {}
-    return {k: float(extra[k]) for k in ("travel", "travel_needed") if k in extra}
+    return {k: float(extra[k]) for k in ("travel", "actuator_travel", "travel_needed") if k in extra}
 
 
 def _fmt(x: Any, spec: str, unit: str = "") -> str:

@@ -111,9 +111,14 @@ def step_response(result, scenario: SlantedStep, rest: float = 0.0, label: str =
                            s["actuator_velocity"], power)
     travel = float(np.sum(np.abs(np.diff(u))))
     need = abs(float(u[-1] - u[0]))
+    # what the controller asked for (held commands count as no motion); the actuator's own travel adds
+    # the motor controller's hunting about its target within the feedback's resolution
+    command = s["command_position"]
+    asked = np.where(s["command_hold"] > 0.5, np.nan, command)
+    commanded = float(np.nansum(np.abs(np.diff(asked)))) if np.any(np.isfinite(asked)) else 0.0
     return StepResponse(t, s["boom_roll"], s["field_slope"], s["roll_to_ground"], u, s["actuator_velocity"], power,
-                        metrics, label=label, extra={"travel": travel, "travel_needed": need,
-                                                     "result": result})
+                        metrics, label=label, extra={"travel": commanded, "actuator_travel": travel,
+                                                     "travel_needed": need, "result": result})
 
 
 _DESIGNS: dict = {}  # design_machine's answers in this process: a design is deterministic
