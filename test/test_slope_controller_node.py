@@ -41,10 +41,10 @@ class Machine:
     """The probe's stand-in for the estimator and the actuator driver: publishes roll estimates at 50 Hz
     (while `running`) and an actuator that is where it was last told to be."""
 
-    def __init__(self, probe, roll=0.02):
+    def __init__(self, probe, roll=0.02, position=0.0):
         n = probe.node
         self.roll, self.valid, self.running = roll, True, True
-        self.position = 0.0
+        self.position = position
         self.stamps: set[tuple[int, int]] = set()
         self.lock = threading.Lock()
         self.commands = probe.subscribe(ActuatorCommand, "/boom/actuator/command")
@@ -207,3 +207,31 @@ def test_a_bad_parameter_file_is_refused_at_start_with_the_reason(tmp_path, star
     assert proc.stop() == 2
     err = proc.stderr()
     assert message in err and "Traceback" not in err
+
+
+def test_limits_come_from_the_design_file_in_the_drivers_positions(probe, start_node, tmp_path):
+    """A machine whose actuator rests at 0.7 m (a cylinder's length, as its driver reports it): the
+    design file's stroke is the machine's, in those positions, and the node never commands beyond it
+    however large the error; the same values read offline give the simulator's controller settings."""
+    from dataclasses import replace
+
+    from boom_slope.control.params import read_param_file, settings_from_values
+
+    lab = lab_cable_plant()
+    wp, _ = lab.resonance()
+    plant = replace(lab, rest_position=0.7, actuator=replace(lab.actuator, position_min=-0.08, position_max=0.1,
+                                                           max_velocity=0.05))
+    design = paper_lead_design(plant, 20.0, 0.35 * wp, 0.5, 8 * wp, 4 * wp, name="cylinder_lead")
+    path = tmp_path / "cylinder.yaml"
+    write_param_file(path, complete_values(design_parameters(design)))
+    settings = settings_from_values(complete_values(read_param_file(path)))
+    assert (settings.position_min, settings.position_max) == pytest.approx((0.62, 0.8))
+    start_node("slope_controller", "--ros-args", "--params-file", str(path), "-p", "mode_on_start:=AUTO")
+    probe.wait_for_node(NODE, timeout=20.0)
+    machine = Machine(probe, roll=-0.3, position=0.7)  # far off the setpoint: the target runs to the end
+    assert get_param(probe, "limits.position_max") == pytest.approx(0.8)
+    wait_until(lambda: any(c.mode == ActuatorCommand.MODE_POSITION and c.position >= 0.8 - 1e-9
+                           for c in list(machine.commands)), 30.0, "the command at the stroke's end")
+    position = [c.position for c in list(machine.commands) if c.mode == ActuatorCommand.MODE_POSITION]
+    assert min(position) >= 0.7 - 1e-9 and max(position) <= 0.8 + 1e-12
+    assert all(c.max_velocity == pytest.approx(0.05) for c in list(machine.commands))

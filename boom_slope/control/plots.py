@@ -116,7 +116,7 @@ def bode(ds: DesignSet, path: Path) -> Path:
 
 def slanted_step(ds: DesignSet, path: Path) -> Path:
     plt = _pyplot()
-    sc = ds.options.scenario
+    sc = ds.step or ds.options.scenario
     fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(7.5, 8.5), sharex=True)
     for key, resp in ds.measured.items():
         c = COLORS.get(key, "k")
@@ -125,7 +125,7 @@ def slanted_step(ds: DesignSet, path: Path) -> Path:
         a1.plot(resp.t, np.degrees(resp.roll_to_ground), color=c, label=f"{LABELS.get(key, key)}: {settle}")
         a2.plot(resp.t, resp.actuator_position, color=c)
         if resp.power is not None:
-            a3.plot(resp.t, resp.power, color=c, label=f"{LABELS.get(key, key)}: peak {m.peak_power:.0f} W"
+            a3.plot(resp.t, resp.power, color=c, label=f"{LABELS.get(key, key)}: peak {m.peak_power:.2g} W"
                     if math.isfinite(m.peak_power) else LABELS.get(key, key))
     tol = math.degrees(sc.tolerance)
     a1.axhspan(-tol, tol, color="tab:green", alpha=0.15, label=f"±{tol:.1f}° of the slope")
@@ -139,8 +139,8 @@ def slanted_step(ds: DesignSet, path: Path) -> Path:
     a2.set_ylabel(f"actuator [{act.unit}]")
     a3.set_ylabel("actuator power [W]")
     a3.set_xlabel("time [s]")
-    a1.set_title(f"Slanted step: frame and field roll {math.degrees(sc.amplitude):.1f}° over {sc.ramp_time:g} s, "
-                 f"{ds.plant.name}\n(actuator limited in stroke, speed and power; measurement noise)", fontsize=10)
+    a1.set_title(f"Slanted step: frame and field roll {math.degrees(sc.amplitude):.2f}° over {sc.ramp_time:g} s, "
+                 f"{ds.plant.name}\n(measured by the {ds.evaluator or 'linear plant'})", fontsize=10)
     a1.legend(fontsize=8, loc="lower right")
     a3.legend(fontsize=8, loc="upper right")
     for a in (a1, a2, a3):
@@ -152,24 +152,33 @@ def slanted_step(ds: DesignSet, path: Path) -> Path:
 
 
 def transmissibility_plot(ds: DesignSet, path: Path) -> Path:
+    """Tractor-roll transmissibility (the frame rolling about the ground): on a flat field (S θ/φ) and on
+    the shaker of the paper's Fig. 10 (the ground rolling with the frame: S θ/φ + T), beside the passive
+    suspension's; the band where the passive suspension is to filter shaded."""
     plt = _pyplot()
     plant = ds.plant
     wp, _ = plant.resonance()
     omega = np.geomspace(wp / 20, 0.5 * math.pi / plant.period, 800)
     f = omega / (2 * math.pi)
-    fig, ax = plt.subplots(figsize=(7.5, 5.0))
-    ax.loglog(f, transmissibility(None, plant, omega), color=COLORS["passive"], label=LABELS["passive"])
-    if plant.theta_phi_with_dampers is not None:
-        ax.loglog(f, transmissibility(None, plant, omega, dampers=True), color=COLORS["passive_with_dampers"],
-                  label=LABELS["passive_with_dampers"])
-    for kind, result in ds.results.items():
-        ax.loglog(f, transmissibility(result.design, plant, omega), color=COLORS[kind], label=LABELS[kind])
-    ax.axvline(wp / (2 * math.pi), color="0.5", ls="--", lw=1, label="suspension resonance")
-    ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel("|boom roll / tractor roll|")
-    ax.set_title(f"Tractor-roll transmissibility, {plant.name} (flat field)", fontsize=10)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11.0, 4.8), sharey=True)
+    for ax, shaker in ((a1, False), (a2, True)):
+        ax.loglog(f, transmissibility(None, plant, omega), color=COLORS["passive"], lw=2, label=LABELS["passive"])
+        if plant.theta_phi_with_dampers is not None:
+            ax.loglog(f, transmissibility(None, plant, omega, dampers=True), color=COLORS["passive_with_dampers"],
+                      label=LABELS["passive_with_dampers"])
+        for kind, result in ds.results.items():
+            ax.loglog(f, transmissibility(result.design, plant, omega, ground_follows_frame=shaker),
+                      color=COLORS[kind], label=LABELS[kind] + (" (default)" if kind == ds.default else ""))
+        ax.axvline(wp / (2 * math.pi), color="0.5", ls="--", lw=1, label="suspension resonance")
+        ax.axvspan(ds.options.above_resonance * wp / (2 * math.pi), f[-1], color="0.9", zorder=0,
+                   label="left to the passive suspension")
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_title("flat field: |S θ/φ|" if not shaker else "shaker, ground rolling with the frame: |S θ/φ + T|",
+                     fontsize=10)
+        ax.grid(alpha=0.3, which="both")
+    a1.set_ylabel("|boom roll / tractor frame roll|")
+    a2.legend(fontsize=8, loc="lower left")
+    fig.suptitle(f"Tractor-roll transmissibility, {plant.name} (frame rolling about the ground)", fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
