@@ -134,3 +134,23 @@ def test_accumulator_adds_a_pole_at_one():
     w = np.array([0.3, 2.0])
     z = np.exp(1j * w * 0.1)
     np.testing.assert_allclose(d.freqresp(w), inc.freqresp(w) / (1 - 1 / z), rtol=1e-12)
+
+
+def test_an_undamped_pole_on_the_frequency_grid_does_not_break_the_margins(lab, lead):
+    """The paper's pendulum has no damping: its sampled poles sit on the unit circle, and the margins'
+    search can land on them exactly. The response there is unbounded, not an error, and the loop's
+    margins come out."""
+    w0 = 2.0
+    T = 0.02
+    A = np.array([[math.cos(w0 * T), -math.sin(w0 * T)], [math.sin(w0 * T), math.cos(w0 * T)]])
+    ss = DiscreteSS(A, np.array([[1.0], [0.0]]), np.array([[0.0, 1.0]]), np.zeros((1, 1)), T)
+    h = ss.freqresp(np.array([w0, 1.0]))
+    assert np.all(np.isfinite(h)) and abs(h[0]) > 1e6 * abs(h[1])
+    from dataclasses import replace
+
+    undamped = replace(lab, theta_u=Rational(lab.theta_u.num[:1] + (0.0,) + lab.theta_u.num[2:],
+                                             lab.theta_u.den[:1] + (0.0,) + lab.theta_u.den[2:]))
+    design = paper_lead_design(undamped, 2.0, 0.35 * lab.resonance()[0], 0.5, 8 * lab.resonance()[0],
+                               4 * lab.resonance()[0])
+    m = margins(design.controller(), sample_plant(undamped))
+    assert math.isfinite(m.phase_margin_deg) and math.isfinite(m.crossover)

@@ -2,17 +2,24 @@
 
 Modules (import what you need; nothing heavy is imported here):
 
-- `plant`:     `Plant` (θ/u, θ/φ, actuator-force models, `ActuatorLimits`, loop rate, delay, noise);
+- `plant`:     `Plant` (θ/u, θ/φ of the frame rolling about the ground, actuator-force models,
+               `ActuatorLimits`, loop rate, delay, sensor noise and ping rate, rest position, sensor range);
                `Plant.from_coefficients`, `plant_from_model_file` (identified model YAML),
-               `plant_from_preset` (boom_slope.models, when present)
+               `plant_from_suspension` (boom_slope.models), `plant_from_preset` (the preset in the
+               simulator's loop: `boom_slope.sim.compose.design_plant`)
 - `reference`: plants of known structure: `paper_pendulum_plant()`, `lab_cable_plant()`,
                `EquivalentPendulum` (the Lagrangian model behind them)
 - `design`:    `design_paper_lead`, `design_lqg`, `design_all` -> `DesignSet` (both designs, analysed,
-               measured, and the default); `Analyzer`, `LoopAnalysis`, `transmissibility`
+               measured, and the default); `DesignOptions` (the requirements), `Analyzer`, `LoopAnalysis`,
+               `bounds` (what bound a design), `transmissibility`
+- `simulated`: `SimulatorEvaluator` (designs measured in boom_slope.sim), `design_machine` (the default
+               design of a preset: what `boom-slope design` writes and `boom-slope simulate` runs),
+               `scorecard` (a design and the passive machine on the named scenarios)
 - `runtime`:   `SlopeController.step(t, RollEstimate, actuator_position) -> ActuatorCommand` (+ `.status`),
                `IncrementFilter` (second-order sections), `ControllerSettings`, mode constants
 - `evaluate`:  `LinearPlantEvaluator.slanted_step(...)` (the runtime against the linear plant with stroke,
-               speed and power limits), `SlantedStep`, `StepMetrics`; the `Evaluator` protocol
+               speed and power limits: the fast check inside the design loop), `SlantedStep`,
+               `StepMetrics`; the `Evaluator` protocol
 - `params`:    the slope_controller node's `SPECS`, `validate_values` (refuses unstable changes),
                `design_parameters` / `write_param_file` (what `boom-slope design -o` writes)
 - `lti`:       the sampled-loop toolkit (state space: poles, margins, lifted simulation, sections)
