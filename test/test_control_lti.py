@@ -148,8 +148,8 @@ def test_an_undamped_pole_on_the_frequency_grid_does_not_break_the_margins(lab, 
     assert np.all(np.isfinite(h)) and abs(h[0]) > 1e6 * abs(h[1])
     from dataclasses import replace
 
-    undamped = replace(lab, theta_u=Rational(lab.theta_u.num[:1] + (0.0,) + lab.theta_u.num[2:],
-                                             lab.theta_u.den[:1] + (0.0,) + lab.theta_u.den[2:]))
+    undamped = replace(lab, theta_u=Rational((*lab.theta_u.num[:1], 0.0, *lab.theta_u.num[2:]),
+                                             (*lab.theta_u.den[:1], 0.0, *lab.theta_u.den[2:])))
     design = paper_lead_design(undamped, 2.0, 0.35 * lab.resonance()[0], 0.5, 8 * lab.resonance()[0],
                                4 * lab.resonance()[0])
     m = margins(design.controller(), sample_plant(undamped))
