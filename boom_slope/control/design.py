@@ -591,9 +591,9 @@ def design_paper_lead(plant: Plant, options: DesignOptions | None = None,
             pz, ps, zeta = analyzer.poles(base, g)
             if not np.all(np.abs(pz) < 1.0 - 1e-12):
                 continue
-            dominant, minimum, _ = _dominant(ps, zeta, analyzer.bandwidth)
+            dominant, minimum, slowest = _dominant(ps, zeta, analyzer.bandwidth)
             if minimum >= floor - 1e-9:
-                points.append((dominant, g))
+                points.append((dominant, g, slowest))
         # noise, ground-tilt following and |S| above the resonance grow with the gain: the admissible
         # part of the locus ends at the largest gain that meets them (bisection)
         lo, hi = 0, len(points)
@@ -604,7 +604,7 @@ def design_paper_lead(plant: Plant, options: DesignOptions | None = None,
                 lo = mid + 1
             else:
                 hi = mid
-        loci.extend((dominant, g, wc_r, zc, p_r, wf) for dominant, g in points[:lo])
+        loci.extend((dominant, g, wc_r, zc, p_r, wf, slowest) for dominant, g, slowest in points[:lo])
         if lo < len(points):  # what ends this locus (counted once per placement)
             g = points[lo][1]
             _tally(cut, analyzer.frequency_refusal(DiscreteSS(base.A, base.B, g * base.C, g * base.D, base.period))
@@ -613,9 +613,16 @@ def design_paper_lead(plant: Plant, options: DesignOptions | None = None,
     refused: dict[str, int] = {f"locus ends: {k}": v for k, v in cut.items()}
     accepted: list[tuple[float, float, ControllerDesign, LoopAnalysis]] = []
     env = options.paper_envelope_amplitude
-    for checked, (dominant, g, wc_r, zc, p_r, wf) in enumerate(loci):
+    # a closed-loop pole that decays by less than tolerance / step over most of the horizon cannot let
+    # the design step settle (checked before simulating it)
+    settle_rate = math.log(abs(analyzer.step.amplitude) / analyzer.step.tolerance) / (0.8 * analyzer.horizon) \
+        if abs(analyzer.step.amplitude) > analyzer.step.tolerance else 0.0
+    for checked, (dominant, g, wc_r, zc, p_r, wf, slowest) in enumerate(loci):
         if (accepted and dominant < accepted[0][0] - 0.02) or len(accepted) >= 12 or checked >= 3000:
             break
+        if slowest < settle_rate:
+            _tally(refused, f"design step not settled within {analyzer.horizon:.0f} s (a closed-loop pole too slow)")
+            continue
         design = paper_lead_design(plant, g, wc_r * wp, zc, p_r * wp, wf)
         reason = analyzer.screen(design, env)
         if reason is None:
