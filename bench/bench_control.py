@@ -74,8 +74,10 @@ def bench(name: str, pendulum_power: float, scenarios: bool) -> None:
     print(f"{name}.evaluator: {ds.evaluator}")
     print(f"{name}.design_step_deg: {math.degrees(abs(ds.step.amplitude)):.2f}" +
           (f" ({ds.step_bound})" if ds.step_bound else ""))
-    rows = {"passive": (zeta, ds.measured["passive"]),
-            "passive_with_dampers": (dampers_damping(machine), ds.measured["passive_with_dampers"])}
+    rows = {}
+    if "passive" in ds.measured:
+        rows["passive"] = (zeta, ds.measured["passive"])
+        rows["passive_with_dampers"] = (dampers_damping(machine), ds.measured["passive_with_dampers"])
     if "paper_lead" in ds.results:
         rows["paper_style"] = (ds.results["paper_lead"].analysis.dominant_damping, ds.measured["paper_lead"])
     rows["best"] = (ds.results[ds.default].analysis.dominant_damping, ds.measured[ds.default])
@@ -85,8 +87,8 @@ def bench(name: str, pendulum_power: float, scenarios: bool) -> None:
         print(f"{name}.{row}.settling_time_s: {fmt(m.settling_time, 2)}")
         print(f"{name}.{row}.overshoot_pct: {100 * m.overshoot:.1f}")
         print(f"{name}.{row}.peak_power_w: {fmt(m.peak_power, 1)}")
-        extra = response.extra
-        if extra.get("travel_needed"):
+        extra = getattr(response, "extra", {}) or {}
+        if extra.get("travel_needed") and "actuator_travel" in extra:
             print(f"{name}.{row}.commanded_travel_over_needed: {extra['travel'] / extra['travel_needed']:.2f}")
             print(f"{name}.{row}.actuator_travel_over_needed: {extra['actuator_travel'] / extra['travel_needed']:.2f}")
     print(f"{name}.best.design: {ds.default}")
@@ -110,6 +112,10 @@ def bench(name: str, pendulum_power: float, scenarios: bool) -> None:
                "best": ds.design()}
     cards = {row: scorecard(machine, plant, d.increment_filter()) for row, d in designs.items() if d is not None}
     for i, scenario in enumerate(SCENARIOS):
+        for row, card in cards.items():
+            for variant, figures in (("passive", card[i].passive), (row, card[i].controller)):
+                if "failed" in figures:
+                    print(f"{name}.{scenario}.{variant}.failed: {figures['failed']}")
         for key in SCENARIO_FIGURES[scenario]:
             values = {"passive": next(iter(cards.values()))[i].passive.get(key, math.nan)}
             values.update({row: card[i].controller.get(key, math.nan) for row, card in cards.items()})

@@ -141,6 +141,9 @@ def run(args: argparse.Namespace) -> int:
         chosen = ds.design(None if args.design == "best" else args.design)
     except DesignError as exc:
         raise CommandError(str(exc)) from exc
+    except (ArithmeticError, ValueError) as exc:  # the simulator could not run the machine
+        raise CommandError(f"{args.model}: measuring the designs in the simulator failed ({type(exc).__name__}: "
+                           f"{exc}); --linear measures them on the linear plant") from exc
     values = complete_values(design_parameters(chosen))
     reason = validate_values(values)
     if reason is not None:  # the node would refuse it: say so now rather than at start-up

@@ -948,6 +948,21 @@ def better(a, b) -> bool:
     return a.key() < b.key()
 
 
+def _measure(plant: Plant, results: dict[str, DesignResult], evaluator, step: SlantedStep, horizon: float,
+             measure_passive: bool) -> dict[str, Any]:
+    from boom_slope.control.evaluate import LinearPlantEvaluator
+
+    measured: dict[str, Any] = {}
+    linear = isinstance(evaluator, LinearPlantEvaluator)
+    if measure_passive and (plant.theta_phi is not None or not linear):
+        measured["passive"] = evaluator.slanted_step(plant, None, None, step, horizon)
+        if plant.theta_phi_with_dampers is not None or not linear:
+            measured["passive_with_dampers"] = evaluator.slanted_step(plant, None, None, step, horizon, dampers=True)
+    for kind, result in results.items():
+        measured[kind] = evaluator.slanted_step(plant, result.design.increment_filter(), None, step, horizon)
+    return measured
+
+
 def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=None,
                kinds: tuple[str, ...] = DESIGN_KINDS, measure_passive: bool = True) -> DesignSet:
     """Both designs for a plant, each measured on the design step by `evaluator` (default
@@ -971,19 +986,20 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
     if not results:
         raise DesignError("; ".join(failures.values()))
     step = analyzer.step
-    measured: dict[str, Any] = {}
-    linear = isinstance(evaluator, LinearPlantEvaluator)
-    if measure_passive and (plant.theta_phi is not None or not linear):
-        measured["passive"] = evaluator.slanted_step(plant, None, None, step, analyzer.horizon)
-        if plant.theta_phi_with_dampers is not None or not linear:
-            measured["passive_with_dampers"] = evaluator.slanted_step(plant, None, None, step, analyzer.horizon,
-                                                                      dampers=True)
-    for kind, result in results.items():
-        measured[kind] = evaluator.slanted_step(plant, result.design.increment_filter(), None, step,
-                                                analyzer.horizon)
+    name = getattr(evaluator, "name", type(evaluator).__name__)
+    try:
+        measured = _measure(plant, results, evaluator, step, analyzer.horizon, measure_passive)
+        note = ""
+    except (ArithmeticError, ValueError) as exc:
+        if isinstance(evaluator, LinearPlantEvaluator):
+            raise
+        # the simulator failed on one of them: all measured again on the linear plant, and said so
+        note = f" (the {name} failed: {type(exc).__name__}: {exc}; measured on the linear plant instead)"
+        evaluator = LinearPlantEvaluator()
+        name = evaluator.name
+        measured = _measure(plant, results, evaluator, step, analyzer.horizon, measure_passive)
     scores = {kind: score(r, measured[kind], step.tolerance) for kind, r in results.items()}
     default = min(results, key=lambda kind: scores[kind].key())
-    name = getattr(evaluator, "name", type(evaluator).__name__)
-    choice = "; ".join(f"{kind}: {scores[kind].describe()}" for kind in results)
+    choice = "; ".join(f"{kind}: {scores[kind].describe()}" for kind in results) + note
     return DesignSet(plant, options, analyzer.horizon, results, failures, measured, default, evaluator=name,
                      step=step, step_bound=analyzer.step_bound, choice=f"measured by the {name}: {choice}")

@@ -141,7 +141,7 @@ def design_machine(machine, plant=None, options=None, seed: int | None = None, m
     if key not in _DESIGNS:
         _DESIGNS[key] = design_all(plant, options, evaluator=evaluator, measure_passive=measure_passive)
     ds = _DESIGNS[key]
-    if measure_passive and "passive" not in ds.measured:
+    if measure_passive and "passive" not in ds.measured and "simulator" in ds.evaluator:
         ds.measured["passive"] = evaluator.slanted_step(plant, None, None, ds.step, ds.horizon)
         ds.measured["passive_with_dampers"] = evaluator.slanted_step(plant, None, None, ds.step, ds.horizon,
                                                                      dampers=True)
@@ -248,10 +248,13 @@ def scorecard(machine, plant, design: IncrementFilter, scenarios=SCENARIOS, dura
         sc = load_scenario(name)
         if durations and name in durations:
             sc = sc.with_(duration=durations[name])
-        controlled = evaluator.run(sc, plant, design, seed=seed)
-        passive = evaluator.run(sc, plant, None, seed=seed)
         hz = wp / (2 * math.pi)
-        out.append(Score(name, scenario_metrics(controlled, plant.rest_position, hz),
-                         scenario_metrics(passive, plant.rest_position, hz),
-                         {"controller": controlled, "passive": passive}))
+        runs, figures = {}, {}
+        for variant, d in (("controller", design), ("passive", None)):
+            try:
+                runs[variant] = evaluator.run(sc, plant, d, seed=seed)
+                figures[variant] = scenario_metrics(runs[variant], plant.rest_position, hz)
+            except (ArithmeticError, ValueError) as exc:  # the simulator could not run it: say so
+                figures[variant] = {"failed": f"{type(exc).__name__}: {exc}"}
+        out.append(Score(name, figures["controller"], figures["passive"], runs))
     return out
