@@ -77,6 +77,7 @@ def bench(name: str, pendulum_power: float, scenarios: bool) -> None:
     rows = {}
     if "passive" in ds.measured:
         rows["passive"] = (zeta, ds.measured["passive"])
+    if "passive_with_dampers" in ds.measured:
         rows["passive_with_dampers"] = (dampers_damping(machine), ds.measured["passive_with_dampers"])
     if "paper_lead" in ds.results:
         rows["paper_style"] = (ds.results["paper_lead"].analysis.dominant_damping, ds.measured["paper_lead"])

@@ -54,6 +54,27 @@ def test_the_default_is_chosen_by_measuring_both_designs_in_the_simulator(lab, l
     assert controller.controller.design.sos == ds.design().increment_filter().sos
 
 
+def test_boom_slope_design_writes_the_default_the_simulator_runs(lab_designs, tmp_path, capsys):
+    import argparse
+
+    from boom_slope.commands import design as command
+    from boom_slope.control.params import read_param_file
+
+    parser = argparse.ArgumentParser()
+    command.add_arguments(parser)
+    out = tmp_path / "lab.yaml"
+    assert command.run(parser.parse_args(["lab_cable", "-o", str(out)])) == 0
+    values = read_param_file(out)
+    expected = design_parameters(lab_designs.design())
+    assert values["design.increment_sos"] == pytest.approx(expected["design.increment_sos"], rel=1e-12)
+    assert values["design.kind"] == lab_designs.default
+    for key in ("limits.position_min", "limits.position_max", "limits.max_velocity", "plant.delay", "loop_rate"):
+        assert values[key] == pytest.approx(expected[key]), key
+    header = [line for line in out.read_text().splitlines() if line.startswith("#")]
+    assert any("in-process simulator" in line and "settles in" in line for line in header)
+    assert f"chosen: {lab_designs.default}" in capsys.readouterr().out
+
+
 def test_slanted_step_ends_parallel_to_the_field_without_chatter(lab, lab_designs):
     ds = lab_designs
     best = ds.measured[ds.default]

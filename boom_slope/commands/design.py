@@ -75,7 +75,7 @@ def load_plant(model: str, args: argparse.Namespace | None = None):
             preset = _model_preset(path)
             return plant, (load_machine(preset) if preset else None)
         machine = load_machine(model)
-        return design_plant(machine, name=Path(model).stem, source=f"preset {model}"), machine
+        return design_plant(machine), machine  # the plant the simulator's controller variant designs for
     except PlantError as exc:
         raise CommandError(str(exc)) from exc
     except (ParameterError, ValueError) as exc:
