@@ -223,6 +223,7 @@ line_bytes = st.lists(st.one_of(st.sampled_from([0xAA, 11, 0xC0, 0xE5, 0xB3, 0xF
                                 st.integers(0, 255)), max_size=60).map(bytes)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(line_bytes, st.sampled_from(PROTOCOLS))
 def test_fuzz_device_decoder(stream, protocol):
@@ -236,6 +237,7 @@ def test_fuzz_device_decoder(stream, protocol):
     assert len(answer) <= 15 * (len(stream) // 2 + 1)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(line_bytes, st.lists(st.sampled_from(["vars", "errors"]), min_size=1, max_size=3))
 def test_fuzz_host_decoder(stream, reads):
@@ -285,6 +287,7 @@ def mutated_answers(draw):
     return host, bytes(mutate(draw, answer, mutations)), mutations, device, 2 * reads
 
 
+@pytest.mark.slow
 @FUZZ
 @given(mutated_answers())
 def test_fuzz_host_with_mutated_device_answers(case):
@@ -325,6 +328,7 @@ def mutated_commands(draw):
     return protocol, bytes(mutate(draw, bytearray(b"".join(packets)), mutations)), mutations
 
 
+@pytest.mark.slow
 @FUZZ
 @given(mutated_commands())
 def test_fuzz_device_with_mutated_host_commands(case):

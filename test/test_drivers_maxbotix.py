@@ -153,6 +153,7 @@ protocol_bytes = st.lists(st.one_of(st.sampled_from(list(b"R0123456789\r")), st.
 chunking = st.lists(st.integers(0, 12), max_size=8)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(protocol_bytes, chunking)
 def test_fuzz_random_streams(stream, chunks):
@@ -181,6 +182,7 @@ def mutated_streams(draw):
     return bytes(data), len(ranges), mutations
 
 
+@pytest.mark.slow
 @FUZZ
 @given(mutated_streams(), chunking)
 def test_fuzz_mutated_device_streams(case, chunks):

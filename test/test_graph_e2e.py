@@ -18,6 +18,8 @@ from boom_slope.analysis.report import simulator_metrics
 from boom_slope.msgdefs import typestore
 from boom_slope.sim.compose import simulate
 
+pytestmark = pytest.mark.slow  # whole graphs or long runs: deselected on CI's second Python
+
 DURATION = 25.0  # s of simulated time: the step, the settling, and a quiet tail
 EVERY_TOPIC = {
     "/boom/sim/state", "/boom/sim/ultrasonic/left/raw", "/boom/sim/ultrasonic/right/raw",

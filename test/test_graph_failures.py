@@ -9,10 +9,13 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 from rosgraph_harness import BIN, wait_until
 
 from boom_slope.analysis.bagio import read_topics
 from boom_slope.nodes.runtime import SENSOR_QOS, stamp_to_seconds
+
+pytestmark = pytest.mark.slow  # whole graphs or long runs: deselected on CI's second Python
 
 KILL_AT = 6.0  # s of simulated time
 

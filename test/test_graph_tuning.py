@@ -9,9 +9,12 @@ from __future__ import annotations
 import json
 import subprocess
 
+import pytest
 from rosgraph_harness import BIN, wait_until
 
 from boom_slope.nodes.runtime import SENSOR_QOS, stamp_to_seconds
+
+pytestmark = pytest.mark.slow  # whole graphs or long runs: deselected on CI's second Python
 
 CHANGE_AT = 12.0  # s of simulated time
 

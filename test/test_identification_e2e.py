@@ -54,6 +54,8 @@ from boom_slope.params import ParameterError
 from boom_slope.sim import compose
 from boom_slope.sim.scenario import load_scenario, scenario_from_mapping
 
+pytestmark = pytest.mark.slow  # whole graphs or long runs: deselected on CI's second Python
+
 K = 3.0
 PRESET = "lab_cable"
 
