@@ -39,14 +39,15 @@ def _slope(points: list[tuple[float, float]]) -> float:
 
 
 class ReferenceRollEstimator(RollEstimator):
-    def update(self, side: str, range_m: float, stamp: float) -> bool:
+    def update(self, side: str, range_m: float, stamp: float, min_range: float | None = None) -> bool:
         """A range sample (metres, or a REP 117 code) of side 'left' or 'right' taken at `stamp`.
-        Returns True when it was accepted."""
+        Returns True when it was accepted. (min_range, a too-close code's value: added later, as in
+        the fast loop, so that both answer the same question.)"""
         try:
             filt = self.sides[side]
         except KeyError:
             raise ValueError(f"side must be 'left' or 'right', got {side!r}") from None
-        accepted = filt.update(float(range_m), float(stamp))
+        accepted = filt.update(float(range_m), float(stamp), min_range)
         if accepted:
             self._add_pair()
         return accepted
@@ -274,6 +275,8 @@ class ReferenceClosedLoop(ClosedLoop):
         nan = math.nan
         range_drivers = [self.range_drivers[side] for side in SIDES]
         frames = [self.sensors[side].frame for side in SIDES]
+        min_range_of = {side: getattr(self.range_drivers[side], "min_range", None) or self.sensors[side].min_range
+                        for side in SIDES}  # added with the too-close change, as in the fast loop
 
         for k in range(n + 1):
             t = k * h
@@ -290,7 +293,7 @@ class ReferenceClosedLoop(ClosedLoop):
                         append(value)
             while ranges and ranges[0][0] <= k:
                 _, side, value, stamp = ranges.popleft()
-                estimator.update(side, value, stamp)
+                estimator.update(side, value, stamp, min_range_of[side])
             while states and states[0][0] <= k:
                 feedback_position = states.popleft()[1]
             while commands and commands[0][0] <= k:

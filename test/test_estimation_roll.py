@@ -118,6 +118,40 @@ def test_rep117_codes_are_dropouts_and_coast():
     assert (c["no_echo"], c["too_close"], c["invalid"]) == (1, 1, 1)
 
 
+def test_too_close_with_the_sensors_min_range_is_an_upper_bound_that_keeps_steering():
+    """A tip sinking below the sensor's minimum range: without min_range the side goes stale (the
+    controller would HOLD with the tip on the soil); with it the estimate stays valid at the bound,
+    and roll_to_ground says which way to lift."""
+    cfg = RollEstimatorConfig(timeout=0.5)
+    baseline = cfg.y_left - cfg.y_right
+    descent = [0.60 - 0.05 * i for i in range(7)]  # left tip down to 0.30 m at 0.5 m/s
+    for min_range, expect_valid in ((None, False), (0.3, True)):
+        est = RollEstimator(cfg)
+        t = feed_pairs(est, descent, [0.8] * len(descent))
+        for _ in range(10):  # 1 s of too-close answers from the left sensor
+            t += 0.1
+            est.update("left", -math.inf, t, min_range)
+            est.update("right", 0.8, t)
+        e = est.estimate(t)
+        assert est.counters()["left"]["too_close"] == 10
+        assert e.valid is expect_valid, (min_range, e.status)
+        if expect_valid:
+            assert e.status == STATUS_OK
+            assert e.height_left == pytest.approx(0.3)
+            # left tip down: negative roll to ground, at most what the bound says
+            assert e.roll_to_ground == pytest.approx(math.atan2(0.3 - 0.8, baseline))
+
+
+def test_too_close_far_from_the_track_goes_through_the_gate():
+    """A false too-close (an echo off a leaf) from a boom 1 m up is an outlier like any other."""
+    est = RollEstimator()
+    t = feed_pairs(est, [1.0] * 5, [1.0] * 5)
+    t += 0.1
+    assert not est.update("left", -math.inf, t, 0.3)
+    assert est.counters()["left"]["rejected"] == 1
+    assert est.estimate(t).height_left == pytest.approx(1.0)
+
+
 def test_skewed_pairs_coast():
     est = RollEstimator(RollEstimatorConfig(max_pair_age=0.05))
     t = feed_pairs(est, [0.8] * 5, [0.7] * 5, skew=0.06)

@@ -108,7 +108,7 @@ def test_plug_in_estimator_and_controller_are_used():
         def __init__(self):
             self.updates = 0
 
-        def update(self, side, range_m, stamp):
+        def update(self, side, range_m, stamp, min_range=None):
             self.updates += 1
             return True
 

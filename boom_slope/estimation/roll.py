@@ -8,7 +8,11 @@ flat field this is exactly the boom's roll relative to the field plane.
 
 What the estimator does with the samples, per side:
 
-* REP 117 codes (+Inf no echo, -Inf too close, NaN invalid) are dropouts: counted, never used.
+* REP 117 codes: +Inf (no echo) and NaN (invalid) are dropouts: counted, never used. -Inf (too
+  close) is counted and, when the sensor's `min_range` comes with it (the Range message's field),
+  taken as a sample at min_range through the same gate: the side is at most that high, so a tip
+  near the soil still steers the controller (upwards) instead of putting it in HOLD, which would
+  leave the tip on the soil. Without a min_range it is a dropout.
 * Outlier gate (a control window), per side: a constant-velocity tracker (a Kalman filter with
   white-noise acceleration of `height_acceleration`) predicts where the next sample should be, so
   a swinging boom or a gap of lost samples is not taken for an outlier: the tolerance widens with
@@ -262,8 +266,8 @@ class SideFilter:
             return True
         return False
 
-    def update(self, range_m: float, stamp: float) -> bool:
-        """Returns True when the sample was accepted."""
+    def update(self, range_m: float, stamp: float, min_range: float | None = None) -> bool:
+        """Returns True when the sample was accepted. `min_range`: the sensor's, for a -Inf."""
         c = self.counters
         if self.last_input is not None and stamp < self.last_input:
             c.out_of_order += 1  # an old sample must not replace a newer one
@@ -278,7 +282,9 @@ class SideFilter:
             return False
         if range_m == -math.inf:
             c.too_close += 1
-            return False
+            if min_range is None or not math.isfinite(min_range):
+                return False
+            range_m = min_range  # an upper bound of the range, the best value there is
         height = range_m + self.offset
         cfg = self.config
         if self._t is None:
@@ -345,15 +351,16 @@ class RollEstimator:
         self._answer_key: tuple | None = None
         self._answer: RollEstimate | None = None
 
-    def update(self, side: str, range_m: float, stamp: float) -> bool:
-        """A range sample (metres, or a REP 117 code) of side 'left' or 'right' taken at `stamp`.
-        Returns True when it was accepted."""
+    def update(self, side: str, range_m: float, stamp: float, min_range: float | None = None) -> bool:
+        """A range sample (metres, or a REP 117 code) of side 'left' or 'right' taken at `stamp`;
+        `min_range` is the sensor's (sensor_msgs/Range.min_range), what a -Inf (too close) stands
+        for. Returns True when it was accepted."""
         try:
             filt = self.sides[side]
         except KeyError:
             raise ValueError(f"side must be 'left' or 'right', got {side!r}") from None
         self._version += 1  # even a refused sample changes counters and freshness
-        accepted = filt.update(float(range_m), float(stamp))
+        accepted = filt.update(float(range_m), float(stamp), min_range)
         if accepted:
             self._add_pair()
         return accepted

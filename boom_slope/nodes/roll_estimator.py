@@ -95,7 +95,7 @@ class RollEstimatorNode(Node):
         if math.isfinite(value) and not (msg.min_range <= value <= msg.max_range):
             self.out_of_limits[side] += 1
             value = math.nan
-        self.estimator.update(side, value, stamp_to_seconds(msg.header.stamp))
+        self.estimator.update(side, value, stamp_to_seconds(msg.header.stamp), float(msg.min_range))
         self._publish(now_seconds(self))
 
     def _on_imu(self, msg: Imu) -> None:

@@ -451,6 +451,9 @@ def settled_actuator(plant, ol: sig.OpenLoop) -> float:
 
     roll, ay, az = (float(ol.half[k][0]) for k in ("frame_roll", "frame_acc_y", "frame_acc_z"))
     slope = float(ol.steps["field_slope"][0])
+    # the search's answer must not depend on what the plant solved before (a controller designed in
+    # the simulator between the run's reset and here): from the drawn warm start, every time
+    plant.reset()
     guess = [plant.rest_state[0] + roll]
 
     def misalignment(u: float) -> float:

@@ -308,8 +308,8 @@ class RecordingEstimator:
         self.estimates: list[tuple] = []
         self.ranges: dict[str, list[tuple[float, float]]] = {"left": [], "right": []}
 
-    def update(self, side: str, range_m: float, stamp: float):
-        accepted = self.estimator.update(side, range_m, stamp)
+    def update(self, side: str, range_m: float, stamp: float, min_range: float | None = None):
+        accepted = self.estimator.update(side, range_m, stamp, min_range)
         self.ranges[side].append((float(stamp), float(range_m)))
         e = self.estimator.estimate(stamp)
         self.estimates.append(tuple(float(getattr(e, name)) for name in ESTIMATE_FIELDS))

@@ -133,6 +133,9 @@ class ClosedLoop:
         nan = math.nan
         range_drivers = [self.range_drivers[side] for side in SIDES]
         frames = [self.sensors[side].frame for side in SIDES]
+        # what a too-close code stands for: the driver's min_range, as on sensor_msgs/Range
+        min_range_of = {side: getattr(self.range_drivers[side], "min_range", None) or self.sensors[side].min_range
+                        for side in SIDES}
         # bound once: what runs every step
         update_estimator, estimate_at, controller_step = estimator.update, estimator.estimate, controller.step
         driver_command, driver_feedback, driver_step = driver.command, driver.feedback, driver.step
@@ -157,7 +160,7 @@ class ClosedLoop:
             if next_range <= k:
                 while ranges and ranges[0][0] <= k:
                     _, side, value, stamp = ranges.popleft()
-                    update_estimator(side, value, stamp)
+                    update_estimator(side, value, stamp, min_range_of[side])
                 next_range = ranges[0][0] if ranges else never
             if next_state <= k:
                 while states and states[0][0] <= k:

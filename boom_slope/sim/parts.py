@@ -101,6 +101,7 @@ class UltrasonicDriverCore:
     def __init__(self, core):
         self.core = core
         self.byte_time = core.config.byte_time
+        self.min_range = core.config.min_range  # what the node puts in sensor_msgs/Range.min_range
 
     def receive(self, reported: float, frame: bytes, t: float) -> list[tuple[float, float]]:
         # `t` is when the frame has left the sensor: its first byte arrived a frame's time earlier
