@@ -222,6 +222,12 @@ def main() -> int:
     print(f"transport_p99_over_goal: {transport_p99 / goal:.2f}")
     print(f"end_to_end_p99_over_goal: {e2e_p99 / goal:.2f}")
     print(f"end_to_end_p99_minus_one_controller_period_over_goal: {(e2e_p99 - rate_period) / goal:.2f}")
+    ratio = e2e_p99 / goal
+    # the goal is on the end-to-end p99; a fixed-rate loop (the design is discretised at its
+    # rate) waits up to one period for its next tick, which the goal's hops do not count
+    print(f"goal_end_to_end_p99: {'met' if ratio <= 1.0 else 'missed'} ({ratio:.2f} of the goal; the loop's "
+          f"wait for its next tick alone is up to {rate_period / goal:.2f} of it)")
+    print(f"goal_transport_p99: {'met' if transport_p99 <= goal else 'missed'} ({transport_p99 / goal:.2f})")
     return 0
 
 

@@ -95,6 +95,14 @@ class ProbeNode:
     def wait_for_node(self, fqn: str, timeout: float = 10.0) -> None:
         wait_until(lambda: fqn in self.node_names(), timeout, f"node {fqn} in the graph")
 
+    def call(self, srv_type, name: str, request, timeout: float = 10.0):
+        """Call service `name` and return its response (fails the test when there is none)."""
+        client = self.node.create_client(srv_type, name)
+        assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
+        future = client.call_async(request)
+        wait_until(future.done, timeout, f"a reply from {name}")
+        return future.result()
+
     def subscribe(self, msg_type, topic: str, qos: Any = 10) -> list:
         """Collect every message on `topic` into the returned list."""
         received: list = []

@@ -4,10 +4,13 @@ unplug and replug, no device, and the stop on exit."""
 from __future__ import annotations
 
 import signal
+import time
 
 import pytest
 from boom_slope_msgs.msg import ActuatorCommand, ByteFrame
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_harness import wait_until
 from sensor_msgs.msg import JointState
@@ -85,6 +88,51 @@ def test_serial_position_command_moves_the_actuator_and_reports_its_state(jrk, p
     with jrk.lock:
         assert jrk.device.target == CAL.target(0.12)
         assert jrk.device.stats.protocol_errors == 0
+
+
+def test_lifecycle_without_autostart(jrk, probe, start_node):
+    """Under a lifecycle manager: configure opens the device (nothing published), activate publishes
+    and follows commands, deactivate holds the actuator where it is (commands are ignored), cleanup
+    switches the motor off."""
+    states = probe.subscribe(JointState, "/boom/actuator/state")
+    start_node("actuator_driver", "--ros-args", "-p", f"device:={jrk.path}", "-p", "autostart:=false")
+
+    def transition(transition_id):
+        return probe.call(ChangeState, f"{NODE}/change_state",
+                          ChangeState.Request(transition=Transition(id=transition_id)), TIMEOUT)
+
+    assert transition(Transition.TRANSITION_CONFIGURE).success
+    wait_until(lambda: jrk.device.stats.commands > 0, TIMEOUT, "the device opened and spoken to")
+    time.sleep(0.3)
+    assert states == []  # configured, not active
+    assert transition(Transition.TRANSITION_ACTIVATE).success
+    wait_until(lambda: len(states) >= 3, TIMEOUT, "joint states once active")
+    cmd = Commander(probe)
+    cmd.position(0.05)
+    wait_until(lambda: near(states, 0.05), TIMEOUT, "the actuator at 0.05 rad")
+    assert transition(Transition.TRANSITION_DEACTIVATE).success
+    cmd.position(0.15)  # an inactive driver must not follow it
+    time.sleep(0.5)
+    with jrk.lock:
+        # held where it was (within the 3 mrad the move was judged by), nowhere near 0.15 rad
+        assert CAL.target(0.044) <= jrk.device.target <= CAL.target(0.056), "deactivated, but the target moved"
+    assert transition(Transition.TRANSITION_CLEANUP).success
+    wait_until(lambda: not jrk.device.motor_enabled, TIMEOUT, "the motor off on cleanup")
+
+
+def test_wrong_baud_rate_is_diagnosed_and_nothing_moves(jrk, probe, start_node):
+    """The driver at 19200 baud, the Jrk at 9600: garbage both ways. Nothing is published, the
+    motor never runs, and the diagnosis names the baud rate."""
+    states = probe.subscribe(JointState, "/boom/actuator/state")
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+    start_node("actuator_driver", "--ros-args", "-p", f"device:={jrk.path}", "-p", "baudrate:=19200")
+    cmd = Commander(probe)
+    cmd.position(0.1)
+    status = wait_for_status(diagnostics, "device", lambda s: "baud rate (19200)" in s.message, "the diagnosis")
+    assert level(status) == ERROR
+    assert states == []
+    with jrk.lock:
+        assert not jrk.device.motor_enabled and jrk.device.target != CAL.target(0.1)
 
 
 def test_watchdog_holds_when_commands_stop_and_says_so(jrk, probe, start_node):

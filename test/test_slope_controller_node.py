@@ -79,11 +79,7 @@ class Machine:
 
 
 def call(probe, srv_type, name, request, timeout=10.0):
-    client = probe.node.create_client(srv_type, name)
-    assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
-    future = client.call_async(request)
-    wait_until(future.done, timeout, f"a reply from {name}")
-    return future.result()
+    return probe.call(srv_type, name, request, timeout)
 
 
 def set_mode(probe, mode):
@@ -157,10 +153,24 @@ def test_a_refused_parameter_changes_nothing_and_a_good_one_is_live(probe, start
     probe.wait_for_node(NODE, timeout=20.0)
     machine = Machine(probe, roll=0.01)
     wait_until(lambda: getattr(latest(machine.status), "mode", None) == ControllerStatus.MODE_AUTO, 15.0, "AUTO")
+    wait_until(lambda: len(machine.commands) > 30, 10.0, "commands in AUTO")
+    first = len(machine.commands)
     sos = np.array(design_values["design.increment_sos"]).reshape(-1, 6)
     sos[0, :3] *= 20.0
     result = set_param(probe, "design.increment_sos", [float(c) for c in sos.ravel()])
     assert not result.successful and "unstable" in result.reason
+    # the running filter was not touched: the commands go on as before, no step larger than twice
+    # the largest of the 25 before the refusal (the 20x gain, taken bumplessly, would have made
+    # every step 20x larger)
+    wait_until(lambda: len(machine.commands) > first + 25, 10.0, "commands after the refusal")
+    commands = list(machine.commands)
+
+    def position_steps(cs):
+        return np.abs(np.diff([c.position for c in cs if c.mode == ActuatorCommand.MODE_POSITION]))
+
+    before, after = position_steps(commands[first - 26:first]), position_steps(commands[first - 1:])
+    assert len(before) >= 10 and len(after) >= 10 and before.max() > 0.0  # moving, not saturated
+    assert after.max() <= 2.0 * before.max() + 1e-9, (before.max(), after.max())
     assert get_param(probe, "design.increment_sos") == pytest.approx(design_values["design.increment_sos"])
     result = set_param(probe, "sensitivity", 12.0)
     assert not result.successful and "sensitivity" in result.reason and "10" in result.reason  # rclpy: range

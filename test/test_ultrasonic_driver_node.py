@@ -48,11 +48,7 @@ def level(status: DiagnosticStatus) -> int:
 
 
 def call(probe, srv_type, name, request, timeout=TIMEOUT):
-    client = probe.node.create_client(srv_type, name)
-    assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
-    future = client.call_async(request)
-    wait_until(future.done, timeout, f"an answer from {name}")
-    return future.result()
+    return probe.call(srv_type, name, request, timeout)
 
 
 def set_parameter(probe, node, name, value):

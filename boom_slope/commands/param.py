@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 
 from boom_slope.commands import CommandError
 from boom_slope.topics import DEFAULT_NAMESPACE
@@ -43,6 +44,18 @@ def parse_value(text: str):
     return text if value is None else value
 
 
+def _graph_nodes(node, executor, patience: float) -> list[str]:
+    """The other nodes this client has discovered; on a loaded machine discovery can still be under
+    way when the wait for the services ends, so an empty graph is given `patience` more seconds."""
+    deadline = time.monotonic() + patience
+    while True:
+        names = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces()
+                       if n != "boom_slope_param_client")
+        if names or time.monotonic() >= deadline:
+            return names
+        executor.spin_once(timeout_sec=0.1)
+
+
 def run(args: argparse.Namespace) -> int:
     if args.action in ("get", "set") and not args.name:
         raise CommandError(f"'param {args.action}' needs a parameter NAME")
@@ -64,8 +77,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         client = AsyncParameterClient(node, target)
         if not client.wait_for_services(timeout_sec=args.timeout):
-            names = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces()
-                           if n != "boom_slope_param_client")
+            names = _graph_nodes(node, executor, min(2.0, args.timeout))
             raise CommandError(f"node {target} not found (no parameter services within {args.timeout:g} s); "
                                f"nodes in the graph: {', '.join(names) or 'none'}")
 
