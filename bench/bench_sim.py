@@ -165,7 +165,7 @@ def plot_costs(costs, budget: float, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8.0, 0.9 + 0.7 * len(costs)), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.0, 1.8 + 0.7 * len(costs)), layout="constrained")
     names = [c[0] for c in costs][::-1]
     plant = np.array([c[1] for c in costs][::-1])
     rest = np.array([c[2] for c in costs][::-1])
@@ -175,10 +175,11 @@ def plot_costs(costs, budget: float, path: str) -> None:
     for y, (p_, r_, factor) in enumerate(zip(plant, rest, [c[3] for c in costs][::-1])):
         ax.text(p_ + r_ + 0.5, y, f"{factor:.0f}x real time", va="center")
     ax.axvline(budget, color="k", ls="--", lw=1.2)
-    ax.text(budget, len(costs) - 0.45, f" goal 1000x: {budget:.0f} us a step", va="bottom")
+    ax.text(budget, -0.75, f" goal 1000x: {budget:.0f} us a step", va="bottom", fontsize=8)
+    ax.set_ylim(-0.8, len(costs) - 0.5)
     ax.set_xlabel("CPU time per 10 ms plant step [us]")
     ax.set_xlim(0, 1.3 * max(plant + rest))
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.25), fontsize=8, ncol=1)
     ax.set_title("In-process closed loop, hill_drive at 100 Hz: where a step's time goes")
     fig.savefig(path, dpi=120)
 
