@@ -7,9 +7,10 @@ their bytes arrive on ByteFrame topics), the roll estimator and the slope contro
 default design, in AUTO). This process plays the devices: it sends each sensor's MaxSonar frames at
 10 Hz, stamped when they leave, and the actuator's state at 25 Hz, and it receives the commands.
 Hops on the way: bench -> driver -> estimator -> controller -> bench (4). The controller is a sampled
-loop (its design assumes a fixed rate), so a command answers the newest estimate at the next tick:
-the latency is the transport (the hops) plus that wait, at most one period. The goal is checked on
-the transport part (p99 <= 2 x hops x raw p99), and the total is printed beside it.
+loop (its design assumes a fixed rate); with `command_on_estimate` (the default) it sends the next
+tick's command as soon as an estimate arrives, so the latency is the transport alone, not the
+transport plus a wait of up to a period. Goals: end-to-end p99 <= 2 x hops x raw p99, and the same
+for the transport part (the estimate's 3 hops, scaled to 4).
 
     .venv/bin/python bench/bench_graph.py [--seconds 20]
 """
@@ -221,12 +222,11 @@ def main() -> int:
     print(f"goal_p99_ms (2 x {HOPS} hops x raw p99): {goal * 1e3:.2f}")
     print(f"transport_p99_over_goal: {transport_p99 / goal:.2f}")
     print(f"end_to_end_p99_over_goal: {e2e_p99 / goal:.2f}")
-    print(f"end_to_end_p99_minus_one_controller_period_over_goal: {(e2e_p99 - rate_period) / goal:.2f}")
     ratio = e2e_p99 / goal
-    # the issue's goal is on the end-to-end p99; a fixed-rate loop (the design is discretised at its
-    # rate) waits up to one period for its next tick, which the goal's hops do not count
-    print(f"goal_end_to_end_p99: {'met' if ratio <= 1.0 else 'missed'} ({ratio:.2f} of the goal; the loop's "
-          f"wait for its next tick alone is up to {rate_period / goal:.2f} of it)")
+    # the goal is on the end-to-end p99: the controller answers an estimate at once (its
+    # command_on_estimate, the default) instead of at its next tick, up to a period later
+    print(f"goal_end_to_end_p99: {'met' if ratio <= 1.0 else 'missed'} ({ratio:.2f} of the goal; "
+          f"a wait for the loop's next tick would add up to {rate_period / goal:.2f} of it)")
     print(f"goal_transport_p99: {'met' if transport_p99 <= goal else 'missed'} ({transport_p99 / goal:.2f})")
     return 0
 

@@ -294,6 +294,11 @@ class ReferenceClosedLoop(ClosedLoop):
             while ranges and ranges[0][0] <= k:
                 _, side, value, stamp = ranges.popleft()
                 estimator.update(side, value, stamp, min_range_of[side])
+                if getattr(controller, "preview", None) is not None:  # added with command_on_estimate, as in the fast loop
+                    early = controller.preview(t, estimator.estimate(t), feedback_position)
+                    if early is not None:
+                        command = early
+                        commands.append((k + d_cmd, early))
             while states and states[0][0] <= k:
                 feedback_position = states.popleft()[1]
             while commands and commands[0][0] <= k:

@@ -307,3 +307,30 @@ def test_mode_and_command_constants_are_the_messages():
         assert (cls.MODE_OFF, cls.MODE_AUTO, cls.MODE_MANUAL, cls.MODE_HOLD) == (MODE_OFF, MODE_AUTO, MODE_MANUAL,
                                                                                  MODE_HOLD)
     assert (ActuatorCommandMsg.MODE_POSITION, ActuatorCommandMsg.MODE_HOLD) == (COMMAND_POSITION, COMMAND_HOLD)
+
+
+def test_preview_is_the_next_steps_command_and_changes_nothing(lead):
+    """command_on_estimate: what preview() gives at an estimate's arrival is what the tick one period
+    after the last step then computes, and the controller's state is as if it had not been asked."""
+    import copy
+
+    ctl = SlopeController(lead.increment_filter(), ControllerSettings(-1.0, 1.0, 0.5), mode=MODE_AUTO)
+    period = ctl.period
+    assert ctl.preview(0.0, RollEstimate(0.0, 0.02), 0.0) is None  # not running yet
+    t, position = 0.0, 0.0
+    for k in range(40):
+        t = k * period
+        position = ctl.step(t, RollEstimate(t, 0.02 * math.cos(0.3 * t)), position).position
+    twin = copy.deepcopy(ctl)
+    arrival = t + 0.4 * period
+    estimate = RollEstimate(arrival, 0.03)
+    early = ctl.preview(arrival, estimate, position)
+    assert early is not None and early.mode == COMMAND_POSITION
+    assert ctl.preview(arrival, estimate, position) == early  # asking twice: the same answer
+    assert ctl.step(t + period, estimate, position) == early
+    assert twin.step(t + period, estimate, position) == early  # the twin never saw a preview
+    assert ctl.status == twin.status
+    # not running: HOLD, or an estimate that would put it in HOLD, gives no preview
+    assert ctl.preview(t + 2 * period, RollEstimate(arrival, 0.03, valid=False), position) is None
+    ctl.request_mode(MODE_HOLD)
+    assert ctl.preview(t + 2 * period, estimate, position) is None

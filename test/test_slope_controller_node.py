@@ -184,6 +184,38 @@ def test_a_refused_parameter_changes_nothing_and_a_good_one_is_live(probe, start
     assert latest(machine.status).mode == ControllerStatus.MODE_AUTO
 
 
+def test_a_new_estimate_is_answered_without_waiting_for_the_tick(probe, start_node, design_file):
+    """command_on_estimate: the command an estimate causes leaves as the estimate arrives; switched
+    off, it waits for the 50 Hz tick (up to a period more)."""
+    import time
+
+    start_node("slope_controller", "--ros-args", "--params-file", str(design_file), "-p", "mode_on_start:=AUTO")
+    probe.wait_for_node(NODE, timeout=20.0)
+    machine = Machine(probe, roll=0.005)
+    arrivals: list[tuple[float, ActuatorCommand]] = []
+    probe.node.create_subscription(ActuatorCommand, "/boom/actuator/command",
+                                   lambda m: arrivals.append((time.time(), m)), 100)
+    wait_until(lambda: getattr(latest(machine.status), "mode", None) == ControllerStatus.MODE_AUTO, 15.0, "AUTO")
+
+    def median_delay(seconds=2.0):
+        start = len(arrivals)
+        time.sleep(seconds)
+        first: dict[tuple[int, int], float] = {}
+        for received, m in arrivals[start:]:
+            first.setdefault((m.header.stamp.sec, m.header.stamp.nanosec), received)
+        with machine.lock:
+            delays = [received - (sec + nsec * 1e-9) for (sec, nsec), received in first.items()
+                      if (sec, nsec) in machine.stamps]
+        assert len(delays) > 30
+        return float(np.median(delays))
+
+    on = median_delay()
+    assert set_param(probe, "command_on_estimate", False).successful
+    off = median_delay()
+    period = 1.0 / 50.0
+    assert on < 0.35 * period and on < 0.6 * off, (on, off)
+
+
 def test_without_a_design_auto_is_refused_and_the_actuator_held(probe, start_node):
     start_node("slope_controller")
     probe.wait_for_node(NODE, timeout=20.0)

@@ -30,6 +30,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("loop_rate", 50.0, "controller rate; the design's sampling rate", "Hz", 1.0, 1000.0,
               read_only=True),
     ParamSpec("mode_on_start", "OFF", "mode requested at start-up", choices=tuple(MODES_BY_NAME)),
+    ParamSpec("command_on_estimate", True, "also publish the next period's command as soon as a roll "
+              "estimate arrives (the same command the tick sends; a measurement does not wait for the tick)"),
     ParamSpec("sensitivity", 5.0, "operator sensitivity: 1 gentle .. 10 sharp, 5 = as designed "
               "(1.5 dB of loop gain a step)", "", 1.0, 10.0),
     ParamSpec("deadband", 0.0, "roll-to-ground errors smaller than this are not corrected", "rad", 0.0, 0.0873),

@@ -18,6 +18,12 @@ increments to the actuator target. That form is what makes the limits and the tr
   measured roll and moves to its goal (0 in AUTO, the tilt in MANUAL) at setpoint_rate;
 - bumpless parameter changes: the sensitivity scales the increments, not the position; a new
   filter starts in the steady state of the present error.
+
+`SlopeController.preview(t, estimate, actuator_position)` is the command the next period's step
+will give with this estimate, computed now and changing nothing: the node publishes it as soon as
+an estimate arrives, so a measurement's effect does not wait up to a period for the loop's tick
+(compute the output as soon as the measurement is in, update the state at the tick). The tick
+then sends the same command again, and the loop's dynamics are the sampled design's.
 """
 from __future__ import annotations
 
@@ -283,6 +289,24 @@ class SlopeController:
         if actuator_position is None or not math.isfinite(actuator_position):
             return "no actuator position"
         return ""
+
+    def preview(self, t: float, estimate: RollEstimate | None,
+                actuator_position: float | None) -> ActuatorCommand | None:
+        """The command the next step (one period after the last) will give with this estimate and
+        actuator position; None unless the loop is running (AUTO/MANUAL in effect) and would go on
+        running. Changes nothing: the state is the same before and after."""
+        if not self._running or self._last_t is None or self._requested not in (MODE_AUTO, MODE_MANUAL):
+            return None
+        t_next = max(t, self._last_t + self.period)
+        if self.hold_reason(t_next, estimate, actuator_position):
+            return None
+        saved = (self._target, self._setpoint, self._error, self._last_t, self._mode, self._reason,
+                 self.status, [list(section) for section in self._filter.state])
+        try:
+            return self.step(t_next, estimate, actuator_position)
+        finally:
+            (self._target, self._setpoint, self._error, self._last_t, self._mode, self._reason,
+             self.status, self._filter.state) = saved
 
     def step(self, t: float, estimate: RollEstimate | None, actuator_position: float | None) -> ActuatorCommand:
         """One loop period at time t (s) with the newest estimate (None: none yet) and the actuator's

@@ -1,5 +1,6 @@
 """`slope_controller`: roll/estimate + actuator/state -> actuator/command and controller/status at the
-loop rate; modes OFF/AUTO/MANUAL/HOLD through controller/set_mode.
+loop rate; modes OFF/AUTO/MANUAL/HOLD through controller/set_mode. With `command_on_estimate` (the
+default) a new estimate also sends the next period's command at once (SlopeController.preview).
 
 A thin adapter around boom_slope.control.runtime.SlopeController: messages in, plain values to the
 core, messages out. Parameters (boom_slope.control.params.SPECS) are validated on every change; a
@@ -88,6 +89,10 @@ class SlopeControllerNode(Node):
     def _on_estimate(self, msg: BoomRoll) -> None:
         self._estimate = RollEstimate(stamp_to_seconds(msg.header.stamp), float(msg.roll_to_ground), bool(msg.valid))
         self._estimate_stamp = msg.header.stamp
+        if self.params["command_on_estimate"]:
+            command = self.core.preview(now_seconds(self), self._estimate, self._actuator)
+            if command is not None:
+                self._publish_command(command)
 
     def _on_state(self, msg: JointState) -> None:
         if len(msg.position) and math.isfinite(msg.position[0]):
@@ -122,17 +127,7 @@ class SlopeControllerNode(Node):
         self._steps += 1
         if status.saturated_position or status.saturated_velocity:
             self._saturations += 1
-        cmd = ActuatorCommand()
-        if self._estimate is not None and self._estimate_stamp is not None and command.stamp == self._estimate.stamp:
-            cmd.header.stamp = self._estimate_stamp
-        else:
-            cmd.header.stamp = seconds_to_stamp(command.stamp)
-        cmd.header.frame_id = FRAME_BOOM
-        cmd.mode = ActuatorCommand.MODE_HOLD if command.mode == COMMAND_HOLD else ActuatorCommand.MODE_POSITION
-        cmd.position = float(command.position) if math.isfinite(command.position) else 0.0
-        cmd.velocity = float(command.velocity)
-        cmd.max_velocity = float(command.max_velocity)
-        self._cmd_pub.publish(cmd)
+        self._publish_command(command)
         msg = ControllerStatus()
         msg.header.stamp = seconds_to_stamp(t)
         msg.header.frame_id = FRAME_BOOM
@@ -147,6 +142,19 @@ class SlopeControllerNode(Node):
         msg.saturated_velocity = status.saturated_velocity
         self._status_pub.publish(msg)
         self._last_status = status
+
+    def _publish_command(self, command) -> None:
+        cmd = ActuatorCommand()
+        if self._estimate is not None and self._estimate_stamp is not None and command.stamp == self._estimate.stamp:
+            cmd.header.stamp = self._estimate_stamp  # the estimate's own stamp: latency is measured from it
+        else:
+            cmd.header.stamp = seconds_to_stamp(command.stamp)
+        cmd.header.frame_id = FRAME_BOOM
+        cmd.mode = ActuatorCommand.MODE_HOLD if command.mode == COMMAND_HOLD else ActuatorCommand.MODE_POSITION
+        cmd.position = float(command.position) if math.isfinite(command.position) else 0.0
+        cmd.velocity = float(command.velocity)
+        cmd.max_velocity = float(command.max_velocity)
+        self._cmd_pub.publish(cmd)
 
     def _diagnose(self):
         s = self._last_status

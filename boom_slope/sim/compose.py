@@ -373,6 +373,7 @@ class NamedController:
         self.controller = controller
         self.name = name
         self.step = controller.step
+        self.preview = controller.preview  # the node's command_on_estimate (its default)
 
 
 def controller_from_values(values: dict[str, Any], name: str) -> NamedController:

@@ -138,6 +138,7 @@ class ClosedLoop:
                         for side in SIDES}
         # bound once: what runs every step
         update_estimator, estimate_at, controller_step = estimator.update, estimator.estimate, controller.step
+        preview = getattr(controller, "preview", None)
         driver_command, driver_feedback, driver_step = driver.command, driver.feedback, driver.step
         target_counts = driver.target_counts
         set_feedback, set_target, device_update = device.set_feedback, device.set_target, device.update
@@ -161,6 +162,12 @@ class ClosedLoop:
                 while ranges and ranges[0][0] <= k:
                     _, side, value, stamp = ranges.popleft()
                     update_estimator(side, value, stamp, min_range_of[side])
+                    if preview is not None:  # the node's command_on_estimate: the next tick's command, now
+                        early = preview(t, estimate_at(t), feedback_position)
+                        if early is not None:
+                            command = early
+                            commands.append((k + d_cmd, early))
+                            next_command = commands[0][0]
                 next_range = ranges[0][0] if ranges else never
             if next_state <= k:
                 while states and states[0][0] <= k:
