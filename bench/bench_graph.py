@@ -142,7 +142,8 @@ def graph_latency(node, seconds: float, workdir: Path):
 
     node.create_subscription(ActuatorCommand, "/boom/actuator/command", on_command, RELIABLE_QOS)
     node.create_subscription(ControllerStatus, "/boom/controller/status",
-                             lambda m: statuses.append((stamp_s(m.header.stamp), m.loop_period)), RELIABLE_QOS)
+                             lambda m: statuses.append((stamp_s(m.header.stamp), m.loop_period, m.mode)),
+                             RELIABLE_QOS)
     node.create_subscription(BoomRoll, "/boom/roll/estimate",
                              lambda m: estimates.append(wall_now(node) - stamp_s(m.header.stamp)) if m.valid else None,
                              RELIABLE_QOS)
@@ -184,9 +185,14 @@ def graph_latency(node, seconds: float, workdir: Path):
                 p.wait(5)
             except subprocess.TimeoutExpired:
                 p.kill()
-    settled = sorted(first_command)[5:]  # after AUTO was asked for and the loop runs
+    # in AUTO only: before it (OFF, HOLD) a command holds the actuator and answers an estimate at the
+    # next tick, which is not the loop's latency
+    auto = [t for t, _p, mode in statuses if mode == ControllerStatus.MODE_AUTO]
+    if not auto:
+        raise RuntimeError("the controller never reached AUTO")
+    settled = [s for s in sorted(first_command) if s > auto[0] + 0.1]
     e2e = np.array([first_command[s] - s for s in settled])
-    periods = np.array([p for _t, p in statuses[10:] if p > 0])
+    periods = np.array([p for _t, p, _m in statuses[10:] if p > 0])
     return e2e, np.asarray(estimates[10:]), periods
 
 
