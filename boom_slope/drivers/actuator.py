@@ -33,6 +33,7 @@ from boom_slope.drivers.jrk import (
     Var,
     error_names,
 )
+from boom_slope.drivers.transport import LINK_PARAMS
 from boom_slope.params import ParamSpec
 
 MODE_POSITION = 0  # ActuatorCommand.MODE_POSITION
@@ -92,12 +93,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               choices=("motor_off", "hold")),
     ParamSpec("poll_rate", 200.0, "how often the serial port is read", unit="Hz", minimum=1.0,
               maximum=2000.0),
-    ParamSpec("reconnect_min_delay", 0.5, "first retry delay after the device is lost", unit="s",
-              minimum=0.01, maximum=60.0),
-    ParamSpec("reconnect_max_delay", 8.0, "longest retry delay (back-off doubles up to this)", unit="s",
-              minimum=0.01, maximum=600.0),
-    ParamSpec("autostart", True, "configure and activate at start-up, without a lifecycle manager",
-              read_only=True),
+    *LINK_PARAMS,
 )
 
 

@@ -18,12 +18,14 @@ import time
 from pathlib import Path
 
 from boom_slope.drivers.jrk import DEFAULT_DEVICE_NUMBER, JrkDevice, JrkSettings, ServoMotorModel
-from boom_slope.drivers.pty_port import PtyPort
+from boom_slope.drivers.pty_port import PtyEmulator, PtyPort
 
 
-class JrkEmulator:
+class JrkEmulator(PtyEmulator):
     """`device` (JrkDevice) + `motor` (ServoMotorModel) behind a pty, stepped every `period` s by a
     thread. Hold `lock` to read or change `device` and `motor` from another thread."""
+
+    thread_name = "jrk-emulator"
 
     def __init__(self, link: str | Path | None = None, baudrate: int = 9600,
                  device: JrkDevice | None = None, motor: ServoMotorModel | None = None,
@@ -35,32 +37,7 @@ class JrkEmulator:
         self.responding = True
         self.lock = threading.Lock()
         self.bytes_received = 0
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._t0 = time.monotonic()
-
-    @property
-    def path(self) -> str:
-        return self.port.path
-
-    def start(self) -> JrkEmulator:
-        self.port.plug()
-        self._t0 = time.monotonic()
-        self._thread = threading.Thread(target=self._run, name="jrk-emulator", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(2.0)
-        self.port.unplug()
-
-    def unplug(self) -> None:
-        self.port.unplug()
-
-    def replug(self) -> str:
-        return self.port.plug()
+        self._init_thread()
 
     def _run(self) -> None:
         last = time.monotonic() - self._t0

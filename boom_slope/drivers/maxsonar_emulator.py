@@ -20,12 +20,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 from boom_slope.drivers.maxbotix import MaxSonarDevice, MaxSonarSpec
-from boom_slope.drivers.pty_port import PtyPort
+from boom_slope.drivers.pty_port import PtyEmulator, PtyPort
 
 
-class MaxSonarEmulator:
+class MaxSonarEmulator(PtyEmulator):
     """Sends frames for `range_fn(t)` (metres, None = no target; t from the emulator's start) at
     `rate` Hz from a thread. `silent = True` models a powered sensor that sends nothing."""
+
+    thread_name = "maxsonar-emulator"
 
     def __init__(self, range_fn: Callable[[float], float | None], link: str | Path | None = None,
                  rate: float = 7.5, spec: MaxSonarSpec | None = None, noise: float = 0.0,
@@ -42,32 +44,7 @@ class MaxSonarEmulator:
         self.frames_sent = 0
         self.frames_corrupted = 0
         self._rng = self.port.rng
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._t0 = time.monotonic()
-
-    @property
-    def path(self) -> str:
-        return self.port.path
-
-    def start(self) -> MaxSonarEmulator:
-        self.port.plug()
-        self._t0 = time.monotonic()
-        self._thread = threading.Thread(target=self._run, name="maxsonar-emulator", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(2.0)
-        self.port.unplug()
-
-    def unplug(self) -> None:
-        self.port.unplug()
-
-    def replug(self) -> str:
-        return self.port.plug()
+        self._init_thread()
 
     def frame_at(self, t: float) -> bytes:
         value = self.range_fn(t)

@@ -15,8 +15,10 @@ import errno
 import os
 import termios
 import threading
+import time
 import tty
 from pathlib import Path
+from typing import Self
 
 import numpy as np
 
@@ -142,3 +144,43 @@ class PtyPort:
                     raise
                 written = 0
             self.bytes_dropped += len(data) - written
+
+
+class PtyEmulator:
+    """A device behind a `PtyPort`, run by a thread: `start`, `stop`, `unplug`, `replug`, `path`.
+    Subclasses set `self.port` and implement `_run` (loop until `self._stop` is set; time since the
+    start is `time.monotonic() - self._t0`)."""
+
+    thread_name = "pty-emulator"
+    port: PtyPort
+
+    def _init_thread(self) -> None:
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._t0 = time.monotonic()
+
+    @property
+    def path(self) -> str:
+        return self.port.path
+
+    def start(self) -> Self:
+        self.port.plug()
+        self._t0 = time.monotonic()
+        self._thread = threading.Thread(target=self._run, name=self.thread_name, daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        self.port.unplug()
+
+    def unplug(self) -> None:
+        self.port.unplug()
+
+    def replug(self) -> str:
+        return self.port.plug()
+
+    def _run(self) -> None:
+        raise NotImplementedError

@@ -14,6 +14,18 @@ import math
 import os
 from dataclasses import dataclass
 
+from boom_slope.params import ParamSpec
+
+# the device link's parameters, the same on every driver node (DeviceLink's back-off, lifecycle)
+LINK_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("reconnect_min_delay", 0.5, "first retry delay after the device is lost", unit="s",
+              minimum=0.01, maximum=60.0),
+    ParamSpec("reconnect_max_delay", 8.0, "longest retry delay (back-off doubles up to this)", unit="s",
+              minimum=0.01, maximum=600.0),
+    ParamSpec("autostart", True, "configure and activate at start-up, without a lifecycle manager",
+              read_only=True),
+)
+
 
 class TransportError(OSError):
     """The device could not be opened, read or written; the message says which device and why."""

@@ -18,6 +18,7 @@ from boom_slope.drivers.maxbotix import (
     ReadingKind,
     speed_of_sound_factor,
 )
+from boom_slope.drivers.transport import LINK_PARAMS
 from boom_slope.params import ParamSpec
 
 OK, WARN, ERROR = 0, 1, 2  # diagnostic levels (diagnostic_msgs/DiagnosticStatus values)
@@ -53,12 +54,7 @@ PARAMS: tuple[ParamSpec, ...] = (
               "(reported; the serial port is reopened)", unit="s", minimum=0.05, maximum=60.0),
     ParamSpec("poll_rate", 100.0, "how often the serial port is read", unit="Hz", minimum=1.0,
               maximum=1000.0),
-    ParamSpec("reconnect_min_delay", 0.5, "first retry delay after the device is lost", unit="s",
-              minimum=0.01, maximum=60.0),
-    ParamSpec("reconnect_max_delay", 8.0, "longest retry delay (back-off doubles up to this)", unit="s",
-              minimum=0.01, maximum=600.0),
-    ParamSpec("autostart", True, "configure and activate at start-up, without a lifecycle manager",
-              read_only=True),
+    *LINK_PARAMS,
 )
 
 

@@ -24,6 +24,7 @@ from typing import Any
 
 from .kernels import Inputs
 from .mechanism import ClosureError
+from .suspension import rest_newton
 
 DEFAULT_ROLL_MARGIN = math.radians(2.0)  # boom roll left to each end stop on the steepest slope
 DEFAULT_LOAD_LIMIT = 0.5                 # static load at most half the actuator's stall force
@@ -62,20 +63,7 @@ def _rest_acceleration(susp, theta: float, u: float, roll: float) -> float:
 def _rest_angle(susp, u: float, guess: float, roll: float) -> float | None:
     """The boom's rest angle near `guess` (Newton on θ'' = 0, as `Suspension.equilibrium`, through
     `_at_rest`); None when Newton wanders off by more than a radian or does not converge."""
-    theta = guess
-    h = 1e-7
-    for _ in range(50):
-        f = _rest_acceleration(susp, theta, u, roll)
-        df = (_rest_acceleration(susp, theta + h, u, roll) - _rest_acceleration(susp, theta - h, u, roll)) / (2 * h)
-        if df == 0.0 or not math.isfinite(df):
-            return None
-        step = -f / df
-        theta += step
-        if abs(theta - guess) > 1.0:
-            return None
-        if abs(step) < 1e-14:
-            return theta
-    return theta if abs(_rest_acceleration(susp, theta, u, roll)) < 1e-10 else None
+    return rest_newton(lambda theta: _rest_acceleration(susp, theta, u, roll), guess)
 
 
 def _stiffness(susp, theta: float, u: float, roll: float) -> float:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import cmath
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -185,6 +185,25 @@ class BoomPose:
     tip_right: tuple[float, float]
     sensor_left: tuple[float, float]
     sensor_right: tuple[float, float]
+
+
+def rest_newton(acceleration: Callable[[float], float], guess: float) -> float | None:
+    """The boom angle near `guess` where `acceleration(θ)` (θ'' at rest) is zero: Newton with a
+    central difference; None when it wanders off by more than a radian or does not converge."""
+    theta = guess
+    h = 1e-7
+    for _ in range(50):
+        f = acceleration(theta)
+        df = (acceleration(theta + h) - acceleration(theta - h)) / (2 * h)
+        if df == 0.0 or not math.isfinite(df):
+            return None
+        step = -f / df
+        theta += step
+        if abs(theta - guess) > 1.0:
+            return None
+        if abs(step) < 1e-14:
+            return theta
+    return theta if abs(acceleration(theta)) < 1e-10 else None
 
 
 class Suspension:
@@ -399,21 +418,8 @@ class Suspension:
     def equilibrium(self, u: float, guess: float = 0.0, roll: float = 0.0) -> float | None:
         """The boom's roll at rest with the actuator at u and the frame standing still, rolled by
         `roll` (0: level; a frame on a cross-slope β rolls by β) (Newton on θ'' = 0)."""
-        theta = guess
-        h = 1e-7
         inputs = Inputs(u, roll=roll)
-        for _ in range(50):
-            f = self.fast.evaluate((theta, 0.0), inputs)[0]
-            df = (self.fast.evaluate((theta + h, 0.0), inputs)[0] - self.fast.evaluate((theta - h, 0.0), inputs)[0]) / (2 * h)
-            if df == 0.0 or not math.isfinite(df):
-                return None
-            step = -f / df
-            theta += step
-            if abs(theta - guess) > 1.0:
-                return None
-            if abs(step) < 1e-14:
-                return theta
-        return theta if abs(self.fast.evaluate((theta, 0.0), inputs)[0]) < 1e-10 else None
+        return rest_newton(lambda theta: self.fast.evaluate((theta, 0.0), inputs)[0], guess)
 
     # ---- public model --------------------------------------------------------------------------
     def reset(self) -> None:

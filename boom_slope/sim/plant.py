@@ -7,7 +7,7 @@ and its rates, world acceleration of the frame's reference point without gravity
 
     evaluate(state, inputs) -> (θ'', F)       F: generalized force the actuator delivers (N or N m)
     rest_state, rest_u                       the boom at rest with the frame level
-    boom_pose(θ, u, roll, origin)            world positions of the sensors and tips (BoomPose-like)
+    boom_pose(θ, u, roll, origin)            world positions of the sensors and tips (a BoomPose)
     kernel.closure(θr, u) (optional)         the boom's centre of gravity: a fast pose (world_points)
     energy(state, inputs, origin, frame_velocity)
     boom_points, frame_height, actuator_range, actuator_unit, name
@@ -24,23 +24,11 @@ which makes it an independent check of the integrator and the closed loop.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
+from boom_slope.models.suspension import BoomPose
 
 GRAVITY = 9.80665
 POINT_ORDER = ("sensor_left", "sensor_right", "tip_left", "tip_right")  # of SimPlant.world_points
-
-
-@dataclass(frozen=True)
-class Pose:
-    """World positions (y, z) of the boom's points; same fields as `boom_slope.models.BoomPose`."""
-
-    theta: float
-    cg_frame: tuple[float, float]
-    cg_world: tuple[float, float]
-    tip_left: tuple[float, float]
-    tip_right: tuple[float, float]
-    sensor_left: tuple[float, float]
-    sensor_right: tuple[float, float]
 
 
 class RotaryPendulum:
@@ -99,7 +87,7 @@ class RotaryPendulum:
         z = origin[1] - self.r * math.cos(gamma)
         return 0.5 * self.m * (vy * vy + vz * vz) + 0.5 * self.inertia * theta_dot ** 2 + self.m * self.g * z
 
-    def boom_pose(self, theta: float, u: float, roll: float = 0.0, origin=(0.0, 0.0)) -> Pose:
+    def boom_pose(self, theta: float, u: float, roll: float = 0.0, origin=(0.0, 0.0)) -> BoomPose:
         gamma = theta - u
         cy, cz = self.r * math.sin(gamma), -self.r * math.cos(gamma)
         cr, sr = math.cos(roll), math.sin(roll)
@@ -107,7 +95,7 @@ class RotaryPendulum:
         wy, wz = origin[0] + cy, origin[1] + cz
         ct, st = math.cos(theta), math.sin(theta)
         pts = {k: (wy + ct * py - st * pz, wz + st * py + ct * pz) for k, (py, pz) in self.boom_points.items()}
-        return Pose(theta, frame_c, (wy, wz), **pts)
+        return BoomPose(theta, frame_c, (wy, wz), **pts)
 
 
 class SimPlant:
