@@ -1,6 +1,9 @@
 """Benchmark of the in-process closed loop: simulated seconds per wall second with the nonlinear plant
 at 100 Hz (goal: at least 1000x real time, one hour of field in 3.6 s), printed beside the rate of
-scipy.signal.lfilter on the linearised loop measured in the same run, and what a step costs.
+scipy.signal.lfilter on the linearised loop measured in the same run, and what a step costs: the
+plant's evaluations, the nodes' own cores (ultrasonic parsers, roll estimator, slope controller,
+actuator driver) and the rest of the simulator. The nodes' cores alone set a ceiling on the loop's
+speed however fast the simulator were: `realtime_factor_ceiling_with_free_simulator`.
 
     python bench/bench_sim.py [--duration 600] [--presets lab_cable,paper_pendulum]
 
@@ -69,6 +72,68 @@ def evaluation_cost(machine) -> float:
     return best / len(calls) * 1e6
 
 
+# The cores the graph's nodes run, as the in-process loop calls them (ClosedLoop's attributes):
+# the ultrasonic drivers' parsers, the roll estimator, the slope controller and the actuator driver.
+NODE_CORES = {
+    "range_drivers": ("receive",),
+    "estimator": ("update", "estimate"),
+    "controller": ("step", "preview"),
+    "driver": ("command", "feedback", "step", "target_counts"),
+}
+
+
+def node_core_cost(scenario, machine, variant: str, repeats: int = 1) -> dict[str, float]:
+    """CPU microseconds per plant step spent inside the nodes' cores (process time inside timing
+    wrappers, less the wrappers' own cost measured on a no-op), by node, the least of `repeats` runs.
+    What the rest of the loop costs is the simulator's: plant, actuator, motor controller, sensors,
+    scheduling."""
+    runs = [_node_core_cost(scenario, machine, variant) for _ in range(max(1, repeats))]
+    return {node: min(run[node] for run in runs) for node in runs[0]}
+
+
+def _node_core_cost(scenario, machine, variant: str) -> dict[str, float]:
+    from boom_slope.sim import compose
+
+    clock = time.process_time_ns
+    spent: dict[str, list[int]] = {}  # node -> [calls, ns]
+
+    def timed(function, node):
+        tally = spent.setdefault(node, [0, 0])
+
+        def wrapper(*args):
+            t0 = clock()
+            out = function(*args)
+            tally[1] += clock() - t0
+            tally[0] += 1
+            return out
+        return wrapper
+
+    class TimedLoop(compose.ClosedLoop):
+        def run(self, *args):
+            for node, methods in NODE_CORES.items():
+                parts = getattr(self, node)
+                for part in (parts.values() if isinstance(parts, dict) else (parts,)):
+                    for name in methods:
+                        if hasattr(part, name):
+                            setattr(part, name, timed(getattr(part, name), node))
+            return super().run(*args)
+
+    original = compose.ClosedLoop
+    compose.ClosedLoop = TimedLoop
+    try:
+        result = compose.run_variant(scenario, machine, variant)
+    finally:
+        compose.ClosedLoop = original
+    # the wrapper's own cost inside its timed interval, on a no-op with the same call shape
+    noop = timed(lambda *a: None, "noop")
+    for _ in range(200_000):
+        noop(0.0, 0.0, 0.0)
+    calls, ns = spent.pop("noop")
+    overhead = ns / calls
+    steps = result.integrator["steps"]
+    return {node: max(0.0, (ns - calls * overhead) / steps * 1e-3) for node, (calls, ns) in spent.items()}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--duration", type=float, default=600.0, help="simulated seconds of hill_drive")
@@ -91,7 +156,7 @@ def main(argv=None) -> int:
     print(f"sim.load_average_1min: {os.getloadavg()[0]:.2f} (cores: {os.cpu_count()})")
     print(f"sim.us_per_step_at_goal: {1e6 * h / GOAL:.1f}")
     best = 0.0
-    costs = []  # (name, plant us/step, rest us/step, CPU-time real-time factor)
+    costs = []  # (name, plant us/step, simulator's rest us/step, node cores us/step, CPU-time factor)
     for preset in args.presets.split(","):
         machine = load_machine(preset)
         variant = "controller"
@@ -133,7 +198,15 @@ def main(argv=None) -> int:
         print(f"sim.{preset}.plant_us_per_step: {evals * cost:.1f}")
         print(f"sim.{preset}.rest_of_loop_us_per_step: {max(0.0, per_step_cpu - evals * cost):.1f}")
         print(f"sim.{preset}.rejected_steps: {result.integrator['rejected']}")
-        costs.append((preset, evals * cost, max(0.0, per_step_cpu - evals * cost), result.cpu_realtime_factor))
+        # the floor under the loop: what the nodes' own cores cost, were the simulator free
+        nodes = node_core_cost(scenario, machine, variant, args.repeats)
+        node_us = sum(nodes.values())
+        for node, us in nodes.items():
+            print(f"sim.{preset}.node_core_us_per_step.{node}: {us:.2f}")
+        print(f"sim.{preset}.node_cores_us_per_step: {node_us:.1f}")
+        print(f"sim.{preset}.realtime_factor_ceiling_with_free_simulator: {1e6 * h / node_us:.0f}")
+        costs.append((preset, evals * cost, max(0.0, per_step_cpu - evals * cost - node_us), node_us,
+                      result.cpu_realtime_factor))
         fixed = run_variant(scenario, machine, variant, error_control=False)
         drift = np.max(np.abs(fixed.series["boom_roll"] - result.series["boom_roll"]))
         print(f"sim.{preset}.realtime_factor_without_error_control: {fixed.realtime_factor:.0f}")
@@ -150,7 +223,9 @@ def main(argv=None) -> int:
     print(f"sim.reference_pendulum.plant_evaluation_us: {cost:.2f}")
     print(f"sim.best_preset_goal_ratio: {best / GOAL:.3f}")
     evals = result.integrator["evaluations_per_step"]
-    costs.append(("reference pendulum", evals * cost, max(0.0, per_step_cpu - evals * cost),
+    nodes = sum(node_core_cost(scenario, pend, "controller", args.repeats).values())
+    print(f"sim.reference_pendulum.node_cores_us_per_step: {nodes:.1f}")
+    costs.append(("reference pendulum", evals * cost, max(0.0, per_step_cpu - evals * cost - nodes), nodes,
                   result.cpu_realtime_factor))
     if args.plot:
         plot_costs(costs, 1e6 * h / GOAL, args.plot)
@@ -158,27 +233,28 @@ def main(argv=None) -> int:
 
 
 def plot_costs(costs, budget: float, path: str) -> None:
-    """Stacked bars: the plant's evaluations and the rest of the loop, CPU microseconds per plant
-    step, against the goal's budget."""
+    """Stacked bars, CPU microseconds per plant step: the plant's evaluations, the rest of the
+    simulator, and the nodes' own cores, against the goal's budget."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8.0, 1.8 + 0.7 * len(costs)), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8.0, 2.0 + 0.7 * len(costs)), layout="constrained")
     names = [c[0] for c in costs][::-1]
-    plant = np.array([c[1] for c in costs][::-1])
-    rest = np.array([c[2] for c in costs][::-1])
-    ax.barh(names, plant, color="tab:blue", label="plant: RK4's evaluations of the nonlinear model")
-    ax.barh(names, rest, left=plant, color="tab:orange", label="rest of the loop: sensors, drivers, estimator, "
-            "controller, Jrk, actuator, integrator, recording")
-    for y, (p_, r_, factor) in enumerate(zip(plant, rest, [c[3] for c in costs][::-1])):
-        ax.text(p_ + r_ + 0.5, y, f"{factor:.0f}x real time", va="center")
+    plant, rest, nodes = (np.array([c[i] for c in costs][::-1]) for i in (1, 2, 3))
+    ax.barh(names, nodes, color="tab:red", label="the nodes' cores: ultrasonic parsers, roll estimator, "
+            "slope controller, actuator driver")
+    ax.barh(names, plant, left=nodes, color="tab:blue", label="plant: RK4's evaluations of the nonlinear model")
+    ax.barh(names, rest, left=nodes + plant, color="tab:orange", label="rest of the simulator: actuator, "
+            "motor controller, sensors, integrator, scheduling, recording")
+    for y, (total, factor) in enumerate(zip(nodes + plant + rest, [c[4] for c in costs][::-1])):
+        ax.text(total + 0.5, y, f"{factor:.0f}x real time", va="center")
     ax.axvline(budget, color="k", ls="--", lw=1.2)
     ax.text(budget, -0.75, f" goal 1000x: {budget:.0f} us a step", va="bottom", fontsize=8)
     ax.set_ylim(-0.8, len(costs) - 0.5)
     ax.set_xlabel("CPU time per 10 ms plant step [us]")
-    ax.set_xlim(0, 1.3 * max(plant + rest))
+    ax.set_xlim(0, 1.3 * max(nodes + plant + rest))
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.25), fontsize=8, ncol=1)
     ax.set_title("In-process closed loop, hill_drive at 100 Hz: where a step's time goes")
     fig.savefig(path, dpi=120)
