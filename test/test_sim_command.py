@@ -9,9 +9,9 @@ import pytest
 from rosgraph_harness import BIN
 
 
-def simulate(*args, timeout=300):
+def simulate(*args, timeout=300, cwd=None):
     return subprocess.run([str(BIN / "boom-slope"), "simulate", *args], capture_output=True, text=True,
-                          timeout=timeout)
+                          timeout=timeout, cwd=cwd)
 
 
 def test_json_and_plot(tmp_path):
@@ -53,7 +53,8 @@ def test_text_report_names_the_variants_and_the_parts():
 ])
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path, args, words):
     png = tmp_path / "never.png"
-    out = simulate(*args, "--plot", str(png)) if "--plot" not in args else simulate(*args)
+    # run in tmp_path: a relative output (out.pdf) would land there
+    out = simulate(*args, "--plot", str(png), cwd=tmp_path) if "--plot" not in args else simulate(*args, cwd=tmp_path)
     assert out.returncode == 2, out.stdout + out.stderr
     assert out.stderr.startswith("boom-slope simulate: error:") and out.stderr.count("\n") == 1, out.stderr
     for word in words:
@@ -98,3 +99,36 @@ def test_a_controller_file_from_boom_slope_design(tmp_path):
     bad.write_text("/**/slope_controller:\n  ros__parameters:\n    loop_rate: 50.0\n")
     out = simulate("slanted_step", "--preset", "lab_cable", "--controller", str(bad), "--variants", "controller")
     assert out.returncode == 2 and "holds no controller design" in out.stderr
+
+
+def test_a_failure_while_writing_leaves_nothing(tmp_path, monkeypatch, capsys):
+    """The bags are written, then the plot fails (a full disk): no bag, no plot, no temporary, no
+    folder made for them is left, and the error is one line."""
+    import errno
+
+    from boom_slope import cli
+    from boom_slope.sim import result
+
+    def full_disk(results, path):
+        with open(path, "wb") as f:
+            f.write(b"\x89PNG half")
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(result, "plot", full_disk)
+    out = tmp_path / "out"
+    rc = cli.main(["simulate", "slanted_step", "--preset", "lab_cable", "--duration", "2", "--variants",
+                   "passive,dampers", "--record", str(out / "bags"), "--plot", str(out / "figs" / "fig.png")])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert err.startswith("boom-slope simulate: error: could not write") and "No space left" in err
+    assert err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == [], sorted(str(p) for p in tmp_path.rglob("*"))
+
+
+def test_an_output_under_a_file_is_refused_before_the_run(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine\n")
+    out = simulate("slanted_step", "--preset", "lab_cable", "--duration", "2", "--variants", "passive,dampers",
+                   "--record", str(tmp_path / "bags"), "--plot", str(tmp_path / "notes.txt" / "fig.png"))
+    assert out.returncode == 2 and "is not a directory" in out.stderr and "--plot" in out.stderr, out.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+    assert (tmp_path / "notes.txt").read_text() == "mine\n"

@@ -18,9 +18,11 @@ roll/estimate and the ranges as the nodes publish them, which `boom-slope identi
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -84,10 +86,77 @@ def report(results) -> str:
     return "\n".join(lines)
 
 
+def _check_writable(path: Path, option: str) -> None:
+    """Refuse, before a run, an output whose nearest existing folder is not a writable folder."""
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise CommandError(f"{option} '{path}': '{folder}' is not a directory")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise CommandError(f"{option} '{path}': no permission to write in '{folder}'")
+
+
+def _write_outputs(results, record: Path | None, plot_path: Path | None, sensor) -> None:
+    """Write the bags and the plot all or nothing: each is staged beside its destination and the
+    stages are moved into place only when every one of them was written."""
+    from boom_slope.sim.record import write_bag
+    from boom_slope.sim.result import plot
+
+    staged: list[tuple[Path, Path]] = []  # (written, destination), in the order they go into place
+    cleanup: list[Path] = []
+    created: list[Path] = []  # folders made for the outputs, removed again if nothing lands
+
+    def make_parent(path: Path) -> None:
+        missing = [p for p in (path.parent, *path.parent.parents) if not p.exists()]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        created.extend(missing)
+
+    try:
+        if record is not None:
+            destinations = {results[0].variant: record} if len(results) == 1 else {r.variant: record / r.variant
+                                                                                     for r in results}
+            for r in results:
+                destination = destinations[r.variant]
+                make_parent(destination)
+                stage = Path(tempfile.mkdtemp(prefix=f".{destination.name}.", dir=destination.parent))
+                cleanup.append(stage)
+                write_bag(r, stage / destination.name, sensor=sensor)
+                staged.append((stage / destination.name, destination))
+        if plot_path is not None:
+            make_parent(plot_path)
+            fd, tmp = tempfile.mkstemp(prefix=f".{plot_path.stem}.", suffix=".png", dir=plot_path.parent)
+            os.close(fd)
+            cleanup.append(Path(tmp))
+            plot(results, tmp)
+            staged.append((Path(tmp), plot_path))
+        done: list[tuple[Path, Path]] = []
+        try:
+            for written, destination in staged:
+                os.rename(written, destination)
+                done.append((written, destination))
+        except OSError:
+            for written, destination in reversed(done):
+                os.rename(destination, written)
+            raise
+    except OSError as exc:
+        what = f" '{exc.filename}'" if exc.filename else ""
+        raise CommandError(f"could not write the outputs{what}: {exc.strerror or exc}; nothing was written") from exc
+    finally:
+        for path in cleanup:
+            if path.is_dir():
+                shutil.rmtree(path, ignore_errors=True)
+            elif path.exists():
+                path.unlink()
+        if not staged or not all(d.exists() for _, d in staged):
+            for folder in sorted(created, key=lambda f: len(f.parts), reverse=True):
+                with contextlib.suppress(OSError):
+                    folder.rmdir()  # only if empty
+
+
 def run(args: argparse.Namespace) -> int:
     from boom_slope.params import ParameterError
     from boom_slope.sim.compose import load_machine, run_variant
-    from boom_slope.sim.result import plot
     from boom_slope.sim.scenario import VARIANTS, load_scenario
 
     if args.list:
@@ -120,6 +189,9 @@ def run(args: argparse.Namespace) -> int:
         taken = [str(b) for b in bags.values() if b.exists()]
         if taken:
             raise CommandError(f"bag directory '{taken[0]}' exists already; choose a new --record")
+        _check_writable(args.record, "--record")
+    if args.plot is not None:
+        _check_writable(args.plot, "--plot")
     machine = load_machine(args.preset)
     try:
         results = [run_variant(scenario, machine, v, controller_file=args.controller) for v in variants]
@@ -127,23 +199,7 @@ def run(args: argparse.Namespace) -> int:
         if isinstance(exc, ParameterError):
             raise
         raise CommandError(str(exc)) from exc
-    if bags is not None:
-        from boom_slope.sim.record import write_bag
-
-        for r in results:
-            bags[r.variant].parent.mkdir(parents=True, exist_ok=True)
-            write_bag(r, bags[r.variant], sensor=machine.sensor)
-    if args.plot is not None:
-        # draw to a temporary file and move it into place: nothing is left half-written
-        args.plot.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(suffix=".png", dir=args.plot.parent)
-        os.close(fd)
-        try:
-            plot(results, tmp)
-            os.replace(tmp, args.plot)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+    _write_outputs(results, args.record, args.plot, machine.sensor)
     if args.json:
         print(json.dumps([r.to_dict(series=args.series) for r in results], indent=2))
     else:
