@@ -61,6 +61,14 @@ class ParamSpec:
             return list(value)  # rclpy hands array parameters over as array.array
         return value
 
+    def range_text(self) -> str:
+        """' (allowed range [lo, hi] unit)', or '' when the parameter has no bounds."""
+        if self.minimum is None and self.maximum is None:
+            return ""
+        lo = "-inf" if self.minimum is None else repr(self.minimum)
+        hi = "inf" if self.maximum is None else repr(self.maximum)
+        return f" (allowed range [{lo}, {hi}]{' ' + self.unit if self.unit else ''})"
+
     def check(self, value: Any) -> str | None:
         """Reason to refuse `value`, or None when it is acceptable."""
         value = self.coerce(value)
@@ -80,9 +88,11 @@ class ParamSpec:
         if kind is float and not math.isfinite(value):
             return f"must be finite, got {value!r}"
         if self.minimum is not None and value < self.minimum:
-            return f"{value!r} is below the minimum {self.minimum!r}{' ' + self.unit if self.unit else ''}"
+            return f"{value!r} is below the minimum {self.minimum!r}{' ' + self.unit if self.unit else ''}" + \
+                self.range_text()
         if self.maximum is not None and value > self.maximum:
-            return f"{value!r} is above the maximum {self.maximum!r}{' ' + self.unit if self.unit else ''}"
+            return f"{value!r} is above the maximum {self.maximum!r}{' ' + self.unit if self.unit else ''}" + \
+                self.range_text()
         if self.choices and value not in self.choices:
             return f"{value!r} is not one of {', '.join(map(repr, self.choices))}"
         if self.constraint is not None:

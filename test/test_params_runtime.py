@@ -18,7 +18,7 @@ SPECS = [
 
 
 def test_spec_checks_name_the_problem():
-    assert SPECS[0].check(11.0) == "11.0 is above the maximum 10.0 rad/rad"
+    assert SPECS[0].check(11.0) == "11.0 is above the maximum 10.0 rad/rad (allowed range [0.0, 10.0] rad/rad)"
     assert SPECS[0].check(float("nan")).startswith("must be finite")
     assert SPECS[0].check("x").startswith("expected float")
     assert SPECS[0].check(3) is None  # an int is taken for a float

@@ -87,6 +87,19 @@ def test_sensor_settings_are_checked_with_names_and_ranges():
         UltrasonicSensor.from_mapping({"dropout_probability": 0.7, "false_echo_probability": 0.6})
 
 
+def test_a_presets_sensor_value_is_refused_under_the_presets_own_key():
+    """The preset says `sensors: update_rate:`; the error names that file and key, with the range."""
+    from boom_slope.sim.compose import _preset_sections, load_machine
+
+    name, shared, source = _preset_sections("lab_cable")
+    shared = dict(shared, sensors=dict(shared["sensors"], update_rate=900.0), name=name, source=str(source))
+    with pytest.raises(ParameterError) as refused:
+        load_machine(shared)
+    assert refused.value.name == f"{source}: sensors.update_rate"
+    assert "900.0 is above the maximum 100.0 Hz" in refused.value.reason
+    assert "allowed range [0.5, 100.0] Hz" in refused.value.reason
+
+
 # -- DC motor ---------------------------------------------------------------------------------------
 MOTOR = DcMotorActuator(no_load_speed=3.14, stall_torque=63.0, rotor_inertia=0.5, position_min=-0.35,
                         position_max=0.35)

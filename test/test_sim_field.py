@@ -91,6 +91,11 @@ def test_route_refuses_speeds_outside_5_to_30_kmh_and_overlapping_turns():
         Route.from_mapping({"speed": [35.0 / 3.6]})
     with pytest.raises(ParameterError, match=r"route\.speed.*below the minimum 1\.38"):
         Route.from_mapping({"speed": [1.0]})
+    # the range in the file's unit and in the one a driver reads off the dashboard
+    with pytest.raises(ParameterError) as refused:
+        Route.from_mapping({"speed": [12.0 / 3.6, 40.0 / 3.6]})
+    assert "element 1" in str(refused.value) and "[1.38889, 8.33333] m/s" in str(refused.value)
+    assert "[5, 30] km/h; 40 km/h given" in str(refused.value)
     with pytest.raises(ParameterError, match="before turn 0 ends"):
         Route.from_mapping({"turn_start": [0.0, 5.0], "turn_radius": [6.0, 6.0], "turn_angle": [3.14, 3.14]})
 

@@ -76,12 +76,16 @@ def _preset_sections(preset: str | Path) -> tuple[str, dict, Path]:
     return Path(path).stem, shared, Path(path)
 
 
+# a preset's `sensors:` keys -> UltrasonicSensor's
+SENSOR_KEYS = (("update_rate", "rate"), ("field_of_view", "field_of_view"), ("min_range", "min_range"),
+               ("max_range", "max_range"))
+
+
 def sensor_values(section: dict | None) -> dict[str, Any]:
     """UltrasonicSensor values from a preset's `sensors:` section (what it says of the device)."""
     section = dict(section or {})
     out = {}
-    for key, name in (("update_rate", "rate"), ("field_of_view", "field_of_view"), ("min_range", "min_range"),
-                      ("max_range", "max_range")):
+    for key, name in SENSOR_KEYS:
         if key in section:
             out[name] = float(section[key])
     if "max_range" in out:
@@ -109,8 +113,21 @@ def load_machine(preset: str | Path | dict, dampers: float | None = None) -> Mac
     actuator = actuator_from_preset(section, plant.actuator_range)
     pot = potentiometer_from_preset(section, plant.rest_u, plant.actuator_range)
     shared = {k: v for k, v in shared.items() if k not in ("name", "source")}
-    return Machine(name, plant, actuator, pot, sensor_values(shared.get("sensors")), suspension.linearize(), shared,
+    sensor = sensor_values(shared.get("sensors"))
+    _check_sensor(sensor, f"{source or name}: sensors")
+    return Machine(name, plant, actuator, pot, sensor, suspension.linearize(), shared,
                    Path(source) if source else None)
+
+
+def _check_sensor(values: dict[str, Any], path: str) -> None:
+    """Refuse a preset's sensor values under the preset's own key names (`update_rate`, not the
+    simulator's `rate`), so that the error points at the line to change."""
+    try:
+        UltrasonicSensor.from_mapping(values, "sensor")
+    except ParameterError as exc:
+        simulator_key = exc.name.rpartition(".")[2]
+        preset_key = {name: key for key, name in SENSOR_KEYS}.get(simulator_key, simulator_key)
+        raise ParameterError(f"{path}.{preset_key}", exc.reason) from None
 
 
 def machine_from_plant(plant_model, actuator=None, potentiometer: Potentiometer | None = None,

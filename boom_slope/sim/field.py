@@ -161,9 +161,10 @@ class SlopeProfile:
         unknown = set(values) - {"distance", "slope"}
         if unknown:
             raise ParameterError(f"{path}.{sorted(unknown)[0]}", "unknown key; known: distance, slope")
-        distance = float_list(f"{path}.distance", values.get("distance", [0.0]), minimum=0.0, increasing=True)
+        distance = float_list(f"{path}.distance", values.get("distance", [0.0]), minimum=0.0, increasing=True,
+                              unit="m")
         slope = float_list(f"{path}.slope", values.get("slope", [0.0]), -MAX_SLOPE, MAX_SLOPE,
-                           length=len(distance))
+                           length=len(distance), unit="rad", scale=(180.0 / math.pi, "°"))
         return cls(distance, slope)
 
     def at(self, s) -> np.ndarray:
@@ -192,16 +193,16 @@ class Route:
         if unknown:
             raise ParameterError(f"{path}.{sorted(unknown)[0]}", f"unknown key; known: {', '.join(sorted(known))}")
         speed = float_list(f"{path}.speed", values.get("speed", [12.0 * KMH]), MIN_DRIVING_SPEED,
-                           MAX_DRIVING_SPEED)
+                           MAX_DRIVING_SPEED, unit="m/s", scale=(1.0 / KMH, "km/h"))
         speed_time = float_list(f"{path}.speed_time", values.get("speed_time", [0.0] if len(speed) == 1 else None),
-                                minimum=0.0, increasing=True, length=len(speed))
+                                minimum=0.0, increasing=True, length=len(speed), unit="s")
         starts = values.get("turn_start", [])
         if starts:
-            turn_start = float_list(f"{path}.turn_start", starts, minimum=0.0, increasing=True)
+            turn_start = float_list(f"{path}.turn_start", starts, minimum=0.0, increasing=True, unit="m")
             turn_radius = float_list(f"{path}.turn_radius", values.get("turn_radius"), 2.0, 200.0,
-                                     length=len(turn_start))
+                                     length=len(turn_start), unit="m")
             turn_angle = float_list(f"{path}.turn_angle", values.get("turn_angle"), -2 * math.pi, 2 * math.pi,
-                                    length=len(turn_start))
+                                    length=len(turn_start), unit="rad", scale=(180.0 / math.pi, "°"))
         else:
             turn_start = turn_radius = turn_angle = ()
         transition = values.get("turn_transition", 3.0)

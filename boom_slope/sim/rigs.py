@@ -117,9 +117,9 @@ class PlateSegments:
         if not isinstance(mode, list) or not mode or any(m not in ("in_phase", "anti_phase") for m in mode):
             raise ParameterError(f"{path}.mode", f"expected a list of 'in_phase' / 'anti_phase', got {mode!r}")
         n = len(mode)
-        amplitude = float_list(f"{path}.amplitude", values.get("amplitude", [0.05] * n), 0.0, 0.5, length=n)
-        frequency = float_list(f"{path}.frequency", values.get("frequency", [0.1] * n), 0.001, 10.0, length=n)
-        duration = float_list(f"{path}.duration", values.get("duration", [60.0] * n), 0.1, 36000.0, length=n)
+        amplitude = float_list(f"{path}.amplitude", values.get("amplitude", [0.05] * n), 0.0, 0.5, length=n, unit="m")
+        frequency = float_list(f"{path}.frequency", values.get("frequency", [0.1] * n), 0.001, 10.0, length=n, unit="Hz")
+        duration = float_list(f"{path}.duration", values.get("duration", [60.0] * n), 0.1, 36000.0, length=n, unit="s")
         ramp = values.get("ramp_time", 5.0)
         if isinstance(ramp, bool) or not isinstance(ramp, (int, float)) or not 0.0 <= ramp <= 600.0:
             raise ParameterError(f"{path}.ramp_time", f"{ramp!r} is not in [0, 600] s")

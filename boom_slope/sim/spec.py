@@ -37,23 +37,27 @@ def checked(spec: ParamSpec, value: Any, name: str) -> Any:
         value = float(value)
     reason = spec.check(value)
     if reason is not None:
-        raise ParameterError(name, reason + _range_text(spec))
+        range_text = spec.range_text()
+        raise ParameterError(name, reason if range_text in reason else reason + range_text)
     return spec.coerce(value)
 
 
 def float_list(name: str, values, minimum: float | None = None, maximum: float | None = None,
-               increasing: bool = False, length: int | None = None) -> tuple[float, ...]:
-    """A list of finite floats within [minimum, maximum], optionally strictly increasing."""
+               increasing: bool = False, length: int | None = None, unit: str = "",
+               scale: tuple[float, str] | None = None) -> tuple[float, ...]:
+    """A list of finite floats within [minimum, maximum] (in `unit`), optionally strictly increasing.
+    `scale` (factor, unit) also states a refused value and the range in a unit people think in
+    (km/h for a speed in m/s)."""
     if not isinstance(values, (list, tuple)) or not values:
         raise ParameterError(name, f"expected a non-empty list of numbers, got {values!r}")
     out = []
     for i, v in enumerate(values):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise ParameterError(name, f"element {i} is {v!r}, not a finite number")
-        if minimum is not None and v < minimum:
-            raise ParameterError(name, f"element {i} = {v!r} is below the minimum {minimum!r}")
-        if maximum is not None and v > maximum:
-            raise ParameterError(name, f"element {i} = {v!r} is above the maximum {maximum!r}")
+        if (minimum is not None and v < minimum) or (maximum is not None and v > maximum):
+            side = f"below the minimum {minimum:.6g}" if minimum is not None and v < minimum else \
+                f"above the maximum {maximum:.6g}"
+            raise ParameterError(name, f"element {i} = {v!r} is {side}" + _interval(minimum, maximum, unit, v, scale))
         out.append(float(v))
     if increasing and any(b <= a for a, b in itertools.pairwise(out)):
         raise ParameterError(name, f"must be strictly increasing, got {out!r}")
@@ -62,13 +66,20 @@ def float_list(name: str, values, minimum: float | None = None, maximum: float |
     return tuple(out)
 
 
-def _range_text(spec: ParamSpec) -> str:
-    if spec.minimum is None and spec.maximum is None:
-        return ""
-    lo = "-inf" if spec.minimum is None else repr(spec.minimum)
-    hi = "inf" if spec.maximum is None else repr(spec.maximum)
-    unit = f" {spec.unit}" if spec.unit else ""
-    return f" (allowed range [{lo}, {hi}]{unit})"
+def _interval(lo: float | None, hi: float | None, unit: str, value: float,
+              scale: tuple[float, str] | None) -> str:
+    def text(lo, hi, unit):
+        lo_text = "-inf" if lo is None else f"{lo:.6g}"
+        hi_text = "inf" if hi is None else f"{hi:.6g}"
+        return f"[{lo_text}, {hi_text}]{' ' + unit if unit else ''}"
+
+    out = f" (allowed range {text(lo, hi, unit)}"
+    if scale is not None:
+        factor, other = scale
+        lo_other = None if lo is None else lo * factor
+        hi_other = None if hi is None else hi * factor
+        out += f", that is {text(lo_other, hi_other, other)}; {value * factor:.6g} {other} given"
+    return out + ")"
 
 
 def _join(path: str, key: str) -> str:
