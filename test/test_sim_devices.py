@@ -174,6 +174,10 @@ def test_actuator_never_exceeds_its_power_speed_and_stroke(commands, load_inerti
                     assert abs(s.velocity) <= actuator.max_speed * (1 + 1e-12)
                 u, w, a = s.at(s.h)
                 assert math.isfinite(u) and math.isfinite(w) and math.isfinite(a)
+                # the plant's integrator reads the step's trajectory between its ends too
+                for tau in (0.25 * s.h, 0.5 * s.h, 0.75 * s.h):
+                    u = s.at(tau)[0]
+                    assert actuator.position_min - 1e-12 <= u <= actuator.position_max + 1e-12, (tau, u)
 
 
 def test_actuator_cubic_is_consistent_with_its_end_state():

@@ -2,13 +2,16 @@
 geometry, the paper's slanted step, and the node's core running the same physics."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from boom_slope.sim.compose import load_machine, machine_from_plant, run_variant
+from boom_slope.sim.actuator import DcMotorActuator
+from boom_slope.sim.compose import load_machine, loop_timing, machine_from_plant, run_variant
 from boom_slope.sim.machine import MachineSimulator
+from boom_slope.sim.parts import COMMAND_POSITION, Command
 from boom_slope.sim.physics import TRUTH_FIELDS
 from boom_slope.sim.plant import RotaryPendulum
 from boom_slope.sim.scenario import load_scenario, scenario_from_mapping
@@ -42,6 +45,76 @@ def test_closed_loop_keeps_the_actuator_within_power_speed_and_stroke(lab):
     assert np.all((s["actuator_position"] >= lo) & (s["actuator_position"] <= hi))
     assert np.ptp(s["actuator_position"]) > 0.01  # it did work
     assert r.integrator["unresolved"] == 0
+
+
+class EndToEnd:
+    """A plug-in controller that asks for the stroke's ends in turn, every `period` seconds: the
+    motor controller drives at full duty towards the end stops."""
+
+    name = "end to end"
+
+    def __init__(self, stroke, max_velocity, period):
+        self.stroke, self.max_velocity, self.period = stroke, max_velocity, period
+
+    def step(self, t, estimate, actuator_position):
+        return Command(t, COMMAND_POSITION, self.stroke[int(t // self.period) % 2], 0.0, self.max_velocity)
+
+
+def _end_to_end(machine, plant_rate: float):
+    sc = load_scenario("slanted_step").with_(duration=30.0)
+    timing = dataclasses.replace(loop_timing(machine, sc), record_rate=0.0, plant_rate=plant_rate)
+    lo, hi = machine.plant.actuator_range
+    return run_variant(sc, machine, "controller", timing=timing,
+                       controller=EndToEnd((lo, hi), 10 * machine.actuator.max_speed, 4.0))
+
+
+def _energy_excess(r, rotor_inertia: float, window: float = 1.0) -> float:
+    """The most energy the plant received in any `window` beyond what the motor supplied and its
+    rotor gave up (trapezoidal integrals of the step-end powers)."""
+    s, h = r.series, r.h
+
+    def integral(power):
+        return np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1])) * h])
+
+    into_plant, from_motor = integral(s["actuator_power"]), integral(s["motor_power"])
+    rotor = 0.5 * rotor_inertia * s["actuator_velocity"] ** 2
+    n = round(window / h)
+    b = np.arange(0, len(into_plant) - n)
+    return float(np.max((into_plant[b + n] - into_plant[b]) - (from_motor[b + n] - from_motor[b])
+                        - (rotor[b] - rotor[b + n])))
+
+
+@pytest.mark.parametrize("preset", ["inuma_sprayer", "paper_pendulum"])  # a 70 W-class DC motor; a cylinder
+def test_driven_to_its_limits_the_actuator_stays_within_them(preset):
+    """Full duty from end to end, every plant step recorded: the speed and the power reach their
+    limits and do not pass them, and the stroke holds."""
+    machine = load_machine(preset)
+    act = machine.actuator
+    lo, hi = machine.plant.actuator_range
+    r = _end_to_end(machine, 100.0)
+    s = r.series
+    speed = np.abs(s["actuator_velocity"])
+    assert np.max(speed) >= 0.95 * act.max_speed  # the limit was reached...
+    assert np.max(speed) <= act.max_speed * (1 + 1e-12)  # ...and held
+    assert np.all((s["actuator_position"] >= lo) & (s["actuator_position"] <= hi))
+    assert np.ptp(s["actuator_position"]) > 0.8 * (hi - lo)
+    if isinstance(act, DcMotorActuator):
+        assert act.max_power * 0.95 <= np.max(s["motor_power"]) <= act.max_power * (1 + 1e-12)
+    else:  # flow at the relief pressure: the valve's power is the most the plant can get
+        assert 0.2 * act.max_power <= np.max(np.abs(s["actuator_power"])) <= act.max_power * (1 + 1e-9)
+
+
+def test_the_plant_gets_no_more_energy_than_the_motor_gives():
+    """Energy conservation seen from the plant: over any second, the work F u' done on the plant is
+    at most the motor's work plus what its rotor's kinetic energy fell by. The actuator takes the
+    plant's force from the step before (an explicit coupling), which makes a first-order error:
+    within 3 % of the motor's most work in a second at 100 Hz, and falling with the step."""
+    machine = load_machine("inuma_sprayer")
+    act = machine.actuator
+    excess = {rate: _energy_excess(_end_to_end(machine, rate), act.rotor_inertia) for rate in (100.0, 400.0)}
+    assert excess[100.0] <= 0.03 * act.max_power * 1.0, excess
+    if excess[100.0] > 1e-3:
+        assert excess[400.0] <= 0.35 * excess[100.0], excess  # first order: a quarter, with a margin
 
 
 def test_sensor_rates_seen_through_the_loop(lab):
