@@ -41,6 +41,7 @@ def test_text_report_names_the_variants_and_the_parts():
     out = simulate("slanted_step", "--preset", "lab_cable", "--duration", "10", "--variants", "passive")
     assert out.returncode == 0, out.stderr
     assert "roll to ground RMS" in out.stdout and "passive" in out.stdout and "parts:" in out.stdout
+    assert "transport delays as simulated at 100 Hz: ping to estimator 20 ms, commands 10 ms" in out.stdout
 
 
 @pytest.mark.parametrize("args, words", [

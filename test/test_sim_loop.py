@@ -117,6 +117,34 @@ def test_the_plant_gets_no_more_energy_than_the_motor_gives():
         assert excess[400.0] <= 0.35 * excess[100.0], excess  # first order: a quarter, with a margin
 
 
+def test_transport_delays_delay_what_they_carry(lab):
+    """A longer command delay starts the actuator that much later, a longer range delay makes the
+    first valid estimate that much later, and the run's notes say what each delay came out as."""
+    sc = load_scenario("slanted_step").with_(duration=1.5)
+    lo, hi = lab.plant.actuator_range
+
+    def run(**delays):
+        timing = dataclasses.replace(loop_timing(lab, sc), record_rate=0.0, **delays)
+        r = run_variant(sc, lab, "controller", timing=timing,
+                        controller=EndToEnd((lo, hi), 10 * lab.actuator.max_speed, 10.0))
+        s = r.series
+        moves = s["t"][np.argmax(s["actuator_velocity"] != 0.0)]
+        valid = s["t"][np.argmax(s["estimate_valid"] > 0.5)]
+        return moves, valid, r.notes
+
+    moves0, valid0, notes0 = run(command_delay=0.0, range_delay=0.0)
+    moves1, valid1, notes1 = run(command_delay=0.05, range_delay=0.1)
+    # the driver acts on its 50 Hz cycle and the controller reads the estimator on its own: ±20 ms
+    assert moves1 - moves0 == pytest.approx(0.05, abs=0.02 + 1e-9)
+    assert valid1 - valid0 == pytest.approx(0.1, abs=0.02 + 1e-9)
+    sensor_latency = 0.02
+    assert notes0["effective_command_delay"] == pytest.approx(0.01)  # sent after the step's deliveries
+    assert notes1["effective_command_delay"] == pytest.approx(0.05)
+    assert notes0["effective_range_delay_left"] == pytest.approx(sensor_latency)
+    assert notes1["effective_range_delay_left"] == pytest.approx(0.1 + sensor_latency)
+    assert notes0["effective_state_delay"] == pytest.approx(0.01)
+
+
 def test_sensor_rates_seen_through_the_loop(lab):
     p = 0.2
     sc = scenario_from_mapping({"kind": "slant", "duration": 400.0, "slant": {"slope": 0.0},

@@ -83,6 +83,12 @@ def report(results) -> str:
         lines.append(f"{label:28s}" + "".join(f"{fmt(m):>{max(width, 16)}s}" for m in metrics))
     lines.append(f"motor's maximum power {first.machine['max_power']:.1f} W, speed {first.machine['max_speed']:.3g} "
                  f"{unit}/s; parts: " + ", ".join(f"{k} {v}" for k, v in first.parts.items()))
+    notes = first.notes
+    if "effective_command_delay" in notes:
+        lines.append(f"transport delays as simulated at {1.0 / first.h:g} Hz: ping to estimator "
+                     f"{notes['effective_range_delay_left'] * 1e3:.0f} ms, commands "
+                     f"{notes['effective_command_delay'] * 1e3:.0f} ms, actuator states "
+                     f"{notes['effective_state_delay'] * 1e3:.0f} ms")
     return "\n".join(lines)
 
 

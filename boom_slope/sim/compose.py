@@ -560,7 +560,7 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
                  "sensor_rate": sensors["left"].rate, "dropout_probability": sensors["left"].dropout_probability,
                  "false_echo_probability": sensors["left"].false_echo_probability,
                  "rest_tip_height": _rest_tip_height(machine)},
-        notes={k: float(v) for k, v in ol.notes.items()},
+        notes={k: float(v) for k, v in (ol.notes | out["delays"]).items()},
         frequency=ol.steps.get("frequency"),
     )
     return result if experiment is None else experiment.result(result)

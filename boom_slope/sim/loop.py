@@ -5,9 +5,13 @@ Scheduling. Time advances in plant steps h (100 Hz by default). Every other part
 step nearest to its own clock: the sensors ping at their free-running rate from a seeded phase, the
 controller and the actuator driver run at their loop rates, and messages between parts (range ->
 estimator, command -> driver, actuator state -> controller) arrive `range_delay`, `command_delay`
-and `state_delay` after they were sent (rounded to whole plant steps; a sensor's own latency adds to
-its range's delay). Within a step the order is fixed: pings, deliveries, driver cycle (feedback in,
-target out), controller, motor controller's PID, actuator, plant. Nothing reads a clock and every
+and `state_delay` after they were sent, on the plant step nearest to that (a sensor's own latency
+adds to its range's delay). Within a step the order is fixed: pings, deliveries, driver cycle
+(feedback in, target out), controller, motor controller's PID, actuator, plant. So a range can be
+delivered on the step of its ping, while a command or a state, sent after that step's deliveries,
+arrives one step later at the earliest: at 100 Hz the default delays come out as 20 ms from ping to
+estimator (2 ms plus the sensor's 20 ms) and 10 ms for commands and states (5 ms each). The run's
+notes say what each delay came out as (`effective_*_delay`). Nothing reads a clock and every
 random number was drawn before the loop (`signals`), so a seed reproduces a run bit for bit.
 
 The plant step is RK4 with the embedded error estimate of `integrate`; the actuator's cubic and the
@@ -214,7 +218,11 @@ class ClosedLoop:
             set_feedback(feedback_counts())
             advance(device_update(t))
 
+        effective = {f"effective_range_delay_{side}": delays[i] * h for i, side in enumerate(SIDES)}
+        effective["effective_command_delay"] = max(1, d_cmd) * h
+        effective["effective_state_delay"] = max(1, d_state) * h
         return {
+            "delays": effective,
             "series": {name: np.frombuffer(values, dtype=float).copy() for name, values in rec.items()},
             "pings": {side: {name: np.frombuffer(v, dtype=float).copy() for name, v in r.items()}
                       for side, r in pings_rec.items()},
