@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
+from boom_slope.params import ParameterError
 from boom_slope.sim.actuator import DcMotorActuator
-from boom_slope.sim.compose import load_machine, loop_timing, machine_from_plant, run_variant
+from boom_slope.sim.compose import load_machine, loop_timing, machine_from_plant, make_sensors, run_variant
 from boom_slope.sim.machine import MachineSimulator
 from boom_slope.sim.parts import COMMAND_POSITION, Command
 from boom_slope.sim.physics import TRUTH_FIELDS
@@ -188,18 +189,50 @@ def test_slanted_step_only_the_controller_ends_parallel_to_the_field():
     assert passive.metrics()["final_roll_to_ground"] == pytest.approx(-slope, abs=math.radians(0.2))
 
 
+def _run_node_core(sim):
+    truth, frames = [], {"left": [], "right": []}
+    while not sim.finished:
+        for o in sim.step():
+            if o.kind == "state":
+                truth.append(o.truth)
+            else:
+                frames[o.side].append((o.stamp, o.data))
+    return np.array(truth), frames
+
+
 def test_the_node_core_runs_the_same_physics_as_the_in_process_loop(lab):
+    """suspension_sim's core and the in-process loop, same scenario and seed, actuator held: the
+    same ground truth bit for bit, and the sensors' frames are the loop's pings, as bytes."""
     sc = load_scenario("slanted_step").with_(duration=5.0)
     loop = run_variant(sc, lab, "passive", seed=3)
-    sim = MachineSimulator(sc, lab, seed=3, state_rate=loop.machine["sensor_rate"] * 0 + 20.0)
-    truth = []
-    while not sim.finished:
-        truth += [o.truth for o in sim.step() if o.kind == "state"]
-    got = np.array(truth)
+    record_rate = 20.0  # the loop's default record rate
+    got, frames = _run_node_core(MachineSimulator(sc, lab, seed=3, state_rate=record_rate))
+    assert len(got) == len(loop.series["t"]) - 1  # the loop also records the state after its last step
     for i, name in enumerate(TRUTH_FIELDS):
         if name in ("drive", "motor_power"):
             continue  # the held Jrk and the stand-in loop both give zero duty here
         np.testing.assert_array_equal(got[:, i], loop.series[name][: len(got)], err_msg=name)
+    sensor = make_sensors(lab, sc)["left"]
+    for side in ("left", "right"):
+        pings = loop.pings[side]
+        sent = [sensor.frame(r) for r in pings["reported"]][: len(frames[side])]
+        assert len(frames[side]) >= len(pings["t"]) - 1  # the last ping's frame may still be in flight
+        assert [data for _, data in frames[side]] == sent
+        stamps = np.array([t for t, _ in frames[side]])
+        np.testing.assert_allclose(stamps, pings["t"][: len(stamps)] + sensor.latency, atol=1e-12)
+
+
+def test_the_node_core_reproduces_a_seed_and_publishes_state_at_its_rate(lab):
+    sc = load_scenario("hill_drive").with_(duration=10.0)
+    a, frames_a = _run_node_core(MachineSimulator(sc, lab, seed=5, state_rate=30.0))
+    b, frames_b = _run_node_core(MachineSimulator(sc, lab, seed=5, state_rate=30.0))
+    np.testing.assert_array_equal(a, b)
+    assert frames_a == frames_b
+    # 30 Hz on 100 Hz plant steps: 30 a second (3 or 4 steps apart), not 33.3
+    assert len(a) == 300
+    assert set(np.round(np.diff(a[:, TRUTH_FIELDS.index("t")]), 9)) == {0.03, 0.04}
+    with pytest.raises(ParameterError, match=r"state_rate.*plant rate 100\.0 Hz"):
+        MachineSimulator(sc, lab, state_rate=250.0)
 
 
 def test_plug_in_estimator_and_controller_are_used():

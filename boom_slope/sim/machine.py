@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
+from boom_slope.params import ParameterError
 from boom_slope.sim import signals as sig
 from boom_slope.sim.compose import Machine, load_machine, make_jrk, make_sensors, open_loop, settled_actuator
 from boom_slope.sim.integrate import Tolerance
@@ -64,7 +65,14 @@ class MachineSimulator:
 
             self.excitation = MotorControllerInput(scenario.excitation, m, self.timing.h)
         self.h = self.timing.h
-        self.state_every = max(1, round(1.0 / (state_rate * self.h)))
+        if not 0.0 < state_rate <= self.timing.plant_rate:
+            raise ParameterError("state_rate", f"{state_rate!r} Hz: sim/state is published on plant steps, at most "
+                                 f"the plant rate {self.timing.plant_rate!r} Hz (allowed range (0, "
+                                 f"{self.timing.plant_rate!r}] Hz)")
+        # on the plant step nearest each 1/state_rate: 30 Hz at 100 Hz is 30 a second, 3 or 4 steps apart
+        self._state_period = 1.0 / state_rate
+        self._state_j = 0
+        self._next_state = 0
         self._pending: deque[tuple[int, Output]] = deque()  # frames on their way out of the sensors
         self.delays = [round(self.sensors[side].latency / self.h) for side in sig.SIDES]
         self.bytes_in = 0
@@ -113,8 +121,11 @@ class MachineSimulator:
             o = self._pending.popleft()[1]
             self.frames[o.side] += 1
             out.append(o)
-        if k % self.state_every == 0:
+        if k >= self._next_state:
             out.append(Output("state", t, truth=phys.truth()))
+            while self._next_state <= k:
+                self._state_j += 1
+                self._next_state = round(self._state_j * self._state_period / self.h)
         self.jrk.set_feedback(phys.feedback_counts())
         if self.excitation is not None:
             self.excitation.drive(self.jrk, k, t)
