@@ -189,6 +189,32 @@ def test_slanted_step_only_the_controller_ends_parallel_to_the_field():
     assert passive.metrics()["final_roll_to_ground"] == pytest.approx(-slope, abs=math.radians(0.2))
 
 
+def _damping_from_release(result, half_cycles: int) -> float:
+    """ζ from the logarithmic decrement of the boom's free roll after its release: the peak-to-peak
+    swings (offset-free) shrink by exp(-π ζ / sqrt(1 - ζ²)) each half cycle."""
+    x = result.series["boom_roll"]
+    d = np.diff(x)
+    turns = np.flatnonzero(d[:-1] * d[1:] < 0) + 1
+    extremes = x[np.concatenate([[0], turns])]
+    swings = np.abs(np.diff(extremes))
+    decrement = math.log(swings[0] / swings[half_cycles]) / half_cycles
+    return decrement / math.sqrt(math.pi ** 2 + decrement ** 2)
+
+
+def test_slanted_release_decays_as_the_linear_model_and_the_dampers_say(lab):
+    """Fig. 11's runs without controller: released 1° from its rest on the slope, the passive boom
+    rings down at the linearisation's damping ratio, and with the pair of dampers at the ratio they
+    were sized for (`dampers_damping_ratio`)."""
+    sc = scenario_from_mapping({"kind": "slant", "duration": 40.0, "variants": ["passive", "dampers"],
+                                "dampers_damping_ratio": 0.5, "slant": {"slope": 0.0175, "ramp_time": 0.0},
+                                "sensor": {"dropout_probability": 0.0, "false_echo_probability": 0.0}}, "release")
+    passive = run_variant(sc, lab, "passive")
+    dampers = run_variant(sc, lab, "dampers")
+    assert lab.linear.damping_ratio < 0.1  # a lightly damped suspension: the dampers change it a lot
+    assert _damping_from_release(passive, 4) == pytest.approx(lab.linear.damping_ratio, rel=0.01)
+    assert _damping_from_release(dampers, 2) == pytest.approx(0.5, rel=0.01)
+
+
 def _run_node_core(sim):
     truth, frames = [], {"left": [], "right": []}
     while not sim.finished:

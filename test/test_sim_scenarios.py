@@ -2,6 +2,8 @@
 the key, its range, and the known names; the rigs' signals are what they say."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -106,3 +108,32 @@ def test_slant_rolls_frame_and_ground_together_or_releases_the_boom():
     assert np.all(ol.half["frame_roll"] == 0.1)
     with pytest.raises(ParameterError, match="needs ramp_time 0"):
         Slant.from_mapping({"release_roll": 0.1})
+
+
+def test_shaker_sweep_is_the_papers_fig_10():
+    """The named file on the lab set-up: the table rolls 3° through 0.02-2 Hz with the plates (the
+    ground under the sensors is the table), and as section 4 of the paper says, the controlled boom
+    follows the slow motion better than the passive one, while above the resonance the slow loop
+    leaves it to the passive suspension."""
+    from boom_slope.sim.compose import load_machine, run_variant
+
+    machine = load_machine("lab_cable")
+    sc = load_scenario("shaker_sweep")
+    runs = {v: run_variant(sc, machine, v) for v in ("controller", "passive")}
+    s = runs["passive"].series
+    np.testing.assert_array_equal(s["field_slope"], s["frame_roll"])  # the plates roll with the table
+    assert np.max(np.abs(s["frame_roll"])) == pytest.approx(sc.setup.roll_amplitude, rel=1e-3)
+    freq = runs["passive"].frequency
+    f = np.interp(s["t"], np.arange(len(freq)) * runs["passive"].h, freq)
+    assert f[0] == pytest.approx(0.02, rel=0.01) and f[-1] == pytest.approx(2.0, rel=0.01)
+    resonance = machine.linear.natural_frequency / (2 * math.pi)
+
+    def rms(variant, lo, hi):
+        band = (f >= lo) & (f < hi) & (s["t"] > sc.setup.ramp_time)
+        return float(np.sqrt(np.mean(runs[variant].series["roll_to_ground"][band] ** 2)))
+
+    slow = (0.02, 0.04)  # a tenth of the lab set-up's resonance (0.22 Hz) and below
+    assert slow[1] < 0.2 * resonance
+    assert rms("controller", *slow) < 0.8 * rms("passive", *slow)
+    fast = (3 * resonance, 2.0)
+    assert rms("controller", *fast) == pytest.approx(rms("passive", *fast), rel=0.1)
