@@ -147,20 +147,33 @@ def test_transport_delays_delay_what_they_carry(lab):
 
 
 def test_sensor_rates_seen_through_the_loop(lab):
-    p = 0.2
+    """Dropouts, false echoes and noise as asked, within 4 σ of their sampling distributions."""
+    from boom_slope.sim.ultrasonic import DROPOUT, FALSE_ECHO
+
+    p, q = 0.2, 0.05
     sc = scenario_from_mapping({"kind": "slant", "duration": 400.0, "slant": {"slope": 0.0},
-                                "sensor": {"dropout_probability": p, "false_echo_probability": 0.0}}, "drops")
+                                "sensor": {"dropout_probability": p, "false_echo_probability": q}}, "drops")
     r = run_variant(sc, lab, "passive", seed=9)
+    sigma = make_sensors(lab, sc)["left"].noise_std
     for side in ("left", "right"):
         pings = r.pings[side]
         n = len(pings["t"])
         assert n == pytest.approx(400.0 * r.machine["sensor_rate"], abs=2)
-        rate = np.mean(np.isposinf(pings["reported"]))
-        assert abs(rate - p) <= 4 * math.sqrt(p * (1 - p) / n)
-        # the echoes: true range plus noise, rounded to the device's millimetres
-        echo = np.isfinite(pings["reported"])
+        outcome = pings["outcome"]
+        dropped = np.isposinf(pings["reported"])
+        np.testing.assert_array_equal(dropped, outcome == DROPOUT)  # flat floor: only a dropout loses the echo
+        for code, rate in ((DROPOUT, p), (FALSE_ECHO, q)):
+            assert abs(np.mean(outcome == code) - rate) <= 4 * math.sqrt(rate * (1 - rate) / n)
+        # a false echo comes from nearer than the floor
+        false = outcome == FALSE_ECHO
+        assert np.all(pings["reported"][false] < pings["true_range"][false])
+        # the echoes: true range plus N(0, σ²), rounded to the device's millimetres (variance 1 mm² / 12)
+        echo = outcome == 0
         err = pings["reported"][echo] - pings["true_range"][echo]
-        assert abs(np.mean(err)) < 0.002 and np.std(err) == pytest.approx(0.003, rel=0.2)
+        m = int(np.sum(echo))
+        spread = math.sqrt(sigma ** 2 + 0.001 ** 2 / 12)
+        assert abs(np.mean(err)) <= 4 * spread / math.sqrt(m)
+        assert np.std(err) == pytest.approx(spread, rel=4 * math.sqrt(0.5 / m))
 
 
 def test_plates_in_phase_do_not_tilt_the_ground_and_in_anti_phase_do(lab):

@@ -15,7 +15,7 @@ from boom_slope.sim.plant import RotaryPendulum, SimPlant
 from boom_slope.sim.rigs import taper
 
 PRESETS = ["paper_pendulum", "lab_cable", "inuma_sprayer", "trapezium_example", "curved_profile_example"]
-ENERGY_DRIFT_BOUND = 1e-6  # relative to the oscillation's energy, over 600 s at 100 Hz
+ENERGY_DRIFT_BOUND = 1e-6  # largest drift relative to the oscillation's energy, over 600 s at 100 Hz
 
 
 def _suspension(preset: str, damping: float | None = None):
@@ -138,7 +138,9 @@ def _energy_drift(model) -> float:
     e_rest = model.energy(model.rest_state, inputs)
     e0 = model.energy(start, inputs)
     th, om, _ = integrate_inputs(model.evaluate, start, 0.01, 60000, lambda t: inputs)
-    return abs(model.energy((th[-1], om[-1]), inputs) - e0) / (e0 - e_rest)
+    # the largest departure over the run (every 0.25 s and the end), not only where it ended
+    along = [model.energy((a, b), inputs) for a, b in zip(th[::25], om[::25])] + [model.energy((th[-1], om[-1]), inputs)]
+    return max(abs(e - e0) for e in along) / (e0 - e_rest)
 
 
 @pytest.mark.parametrize("preset", PRESETS)
