@@ -20,7 +20,7 @@ Models, each a frozen dataclass with `SPECS` (ParamSpec: unit, range) and `from_
 - `ultrasonic.UltrasonicSensor`: first echo within the beam cone, noise, dropouts, false echoes,
   rate, latency, speed of sound;
 - `actuator`: `DcMotorActuator` (12 V, 70 W motor on the pulley), `HydraulicCylinder`,
-  `Potentiometer`, `PositionLoop`, from a preset with `actuator_from_preset`;
+  `Potentiometer`, from a preset with `actuator_from_preset`;
 - `plant`: `SimPlant` (a `boom_slope.models` Suspension, or `RotaryPendulum`, the simulator's own
   closed-form reference) and `integrate`: RK4 with an embedded third-order error estimate (FSAL),
   step rejection and halving (`Tolerance`, `StepStats`, `integrate_inputs`).

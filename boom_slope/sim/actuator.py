@@ -87,34 +87,6 @@ class Potentiometer:
         return abs(self.position_at_4095 - self.position_at_0) / FEEDBACK_MAX * self.step_counts
 
 
-@dataclass(frozen=True)
-class PositionLoop:
-    """The motor controller's feedback PID (Jrk G2 style), in counts and duty fractions."""
-
-    proportional: float = 0.03
-    derivative: float = 0.0
-    dead_zone: int = 4
-    max_duty: float = 1.0
-
-    SPECS = (
-        ParamSpec("proportional", 0.03, "duty per count of position error", "1/count", 0.0, 10.0),
-        ParamSpec("derivative", 0.0, "duty per count/s of feedback rate", "s/count", 0.0, 10.0),
-        ParamSpec("dead_zone", 4, "error below which the motor is off", "count", 0, 400),
-        ParamSpec("max_duty", 1.0, "largest duty cycle", "", 0.0, 1.0),
-    )
-
-    @classmethod
-    def from_mapping(cls, values, path: str = "position_loop") -> PositionLoop:
-        return build(cls, cls.SPECS, values, path)
-
-    def duty(self, target: int, feedback: int, feedback_rate: float) -> float:
-        error = target - feedback
-        if -self.dead_zone <= error <= self.dead_zone:
-            return 0.0
-        d = self.proportional * error - self.derivative * feedback_rate
-        return min(max(d, -self.max_duty), self.max_duty)
-
-
 class ActuatorState:
     """The actuator's position, velocity and acceleration at the end of the last step, the cubic it
     followed during that step, and what the motor did. `continuous` says whether the last step

@@ -22,7 +22,6 @@ from boom_slope.sim import signals as sig
 from boom_slope.sim.actuator import (
     DcMotorActuator,
     HydraulicCylinder,
-    PositionLoop,
     Potentiometer,
     actuator_from_preset,
     potentiometer_from_preset,
@@ -278,21 +277,14 @@ def make_driver(machine: Machine, initial_u: float | None = None):
     return ActuatorDriverCore(ActuatorCore(ActuatorConfig.from_params(actuator_driver_values(machine))))
 
 
-def servo_loop(machine: Machine) -> PositionLoop:
-    """The motor controller's PID tuned for this actuator and load (`actuator.servo_gains`)."""
-    pot = machine.potentiometer
-    kp, kd = servo_gains(machine.actuator, machine.plant.load_inertia, pot.counts_per_unit)
-    return PositionLoop(proportional=kp, derivative=kd, dead_zone=pot.step_counts, max_duty=1.0)
-
-
 def make_jrk(machine: Machine, counts: int):
-    """A Jrk G2 device core with its PID tuned for the machine (boom_slope.drivers.jrk), and its
-    full-scale duty cycle."""
+    """A Jrk G2 device core with its PID tuned for the machine's actuator and load
+    (`actuator.servo_gains`; boom_slope.drivers.jrk), and its full-scale duty cycle."""
     from boom_slope.drivers.jrk import DUTY_MAX, JrkDevice, JrkSettings
 
-    loop = servo_loop(machine)
-    settings = JrkSettings(proportional=jrk_coefficient(loop.proportional * DUTY_MAX),
-                           derivative=jrk_coefficient(loop.derivative * DUTY_MAX / JrkSettings.pid_period))
+    kp, kd = servo_gains(machine.actuator, machine.plant.load_inertia, machine.potentiometer.counts_per_unit)
+    settings = JrkSettings(proportional=jrk_coefficient(kp * DUTY_MAX),
+                           derivative=jrk_coefficient(kd * DUTY_MAX / JrkSettings.pid_period))
     return JrkDevice(feedback=counts, settings=settings), DUTY_MAX
 
 
@@ -325,7 +317,7 @@ def loop_delay(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: L
 
 def servo_model(machine: Machine) -> tuple[float, float]:
     """(natural frequency rad/s, damping ratio) of the motor controller's position loop for small
-    errors, as `servo_loop` tunes it: a DC motor's PID with its back-EMF damping, or a cylinder's
+    errors, as `make_jrk` tunes it: a DC motor's PID with its back-EMF damping, or a cylinder's
     proportional loop through its valve's lag (u'' τ + u' = v_max kp c e)."""
     act = machine.actuator
     pot = machine.potentiometer
