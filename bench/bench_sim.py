@@ -221,12 +221,14 @@ def main(argv=None) -> int:
     print(f"sim.reference_pendulum.us_per_step: {result.wall_time / result.integrator['steps'] * 1e6:.1f}")
     print(f"sim.reference_pendulum.us_per_step_cpu_time: {per_step_cpu:.1f}")
     print(f"sim.reference_pendulum.plant_evaluation_us: {cost:.2f}")
+    print("sim.reference_pendulum.parts: " + ", ".join(f"{k}={v}" for k, v in result.parts.items()))
     print(f"sim.best_preset_goal_ratio: {best / GOAL:.3f}")
     evals = result.integrator["evaluations_per_step"]
     nodes = sum(node_core_cost(scenario, pend, "controller", args.repeats).values())
     print(f"sim.reference_pendulum.node_cores_us_per_step: {nodes:.1f}")
-    costs.append(("reference pendulum", evals * cost, max(0.0, per_step_cpu - evals * cost - nodes), nodes,
-                  result.cpu_realtime_factor))
+    # no preset, so no controller design: the loop runs the stand-in integral controller
+    costs.append(("reference pendulum\n(stand-in controller)", evals * cost,
+                  max(0.0, per_step_cpu - evals * cost - nodes), nodes, result.cpu_realtime_factor))
     if args.plot:
         plot_costs(costs, 1e6 * h / GOAL, args.plot)
     return 0 if math.isfinite(best) else 1
