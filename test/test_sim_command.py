@@ -121,7 +121,8 @@ def test_a_failure_while_writing_leaves_nothing(tmp_path, monkeypatch, capsys):
                    "passive,dampers", "--record", str(out / "bags"), "--plot", str(out / "figs" / "fig.png")])
     err = capsys.readouterr().err
     assert rc == 2, err
-    assert err.startswith("boom-slope simulate: error: could not write") and "No space left" in err
+    assert err.startswith(f"boom-slope simulate: error: could not write '{out / 'figs' / 'fig.png'}'")
+    assert "No space left" in err and "nothing was written" in err
     assert err.count("\n") == 1, err
     assert list(tmp_path.iterdir()) == [], sorted(str(p) for p in tmp_path.rglob("*"))
 

@@ -112,6 +112,7 @@ def _write_outputs(results, record: Path | None, plot_path: Path | None, sensor)
     staged: list[tuple[Path, Path]] = []  # (written, destination), in the order they go into place
     cleanup: list[Path] = []
     created: list[Path] = []  # folders made for the outputs, removed again if nothing lands
+    writing: Path | None = None  # the output being written, for the error message
 
     def make_parent(path: Path) -> None:
         missing = [p for p in (path.parent, *path.parent.parents) if not p.exists()]
@@ -123,13 +124,14 @@ def _write_outputs(results, record: Path | None, plot_path: Path | None, sensor)
             destinations = {results[0].variant: record} if len(results) == 1 else {r.variant: record / r.variant
                                                                                      for r in results}
             for r in results:
-                destination = destinations[r.variant]
+                destination = writing = destinations[r.variant]
                 make_parent(destination)
                 stage = Path(tempfile.mkdtemp(prefix=f".{destination.name}.", dir=destination.parent))
                 cleanup.append(stage)
                 write_bag(r, stage / destination.name, sensor=sensor)
                 staged.append((stage / destination.name, destination))
         if plot_path is not None:
+            writing = plot_path
             make_parent(plot_path)
             fd, tmp = tempfile.mkstemp(prefix=f".{plot_path.stem}.", suffix=".png", dir=plot_path.parent)
             os.close(fd)
@@ -138,7 +140,8 @@ def _write_outputs(results, record: Path | None, plot_path: Path | None, sensor)
             staged.append((Path(tmp), plot_path))
         done: list[tuple[Path, Path]] = []
         try:
-            for written, destination in staged:
+            for written, destination in staged:  # the plot last: the one that may replace a file
+                writing = destination
                 os.rename(written, destination)
                 done.append((written, destination))
         except OSError:
@@ -146,8 +149,7 @@ def _write_outputs(results, record: Path | None, plot_path: Path | None, sensor)
                 os.rename(destination, written)
             raise
     except OSError as exc:
-        what = f" '{exc.filename}'" if exc.filename else ""
-        raise CommandError(f"could not write the outputs{what}: {exc.strerror or exc}; nothing was written") from exc
+        raise CommandError(f"could not write '{writing}': {exc.strerror or exc}; nothing was written") from exc
     finally:
         for path in cleanup:
             if path.is_dir():
