@@ -257,8 +257,10 @@ class ReferenceClosedLoop(ClosedLoop):
         ctrl_j = drv_j = 0
         next_ctrl = next_drv = 0
         rec_every = 1 if timing.record_rate <= 0 else max(1, round(timing.plant_rate / timing.record_rate))
-        d_cmd = round(timing.command_delay / h)
-        d_state = round(timing.state_delay / h)
+        # a command or a state leaves during its step, after that step's deliveries: it arrives on
+        # the next step at the earliest (an early command, sent on an estimate's arrival, too)
+        d_cmd = max(1, round(timing.command_delay / h))
+        d_state = max(1, round(timing.state_delay / h))
         delays = [round((timing.range_delay + self.sensors[side].latency) / h) for side in SIDES]
         latencies = [self.sensors[side].latency for side in SIDES]
         ranges: deque = deque()

@@ -146,6 +146,47 @@ def test_transport_delays_delay_what_they_carry(lab):
     assert notes0["effective_state_delay"] == pytest.approx(0.01)
 
 
+def test_every_command_takes_at_least_a_step_to_reach_the_driver(lab, monkeypatch):
+    """The slope controller sends commands at its ticks and early, on an estimate's arrival
+    (command_on_estimate): with the default 5 ms, both reach the actuator driver one plant step
+    after they were made, as the run's notes say."""
+    from boom_slope.sim import compose
+
+    sent, delivered = {}, []
+
+    class Spied(compose.ClosedLoop):
+        def run(self, *args):
+            controller, driver = self.controller, self.driver
+            for name in ("step", "preview"):
+                made = getattr(controller, name)
+
+                def logged(t, *rest, _made=made, _name=name):
+                    command = _made(t, *rest)
+                    if command is not None:
+                        sent.setdefault(command.position, (t, _name))
+                    return command
+                setattr(controller, name, logged)
+            take = driver.command
+
+            def taken(mode, position, velocity, max_velocity, t):
+                delivered.append((position, t))
+                return take(mode, position, velocity, max_velocity, t)
+            driver.command = taken
+            return super().run(*args)
+
+    monkeypatch.setattr(compose, "ClosedLoop", Spied)
+    r = compose.run_variant(load_scenario("hill_drive").with_(duration=10.0), lab, "controller")
+    delays = {name: [] for name in ("step", "preview")}
+    for position, t in delivered:
+        if position in sent:
+            t_sent, name = sent[position]
+            delays[name].append(t - t_sent)
+    assert len(delays["preview"]) > 50 and len(delays["step"]) > 100
+    for name, values in delays.items():
+        assert min(values) == pytest.approx(r.notes["effective_command_delay"], abs=1e-9), name
+    assert r.notes["effective_command_delay"] == pytest.approx(r.h)
+
+
 def test_sensor_rates_seen_through_the_loop(lab):
     """Dropouts, false echoes and noise as asked, within 4 σ of their sampling distributions."""
     from boom_slope.sim.ultrasonic import DROPOUT, FALSE_ECHO

@@ -8,8 +8,8 @@ estimator, command -> driver, actuator state -> controller) arrive `range_delay`
 and `state_delay` after they were sent, on the plant step nearest to that (a sensor's own latency
 adds to its range's delay). Within a step the order is fixed: pings, deliveries, driver cycle
 (feedback in, target out), controller, motor controller's PID, actuator, plant. So a range can be
-delivered on the step of its ping, while a command or a state, sent after that step's deliveries,
-arrives one step later at the earliest: at 100 Hz the default delays come out as 20 ms from ping to
+delivered on the step of its ping, while a command or a state, sent during a step (a command early,
+on an estimate's arrival, or at the controller's tick), arrives one step later at the earliest: at 100 Hz the default delays come out as 20 ms from ping to
 estimator (2 ms plus the sensor's 20 ms) and 10 ms for commands and states (5 ms each). The run's
 notes say what each delay came out as (`effective_*_delay`). Nothing reads a clock and every
 random number was drawn before the loop (`signals`), so a seed reproduces a run bit for bit.
@@ -116,8 +116,10 @@ class ClosedLoop:
         ctrl_j = drv_j = 0
         next_ctrl = next_drv = next_rec = 0
         rec_every = 1 if timing.record_rate <= 0 else max(1, round(timing.plant_rate / timing.record_rate))
-        d_cmd = round(timing.command_delay / h)
-        d_state = round(timing.state_delay / h)
+        # a command or a state leaves during its step, after that step's deliveries: it arrives on
+        # the next step at the earliest (an early command, sent on an estimate's arrival, too)
+        d_cmd = max(1, round(timing.command_delay / h))
+        d_state = max(1, round(timing.state_delay / h))
         delays = [round((timing.range_delay + self.sensors[side].latency) / h) for side in SIDES]
         latencies = [self.sensors[side].latency for side in SIDES]
         # messages in flight, (due step, ...) in the order sent; `never` past the last step
@@ -219,8 +221,8 @@ class ClosedLoop:
             advance(device_update(t))
 
         effective = {f"effective_range_delay_{side}": delays[i] * h for i, side in enumerate(SIDES)}
-        effective["effective_command_delay"] = max(1, d_cmd) * h
-        effective["effective_state_delay"] = max(1, d_state) * h
+        effective["effective_command_delay"] = d_cmd * h
+        effective["effective_state_delay"] = d_state * h
         return {
             "delays": effective,
             "series": {name: np.frombuffer(values, dtype=float).copy() for name, values in rec.items()},
