@@ -3,6 +3,7 @@ for bad input."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 
 import pytest
@@ -26,6 +27,9 @@ def test_json_and_plot(tmp_path):
         assert r["integrator"]["steps"] == 2000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not [p for p in png.parent.iterdir() if p != png], "no temporary files left behind"
+    from boom_slope.files import umask
+
+    assert png.stat().st_mode & 0o777 == 0o666 & ~umask(), "the umask's permissions, not tempfile's 0600"
 
 
 def test_list_names_every_scenario():
@@ -127,10 +131,40 @@ def test_a_failure_while_writing_leaves_nothing(tmp_path, monkeypatch, capsys):
     assert list(tmp_path.iterdir()) == [], sorted(str(p) for p in tmp_path.rglob("*"))
 
 
+def test_a_failure_moving_the_outputs_into_place_takes_back_what_moved(tmp_path, monkeypatch, capsys):
+    """The bags are in place when the plot's rename fails: they are moved back out, nothing stays."""
+    from boom_slope import cli
+    from boom_slope.commands import simulate as command
+
+    real = os.rename
+
+    def rename(src, dst):
+        if str(dst).endswith(".png"):
+            raise PermissionError(13, "Permission denied", str(dst))
+        return real(src, dst)
+
+    monkeypatch.setattr(command.os, "rename", rename)
+    out = tmp_path / "out"
+    rc = cli.main(["simulate", "slanted_step", "--preset", "lab_cable", "--duration", "2", "--variants",
+                   "passive,dampers", "--record", str(out / "bags"), "--plot", str(out / "fig.png")])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"could not write '{out / 'fig.png'}': Permission denied; nothing was written" in err, err
+    assert list(tmp_path.iterdir()) == [], sorted(str(p) for p in tmp_path.rglob("*"))
+
+
 def test_an_output_under_a_file_is_refused_before_the_run(tmp_path):
     (tmp_path / "notes.txt").write_text("mine\n")
     out = simulate("slanted_step", "--preset", "lab_cable", "--duration", "2", "--variants", "passive,dampers",
                    "--record", str(tmp_path / "bags"), "--plot", str(tmp_path / "notes.txt" / "fig.png"))
     assert out.returncode == 2 and "is not a directory" in out.stderr and "--plot" in out.stderr, out.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+    assert (tmp_path / "notes.txt").read_text() == "mine\n"
+    # several variants go to --record/<variant>: a --record that is a file is refused as well
+    out = simulate("slanted_step", "--preset", "lab_cable", "--duration", "2", "--variants", "passive,dampers",
+                   "--record", str(tmp_path / "notes.txt"))
+    assert out.returncode == 2 and "--record" in out.stderr and "is not a directory" in out.stderr, out.stderr
+    (tmp_path / "figs.png").mkdir()
+    out = simulate("slanted_step", "--preset", "lab_cable", "--duration", "2", "--plot", str(tmp_path / "figs.png"))
+    assert out.returncode == 2 and "is a directory" in out.stderr, out.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["figs.png", "notes.txt"]
     assert (tmp_path / "notes.txt").read_text() == "mine\n"

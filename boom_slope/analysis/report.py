@@ -34,6 +34,7 @@ from boom_slope.analysis import figures
 from boom_slope.analysis.bagio import BagError
 from boom_slope.analysis.evaluate import DEG, SETTLE_BAND, Analysis, AnalysisError, Options, evaluate, lookup
 from boom_slope.analysis.rundata import load_run
+from boom_slope.files import staged_dir
 
 MARKER = ".boom-slope-report"
 
@@ -479,10 +480,7 @@ def write_report(directory: str | Path, analyses: list[Analysis]) -> Path:
         if any(directory.iterdir()) and not (directory / MARKER).exists():
             raise ReportError(f"'{directory}' exists and is not a boom-slope report; choose a new directory")
     _distinct_labels(analyses)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", dir=parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp's 0700 would hide the report from everyone else
+    tmp = staged_dir(directory)
     try:
         files: dict[str, Path] = {}
         for name, draw, _ in figures.FIGURES:

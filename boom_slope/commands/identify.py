@@ -40,10 +40,10 @@ import json
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 from boom_slope.commands import CommandError
+from boom_slope.files import replacing, staged_file
 
 NAME = "identify"
 HELP = "bag or CSV -> FRF -> maximum-likelihood transfer function -> model YAML and FRF figure"
@@ -322,13 +322,8 @@ def _excitation_spec(args):
 def _write_atomically(out: Path, write) -> None:
     if not out.parent.exists():
         raise CommandError(f"directory '{out.parent}' for '{out}' does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, out)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+    with replacing(out, out.suffix) as tmp:
+        write(str(tmp))
 
 
 def _design_excitation(args) -> int:
@@ -529,9 +524,7 @@ def run(args: argparse.Namespace) -> int:
         if plot_path is not None:
             from boom_slope.identification.plot import plot_frf_fit
 
-            fd, tmp = tempfile.mkstemp(prefix=f".{plot_path.stem}.", suffix=".png", dir=plot_path.parent)
-            os.close(fd)
-            tmp_plot = Path(tmp)
+            tmp_plot = staged_file(plot_path, ".png")
             plot_frf_fit(tmp_plot, frf, fit, input_unit=args.input_unit,
                          title=f"FRF boom roll / actuator position: "
                                f"{source.parent.name + '/' if source.name == 'bag' else ''}{source.name}")

@@ -21,11 +21,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 from boom_slope.commands import CommandError
+from boom_slope.files import replacing
 
 NAME = "model"
 HELP = "suspension -> transfer functions, poles, zeros, resonance, Bode plot"
@@ -236,14 +235,8 @@ def slopes_figure(susp, cap):
 
 
 def _save_png(fig, target: Path) -> None:
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=target.parent)
-    os.close(fd)
-    try:
+    with replacing(target, ".png") as tmp:
         fig.savefig(tmp, dpi=110)
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _check_png(option: str, target: Path) -> None:

@@ -23,10 +23,10 @@ import json
 import math
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 from boom_slope.commands import CommandError
+from boom_slope.files import staged_dir, staged_file
 
 NAME = "simulate"
 HELP = "in-process closed loop on a scenario: metrics, JSON, plot"
@@ -113,6 +113,7 @@ def _write_outputs(results, record: Path | None, plot_path: Path | None, sensor)
     cleanup: list[Path] = []
     created: list[Path] = []  # folders made for the outputs, removed again if nothing lands
     writing: Path | None = None  # the output being written, for the error message
+    stuck: list[Path] = []  # outputs in place that a failed rollback could not take back
 
     def make_parent(path: Path) -> None:
         missing = [p for p in (path.parent, *path.parent.parents) if not p.exists()]
@@ -126,18 +127,17 @@ def _write_outputs(results, record: Path | None, plot_path: Path | None, sensor)
             for r in results:
                 destination = writing = destinations[r.variant]
                 make_parent(destination)
-                stage = Path(tempfile.mkdtemp(prefix=f".{destination.name}.", dir=destination.parent))
+                stage = staged_dir(destination)
                 cleanup.append(stage)
                 write_bag(r, stage / destination.name, sensor=sensor)
                 staged.append((stage / destination.name, destination))
         if plot_path is not None:
             writing = plot_path
             make_parent(plot_path)
-            fd, tmp = tempfile.mkstemp(prefix=f".{plot_path.stem}.", suffix=".png", dir=plot_path.parent)
-            os.close(fd)
-            cleanup.append(Path(tmp))
-            plot(results, tmp)
-            staged.append((Path(tmp), plot_path))
+            tmp = staged_file(plot_path, ".png")
+            cleanup.append(tmp)
+            plot(results, str(tmp))
+            staged.append((tmp, plot_path))
         done: list[tuple[Path, Path]] = []
         try:
             for written, destination in staged:  # the plot last: the one that may replace a file
@@ -146,17 +146,21 @@ def _write_outputs(results, record: Path | None, plot_path: Path | None, sensor)
                 done.append((written, destination))
         except OSError:
             for written, destination in reversed(done):
-                os.rename(destination, written)
+                try:
+                    os.rename(destination, written)
+                except OSError:
+                    stuck.append(destination)
             raise
     except OSError as exc:
-        raise CommandError(f"could not write '{writing}': {exc.strerror or exc}; nothing was written") from exc
+        left = f"; could not take back {', '.join(map(str, stuck))}" if stuck else "; nothing was written"
+        raise CommandError(f"could not write '{writing}': {exc.strerror or exc}{left}") from exc
     finally:
         for path in cleanup:
             if path.is_dir():
                 shutil.rmtree(path, ignore_errors=True)
             elif path.exists():
                 path.unlink()
-        if not staged or not all(d.exists() for _, d in staged):
+        if not stuck and (not staged or not all(d.exists() for _, d in staged)):
             for folder in sorted(created, key=lambda f: len(f.parts), reverse=True):
                 with contextlib.suppress(OSError):
                     folder.rmdir()  # only if empty
@@ -197,8 +201,11 @@ def run(args: argparse.Namespace) -> int:
         taken = [str(b) for b in bags.values() if b.exists()]
         if taken:
             raise CommandError(f"bag directory '{taken[0]}' exists already; choose a new --record")
-        _check_writable(args.record, "--record")
+        for bag in bags.values():
+            _check_writable(bag, "--record")
     if args.plot is not None:
+        if args.plot.is_dir():
+            raise CommandError(f"--plot '{args.plot}' is a directory; name a .png file")
         _check_writable(args.plot, "--plot")
     machine = load_machine(args.preset)
     try:

@@ -51,14 +51,13 @@ and the offending key.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from boom_slope.files import replacing
 from boom_slope.identification.rational import RationalFit, modal_values, parameter_names
 
 
@@ -138,15 +137,8 @@ def write_model_file(path: str | Path, fit: RationalFit, **kwargs) -> Path:
     path = Path(path)
     text = "# boom_slope identified model (boom_slope.identification.modelfile)\n" + yaml.safe_dump(
         doc, sort_keys=False, default_flow_style=None, width=100)
-    parent = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with replacing(path) as tmp:
+        tmp.write_text(text)
     return path
 
 
