@@ -83,10 +83,11 @@ NODE_CORES = {
 
 
 def node_core_cost(scenario, machine, variant: str, repeats: int = 1) -> dict[str, float]:
-    """CPU microseconds per plant step spent inside the nodes' cores (process time inside timing
+    """Microseconds per plant step spent inside the nodes' cores (perf_counter inside timing
     wrappers, less the wrappers' own cost measured on a no-op), by node, the least of `repeats` runs.
     What the rest of the loop costs is the simulator's: plant, actuator, motor controller, sensors,
-    scheduling."""
+    scheduling. The no-op's cost includes a Python call, so the cores' own call overhead is counted
+    as the rest's: the ceiling this gives is, if anything, too generous."""
     runs = [_node_core_cost(scenario, machine, variant) for _ in range(max(1, repeats))]
     return {node: min(run[node] for run in runs) for node in runs[0]}
 
@@ -94,7 +95,7 @@ def node_core_cost(scenario, machine, variant: str, repeats: int = 1) -> dict[st
 def _node_core_cost(scenario, machine, variant: str) -> dict[str, float]:
     from boom_slope.sim import compose
 
-    clock = time.process_time_ns
+    clock = time.perf_counter_ns
     spent: dict[str, list[int]] = {}  # node -> [calls, ns]
 
     def timed(function, node):
@@ -204,7 +205,8 @@ def main(argv=None) -> int:
         for node, us in nodes.items():
             print(f"sim.{preset}.node_core_us_per_step.{node}: {us:.2f}")
         print(f"sim.{preset}.node_cores_us_per_step: {node_us:.1f}")
-        print(f"sim.{preset}.realtime_factor_ceiling_with_free_simulator: {1e6 * h / node_us:.0f}")
+        ceiling = 1e6 * h / node_us if node_us > 0 else math.inf
+        print(f"sim.{preset}.realtime_factor_ceiling_with_free_simulator: {ceiling:.0f}")
         costs.append((preset, evals * cost, max(0.0, per_step_cpu - evals * cost - node_us), node_us,
                       result.cpu_realtime_factor))
         fixed = run_variant(scenario, machine, variant, error_control=False)

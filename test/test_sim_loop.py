@@ -102,7 +102,7 @@ def test_driven_to_its_limits_the_actuator_stays_within_them(preset):
     if isinstance(act, DcMotorActuator):
         assert act.max_power * 0.95 <= np.max(s["motor_power"]) <= act.max_power * (1 + 1e-12)
     else:  # flow at the relief pressure: the valve's power is the most the plant can get
-        assert 0.2 * act.max_power <= np.max(np.abs(s["actuator_power"])) <= act.max_power * (1 + 1e-9)
+        assert 0.2 * act.max_power <= np.max(s["actuator_power"]) <= act.max_power * (1 + 1e-9)
 
 
 def test_the_plant_gets_no_more_energy_than_the_motor_gives():
@@ -114,8 +114,8 @@ def test_the_plant_gets_no_more_energy_than_the_motor_gives():
     act = machine.actuator
     excess = {rate: _energy_excess(_end_to_end(machine, rate), act.rotor_inertia) for rate in (100.0, 400.0)}
     assert excess[100.0] <= 0.03 * act.max_power * 1.0, excess
-    if excess[100.0] > 1e-3:
-        assert excess[400.0] <= 0.35 * excess[100.0], excess  # first order: a quarter, with a margin
+    # first order: a quarter at a quarter of the step, with a margin (and none where there was none)
+    assert excess[400.0] <= max(0.35 * excess[100.0], 0.0), excess
 
 
 def test_transport_delays_delay_what_they_carry(lab):

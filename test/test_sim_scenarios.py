@@ -132,7 +132,7 @@ def test_shaker_sweep_is_the_papers_fig_10():
         band = (f >= lo) & (f < hi) & (s["t"] > sc.setup.ramp_time)
         return float(np.sqrt(np.mean(runs[variant].series["roll_to_ground"][band] ** 2)))
 
-    slow = (0.02, 0.04)  # a tenth of the lab set-up's resonance (0.22 Hz) and below
+    slow = (0.02, 0.04)  # below a fifth of the lab set-up's resonance (0.22 Hz)
     assert slow[1] < 0.2 * resonance
     assert rms("controller", *slow) < 0.8 * rms("passive", *slow)
     fast = (3 * resonance, 2.0)

@@ -154,11 +154,11 @@ class ActuatorState:
             beyond = (self.position - limit) * side
             if beyond > 0.0 or (beyond == 0.0 and self.velocity * side > 0.0):
                 a = 2.0 * (limit - self.u0 - self.w0 * h) / (h * h)
+                resting = a == 0.0 and self.w0 == 0.0
                 if (self.w0 + a * h) * side < 0.0:
                     # that parabola would turn round beyond the stop within the step: arrive at the
                     # stop at constant speed instead (the impact's jump in speed put at the step's start)
                     self.w0, a = (limit - self.u0) / h, 0.0
-                resting = a == 0.0 and self.w0 == 0.0
                 # resting against the stop changes nothing; arriving at it is an impact: the velocity
                 # drops to zero at the step's end, so the next step starts elsewhere than this ended
                 self.continuous = self.continuous and resting and self.a0 == 0.0

@@ -55,8 +55,9 @@ def float_list(name: str, values, minimum: float | None = None, maximum: float |
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise ParameterError(name, f"element {i} is {v!r}, not a finite number")
         if (minimum is not None and v < minimum) or (maximum is not None and v > maximum):
-            side = f"below the minimum {minimum:.6g}" if minimum is not None and v < minimum else \
-                f"above the maximum {maximum:.6g}"
+            # the bound exactly (a value a hair beyond it must not read as equal), the range rounded
+            side = f"below the minimum {minimum!r}" if minimum is not None and v < minimum else \
+                f"above the maximum {maximum!r}"
             raise ParameterError(name, f"element {i} = {v!r} is {side}" + _interval(minimum, maximum, unit, v, scale))
         out.append(float(v))
     if increasing and any(b <= a for a, b in itertools.pairwise(out)):
