@@ -135,6 +135,8 @@ class ActuatorState:
         self.acceleration = a1
         if not actuator.position_min < self.position < actuator.position_max:
             self._stops(actuator)
+        elif w0 * self.velocity < 0.0:  # it turned round within the step: beyond a stop there?
+            self._stops(actuator, self._turning_position())
 
     def _constant(self, w1: float, actuator) -> None:
         """An event: the step reaches velocity w1 with a constant acceleration."""
@@ -147,12 +149,28 @@ class ActuatorState:
         self.acceleration = a
         if not actuator.position_min < self.position < actuator.position_max:
             self._stops(actuator)
+        elif self.w0 * w1 < 0.0:
+            self._stops(actuator, self._turning_position())
 
-    def _stops(self, actuator) -> None:
+    def _turning_position(self) -> float:
+        """Where the step's velocity, w0 + a0 τ + (a1 - a0) τ² / 2h, passes through zero (its sign
+        changed over the step, so once): the trajectory's extreme."""
+        h, w0, a0 = self.h, self.w0, self.a0
+        c = 0.5 * (self.a1 - a0) / h
+        if c == 0.0:
+            tau = -w0 / a0
+        else:
+            r = math.sqrt(max(a0 * a0 - 4.0 * c * w0, 0.0))
+            roots = ((-a0 + r) / (2.0 * c), (-a0 - r) / (2.0 * c))
+            tau = min(roots, key=lambda t: abs(t - 0.5 * h))  # the one within the step
+        return self.at(min(max(tau, 0.0), h))[0]
+
+    def _stops(self, actuator, turning: float | None = None) -> None:
+        """At an end stop: the step ended beyond it, or (`turning`) turned round beyond it."""
         h = self.h
         for limit, side in ((actuator.position_max, 1.0), (actuator.position_min, -1.0)):
-            beyond = (self.position - limit) * side
-            if beyond > 0.0 or (beyond == 0.0 and self.velocity * side > 0.0):
+            beyond = ((self.position if turning is None else turning) - limit) * side
+            if beyond > 0.0 or (beyond == 0.0 and turning is None and self.velocity * side > 0.0):
                 a = 2.0 * (limit - self.u0 - self.w0 * h) / (h * h)
                 resting = a == 0.0 and self.w0 == 0.0
                 if (self.w0 + a * h) * side < 0.0:
