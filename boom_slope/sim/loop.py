@@ -9,9 +9,10 @@ and `state_delay` after they were sent, on the plant step nearest to that (a sen
 adds to its range's delay). Within a step the order is fixed: pings, deliveries, driver cycle
 (feedback in, target out), controller, motor controller's PID, actuator, plant. So a range can be
 delivered on the step of its ping, while a command or a state, sent during a step (a command early,
-on an estimate's arrival, or at the controller's tick), arrives one step later at the earliest: at 100 Hz the default delays come out as 20 ms from ping to
-estimator (2 ms plus the sensor's 20 ms) and 10 ms for commands and states (5 ms each). The run's
-notes say what each delay came out as (`effective_*_delay`). Nothing reads a clock and every
+on an estimate's arrival, or at the controller's tick), arrives one step later at the earliest: at
+100 Hz the default delays come out as 20 ms from ping to estimator (2 ms plus the sensor's 20 ms)
+and 10 ms for commands and states (5 ms each). The run's notes say what each delay came out as
+(`effective_*_delay`). Nothing reads a clock and every
 random number was drawn before the loop (`signals`), so a seed reproduces a run bit for bit.
 
 The plant step is RK4 with the embedded error estimate of `integrate`; the actuator's cubic and the
