@@ -23,6 +23,13 @@ class ParameterError(ValueError):
         self.reason = reason
 
 
+def interval_text(lo: float | None, hi: float | None, unit: str = "", number=repr) -> str:
+    """'[lo, hi] unit', a missing bound as -inf / inf, each bound written by `number`."""
+    lo_text = "-inf" if lo is None else number(lo)
+    hi_text = "inf" if hi is None else number(hi)
+    return f"[{lo_text}, {hi_text}]{' ' + unit if unit else ''}"
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     name: str
@@ -65,9 +72,7 @@ class ParamSpec:
         """' (allowed range [lo, hi] unit)', or '' when the parameter has no bounds."""
         if self.minimum is None and self.maximum is None:
             return ""
-        lo = "-inf" if self.minimum is None else repr(self.minimum)
-        hi = "inf" if self.maximum is None else repr(self.maximum)
-        return f" (allowed range [{lo}, {hi}]{' ' + self.unit if self.unit else ''})"
+        return f" (allowed range {interval_text(self.minimum, self.maximum, self.unit)})"
 
     def check(self, value: Any) -> str | None:
         """Reason to refuse `value`, or None when it is acceptable."""

@@ -12,7 +12,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from boom_slope.params import ParameterError, ParamSpec
+from boom_slope.params import ParameterError, ParamSpec, interval_text
 
 
 def build(cls, specs: tuple[ParamSpec, ...], values: Mapping[str, Any] | None, path: str, **extra):
@@ -70,9 +70,7 @@ def float_list(name: str, values, minimum: float | None = None, maximum: float |
 def _interval(lo: float | None, hi: float | None, unit: str, value: float,
               scale: tuple[float, str] | None) -> str:
     def text(lo, hi, unit):
-        lo_text = "-inf" if lo is None else f"{lo:.6g}"
-        hi_text = "inf" if hi is None else f"{hi:.6g}"
-        return f"[{lo_text}, {hi_text}]{' ' + unit if unit else ''}"
+        return interval_text(lo, hi, unit, lambda v: f"{v:.6g}")
 
     out = f" (allowed range {text(lo, hi, unit)}"
     if scale is not None:
