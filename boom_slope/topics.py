@@ -13,7 +13,10 @@ def sim_ultrasonic_raw_topic(side: str) -> str:
 
 
 ROLL_ESTIMATE = "roll/estimate"
-IMU = "imu/data"
+# sensor_msgs/Imu (REP 145), each optional: any ROS IMU driver feeds them by a remap
+IMU_FRAME = "imu/frame"  # on the tractor frame / centre section
+IMU_BOOM = "imu/boom"    # on the boom
+IMU = IMU_BOOM           # the boom IMU's topic (older name of this constant)
 ACTUATOR_COMMAND = "actuator/command"
 ACTUATOR_STATE = "actuator/state"
 CONTROLLER_STATUS = "controller/status"

@@ -91,7 +91,7 @@ def test_imu_gives_boom_roll_and_field_slope(probe, start_node):
     out = probe.subscribe(BoomRoll, "/boom/roll/estimate", qos_profile_sensor_data)
     start_node("roll_estimator", "--ros-args", "-p", "use_imu:=true")
     Sensors(probe, left=0.9, right=0.7)
-    imu_pub = probe.node.create_publisher(Imu, "/boom/imu/data", qos_profile_sensor_data)
+    imu_pub = probe.node.create_publisher(Imu, "/boom/imu/boom", qos_profile_sensor_data)
     quat = Rotation.from_euler("ZYX", [0.3, 0.02, 0.1]).as_quat()
 
     def publish_imu():

@@ -58,6 +58,10 @@ class RollEstimate:
     stamp: float            # s
     roll_to_ground: float   # rad
     valid: bool = True
+    frame_roll: float = math.nan        # rad, absolute frame roll (frame IMU); NaN without one
+    frame_roll_rate: float = math.nan   # rad/s
+    tip_height_left: float = math.nan   # m above the ground line; NaN when unknown
+    tip_height_right: float = math.nan  # m
 
 
 @dataclass(frozen=True)

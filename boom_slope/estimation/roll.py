@@ -181,6 +181,18 @@ class RollEstimate:
     imu_fused: bool
     boom_roll: float
     field_slope: float
+    # the sensing contract of BoomRoll's newer fields (NaN / empty where a source is absent)
+    sources: int = 1
+    boom_roll_rate: float = math.nan
+    frame_roll: float = math.nan
+    frame_roll_rate: float = math.nan
+    tip_height_left: float = math.nan
+    tip_height_right: float = math.nan
+    sensor_ids: tuple[str, ...] = ()
+    sensor_y: tuple[float, ...] = ()
+    sensor_heights: tuple[float, ...] = ()
+    sensor_used: tuple[bool, ...] = ()
+    ground_fit_residual: float = 0.0
 
 
 def _median(values: list[float]) -> float:

@@ -1,5 +1,6 @@
-# Roll of the boom relative to the ground, estimated from the left and right ultrasonic ranges
-# (and, when a boom IMU is fused, the boom's absolute roll and the field's cross-slope).
+# Roll of the boom relative to the ground, estimated from 2 to 6 ultrasonic ranges (a ground line
+# fitted robustly through them) fused with an optional boom IMU and an optional frame IMU.
+# left/right fields are the outermost sensors on each side.
 # REP 103: x forward, y left, z up; positive roll = left tip up.
 
 uint8 STATUS_OK = 0           # both sides fresh and accepted
@@ -24,3 +25,18 @@ uint32 rejected_right         # right samples rejected by the outlier gate since
 bool imu_fused                # true when boom_roll and field_slope come from a boom IMU
 float64 boom_roll             # rad, absolute boom roll; NaN when imu_fused is false
 float64 field_slope           # rad, cross-slope = boom_roll - roll_to_ground; NaN without IMU
+
+uint8 SOURCE_RANGES = 1       # bits of `sources`
+uint8 SOURCE_BOOM_IMU = 2
+uint8 SOURCE_FRAME_IMU = 4
+uint8 sources                 # SOURCE_* bits fused into this estimate
+float64 boom_roll_rate        # rad/s, absolute boom roll rate (boom gyro); NaN without a boom IMU
+float64 frame_roll            # rad, absolute roll of the frame (frame IMU); NaN without a frame IMU
+float64 frame_roll_rate       # rad/s, frame roll rate (frame gyro); NaN without a frame IMU
+float64 tip_height_left       # m, left boom tip above the fitted ground line; NaN when unknown
+float64 tip_height_right      # m, right boom tip above the fitted ground line; NaN when unknown
+string[] sensor_ids           # the height sensors, left to right
+float64[] sensor_y            # m, their lateral positions in boom_link
+float64[] sensor_heights      # m, each sensor's latest accepted height (NaN: none)
+bool[] sensor_used            # the sensor entered this estimate's ground fit
+float64 ground_fit_residual   # m, RMS residual of the ground-line fit (0 with two sensors)
