@@ -146,7 +146,7 @@ def test_ml_beats_levy_and_reaches_the_bound_at_high_noise():
         g, std, _ = noisy_frf(NUM, DEN, LINES, 0.2, rng)
         frf = FrequencyResponse.from_response(LINES, g, std=std)
         for method in fn:
-            fn[method].append(fit_rational(frf, (2, 2), method=method).natural_frequency_hz)
+            fn[method].append(fit_rational(frf, (2, 2), method=method).dominant_pole_pair.frequency_hz)
     rmse = {m: math.sqrt(np.mean((np.array(v) - 0.3) ** 2)) for m, v in fn.items()}
     g0 = frequency_response(NUM, DEN, LINES)
     crb = modal_values(DEN, fisher_covariance(NUM, DEN, FrequencyResponse.from_response(

@@ -59,6 +59,9 @@ class FrequencyResponse:
     warnings: tuple[str, ...] = field(default=())
     input_name: str = "input"
     output_name: str = "output"
+    # the records' DFT lines with their noise (co)variances (`lpm.Experiment`), for the ML fit with a
+    # transient per record: the FRF above is then the records' combined LPM estimate, for view and export
+    experiments: tuple | None = None
 
     def __post_init__(self):
         f = np.asarray(self.frequency_hz, dtype=float)
@@ -124,6 +127,9 @@ class FrequencyResponse:
             value = getattr(self, name)
             if value is not None:
                 changes[name] = np.asarray(value)[keep]
+        if self.experiments:
+            exps = tuple(e.select((e.frequency_hz >= lo) & (e.frequency_hz <= hi)) for e in self.experiments)
+            changes["experiments"] = tuple(e for e in exps if e.lines)
         return replace(self, **changes)
 
 
