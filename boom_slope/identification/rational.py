@@ -33,6 +33,7 @@ too low or the noise variances are underestimated (distortion, transients).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -299,7 +300,7 @@ def _covariance_scaled(problem: _Problem, jac: np.ndarray) -> np.ndarray:
     _, s, vt = np.linalg.svd(jr / norms, full_matrices=False)
     if s[-1] <= 1e-12 * s[0]:
         raise IdentificationError(
-            f"the parameters are not identifiable from these {problem.G.size} lines (Jacobian condition "
+            f"the parameters are not identifiable from these {problem.rows} lines (Jacobian condition "
             f"{s[0] / max(s[-1], 1e-300):.1e}): the model order is too high for the data, or the band too narrow; "
             "leave the orders to the scan (no --orders) to find the order the data support")
     inner = (vt.T / s ** 2) @ vt
@@ -613,6 +614,7 @@ def _resolve_noise_model(frf: FrequencyResponse, noise_model: str) -> str:
 DELAY_GRID_PHASE = 0.25  # rad
 DEFAULT_MAX_DELAY = 0.1  # s: beyond any sensor latency or pairing lag of the boom set-ups (tens of ms)
 MAX_DELAY_STARTS = 400
+PRELIMINARY_ITERATIONS = 15  # LM steps from each start before the best is taken on
 
 
 def _sk(problem: _Problem, weights, tau: float, sk_iterations: int) -> tuple[np.ndarray, int]:
@@ -734,12 +736,18 @@ def fit_rational(frf: FrequencyResponse, orders: tuple[int, int] = (2, 2), *, me
                 th = make_stable(th)
             if np.all(np.isfinite(th)):
                 runs.append(th)
+        # every start a few steps, then the best one to convergence
         best = None
         for th in runs:
-            out = _levenberg_marquardt(problem, th, stable=stable, max_iterations=int(max_iterations))
+            out = _levenberg_marquardt(problem, th, stable=stable,
+                                       max_iterations=min(PRELIMINARY_ITERATIONS, int(max_iterations)))
             iterations += out[4]
             if best is None or out[3] < best[3]:
                 best = out
+        if not best[5]:
+            out = _levenberg_marquardt(problem, best[0], stable=stable, max_iterations=int(max_iterations))
+            iterations += out[4]
+            best = out
         theta, e, jac, cost, _, converged = best
         if not converged:
             warnings.append(f"Levenberg–Marquardt stopped after {max_iterations} iterations before "
@@ -782,6 +790,7 @@ def fit_rational(frf: FrequencyResponse, orders: tuple[int, int] = (2, 2), *, me
 MISFIT_QUANTILE = 0.999
 
 
+@functools.lru_cache(maxsize=256)
 def cost_quantile(lines: int, n_params: int, dof: int | None, q: float = MISFIT_QUANTILE) -> float:
     """The `q` quantile of the ML cost of a correct model: ½χ² with 2F − n_θ degrees of freedom
     when the variances are known, else (sample variances over M periods, any M ≥ 2) the sum of F
