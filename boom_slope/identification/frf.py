@@ -398,6 +398,8 @@ def resolution_warnings(frf: FrequencyResponse, natural_frequency_hz: float | No
     half-power band leave the damping poorly determined. Each says what to change."""
     if natural_frequency_hz is None or damping_ratio is None or frf.resolution_hz is None:
         return []
+    if frf.experiments and any(getattr(e, "transient", False) for e in frf.experiments):
+        return []  # the fit uses each record's DFT lines and its leakage model: no window, no line count
     if not (0 < damping_ratio < 1) or natural_frequency_hz <= 0:
         return []
     bandwidth = 2 * damping_ratio * natural_frequency_hz  # half-power bandwidth B_r

@@ -55,11 +55,21 @@ class Experiment:
     cross_variance: np.ndarray
     dof: int | None
     name: str = "record"
+    transient: bool = True  # a record of arbitrary excitation: its leakage is fitted; False: periodic steady state
 
     def select(self, keep) -> Experiment:
         return Experiment(self.frequency_hz[keep], self.input_spectrum[keep], self.output_spectrum[keep],
                           self.output_variance[keep], self.input_variance[keep], self.cross_variance[keep],
-                          self.dof, self.name)
+                          self.dof, self.name, self.transient)
+
+    @classmethod
+    def from_periodic(cls, frf, name: str = "record") -> Experiment:
+        """A periodic FRF's averaged spectra and their variances (steady state: no transient term)."""
+        if not frf.has_input_output:
+            raise IdentificationError("a periodic experiment needs the FRF's input and output spectra")
+        cross = frf.cross_variance if frf.cross_variance is not None else np.zeros(frf.lines, dtype=complex)
+        return cls(frf.frequency_hz, frf.input_spectrum, frf.output_spectrum, frf.output_variance,
+                   frf.input_variance, cross, frf.variance_dof, name, transient=False)
 
     @property
     def lines(self) -> int:
@@ -137,13 +147,15 @@ def _windows(lines: np.ndarray, first: int, last: int, n: int) -> np.ndarray:
 def local_polynomial(u, y, sample_rate: float, *, reference=None, degree: int = DEFAULT_DEGREE,
                      half_width: int = DEFAULT_HALF_WIDTH, frequency_range: tuple[float, float] | None = None,
                      min_input_power: float = 1e-4, noise_half_width: int = NOISE_HALF_WINDOW,
-                     name: str = "record") -> LocalPolynomialEstimate:
+                     input_response=None, output_response=None, name: str = "record") -> LocalPolynomialEstimate:
     """The LPM (module docstring) of input `u` to output `y` sampled at `sample_rate` on one uniform
     grid; with `reference` (same grid) the joint input-output estimate for closed-loop data.
 
     Lines: those within `frequency_range` (Hz), else those whose driving power is at least
     `min_input_power` times the largest (DC and Nyquist never). `noise_half_width`: the lines either
-    side over which the noise spectrum is taken as smooth (`smooth_variance`; 0: the local estimates)."""
+    side over which the noise spectrum is taken as smooth (`smooth_variance`; 0: the local estimates).
+    `input_response`, `output_response`: callables f -> the resampling's mean response, divided out
+    of the spectra (as `frf.welch_frf` does)."""
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
     if u.ndim != 1 or u.shape != y.shape:
@@ -170,6 +182,15 @@ def local_polynomial(u, y, sample_rate: float, *, reference=None, degree: int = 
     else:
         dk = uk
     f_all = np.fft.rfftfreq(size, 1.0 / sample_rate)
+    def divided(x, response):
+        if response is None:
+            return x
+        h = np.asarray(response(f_all), dtype=complex)
+        return x / np.where((f_all > 0) & (np.abs(h) > 1e-6), h, 1.0)  # beyond the signal's band: left as is
+
+    uk, yk = divided(uk, input_response), divided(yk, output_response)
+    if not closed:
+        dk = uk
     candidates = np.arange(1, top + 1)
     if frequency_range is not None:
         lo, hi = frequency_range

@@ -27,6 +27,9 @@ class Identification:
     output: UniformSignal
     excitation: str  # one line: what experiment the FRF came from
     warnings: tuple[str, ...] = field(default=())
+    scan: object | None = None  # order.OrderScan when the order was found by the scan
+    validation: tuple = ()  # validation.Validation per record
+    signals: tuple = ()  # every record's (input, output) on its grid
 
 
 def _composition(name: str, samples: int, composition: SampleComposition | None, delay: float
@@ -66,7 +69,8 @@ def estimate_frf(t_u, u, t_y, y, *, period: float | None = None, harmonics=None,
     comp_y = _composition(output_name, t_y.size, output_composition, float(output_delay))
     est = estimator.lower()
     if est not in ("auto", "periodic", "h1", "h2"):
-        raise IdentificationError(f"estimator must be auto, periodic, H1 or H2, got {estimator!r}")
+        raise IdentificationError(f"estimator must be auto, periodic, H1 or H2 here, got {estimator!r} "
+                                  "(the LPM: estimate_frf_records)")
     if est == "periodic" and period is None:
         raise IdentificationError("the periodic estimator needs the excitation period")
     if est in ("h1", "h2"):
@@ -174,3 +178,201 @@ def identify(t_u, u, t_y, y, *, orders: tuple[int, int] = (2, 2), stable: bool =
     if not all(math.isfinite(v) for v in fit.values):
         raise IdentificationError("the fit gave non-finite parameters")
     return Identification(frf, fit, su, sy, desc, tuple(warnings))
+
+
+@dataclass(frozen=True)
+class Record:
+    """One measured experiment: the input u(t_u) and the output y(t_y), each at its own sample
+    times, optionally a reference r(t_r) (an excitation added inside a closed loop, uncorrelated
+    with the noise), and how the samples were made (`signals.SampleComposition`)."""
+
+    t_u: np.ndarray
+    u: np.ndarray
+    t_y: np.ndarray
+    y: np.ndarray
+    t_r: np.ndarray | None = None
+    r: np.ndarray | None = None
+    input_composition: SampleComposition | None = None
+    output_composition: SampleComposition | None = None
+    name: str = "record"
+
+    @property
+    def closed_loop(self) -> bool:
+        return self.r is not None
+
+
+ESTIMATORS = ("auto", "periodic", "lpm", "h1", "h2")
+
+
+def estimate_frf_records(records, *, period: float | None = None, harmonics=None, skip_periods: int = 1,
+                         estimator: str = "auto", sample_rate: float | None = None,
+                         frequency_range: tuple[float, float] | None = None, max_gap: float | None = None,
+                         input_delay: float = 0.0, output_delay: float = 0.0, input_resolution: float = 0.0,
+                         output_resolution: float = 0.0, segment_s: float | None = None,
+                         lpm_degree: int | None = None, lpm_half_width: int | None = None,
+                         input_name: str = "input", output_name: str = "output"
+                         ) -> tuple[FrequencyResponse, list[tuple[UniformSignal, UniformSignal]], str]:
+    """The FRF of one or several `Record`s (repeats, or other experiments of one plant).
+
+    `estimator`: 'periodic' (with `period`: each record's periods averaged, the records then
+    combined; each keeps its own spectra and variances for the fit), 'lpm' (the Local Polynomial
+    Method over each whole record: sweeps, steps, noise, operating data), 'H1'/'H2' (Welch, one
+    record), or 'auto': periodic with a period, else the LPM. A record with a reference is
+    estimated through it (closed loop, `lpm`). Returns the FRF, each record's signals on its grid,
+    and a one-line description."""
+    from boom_slope.identification.lpm import (
+        DEFAULT_DEGREE,
+        DEFAULT_HALF_WIDTH,
+        Experiment,
+        local_polynomial,
+    )
+    from boom_slope.identification.lpm import combine as combine_lpm
+
+    records = list(records)
+    if not records:
+        raise IdentificationError("no record to identify from")
+    est = estimator.lower()
+    if est not in ESTIMATORS:
+        raise IdentificationError(f"estimator must be one of auto, periodic, LPM, H1, H2; got {estimator!r}")
+    if est == "auto":
+        est = "periodic" if period is not None else "lpm"
+    closed = [rec.name for rec in records if rec.closed_loop]
+    if closed and est != "lpm":
+        raise IdentificationError(f"{', '.join(closed)}: closed-loop records (with a reference) need the LPM "
+                                  "estimator (the indirect estimate through the reference)")
+    common = dict(max_gap=max_gap, input_delay=input_delay, output_delay=output_delay,
+                  input_resolution=input_resolution, output_resolution=output_resolution,
+                  input_name=input_name, output_name=output_name)
+    if est in ("periodic", "h1", "h2"):
+        if est != "periodic" and len(records) > 1:
+            raise IdentificationError("Welch (H1/H2) takes one record; give several records to the LPM "
+                                      "(estimator 'lpm' or 'auto')")
+        out = []
+        for rec in records:
+            try:
+                frf, su, sy, desc = estimate_frf(
+                    rec.t_u, rec.u, rec.t_y, rec.y, period=period, harmonics=harmonics, skip_periods=skip_periods,
+                    estimator=est, segment_s=segment_s, sample_rate=sample_rate, frequency_range=frequency_range,
+                    input_composition=rec.input_composition, output_composition=rec.output_composition, **common)
+            except IdentificationError as exc:
+                raise IdentificationError(f"{rec.name}: {exc}" if len(records) > 1 else str(exc)) from None
+            out.append((frf, su, sy, desc))
+        if len(out) == 1:
+            frf, su, sy, desc = out[0]
+            return frf, [(su, sy)], desc
+        # several periodic records: each a steady-state experiment of its own, combined line by line
+        ref = out[0][0]
+        shared = ref.frequency_hz
+        for frf, *_ in out[1:]:
+            shared = shared[np.isin(np.round(shared, 9), np.round(frf.frequency_hz, 9))]
+        if shared.size == 0:
+            raise IdentificationError("the periodic records share no excited line; give the excitation (its lines)")
+        exps, weights, total = [], np.zeros(shared.size), np.zeros(shared.size, dtype=complex)
+        for (frf, *_), rec in zip(out, records):
+            part = frf.select((shared[0], shared[-1]))
+            keep = np.isin(np.round(part.frequency_hz, 9), np.round(shared, 9))
+            exps.append(Experiment.from_periodic(part, rec.name).select(keep))
+            weights += 1.0 / part.variance[keep]
+            total += part.response[keep] / part.variance[keep]
+        dof = min(frf.variance_dof or 0 for frf, *_ in out) or None
+        warnings = tuple(w for frf, *_ in out for w in frf.warnings)
+        combined = FrequencyResponse(shared, total / weights, 1.0 / weights, method="periodic",
+                                     averages=float(sum(f.averages or 0 for f, *_ in out)), variance_dof=dof,
+                                     resolution_hz=ref.resolution_hz, warnings=warnings, input_name=input_name,
+                                     output_name=output_name, experiments=tuple(exps))
+        desc = f"{len(out)} periodic records combined ({'; '.join(d for *_, d in out)})"
+        return combined, [(su, sy) for _, su, sy, _ in out], desc
+    # the LPM, record by record on grids of one rate
+    degree = DEFAULT_DEGREE if lpm_degree is None else int(lpm_degree)
+    half = DEFAULT_HALF_WIDTH if lpm_half_width is None else int(lpm_half_width)
+    estimates, signals_out = [], []
+    band = frequency_range
+    rate = sample_rate
+    for rec in records:
+        try:
+            t_u, u = check_series(input_name, rec.t_u, rec.u)
+            t_y, y = check_series(output_name, rec.t_y, rec.y)
+            series = [(input_name, t_u), (output_name, t_y)]
+            if rec.closed_loop:
+                t_r, rr = check_series("reference", rec.t_r, rec.r)
+                series.append(("reference", t_r))
+            grid = common_grid(series, sample_rate=rate)
+            rate = grid.sample_rate
+            comp_u = _composition(input_name, t_u.size, rec.input_composition, float(input_delay))
+            comp_y = _composition(output_name, t_y.size, rec.output_composition, float(output_delay))
+            su = resample(input_name, t_u, u, grid, max_gap=max_gap, composition=comp_u)
+            sy = resample(output_name, t_y, y, grid, max_gap=max_gap, composition=comp_y)
+            ref = resample("reference", t_r, rr, grid, max_gap=max_gap).values if rec.closed_loop else None
+            if np.ptp(su.values) == 0:
+                raise IdentificationError(f"input '{input_name}' is constant ({su.values[0]:.6g}): there is no "
+                                          "excitation")
+            est_k = local_polynomial(su.values, sy.values, grid.sample_rate, reference=ref, degree=degree,
+                                     half_width=half, frequency_range=band, name=rec.name,
+                                     input_response=su.interpolation_response,
+                                     output_response=sy.interpolation_response)
+        except IdentificationError as exc:
+            raise IdentificationError(f"{rec.name}: {exc}" if len(records) > 1 else str(exc)) from None
+        if band is None:
+            band = (float(est_k.frequency_hz[0]), float(est_k.frequency_hz[-1]))
+        estimates.append(est_k)
+        signals_out.append((su, sy))
+    f, g, var, coh = combine_lpm(estimates)
+    from boom_slope.identification.frf import LOW_COHERENCE
+
+    warnings = []
+    low = coh < LOW_COHERENCE
+    if low.mean() > 0.2:
+        warnings.append(f"the output's share explained by the input (coherence) is below {LOW_COHERENCE} on "
+                        f"{int(low.sum())} of {low.size} lines ({f[low][0]:.3g}..{f[low][-1]:.3g} Hz): raise the "
+                        "excitation there, or add records")
+    flagged = sum(int(e.model_error.sum()) for e in estimates)
+    lengths = [e_sig[0].values.size for e_sig in signals_out]
+    frf = FrequencyResponse(
+        f, g, var, method="LPM", averages=float(len(estimates)), variance_dof=estimates[0].dof + 1,
+        resolution_hz=rate / min(lengths), coherence=coh, warnings=tuple(warnings), input_name=input_name,
+        output_name=output_name, experiments=tuple(e.experiment for e in estimates))
+    span = ", ".join(f"{n / rate:.4g} s" for n in lengths)
+    desc = (f"arbitrary excitation, local polynomial method (degree {degree}, {2 * half + 1} lines, noise "
+            f"from {estimates[0].dof} equivalent dof) over {len(estimates)} record(s) of {span} at {rate:.4g} Hz"
+            f"{', through the reference (closed loop)' if closed else ''}; {frf.lines} lines"
+            + (f", {flagged} line(s) of local model error left to the fit" if flagged else ""))
+    return frf, signals_out, desc
+
+
+def identify_records(records, *, orders: tuple[int, int] | None = None, delay: float | str | None = "scan",
+                     max_order: int = 4, criterion: str = "mdl", stable: bool = True, method: str = "ml",
+                     noise_model: str = "auto", max_delay: float | None = None, validate: bool = True,
+                     **frf_options) -> Identification:
+    """From one or several `Record`s to a fitted model: the FRF (`estimate_frf_records` options),
+    then the order and the delay found by `order.scan_orders` (or forced: `orders` (na, nb),
+    `delay` in seconds; `delay=None` estimates it at the given orders), then a time-domain
+    validation of the model driven by each record's measured input (`validation`)."""
+    from boom_slope.identification.order import scan_orders
+    from boom_slope.identification.validation import validate_records
+
+    frf, signals, desc = estimate_frf_records(records, **frf_options)
+    scan = None
+    extra = {} if max_delay is None else {"max_delay": max_delay}
+    if orders is None:
+        if method != "ml":
+            raise IdentificationError("the order scan uses the ML fit; give the orders for levy or sk")
+        scan = scan_orders(frf, max_order=max_order, delay=delay, criterion=criterion, stable=stable,
+                           noise_model=noise_model, **extra)
+        fit = scan.fit
+    else:
+        if isinstance(delay, str):
+            delay = None if method == "ml" else 0.0  # 'scan' at forced orders: estimate it
+        fit = fit_rational(frf, tuple(orders), method=method, stable=stable, noise_model=noise_model,
+                           delay=delay, **extra)
+    warnings = list(frf.warnings) + list(fit.warnings) + (list(scan.warnings) if scan else [])
+    res = fit.resonance
+    if res is not None and res.damping_std is not None and res.damping_std < 0.5 * res.damping_ratio:
+        warnings += resolution_warnings(frf, res.frequency_hz, res.damping_ratio)
+    if not all(math.isfinite(v) for v in fit.values):
+        raise IdentificationError("the fit gave non-finite parameters")
+    checks = validate_records(fit, signals) if validate else ()
+    for v in checks:
+        warnings += list(v.warnings)
+    su, sy = signals[0]
+    return Identification(frf, fit, su, sy, desc if scan is None else f"{desc}; {scan.summary}", tuple(warnings),
+                          scan=scan, validation=tuple(checks), signals=tuple(signals))

@@ -75,11 +75,14 @@ class _Problem:
             self.vy = np.concatenate([e.output_variance for e in exps])
             self.cyu = np.concatenate([e.cross_variance for e in exps])
             record = np.concatenate([np.full(e.lines, i) for i, e in enumerate(exps)])
-            self.records = len(exps)
+            self.records = sum(1 for e in exps if e.transient)
             self.nt = max(na, nb) if transient_order is None else int(transient_order)
+            # records without a transient come last in the column layout; keep the order of exps
+            transient_index = np.cumsum([e.transient for e in exps]) - 1
         else:
             f = frf.frequency_hz
             record = np.zeros(f.size, dtype=int)
+            transient_index = None
             self.records = 0
             self.nt = -1
             if noise_model == "eiv":
@@ -110,9 +113,12 @@ class _Problem:
         # transient design: column m (nt + 1) + i is Ω^i on record m's rows
         if self.n_transient:
             tmat = np.zeros((self.rows, self.n_transient), dtype=complex)
-            for m in range(self.records):
+            for m, exp in enumerate(frf.experiments):
+                if not exp.transient:
+                    continue
                 rows = record == m
-                tmat[rows, m * (self.nt + 1):(m + 1) * (self.nt + 1)] = self.powers[rows, : self.nt + 1]
+                c = int(transient_index[m]) * (self.nt + 1)
+                tmat[rows, c:c + self.nt + 1] = self.powers[rows, : self.nt + 1]
             self.tmat = tmat
         else:
             self.tmat = np.zeros((self.rows, 0), dtype=complex)
