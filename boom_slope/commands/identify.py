@@ -56,8 +56,10 @@ BOOM_ROLL_TYPE = "boom_slope_msgs/msg/BoomRoll"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("source", metavar="INPUT", nargs="?",
-                        help="rosbag2 directory (or its .mcap/.db3 file) or a CSV file")
+    parser.add_argument("source", metavar="INPUT", nargs="*",
+                        help="rosbag2 directory (or its .mcap/.db3 file) or a table (CSV, .txt: commas, tabs or "
+                        "spaces, # comments); several are records of one plant (repeats of a sweep, other "
+                        "experiments), combined")
     design = parser.add_argument_group("excitation design (instead of identifying)")
     design.add_argument("--design-excitation", metavar="FILE",
                         help="write a multisine for --preset's actuator (needs --period, --fmin, --fmax)")
@@ -85,6 +87,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--plot", metavar="FILE.png", help="FRF figure (default: the model file's name with _frf.png); "
                      "with --design-excitation, the excitation's figure (none unless asked)")
     out.add_argument("--no-plot", action="store_true", help="do not draw the figure")
+    out.add_argument("--frf-csv", metavar="FILE.csv", help="the measured FRF with its 1σ and coherence, and the "
+                     "model at the same lines (default: the model file's name with _frf.csv)")
+    out.add_argument("--no-frf-csv", action="store_true", help="do not write the FRF table")
     out.add_argument("--json", action="store_true", help="print the fitted parameters and their 1σ as JSON")
     bag = parser.add_argument_group("signals from a bag")
     bag.add_argument("--input-topic", default=ACTUATOR_STATE, help="actuator topic (default: %(default)s)")
@@ -98,12 +103,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="time axis: header stamps or bag receive time (default: %(default)s)")
     bag.add_argument("--keep-invalid", action="store_true",
                      help="keep BoomRoll samples flagged invalid (dropped by default)")
+    bag.add_argument("--reference", metavar="TOPIC:FIELD",
+                     help="closed loop: the excitation added inside the loop (e.g. /boom/controller/status:setpoint "
+                     "in MANUAL); the FRF is estimated through it (default: closed-loop bags are refused)")
+    bag.add_argument("--allow-closed-loop", action="store_true",
+                     help="take a closed-loop bag without a reference (the estimate is biased towards -1/C)")
     bag.add_argument("--no-pairing-correction", action="store_true",
                      help="take each BoomRoll as the roll at its stamp; by default it is the left and right "
                      "samples at their own times (its age_left, age_right), weighted by the sensors' positions")
-    csv_group = parser.add_argument_group("signals from a CSV")
-    csv_group.add_argument("--input", dest="input_column", metavar="COL", help="input column (default: the second)")
-    csv_group.add_argument("--output", dest="output_column", metavar="COL", help="output column (default: the third)")
+    csv_group = parser.add_argument_group("signals from a table (CSV or text)")
+    csv_group.add_argument("--input", dest="input_column", metavar="COL",
+                           help="input column, by name or number (default: one named like the actuator, e.g. "
+                           "actuator_position, position, gamma, u; else the first that is not time or a counter)")
+    csv_group.add_argument("--output", dest="output_column", metavar="COL",
+                           help="output column (default: one named like the roll, e.g. boom_roll, roll, theta, y)")
+    csv_group.add_argument("--time-column", metavar="COL", help="time column (default: t/time/stamp, else the first)")
+    csv_group.add_argument("--no-header", action="store_true",
+                           help="the table has no header row (columns 1, 2, 3, ...); refused without this flag")
     exp = parser.add_argument_group("experiment and FRF")
     exp.add_argument("--start", type=float, metavar="S", help="use data from this time on (s)")
     exp.add_argument("--end", type=float, metavar="S", help="use data up to this time (s)")
@@ -112,8 +128,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="multisine description (YAML 'excitation:'): its period and excited lines")
     exp.add_argument("--skip-periods", type=int, default=1, metavar="N",
                      help="leading periods dropped as transient (default: %(default)s)")
-    exp.add_argument("--estimator", choices=("auto", "periodic", "H1", "H2"), default="auto",
-                     help="FRF estimator (default: periodic with a period, else H1)")
+    exp.add_argument("--estimator", choices=("auto", "periodic", "LPM", "H1", "H2"), default="auto",
+                     help="FRF estimator: periodic (a multisine's whole periods), LPM (the local polynomial method: "
+                     "sweeps, steps, noise, operating data, one record or several), H1/H2 (Welch) (default: "
+                     "periodic with a period, else LPM)")
     exp.add_argument("--segment", type=float, metavar="S", help="Welch segment length (s)")
     exp.add_argument("--sample-rate", type=float, metavar="HZ", help="rate of the common uniform grid")
     exp.add_argument("--max-gap", type=float, metavar="S", help="longest sampling gap to interpolate across")
@@ -128,157 +146,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     exp.add_argument("--fmin", type=float, metavar="HZ", help="lowest line to fit")
     exp.add_argument("--fmax", type=float, metavar="HZ", help="highest line to fit")
     fit = parser.add_argument_group("model")
-    fit.add_argument("--orders", type=int, nargs=2, default=(2, 2), metavar=("NUM", "DEN"),
-                     help="numerator and denominator orders (default: 2 2)")
+    fit.add_argument("--orders", type=int, nargs=2, metavar=("NUM", "DEN"),
+                     help="numerator and denominator orders (default: found by the order scan)")
+    fit.add_argument("--max-order", type=int, default=4, metavar="N",
+                     help="highest denominator order of the scan (default: %(default)s)")
+    fit.add_argument("--criterion", choices=("mdl", "aic"), default="mdl",
+                     help="order criterion among the fits that pass the misfit test (default: %(default)s)")
+    fit.add_argument("--delay", default="auto", metavar="S|auto",
+                     help="the model's pure delay e^(-s tau) in seconds, or auto: estimated in the ML fit and kept "
+                     "when the criterion says it is worth its parameter (default: %(default)s)")
+    fit.add_argument("--max-delay", type=float, metavar="S",
+                     help="longest delay the estimate's starts scan (default: 0.1 s)")
     fit.add_argument("--method", choices=("ml", "sk", "levy"), default="ml", help="estimator (default: %(default)s)")
     fit.add_argument("--noise-model", choices=("auto", "eiv", "frf"), default="auto",
                      help="eiv: noise on input and output (periodic data); frf: noise on the FRF")
     fit.add_argument("--no-stable", action="store_true", help="allow unstable poles")
     fit.add_argument("--preset", help="machine preset (or parameter file) whose actuator limits apply")
-    fit.add_argument("--input-unit", choices=("rad", "m"), default="rad",
-                     help="unit of the actuator coordinate: rad (pulley) or m (cylinder)")
-
-
-def _read_csv(path: Path, input_column: str | None, output_column: str | None):
-    import csv
-
-    import numpy as np
-
-    try:
-        with path.open(newline="") as fh:
-            rows = list(csv.reader(fh))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CommandError(f"cannot read CSV '{path}': {exc}") from exc
-    rows = [r for r in rows if r and any(c.strip() for c in r)]
-    if len(rows) < 2:
-        raise CommandError(f"CSV '{path}' needs a header row and data rows")
-    header = [h.strip() for h in rows[0]]
-    if len(header) < 2:
-        raise CommandError(f"CSV '{path}' has {len(header)} column(s); need time and at least one signal")
-
-    def column(name: str | None, default_index: int, what: str) -> int:
-        if name is None:
-            if default_index >= len(header):
-                raise CommandError(f"CSV '{path}' has no column {default_index + 1} for the {what}; "
-                                   f"columns: {', '.join(header)}")
-            return default_index
-        if name not in header:
-            raise CommandError(f"CSV '{path}' has no column '{name}' for the {what}; columns: {', '.join(header)}")
-        return header.index(name)
-
-    iu = column(input_column, 1, "input")
-    iy = column(output_column, 2, "output")
-    data = np.empty((len(rows) - 1, 3))
-    for r, row in enumerate(rows[1:], start=2):
-        for j, c in enumerate((0, iu, iy)):
-            try:
-                data[r - 2, j] = float(row[c])
-            except (IndexError, ValueError):
-                cell = row[c] if c < len(row) else ""
-                raise CommandError(f"CSV '{path}' row {r}, column '{header[c]}': {cell!r} is not a number") from None
-    return data[:, 0], data[:, 1], data[:, 2], header[iu], header[iy]
-
-
-def _last_of_equal_stamps(t):
-    """Which samples to keep for strictly increasing time: of equal stamps the last (a node that
-    republishes its latest estimate at a minimum rate repeats its stamp)."""
-    import numpy as np
-
-    t = np.asarray(t, dtype=float)
-    return np.concatenate([np.diff(t) > 0, [True]]) if t.size else np.ones(0, dtype=bool)
-
-
-def _sensor_weights(preset: str | None) -> tuple[float, float, str]:
-    """Weights of the left and right samples in a roll estimate: y_left / b and -y_right / b, from the
-    preset's sensors section (b = y_left - y_right), else a symmetric pair."""
-    if preset is None:
-        return 0.5, 0.5, "sensors assumed symmetric (no --preset)"
-    from boom_slope.config import ConfigError, preset_path, shared_section
-
-    try:
-        sensors = shared_section(preset_path(preset), "sensors")
-        y_left, y_right = float(sensors["left_y"]), float(sensors["right_y"])
-    except (ConfigError, KeyError, TypeError, ValueError) as exc:
-        raise CommandError(f"--preset {preset}: cannot read sensors.left_y / right_y ({exc})") from exc
-    if not y_left > y_right:
-        raise CommandError(f"--preset {preset}: sensors.left_y {y_left} must be left of right_y {y_right}")
-    b = y_left - y_right
-    return y_left / b, -y_right / b, f"sensors at y = {y_left:g}, {y_right:g} m ({preset})"
-
-
-def _read_bag(path: Path, args):
-    import numpy as np
-
-    from boom_slope.analysis.bagio import BagError, list_topics, read_topics
-    from boom_slope.identification.signals import SampleComposition
-
-    if args.sim_truth:
-        in_topic, in_field, out_topic, out_field = SIM_STATE, "actuator_position", SIM_STATE, "boom_roll"
-    else:
-        in_topic, in_field = args.input_topic, args.input_field
-        out_topic, out_field = args.output_topic, args.output_field
-    requests: dict[str, list[str]] = {in_topic: [in_field]}
-    requests.setdefault(out_topic, [])
-    if out_field not in requests[out_topic]:
-        requests[out_topic].append(out_field)
-    try:
-        types = {name: info.msgtype for name, info in list_topics(path).items()}
-        is_roll = types.get(out_topic) == BOOM_ROLL_TYPE
-        drop_invalid = is_roll and not args.keep_invalid
-        pairs = is_roll and out_field == "roll_to_ground" and not args.no_pairing_correction
-        if drop_invalid:
-            requests[out_topic].append("valid")
-        if pairs:
-            requests[out_topic] += ["age_left", "age_right"]
-        data = read_topics(path, requests, time=args.time, start=args.start, end=args.end)
-    except BagError as exc:
-        raise CommandError(str(exc)) from exc
-    su, sy = data[in_topic], data[out_topic]
-    t_y, y = sy.time, sy[out_field]
-    if is_roll and out_field in ("boom_roll", "field_slope") and np.isnan(y).all():
-        raise CommandError(f"'{out_topic}:{out_field}' is NaN throughout: it is set only when a boom IMU is "
-                           "fused; use --output-field roll_to_ground")
-    keep_y = np.ones(t_y.size, dtype=bool)
-    dropped = 0
-    if drop_invalid:
-        keep_y = sy["valid"] > 0.5
-        dropped = int((~keep_y).sum())
-        if not keep_y.any():
-            raise CommandError(f"every sample on '{out_topic}' is flagged invalid; nothing to identify")
-    index_y = np.flatnonzero(keep_y)
-    index_y = index_y[_last_of_equal_stamps(t_y[index_y])]
-    keep_u = _last_of_equal_stamps(su.time)
-    t_u, u = su.time[keep_u], su[in_field][keep_u]
-    info = {"input": f"{in_topic}:{in_field}", "output": f"{out_topic}:{out_field}",
-            "time": su.time_source if su.time_source == sy.time_source else f"{su.time_source}/{sy.time_source}",
-            "input_samples": int(t_u.size), "output_samples": int(index_y.size)}
-    repeated = (su.time.size - t_u.size, int(keep_y.sum()) - index_y.size)
-    if any(repeated):
-        info["repeated_stamps_dropped"] = list(repeated)
-    if drop_invalid:
-        info["invalid_dropped"] = dropped
-    composition = None
-    if pairs:
-        w_left, w_right, how = _sensor_weights(args.preset)
-        ages = np.column_stack([sy["age_left"][index_y], sy["age_right"][index_y]])
-        if not np.all(np.isfinite(ages)):
-            raise CommandError(f"'{out_topic}' has non-finite age_left/age_right on valid samples; give "
-                               "--no-pairing-correction to take each estimate at its stamp")
-        composition = SampleComposition(ages, [w_left, w_right], "left and right samples at their ages")
-        info["pairing"] = (f"each estimate the left and right samples at their ages (mean {1000 * ages[:, 0].mean():.0f} "
-                           f"and {1000 * ages[:, 1].mean():.0f} ms), weights {w_left:.3g}/{w_right:.3g}: {how}")
-    return t_u, u, t_y[index_y], y[index_y], info, composition
-
-
-def _window(t, x, start, end):
-    import numpy as np
-
-    keep = np.ones(len(t), dtype=bool)
-    if start is not None:
-        keep &= t >= start
-    if end is not None:
-        keep &= t <= end
-    return t[keep], x[keep]
+    fit.add_argument("--input-unit", choices=("rad", "m"),
+                     help="unit of the actuator coordinate: rad (pulley) or m (cylinder) (default: the signal's "
+                     "unit when the table names it, else rad)")
 
 
 def _excitation_spec(args):
@@ -433,21 +319,54 @@ def _input_resolution(args) -> float:
     return float(act.get("position_resolution", 0.0))
 
 
+def _delay_option(text: str) -> float | str:
+    if text == "auto":
+        return "scan"
+    try:
+        value = float(text)
+    except ValueError:
+        raise CommandError(f"--delay must be seconds or auto, got {text!r}") from None
+    if not (math.isfinite(value) and 0.0 <= value <= 10.0):
+        raise CommandError(f"--delay must be within 0..10 s, got {value!r}")
+    return value
+
+
+def write_frf_csv(path, frf, fit, *, input_unit: str, output_unit: str, excitation: str) -> None:
+    """The measured FRF line by line with its 1σ (of G, circular complex) and coherence, and the
+    model at the same lines: a table with # comments that spreadsheets and numpy.loadtxt read."""
+    import numpy as np
+
+    model = fit.response(frf.frequency_hz)
+    coh = frf.coherence if frf.coherence is not None else np.full(frf.lines, np.nan)
+    g = frf.response
+    unit = f"{output_unit}/{input_unit}"
+    with open(path, "w") as fh:
+        fh.write(f"# boom_slope identify: measured FRF ({frf.method}) {frf.output_name} / {frf.input_name}, {unit}\n")
+        fh.write(f"# {excitation}\n")
+        fh.write("# std: 1 sigma of the complex estimate (E|G_hat - G|^2)^0.5; coherence: NaN when the estimator has none\n")
+        fh.write("frequency_hz,re,im,magnitude,phase_rad,std,coherence,model_re,model_im\n")
+        for i in range(frf.lines):
+            fh.write(f"{frf.frequency_hz[i]:.9g},{g[i].real:.9g},{g[i].imag:.9g},{abs(g[i]):.9g},{np.angle(g[i]):.9g},"
+                     f"{frf.std[i]:.6g},{coh[i]:.6g},{model[i].real:.9g},{model[i].imag:.9g}\n")
+
+
 def run(args: argparse.Namespace) -> int:
     if args.design_excitation:
         return _design_excitation(args)
-    if args.source is None:
-        raise CommandError("give INPUT (a bag or CSV), or --design-excitation FILE")
+    if not args.source:
+        raise CommandError("give INPUT (one or more bags or tables), or --design-excitation FILE")
 
     from boom_slope.identification import IdentificationError
     from boom_slope.identification.excitation import Multisine
     from boom_slope.identification.modelfile import write_model_file
-    from boom_slope.identification.pipeline import identify
+    from boom_slope.identification.pipeline import identify_records
+    from boom_slope.identification.sources import BagSelection, read_signals
 
-    source = Path(args.source)
-    if not source.exists():
-        raise CommandError(f"input '{source}' does not exist")
-    for name in ("period", "segment", "sample_rate", "max_gap", "fmin", "fmax"):
+    sources = [Path(p) for p in args.source]
+    for source in sources:
+        if not source.exists():
+            raise CommandError(f"input '{source}' does not exist")
+    for name in ("period", "segment", "sample_rate", "max_gap", "fmin", "fmax", "max_delay"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
             raise CommandError(f"--{name.replace('_', '-')} must be positive, got {value!r}")
@@ -457,6 +376,9 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if not (math.isfinite(value) and -1.0 <= value <= 10.0):
             raise CommandError(f"--{name.replace('_', '-')} must be a delay within -1..10 s, got {value!r}")
+    if not 1 <= args.max_order <= 8:
+        raise CommandError(f"--max-order must be 1..8, got {args.max_order}")
+    delay = _delay_option(args.delay)
     unused = [flag for flag, given in (("--scenario", args.scenario), ("--shape", args.shape != "flat"),
                                        ("--max-roll", args.max_roll), ("--waveform", args.waveform)) if given]
     if unused:
@@ -479,72 +401,118 @@ def run(args: argparse.Namespace) -> int:
         period, harmonics = ms.period_s, ms.harmonics
     if args.estimator == "periodic" and period is None:
         raise CommandError("--estimator periodic needs --period or --excitation")
-    if args.estimator in ("H1", "H2"):
+    if args.estimator in ("H1", "H2", "LPM"):
         period, harmonics = None, None
-
-    if source.suffix.lower() == ".csv":
-        t, u, y, in_name, out_name = _read_csv(source, args.input_column, args.output_column)
-        t_u, u = _window(t, u, args.start, args.end)
-        t_y, y = _window(t, y, args.start, args.end)
-        info = {"input": f"csv column '{in_name}'", "output": f"csv column '{out_name}'",
-                "input_samples": int(t_u.size), "output_samples": int(t_y.size)}
-        composition = None
-    else:
-        t_u, u, t_y, y, info, composition = _read_bag(source, args)
+    selection = BagSelection(
+        input_topic=args.input_topic, input_field=args.input_field, output_topic=args.output_topic,
+        output_field=args.output_field, reference=args.reference, sim_truth=args.sim_truth, time=args.time,
+        start=args.start, end=args.end, keep_invalid=args.keep_invalid,
+        pairing_correction=not args.no_pairing_correction, preset=args.preset,
+        allow_closed_loop=args.allow_closed_loop)
+    measured = []
+    for source in sources:
+        try:
+            measured.append(read_signals(source, selection=selection, input_column=args.input_column,
+                                         output_column=args.output_column, time_column=args.time_column,
+                                         header=False if args.no_header else None))
+        except IdentificationError as exc:
+            raise CommandError(str(exc)) from exc
+    input_unit = args.input_unit
+    signal_units = {m.input_unit for m in measured if m.input_unit}
+    if input_unit is None:
+        if len(signal_units) > 1:
+            raise CommandError(f"the records' input units differ ({', '.join(sorted(signal_units))})")
+        input_unit = signal_units.pop() if signal_units else "rad"
+        if input_unit not in ("rad", "m"):
+            raise CommandError(f"the input column is in '{input_unit}'; the model file (what design reads) needs rad "
+                               "or m: convert it, or give --input-unit to say what its numbers are")
+    output_units = {m.output_unit for m in measured if m.output_unit}
+    output_unit = output_units.pop() if len(output_units) == 1 else "rad"
+    input_name, output_name = measured[0].input_name, measured[0].output_name
     resolution = _input_resolution(args)
-    if resolution:
-        info["input_resolution"] = resolution
-    if args.input_delay or args.output_delay:
-        info["delays_s"] = [args.input_delay, args.output_delay]
     frequency_range = None
     if args.fmin is not None or args.fmax is not None:
         frequency_range = (args.fmin or 0.0, args.fmax or math.inf)
+    records = [m.record(str(src)) for m, src in zip(measured, sources)]
     try:
-        result = identify(
-            t_u, u, t_y, y, orders=tuple(args.orders), stable=not args.no_stable, method=args.method,
-            noise_model=args.noise_model, period=period, harmonics=harmonics, skip_periods=args.skip_periods,
-            estimator=args.estimator, segment_s=args.segment, sample_rate=args.sample_rate,
-            frequency_range=frequency_range, max_gap=args.max_gap, output_composition=composition,
+        result = identify_records(
+            records, orders=None if args.orders is None else tuple(args.orders), delay=delay,
+            max_order=args.max_order, criterion=args.criterion, stable=not args.no_stable, method=args.method,
+            noise_model=args.noise_model, max_delay=args.max_delay, period=period, harmonics=harmonics,
+            skip_periods=args.skip_periods, estimator=args.estimator, segment_s=args.segment,
+            sample_rate=args.sample_rate, frequency_range=frequency_range, max_gap=args.max_gap,
             input_delay=args.input_delay, output_delay=args.output_delay, input_resolution=resolution,
-            input_name="actuator_position", output_name="boom_roll")
+            input_name=input_name, output_name=output_name)
     except IdentificationError as exc:
         raise CommandError(str(exc)) from exc
     fit, frf = result.fit, result.frf
     out_path = Path(args.out)
     plot_path = None if args.no_plot else Path(args.plot) if args.plot else out_path.with_name(out_path.stem + "_frf.png")
-    for p in (out_path, plot_path):
+    csv_path = None if args.no_frf_csv else Path(args.frf_csv) if args.frf_csv else \
+        out_path.with_name(out_path.stem + "_frf.csv")
+    for p in (out_path, plot_path, csv_path):
         if p is not None and not p.parent.exists():
             raise CommandError(f"directory '{p.parent}' for '{p}' does not exist")
-    source_info = {"file": str(source), **info, "excitation": result.excitation}
+    infos = []
+    for m, src in zip(measured, sources):
+        info = {"file": str(src), **m.notes}
+        if m.input_unit or m.output_unit:
+            info["units"] = [m.input_unit, m.output_unit]
+        infos.append(info)
+    source_info = dict(infos[0]) if len(infos) == 1 else {"file": str(sources[0]), "records": infos}
+    if resolution:
+        source_info["input_resolution"] = resolution
+    if args.input_delay or args.output_delay:
+        source_info["delays_s"] = [args.input_delay, args.output_delay]
+    source_info["excitation"] = result.excitation
     fit_extra = {"estimator": frf.method, "averages": None if frf.averages is None else float(frf.averages),
                  "resolution_hz": None if frf.resolution_hz is None else float(frf.resolution_hz),
-                 "warnings": list(result.warnings)}
-    tmp_plot = None
+                 "records": len(records), "warnings": list(result.warnings)}
+    if result.scan is not None:
+        fit_extra["order_scan"] = {"criterion": result.scan.criterion, "summary": result.scan.summary,
+                                   "candidates": result.scan.table()}
+    if result.validation:
+        fit_extra["validation"] = [v.summary() for v in result.validation]
+    if frf.coherence is not None:
+        fit_extra["coherence_min"] = float(min(frf.coherence))
+        fit_extra["coherence_median"] = float(sorted(frf.coherence)[frf.lines // 2])
+    staged = []
     try:
         if plot_path is not None:
             from boom_slope.identification.plot import plot_frf_fit
 
             tmp_plot = staged_file(plot_path, ".png")
-            plot_frf_fit(tmp_plot, frf, fit, input_unit=args.input_unit,
-                         title=f"FRF boom roll / actuator position: "
-                               f"{source.parent.name + '/' if source.name == 'bag' else ''}{source.name}")
+            staged.append((tmp_plot, plot_path))
+            label = sources[0].parent.name + "/" + sources[0].name if sources[0].name == "bag" else sources[0].name
+            more = f" and {len(sources) - 1} more" if len(sources) > 1 else ""
+            plot_frf_fit(tmp_plot, frf, fit, input_unit=input_unit, output_unit=output_unit,
+                         validation=result.validation,
+                         title=f"FRF {output_name} / {input_name}: {label}{more}")
+        if csv_path is not None:
+            tmp_csv = staged_file(csv_path, ".csv")
+            staged.append((tmp_csv, csv_path))
+            write_frf_csv(tmp_csv, frf, fit, input_unit=input_unit, output_unit=output_unit,
+                          excitation=result.excitation)
         write_model_file(out_path, fit, input_name="actuator_position", output_name="boom_roll",
-                         input_unit=args.input_unit, source=source_info, preset=args.preset, fit_extra=fit_extra)
-        if tmp_plot is not None:
-            os.replace(tmp_plot, plot_path)
-            tmp_plot = None
+                         input_unit=input_unit, output_unit=output_unit, source=source_info, preset=args.preset,
+                         fit_extra=fit_extra)
+        for tmp, final in staged:
+            os.replace(tmp, final)
+        staged = []
     finally:
-        if tmp_plot is not None:
-            tmp_plot.unlink(missing_ok=True)
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
     for w in result.warnings:
         print(f"boom-slope identify: warning: {w}", file=sys.stderr)
     res = fit.resonance
     anti = fit.antiresonance
     if args.json:
         doc = {
-            "parameters": {name: {"value": float(v), "std": float(s)}
-                           for name, v, s in zip(fit.parameters, fit.values, fit.std)},
+            "parameters": {name: {"value": float(v), "std": float(sd)}
+                           for name, v, sd in zip(fit.parameters, fit.values, fit.std)},
+            "orders": list(fit.orders),
             "num": [float(v) for v in fit.num], "den": [float(v) for v in fit.den],
+            "delay_s": fit.delay_s, "delay_std_s": fit.delay_std_s,
             "natural_frequency_hz": None if res is None else res.frequency_hz,
             "natural_frequency_std_hz": None if res is None else res.frequency_std_hz,
             "damping_ratio": None if res is None else res.damping_ratio,
@@ -553,27 +521,46 @@ def run(args: argparse.Namespace) -> int:
             "antiresonance_std_hz": None if anti is None else anti.frequency_std_hz,
             "antiresonance_damping": None if anti is None else anti.damping_ratio,
             "antiresonance_damping_std": None if anti is None else anti.damping_std,
+            "dc_gain": fit.dc_gain, "dc_gain_std": fit.dc_gain_sigma,
             "method": fit.method, "noise_model": fit.noise_model, "cost": fit.cost,
             "expected_cost": fit.expected_cost if math.isfinite(fit.expected_cost) else None,
-            "cost_std": fit.cost_std, "lines": fit.lines, "frequency_range_hz": list(fit.frequency_range_hz),
+            "cost_std": fit.cost_std, "covariance_scale": fit.covariance_scale, "lines": fit.lines,
+            "frequency_range_hz": list(fit.frequency_range_hz), "estimator": frf.method, "records": len(records),
             "excitation": result.excitation, "model_file": str(out_path),
-            "plot": None if plot_path is None else str(plot_path), "warnings": list(result.warnings),
+            "plot": None if plot_path is None else str(plot_path),
+            "frf_csv": None if csv_path is None else str(csv_path),
+            "order_scan": None if result.scan is None else result.scan.table(),
+            "validation": [v.summary() for v in result.validation],
+            "warnings": list(result.warnings),
         }
         print(json.dumps(doc, indent=2))
     else:
         print(f"{result.excitation}; fitted {fit.lines} lines, {fit.frequency_range_hz[0]:.4g}.."
-              f"{fit.frequency_range_hz[1]:.4g} Hz ({fit.method}, {fit.noise_model} noise model)")
-        for name, v, s in zip(fit.parameters, fit.values, fit.std):
-            print(f"  {name:4s} = {v: .6g} ± {s:.2g}")
+              f"{fit.frequency_range_hz[1]:.4g} Hz ({fit.method}, {fit.noise_model} noise model), orders "
+              f"{fit.orders[0]}, {fit.orders[1]}")
+        for name, v, sd in zip(fit.parameters, fit.values, fit.std):
+            print(f"  {name:4s} = {v: .6g} ± {sd:.2g}")
+        if fit.delay_std_s is not None:
+            print(f"  delay          {1000 * fit.delay_s:.4g} ± {1000 * fit.delay_std_s:.2g} ms")
+        elif fit.delay_s:
+            print(f"  delay          {1000 * fit.delay_s:.4g} ms (given)")
         if res is not None:
             print(f"  resonance      {res.frequency_hz:.5g} ± {res.frequency_std_hz:.2g} Hz, "
                   f"ζ = {res.damping_ratio:.4g} ± {res.damping_std:.2g}")
         if anti is not None:
             print(f"  anti-resonance {anti.frequency_hz:.5g} ± {anti.frequency_std_hz:.2g} Hz, "
                   f"ζ = {anti.damping_ratio:.4g} ± {anti.damping_std:.2g}")
+        if fit.dc_gain is not None:
+            print(f"  DC gain        {fit.dc_gain:.5g} ± {fit.dc_gain_sigma:.2g} {output_unit}/{input_unit}")
         std = f" ± {fit.cost_std:.2g}" if fit.cost_std is not None else ""
         expected = f"expected {fit.expected_cost:.5g}{std}" if math.isfinite(fit.expected_cost) else \
             "no expected value with so few periods"
-        print(f"  cost {fit.cost:.5g}, {expected}")
-        print(f"wrote {out_path}" + (f" and {plot_path}" if plot_path is not None else ""))
+        scaled = f"; σ widened ×{math.sqrt(fit.covariance_scale):.3g}" if fit.covariance_scale != 1.0 else ""
+        print(f"  cost {fit.cost:.5g}, {expected}{scaled}")
+        for v in result.validation:
+            print(f"  validation {v.name}: fit {v.fit_percent:.1f} %, residual "
+                  f"{'white' if v.white else 'not white'} (max |ρ| {max(abs(v.autocorrelation)):.3g}, "
+                  f"bound {v.bound:.3g})")
+        outs = [str(out_path)] + [str(p) for p in (plot_path, csv_path) if p is not None]
+        print(f"wrote {', '.join(outs)}")
     return 0

@@ -23,7 +23,10 @@ model:
   antiresonance_std_hz: ...
   antiresonance_damping: ...
   antiresonance_damping_std: ...
-  dc_gain: ...                  # output unit per input unit (null for a pole at 0)
+  dc_gain: ...                  # output unit per input unit (null when b0 is within 2σ of 0: an integrator)
+  dc_gain_std: ...              # its 1σ (null with it)
+  delay_s: 0.0                  # the model's pure delay: G(s) = num/den · e^(−s delay_s) (0: none)
+  delay_std_s: ...              # its 1σ when estimated (null when given or none)
   zeros: [[re, im], ...]
   poles: [[re, im], ...]
 fit:                            # how the model was found, and how well it explains the data
@@ -103,6 +106,9 @@ def model_document(fit: RationalFit, *, input_name: str = "actuator_position", o
         "antiresonance_damping": None if anti is None else float(anti.damping_ratio),
         "antiresonance_damping_std": None if anti is None else _finite_or_none(anti.damping_std),
         "dc_gain": _finite_or_none(fit.dc_gain),
+        "dc_gain_std": _finite_or_none(fit.dc_gain_sigma),
+        "delay_s": float(fit.delay_s),
+        "delay_std_s": _finite_or_none(fit.delay_std_s),
         "zeros": _pairs(fit.zeros),
         "poles": _pairs(fit.poles),
     }
@@ -117,6 +123,8 @@ def model_document(fit: RationalFit, *, input_name: str = "actuator_position", o
         "iterations": int(fit.iterations),
         "converged": bool(fit.converged),
         "stable_enforced": bool(fit.stable_enforced),
+        "free_parameters": int(fit.free_parameters),
+        "covariance_scale": float(fit.covariance_scale),
     }
     fit_info.update(fit_extra or {})
     fit_info["warnings"] = list(fit_info.get("warnings", [])) + [w for w in fit.warnings
@@ -164,6 +172,7 @@ class IdentifiedModel:
     source: dict = field(default_factory=dict)
     preset: str | None = None
     path: str | None = None
+    delay_s: float = 0.0
 
     @property
     def orders(self) -> tuple[int, int]:
@@ -171,10 +180,10 @@ class IdentifiedModel:
 
     def response(self, frequency_hz) -> np.ndarray:
         s = 2j * np.pi * np.asarray(frequency_hz, dtype=float)
-        return np.polyval(self.num, s) / np.polyval(self.den, s)
+        return np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.delay_s)
 
     def to_control(self):
-        """The model as a python-control TransferFunction."""
+        """The rational part num/den as a python-control TransferFunction (the delay is `delay_s`)."""
         import control
 
         return control.tf(self.num, self.den)
@@ -280,10 +289,15 @@ def validate_document(doc: Any, path: str = "<model>") -> IdentifiedModel:
     preset = doc.get("preset")
     if preset is not None and not isinstance(preset, str):
         raise ModelFileError(f"model file '{path}': 'preset' must be a preset name or path, got {preset!r}")
+    delay = model.get("delay_s", 0.0)
+    if delay is None:
+        delay = 0.0
+    if not (isinstance(delay, (int, float)) and not isinstance(delay, bool) and math.isfinite(delay) and delay >= 0):
+        raise ModelFileError(f"model file '{path}': 'model.delay_s' must be a finite number ≥ 0 (seconds), got {delay!r}")
     return IdentifiedModel(num, den, tuple(params), cov, num_std, den_std, model["input"], model["output"],
                            model["input_unit"], str(model.get("output_unit", "rad")),
                            None if fn is None else float(fn), None if zeta is None else float(zeta),
-                           zeros, poles, fit, source, preset, path)
+                           zeros, poles, fit, source, preset, path, float(delay))
 
 
 def read_model_file(path: str | Path) -> IdentifiedModel:

@@ -14,8 +14,10 @@ DB = 20 / np.log(10)  # dB per neper: σ_dB ≈ DB · σ_G / |G|
 
 
 def plot_frf_fit(path: str | Path, frf: FrequencyResponse, fit: RationalFit, *, title: str | None = None,
-                 input_unit: str = "rad", output_unit: str = "rad") -> Path:
-    """Draw the figure to `path` (PNG, Agg backend) and return the path."""
+                 input_unit: str = "rad", output_unit: str = "rad", validation=()) -> Path:
+    """Draw the figure to `path` (PNG, Agg backend) and return the path: magnitude and phase, the
+    coherence (when the estimator gives one), and the time-domain validation of each record
+    (`validation.Validation`: the model driven by the measured input against the measured output)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -27,8 +29,37 @@ def plot_frf_fit(path: str | Path, frf: FrequencyResponse, fit: RationalFit, *, 
     dense = np.geomspace(lo / 1.5, hi * 1.5, 800)
     model = fit.response(dense)
     mag_std, phase_std, _ = fit.response_uncertainty(dense)
-    fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(8.5, 7.5), sharex=True,
-                                     gridspec_kw={"height_ratios": [3, 2]})
+    has_coh = frf.coherence is not None
+    validation = tuple(validation or ())
+    ratios = [3, 2] + ([1.2] if has_coh else []) + ([2] if validation else [])
+    fig = plt.figure(figsize=(8.5, 7.5 + 1.6 * has_coh + 2.6 * bool(validation)))
+    grid = fig.add_gridspec(len(ratios), 1, height_ratios=ratios)
+    ax_m = fig.add_subplot(grid[0])
+    ax_p = fig.add_subplot(grid[1], sharex=ax_m)
+    row = 2
+    if has_coh:
+        ax_c = fig.add_subplot(grid[row], sharex=ax_m)
+        row += 1
+        ax_c.semilogx(f, frf.coherence, ".", ms=3, color="tab:green")
+        ax_c.axhline(0.6, color="0.5", lw=0.8, ls=":")
+        ax_c.set_ylim(-0.02, 1.02)
+        ax_c.set_ylabel("coherence γ²")
+        ax_c.grid(True, which="both", alpha=0.3)
+    if validation:
+        ax_t = fig.add_subplot(grid[row])
+        v = validation[0]
+        ax_t.plot(v.time_s, v.measured, color="tab:blue", lw=0.8, label=f"measured ({v.name})")
+        ax_t.plot(v.time_s, v.simulated, color="tab:orange", lw=0.9, label="model driven by the measured input")
+        ax_t.plot(v.time_s, v.measured - v.simulated, color="tab:red", lw=0.6, alpha=0.7, label="residual")
+        ax_t.axvline(v.used_from_s, color="0.5", lw=0.8, ls=":")
+        fits = ", ".join(f"{x.fit_percent:.1f} %" for x in validation)
+        white = ", ".join("white" if x.white else "not white" for x in validation)
+        ax_t.set_title(f"time-domain validation: fit {fits}; residual {white} (lags 1..{v.autocorrelation.size}, "
+                       f"±{v.bound:.2g})", fontsize=9)
+        ax_t.set_xlabel("time [s]")
+        ax_t.set_ylabel(f"{frf.output_name} [{output_unit}]")
+        ax_t.grid(True, alpha=0.3)
+        ax_t.legend(loc="upper right", fontsize=7.5)
     mag_db = DB * np.log(np.abs(g))
     model_db = DB * np.log(np.abs(model))
     top = max(np.max(mag_db), np.max(model_db)) + 22  # room for the legend above the curves
@@ -70,7 +101,7 @@ def plot_frf_fit(path: str | Path, frf: FrequencyResponse, fit: RationalFit, *, 
                   color="tab:blue", elinewidth=0.8, alpha=0.85)
     ax_p.plot(dense, np.degrees(phase_model), color="tab:orange", lw=1.8)
     ax_p.set_ylabel("phase [deg]")
-    ax_p.set_xlabel("frequency [Hz]")
+    (ax_c if has_coh else ax_p).set_xlabel("frequency [Hz]")
     ax_p.grid(True, which="both", alpha=0.3)
     lines = []
     res = fit.resonance
@@ -83,6 +114,14 @@ def plot_frf_fit(path: str | Path, frf: FrequencyResponse, fit: RationalFit, *, 
         std_f = f" ± {anti.frequency_std_hz:.2g}" if anti.frequency_std_hz is not None else ""
         std_z = f" ± {anti.damping_std:.2g}" if anti.damping_std is not None else ""
         lines.append(f"anti-resonance {anti.frequency_hz:.4g}{std_f} Hz, ζ = {anti.damping_ratio:.3g}{std_z}")
+    if fit.delay_std_s is not None:
+        lines.append(f"delay {1000 * fit.delay_s:.4g} ± {1000 * fit.delay_std_s:.2g} ms")
+    elif fit.delay_s:
+        lines.append(f"delay {1000 * fit.delay_s:.4g} ms (given)")
+    if fit.dc_gain is not None:
+        lines.append(f"DC gain {fit.dc_gain:.4g} ± {fit.dc_gain_sigma:.2g} {output_unit}/{input_unit}")
+    if fit.covariance_scale != 1.0:
+        lines.append(f"model rejected: σ widened ×{np.sqrt(fit.covariance_scale):.3g}")
     if fit.cost_std is not None:
         lines.append(f"cost {fit.cost:.4g}, expected {fit.expected_cost:.4g} ± {fit.cost_std:.2g}")
     elif np.isfinite(fit.expected_cost):
