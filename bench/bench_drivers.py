@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from boom_slope.drivers.actuator import MODE_POSITION, ActuatorConfig, ActuatorDriverCore
-from boom_slope.drivers.jrk import JrkDevice, JrkHost
+from boom_slope.drivers.jrk_device import JrkDevice
+from boom_slope.drivers.jrk_host import JrkHost
 from boom_slope.drivers.maxbotix import BAUDRATE, FRAME_LENGTH, MaxSonarDevice, MaxSonarParser, frame_duration
 from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
 

@@ -10,7 +10,8 @@ from collections import deque
 
 import numpy as np
 
-from boom_slope.drivers.jrk import DUTY_MAX, JrkDevice, JrkError
+from boom_slope.drivers.jrk import DUTY_MAX, JrkError
+from boom_slope.drivers.jrk_device import JrkDevice
 from boom_slope.estimation.roll import (
     STATUS_COASTING,
     STATUS_NO_DATA,

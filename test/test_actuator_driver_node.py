@@ -16,8 +16,10 @@ from rosgraph_harness import wait_until
 from sensor_msgs.msg import JointState
 
 from boom_slope.drivers.actuator import Calibration
-from boom_slope.drivers.jrk import JrkDevice, JrkError, ServoMotorModel
+from boom_slope.drivers.jrk import JrkError
+from boom_slope.drivers.jrk_device import JrkDevice
 from boom_slope.drivers.jrk_emulator import JrkEmulator
+from boom_slope.drivers.servo_motor import ServoMotorModel
 from boom_slope.nodes.runtime import RELIABLE_QOS
 
 TIMEOUT = 20.0

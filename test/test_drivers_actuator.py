@@ -19,7 +19,10 @@ from boom_slope.drivers.actuator import (
     byte_time,
     validate,
 )
-from boom_slope.drivers.jrk import JrkDevice, JrkError, JrkHost, ServoMotorModel
+from boom_slope.drivers.jrk import JrkError
+from boom_slope.drivers.jrk_device import JrkDevice, JrkSettings
+from boom_slope.drivers.jrk_host import JrkHost
+from boom_slope.drivers.servo_motor import ServoMotorModel
 from boom_slope.params import check_values, defaults
 
 CAL = Calibration((410, 3685), (-0.30, 0.30))
@@ -51,6 +54,10 @@ def measured(position: float) -> float:
 
 
 def core_at(position: float = 0.0, **config) -> ActuatorCore:
+    """A core that has measured `position` once. No motor moves here, so the not-following window is
+    put out of the way (test_drivers_safety tests it) and the start-up and watchdog behaviour are
+    'hold' unless a test says otherwise."""
+    config = {"tracking_window_time": 10.0, "startup": "hold", "watchdog": "hold", **config}
     core = ActuatorCore(ActuatorConfig(**config))
     core.feedback(CAL.target(position), 0.0)
     return core
@@ -165,7 +172,7 @@ def test_parameter_validation_names_what_is_wrong():
 def test_poll_cycle_drives_the_device_to_the_commanded_position():
     """Driver core + device core + motor model, bytes both ways, at the line's byte time."""
     driver = ActuatorDriverCore(ActuatorConfig(max_velocity=1.0), JrkHost(), byte_time=byte_time(9600))
-    device = JrkDevice(feedback=CAL.target(0.0))
+    device = JrkDevice(feedback=CAL.target(0.0), settings=JrkSettings(serial_timeout=0.2))
     motor = ServoMotorModel(counts=float(CAL.target(0.0)))
     states = []
     t, next_cycle = 0.0, 0.0
@@ -180,16 +187,18 @@ def test_poll_cycle_drives_the_device_to_the_commanded_position():
     assert states, "no state from the device"
     assert states[-1].position == pytest.approx(0.15, abs=2 * abs(CAL.per_count))
     assert device.motor_enabled
-    # The device samples when the read has arrived: 3 bytes into the first cycle (no target yet, the
-    # driver has measured nothing), 2 + 3 bytes into the next ones (set target, then the read).
-    assert states[0].stamp == pytest.approx(3 * 10 / 9600)
-    assert states[1].stamp == pytest.approx(0.04 + 5 * 10 / 9600)
+    # The first cycle stops the motor and reads the settings back. Then the device samples when the
+    # read has arrived: 3 bytes into the second cycle (no target yet, the driver has measured
+    # nothing), 2 + 3 bytes into the next ones (set target, then the read).
+    assert states[0].stamp == pytest.approx(0.04 + 3 * 10 / 9600)
+    assert states[1].stamp == pytest.approx(0.08 + 5 * 10 / 9600)
 
 
 def test_feedback_disconnect_publishes_no_state():
     driver = ActuatorDriverCore(ActuatorConfig(), JrkHost())
-    device = JrkDevice(feedback=2000)
-    states = driver.receive(device.receive(driver.cycle(0.0), 0.0), 0.01)
+    device = JrkDevice(feedback=2000, settings=JrkSettings(serial_timeout=0.2))
+    assert driver.receive(device.receive(driver.cycle(0.0), 0.0), 0.01) == []  # the settings read back
+    states = driver.receive(device.receive(driver.cycle(0.04), 0.04), 0.05)
     assert len(states) == 1
     device.set_condition(JrkError.FEEDBACK_DISCONNECT, True)
     driver.receive(device.receive(driver.cycle(0.1), 0.1), 0.11)  # learns the flag

@@ -13,16 +13,15 @@ from boom_slope.drivers.jrk import (
     ERROR_MASK,
     SERIAL_ERRORS,
     Framing,
-    JrkDevice,
     JrkError,
-    JrkHost,
-    JrkSettings,
-    ServoMotorModel,
     Var,
     crc7,
     decode_variables,
     error_names,
 )
+from boom_slope.drivers.jrk_device import JrkDevice, JrkSettings
+from boom_slope.drivers.jrk_host import JrkHost
+from boom_slope.drivers.servo_motor import ServoMotorModel
 
 PROTOCOLS = [(None, False), (11, False), (None, True), (11, True)]
 PROTOCOL_IDS = ["compact", "pololu", "compact+crc", "pololu+crc"]

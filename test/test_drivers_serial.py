@@ -8,10 +8,12 @@ import time
 import pytest
 
 from boom_slope.drivers.actuator import MODE_POSITION, ActuatorConfig, ActuatorDriverCore, byte_time
-from boom_slope.drivers.jrk import JrkDevice, JrkHost, ServoMotorModel
-from boom_slope.drivers.jrk_emulator import JrkEmulator
+from boom_slope.drivers.jrk_device import JrkDevice, JrkSettings
+from boom_slope.drivers.jrk_emulator import CONFIGURED_SERIAL_TIMEOUT, JrkEmulator
+from boom_slope.drivers.jrk_host import JrkHost
 from boom_slope.drivers.maxbotix import ReadingKind
 from boom_slope.drivers.maxsonar_emulator import MaxSonarEmulator
+from boom_slope.drivers.servo_motor import ServoMotorModel
 from boom_slope.drivers.transport import DeviceLink, SerialTransport, TransportError
 from boom_slope.drivers.ultrasonic import ERROR, OK, UltrasonicConfig, UltrasonicCore
 
@@ -131,9 +133,14 @@ def test_device_link_backs_off_and_resets():
     assert delays == [0.5, 1.0, 2.0, 2.0]
     assert not link.due(1.9) and link.due(2.0)
     link.opened(2.0)
-    assert link.connected and link.retry_delay == 0.0 and "connected" in link.describe(3.0)
-    link.lost(4.0, "EIO")
-    assert not link.connected and link.due(4.5) and "EIO" in link.describe(4.2)
+    assert link.connected and "connected" in link.describe(3.0)
+    link.lost(4.0, "silent")  # opened, but the device never answered: the back-off goes on
+    assert not link.connected and not link.due(5.9) and link.due(6.0) and "silent" in link.describe(4.2)
+    link.opened(6.0)
+    link.alive()  # it answered: the next loss retries quickly again
+    assert link.retry_delay == 0.0
+    link.lost(7.0, "EIO")
+    assert not link.connected and link.due(7.5) and "EIO" in link.describe(7.2)
 
 
 # -- the motor controller ----------------------------------------------------------------------
@@ -167,7 +174,7 @@ class ControllerDriver:
 
 @pytest.fixture
 def jrk(tmp_path):
-    device = JrkDevice(feedback=1000)
+    device = JrkDevice(feedback=1000, settings=JrkSettings(serial_timeout=CONFIGURED_SERIAL_TIMEOUT))
     emulator = JrkEmulator(tmp_path / "jrk", 9600, device, ServoMotorModel(counts=1000.0, max_speed=3000.0))
     emulator.start()
     yield emulator
@@ -187,11 +194,15 @@ def test_actuator_reaches_a_commanded_position_over_the_serial_line(jrk, device_
         assert jrk.device.target == cal.target(target)
         assert jrk.device.stats.protocol_errors == 0
     assert ctl.driver.host.stats.timeouts == 0 and ctl.driver.host.stats.rejected == 0
-    # Never faster than the commanded 0.5 rad/s: the move took at least distance / speed.
+    # Never faster than the commanded 0.5 rad/s: the move took at least distance / speed, less the lag
+    # behind the ramp the motor had when it started moving (the device's target is ahead by it; the
+    # motor starts from rest, braked, when the first target arrives).
     start = ctl.states[0]
     moved = [s for s in ctl.states if abs(s.position - start.position) > 0.01]
     arrived = next(s for s in ctl.states if abs(s.position - target) < 0.002)
-    assert arrived.stamp - moved[0].stamp >= (abs(target - start.position) - 0.012) / 0.5
+    lag = abs(moved[0].target_counts - moved[0].feedback_counts) * abs(cal.per_count)
+    assert lag < 0.1, "the target ran far ahead of the motor"
+    assert arrived.stamp - moved[0].stamp >= (abs(target - start.position) - 0.012 - lag) / 0.5
 
 
 def test_a_controller_that_stops_answering_times_out_and_recovers(jrk):
@@ -215,7 +226,7 @@ def test_controller_unplug_and_replug(jrk):
     ctl.driver.device_lost()
     jrk.replug()
     ctl.transport.open()
-    ctl.driver.host.reset()
+    ctl.driver.start(time.monotonic())  # a new session: Stop motor, settings read back
     before = len(ctl.states)
     poll(ctl.step, lambda: len(ctl.states) > before + 2, what="feedback after replugging")
 

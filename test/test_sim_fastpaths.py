@@ -13,7 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from reference_cores import ReferenceClosedLoop, ReferenceJrkDevice, ReferenceRollEstimator
 
-from boom_slope.drivers.jrk import JrkDevice, JrkHost, JrkSettings
+from boom_slope.drivers.jrk_device import JrkDevice, JrkSettings
+from boom_slope.drivers.jrk_host import JrkHost
 from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
 from boom_slope.models import load_suspension
 from boom_slope.sim import compose

@@ -8,12 +8,15 @@ Pure cores (no rclpy; pyserial only inside `transport.SerialTransport.open`):
   publishes them as boom_slope_msgs/ByteFrame on ``sim/ultrasonic/<side>/raw``).
 * `ultrasonic`: `UltrasonicCore` (parser + stamps + speed of sound + diagnosis) and the node's
   `PARAMS`.
-* `jrk`: the Jrk G2-style motor controller protocol (compact / Pololu protocol, optional CRC-7).
-  Host: `JrkHost` (commands, reads matched to answers, timeouts, resynchronisation). Device:
-  `JrkDevice` (decodes the host's bytes, answers, holds the target, error flags, PID); the
-  simulator feeds it ``sim/actuator/raw_in`` and publishes its answers on ``sim/actuator/raw_out``,
-  and tells it the feedback counts from its motor model (`set_feedback`, `set_condition`).
-  `ServoMotorModel` is a small motor + potentiometer for the emulators and tests.
+* `jrk`: the Jrk G2-style motor controller protocol (compact / Pololu protocol, optional CRC-7):
+  command bytes, variables, error flags, settings offsets, `Framing`, `crc7`.
+* `jrk_host`: `JrkHost`, the driver's side (commands, reads matched to answers, timeouts,
+  resynchronisation, every answer checked).
+* `jrk_device`: `JrkDevice`, the device's side (decodes the host's bytes, answers, holds the
+  target, error flags, serial timeout, PID); the simulator feeds it ``sim/actuator/raw_in`` and
+  publishes its answers on ``sim/actuator/raw_out``, and tells it the feedback counts from its
+  motor model (`set_feedback`, `set_condition`).
+* `servo_motor`: `ServoMotorModel`, a small motor + potentiometer for the emulators and tests.
 * `actuator`: ActuatorCommand semantics (`ActuatorCore`: limits, hold, watchdog, velocity),
   `Calibration`, the poll cycle (`ActuatorDriverCore`) and the node's `PARAMS`.
 * `transport`: `SerialTransport` (exclusive, non-blocking, errors a user can act on) and

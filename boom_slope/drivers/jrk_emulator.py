@@ -6,7 +6,11 @@ pseudo-terminal: try the actuator driver without hardware.
 
 The emulator answers the driver's bytes with `JrkDevice` (the same core the simulator uses) and
 moves the feedback with `ServoMotorModel`. The tests use `JrkEmulator` directly: unplug, replug,
-`responding = False` (a controller that stops answering), error conditions through `device`.
+`responding = False` (a controller that stops answering), `answer_faults` (a function that may
+drop, add or flip bytes of each answer on its way to the host), error conditions through `device`.
+
+Like a Jrk set up as the README says, the emulated device has its serial timeout on (0.2 s, its
+error enabled: no command for that long stops the motor), so that a killed driver stops it.
 """
 from __future__ import annotations
 
@@ -17,8 +21,12 @@ import threading
 import time
 from pathlib import Path
 
-from boom_slope.drivers.jrk import DEFAULT_DEVICE_NUMBER, JrkDevice, JrkSettings, ServoMotorModel
+from boom_slope.drivers.jrk import DEFAULT_DEVICE_NUMBER
+from boom_slope.drivers.jrk_device import JrkDevice, JrkSettings
 from boom_slope.drivers.pty_port import PtyEmulator, PtyPort
+from boom_slope.drivers.servo_motor import ServoMotorModel
+
+CONFIGURED_SERIAL_TIMEOUT = 0.2  # s: what the README asks to set in the Jrk
 
 
 class JrkEmulator(PtyEmulator):
@@ -30,11 +38,12 @@ class JrkEmulator(PtyEmulator):
     def __init__(self, link: str | Path | None = None, baudrate: int = 9600,
                  device: JrkDevice | None = None, motor: ServoMotorModel | None = None,
                  period: float = 0.001, seed: int = 0):
-        self.device = device or JrkDevice()
+        self.device = device or JrkDevice(settings=JrkSettings(serial_timeout=CONFIGURED_SERIAL_TIMEOUT))
         self.motor = motor or ServoMotorModel(counts=float(self.device.feedback))
         self.port = PtyPort(link, baudrate, seed=seed)
         self.period = period
         self.responding = True
+        self.answer_faults = None  # callable(bytes) -> bytes, applied to every answer
         self.lock = threading.Lock()
         self.bytes_received = 0
         self._init_thread()
@@ -48,6 +57,8 @@ class JrkEmulator(PtyEmulator):
                 if data:
                     self.bytes_received += len(data)
                     answer = self.device.receive(data, t)
+                    if answer and self.answer_faults is not None:
+                        answer = self.answer_faults(answer)
                     if answer and self.responding:
                         self.port.write(answer)
                 duty = self.device.update(t)
@@ -66,8 +77,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--crc", action="store_true", help="require the CRC-7 byte on commands")
     parser.add_argument("--feedback", type=int, default=2048, help="potentiometer counts at start")
     parser.add_argument("--max-speed", type=float, default=1500.0, help="motor speed at full duty [counts/s]")
-    parser.add_argument("--serial-timeout", type=float, default=0.0,
-                        help="stop the motor when no command for this long [s] (0: off)")
+    parser.add_argument("--serial-timeout", type=float, default=CONFIGURED_SERIAL_TIMEOUT,
+                        help="stop the motor when no command for this long [s] (0: off, as a Jrk fresh from "
+                             "the factory; the driver then refuses it unless require_serial_timeout:=false)")
     args = parser.parse_args(argv)
     device = JrkDevice(args.device_number, crc=args.crc, feedback=args.feedback,
                        settings=JrkSettings(serial_timeout=args.serial_timeout))

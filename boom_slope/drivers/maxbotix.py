@@ -146,6 +146,13 @@ class MaxSonarParser:
         """Bytes of an unfinished frame held back, waiting for more input."""
         return 0 if self._frame is None else len(self._frame)
 
+    def reset(self) -> None:
+        """Forget an unfinished frame (the line was closed and reopened): its bytes are counted as
+        discarded, never joined to what comes after."""
+        if self._frame is not None:
+            self.stats.bytes_discarded += len(self._frame)
+            self._frame = None
+
     def _garble(self) -> None:
         self.stats.frames_garbled += 1
         self.stats.bytes_discarded += len(self._frame)

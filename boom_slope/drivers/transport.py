@@ -123,7 +123,9 @@ class SerialTransport:
 class DeviceLink:
     """Connection bookkeeping, pure (time is an argument): opened / failed / lost, and when to retry.
 
-    Retries back off exponentially from `min_delay` to `max_delay`; a successful open resets it."""
+    Retries back off exponentially from `min_delay` to `max_delay`. Only a device that has answered
+    (`alive`) resets the back-off: a port that opens but whose device stays silent is lost again and
+    retried later each time, not every `min_delay`."""
 
     description: str
     min_delay: float = 0.5
@@ -148,6 +150,9 @@ class DeviceLink:
         self.connected, self.since = True, t
         self.connects += 1
         self.last_error = ""
+
+    def alive(self) -> None:
+        """The device answered (a valid frame, a checked answer): the next loss retries quickly."""
         self._delay = 0.0
 
     def failed(self, t: float, reason: str) -> None:
@@ -164,7 +169,7 @@ class DeviceLink:
         self.losses += 1
         self.last_error = reason
         self.connected, self.since = False, t
-        self._delay = self.min_delay
+        self._delay = self.min_delay if self._delay == 0.0 else min(self.max_delay, 2.0 * self._delay)
         self._next_attempt = t + self._delay
 
     def describe(self, t: float) -> str:

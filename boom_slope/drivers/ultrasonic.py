@@ -18,10 +18,9 @@ from boom_slope.drivers.maxbotix import (
     ReadingKind,
     speed_of_sound_factor,
 )
+from boom_slope.drivers.session import ERROR, OK, WARN
 from boom_slope.drivers.transport import LINK_PARAMS
 from boom_slope.params import ParamSpec
-
-OK, WARN, ERROR = 0, 1, 2  # diagnostic levels (diagnostic_msgs/DiagnosticStatus values)
 
 
 def _side(value: str) -> str | None:
@@ -135,6 +134,12 @@ class UltrasonicCore:
             self.parser = MaxSonarParser(config.spec)
         self.config = config
 
+    def reopened(self) -> None:
+        """The port was (re)opened: a half frame from before it means nothing now, and the silence
+        is counted afresh."""
+        self.parser.reset()
+        self._bytes_since_frame = 0
+
     def feed(self, data: bytes, t_first_byte: float) -> list[RangeSample]:
         """Bytes whose first one arrived at `t_first_byte` (back to back at the line rate)."""
         readings = self.parser.feed(data)
@@ -169,6 +174,12 @@ class UltrasonicCore:
             self.timeouts += 1
             self._silent = True
         return silent
+
+    def status_hint(self) -> str:
+        """What to check on a silent line: bytes without frames point at the baud rate."""
+        if self._bytes_since_frame > 0:
+            return f"bytes arrive but no valid frame: check the baud rate ({self.config.baudrate} 8N1)"
+        return "no data: check the sensor's power and wiring"
 
     def counters(self) -> dict[str, Any]:
         s = self.parser.stats

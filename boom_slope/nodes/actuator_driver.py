@@ -16,18 +16,20 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import JointState
 
 from boom_slope.drivers.actuator import (
-    MODE_HOLD,
     PARAMS,
     ActuatorConfig,
     ActuatorDriverCore,
+    DriverLimits,
     byte_time,
+    diagnose_actuator,
+    diagnose_device,
     validate,
 )
-from boom_slope.drivers.jrk import JrkHost, error_names
-from boom_slope.drivers.transport import DeviceLink, SerialTransport, TransportError
+from boom_slope.drivers.jrk_host import JrkHost
+from boom_slope.drivers.session import ERROR as CORE_ERROR
+from boom_slope.drivers.session import INFO, DeviceSession
+from boom_slope.drivers.transport import SerialTransport, TransportError
 from boom_slope.nodes.runtime import (
-    ERROR,
-    OK,
     RELIABLE_QOS,
     SENSOR_QOS,
     WARN,
@@ -56,8 +58,7 @@ class ActuatorDriverNode(LifecycleNode):
         super().__init__(NODE_ACTUATOR_DRIVER, namespace=DEFAULT_NAMESPACE)
         self.params = ValidatedParameters(self, PARAMS, validate=validate, apply=self._apply)
         self.driver: ActuatorDriverCore | None = None
-        self.link: DeviceLink | None = None
-        self.transport: SerialTransport | None = None
+        self.session: DeviceSession | None = None
         self._device_values: tuple | None = None
         self._state_pub = None
         self._raw_pub = None
@@ -80,6 +81,8 @@ class ActuatorDriverNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._active = True
+        if self.driver is not None:
+            self.driver.core.clear_stall()  # activating again is the operator's acknowledgement
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -102,8 +105,8 @@ class ActuatorDriverNode(LifecycleNode):
         """Called by runtime.run() while the context is still up: tell the device to stop."""
         self._active = False
         self._stop_device()
-        if self.transport is not None:
-            self.transport.close()
+        if self.session is not None:
+            self.session.close()
 
     # -- device -------------------------------------------------------------------------------
     def _open_device(self, values: dict) -> None:
@@ -113,31 +116,35 @@ class ActuatorDriverNode(LifecycleNode):
         host = JrkHost(None if values["device_number"] < 0 else values["device_number"], values["crc"],
                        response_timeout=values["response_timeout"])
         self.driver = ActuatorDriverCore(ActuatorConfig.from_params(values), host,
-                                         byte_time=0.0 if sim else byte_time(values["baudrate"]))
+                                         byte_time=0.0 if sim else byte_time(values["baudrate"]),
+                                         limits=DriverLimits.from_params(values, check_serial_timeout=not sim))
         if sim:
-            self.link = DeviceLink(f"simulated controller on {SIM_ACTUATOR_RAW_IN}/{SIM_ACTUATOR_RAW_OUT}")
-            self.link.opened(t)
+            self.session = DeviceSession(f"simulated controller on {SIM_ACTUATOR_RAW_IN}/{SIM_ACTUATOR_RAW_OUT}",
+                                         on_open=self.driver.start)
             self._raw_pub = self.create_publisher(ByteFrame, SIM_ACTUATOR_RAW_IN, SENSOR_QOS)
             self._entities.append(self.create_subscription(ByteFrame, SIM_ACTUATOR_RAW_OUT, self._on_sim_bytes,
                                                            SENSOR_QOS))
+            self.session.start(t)
         else:
-            self.link = DeviceLink(f"serial '{values['device']}'" if values["device"] else "serial",
-                                   values["reconnect_min_delay"], values["reconnect_max_delay"])
+            description = f"motor controller on '{values['device']}'" if values["device"] else "motor controller"
             try:
-                self.transport = SerialTransport(values["device"], values["baudrate"])
+                transport = SerialTransport(values["device"], values["baudrate"])
             except TransportError as exc:
-                self.transport = None
-                self.link.failed(t, str(exc))
-                self.get_logger().warning(f"{exc}; the driver stays up and publishes nothing")
-            else:
-                self._entities.append(self.create_timer(1.0 / values["poll_rate"], self._poll_serial))
-                self._connect(t)
+                self.session = DeviceSession(description, None, values["reconnect_min_delay"],
+                                             values["reconnect_max_delay"])
+                self.session.unavailable(t, str(exc))
+                self._log_notices()
+                return
+            self.session = DeviceSession(description, transport, values["reconnect_min_delay"],
+                                         values["reconnect_max_delay"], on_open=self.driver.start)
+            self._entities.append(self.create_timer(1.0 / values["poll_rate"], self._poll_serial))
+            self.session.start(t)
+            self._log_notices()
         self._entities.append(self.create_timer(1.0 / values["rate"], self._cycle))
 
     def _close_device(self) -> None:
-        if self.transport is not None:
-            self.transport.close()
-        self.transport = None
+        if self.session is not None:
+            self.session.close()
         for entity in self._entities[1:]:  # keep the command subscription
             if hasattr(entity, "timer_period_ns"):
                 self.destroy_timer(entity)
@@ -157,7 +164,7 @@ class ActuatorDriverNode(LifecycleNode):
         if self._state_pub is not None:
             self.destroy_lifecycle_publisher(self._state_pub)
             self._state_pub = None
-        self.link = None
+        self.session = None
 
     def _apply(self, values: dict) -> None:
         """An accepted parameter change: limits and calibration at once, a new device reopens."""
@@ -168,10 +175,11 @@ class ActuatorDriverNode(LifecycleNode):
             self._close_device()
             self._open_device(values)
         else:
-            self.driver.reconfigure(ActuatorConfig.from_params(values))
-            if self.link is not None:
-                self.link.min_delay = values["reconnect_min_delay"]
-                self.link.max_delay = values["reconnect_max_delay"]
+            sim = values["backend"] == "sim"
+            self.driver.reconfigure(ActuatorConfig.from_params(values),
+                                    DriverLimits.from_params(values, check_serial_timeout=not sim))
+            if self.session is not None:
+                self.session.set_delays(values["reconnect_min_delay"], values["reconnect_max_delay"])
 
     def _send(self, data: bytes) -> bool:
         if not data:
@@ -182,58 +190,37 @@ class ActuatorDriverNode(LifecycleNode):
             msg.header.frame_id = "actuator"
             self._raw_pub.publish(msg)
             return True
-        if self.transport is None or self.link is None or not self.link.connected:
+        if self.session is None:
             return False
-        try:
-            self.transport.write(data)
-        except TransportError as exc:
-            self._lost(now_seconds(self), str(exc))
-            return False
-        return True
+        sent = self.session.write(data, now_seconds(self))
+        if not sent and self.driver is not None and not self.session.connected:
+            self.driver.device_lost()
+        return sent
 
     def _stop_device(self) -> None:
-        driver = self.driver
-        if driver is None or self.link is None or not self.link.connected:
+        driver, session = self.driver, self.session
+        if driver is None or session is None or not session.connected:
             return
         self._send(driver.stop_bytes(self.params["on_exit"]))
-        if self.transport is not None:
-            self.transport.flush()
+        session.flush()
 
-    def _connect(self, t: float) -> None:
-        try:
-            self.transport.open()
-        except TransportError as exc:
-            self.link.failed(t, str(exc))
+    def _log_notices(self) -> None:
+        if self.session is None:
             return
-        self.link.opened(t)
-        self.driver.host.reset()
-        self.get_logger().info(f"opened {self.transport.path} at {self.transport.baudrate} baud")
-
-    def _lost(self, t: float, reason: str) -> None:
-        if self.transport is not None:
-            self.transport.close()
-        if self.link is not None and self.link.connected:
-            self.link.lost(t, reason)
-            self.get_logger().warning(f"motor controller lost: {reason}")
-        if self.driver is not None:
-            self.driver.device_lost()
+        logger = self.get_logger()
+        for notice in self.session.take_notices():
+            (logger.info if notice.level == INFO else logger.warning if notice.level == WARN
+             else logger.error)(notice.text)
 
     def _poll_serial(self) -> None:
-        link, transport = self.link, self.transport
-        if link is None or transport is None:
+        session = self.session
+        if session is None or self.driver is None:
             return
         t = now_seconds(self)
-        if not link.connected:
-            if link.due(t):
-                self._connect(t)
-            return
-        try:
-            data = transport.read()
-        except TransportError as exc:
-            self._lost(t, str(exc))
-            return
+        data = session.poll(t)
         if data:
             self._publish(self.driver.receive(data, t))
+        self._log_notices()
 
     def _on_sim_bytes(self, msg: ByteFrame) -> None:
         if self.driver is not None:
@@ -241,15 +228,34 @@ class ActuatorDriverNode(LifecycleNode):
             self._publish(self.driver.receive(bytes(msg.data), t))
 
     def _cycle(self) -> None:
-        driver, link = self.driver, self.link
-        if driver is None or link is None or not link.connected:
+        driver, session = self.driver, self.session
+        if driver is None or session is None or not session.connected:
             return
         t = now_seconds(self)
         if not self._active:
             driver.core.hold()
+        fault, refusal, stalled = driver.fault, driver.refusal, driver.core.stop_reason == "stall"
         self._send(driver.cycle(t))
-        if driver.host.stats.consecutive_timeouts >= self.params["lost_after_timeouts"] and self.transport:
-            self._lost(t, f"no answer to {driver.host.stats.consecutive_timeouts} reads in a row")
+        if driver.fault is not None and fault is None:
+            session.say("fault", CORE_ERROR, f"motor controller: {driver.fault}; Stop motor sent", t)
+        elif driver.fault is None and fault is not None:
+            session.say("recovered", INFO, "motor controller answers correctly again (motor stays stopped "
+                        "until the next command)", t)
+        if driver.refusal is not None and refusal is None:
+            session.say("refusal", CORE_ERROR, f"refusing to drive the motor: {driver.refusal} (or set "
+                        "require_serial_timeout:=false)", t)
+        if driver.warning is not None:
+            session.say("warning", WARN, f"DRIVING WITHOUT A SAFE SERIAL TIMEOUT: {driver.warning}; a killed "
+                        "driver leaves the motor running", t)
+        if driver.core.stop_reason == "stall" and not stalled:
+            session.say("stall", CORE_ERROR, "actuator stall: the motor did not follow for stall_timeout "
+                        f"{driver.config.stall_timeout:.2f} s; Stop motor sent, stopped until activated again", t)
+        if driver.answered and driver.host.stats.consecutive_failures == 0:
+            session.alive()
+        if driver.host.stats.consecutive_timeouts >= self.params["lost_after_timeouts"] and self._raw_pub is None:
+            session.lost(t, f"no answer to {driver.host.stats.consecutive_timeouts} reads in a row")
+            driver.device_lost()
+        self._log_notices()
 
     # -- messages -----------------------------------------------------------------------------
     def _on_command(self, msg: ActuatorCommand) -> None:
@@ -277,71 +283,23 @@ class ActuatorDriverNode(LifecycleNode):
     # -- diagnostics --------------------------------------------------------------------------
     def _diagnose_device(self):
         t = now_seconds(self)
-        driver, link = self.driver, self.link
-        if driver is None or link is None:
+        driver, session = self.driver, self.session
+        if driver is None or session is None:
             return WARN, "unconfigured (lifecycle): no device open", {}
-        stats = driver.host.stats
-        values = dict(stats.as_dict(), backend=self.params["backend"], device=self.params["device"],
-                      connects=link.connects, losses=link.losses,
-                      vin_mv=driver.vin_mv, current_ma=driver.current_ma,
-                      errors_halting=",".join(driver.errors()) or "none",
-                      errors_occurred=",".join(error_names(driver.error_flags_occurred)) or "none")
-        if not link.connected:
-            return ERROR, link.describe(t), values
-        if driver.last_state is None:
-            if stats.responses == 0 and stats.requests > 0:
-                if self.params["backend"] == "sim":
-                    hint = (f"no answer to {stats.requests} reads on {SIM_ACTUATOR_RAW_OUT}: is the simulator "
-                            f"(suspension_sim) running in this namespace?")
-                else:
-                    hint = (f"no answer to {stats.requests} reads: check the baud rate "
-                            f"({self.params['baudrate']}), the protocol (device_number "
-                            f"{self.params['device_number']}, crc {self.params['crc']}) and the Jrk's serial "
-                            f"mode (UART)")
-                return ERROR, hint, values
-            return WARN, "waiting for the first feedback", values
-        if driver.feedback_disconnected:
-            return ERROR, "device reports feedback disconnect: position unknown, not published", values
-        errors = [e for e in driver.errors() if e != "awaiting_command"]
-        if errors:
-            return ERROR, f"device stops the motor: {', '.join(errors)}", values
-        if stats.rejected or stats.timeouts:
-            return WARN if stats.consecutive_timeouts else OK, (
-                f"connected; {stats.timeouts} lost and {stats.rejected} refused answers so far"), values
-        return OK, link.describe(t), values
+        if self.params["backend"] == "sim":
+            hint = (f"is the simulator (suspension_sim) running in this namespace? (answers on "
+                    f"{SIM_ACTUATOR_RAW_OUT})")
+        else:
+            hint = (f"check the baud rate ({self.params['baudrate']}), the protocol (device_number "
+                    f"{self.params['device_number']}, crc {self.params['crc']}) and the Jrk's serial mode (UART)")
+        level, message, values = diagnose_device(driver, session.health(t), hint)
+        values.update(session.values(), backend=self.params["backend"], device=self.params["device"])
+        return level, message, values
 
     def _diagnose_actuator(self):
-        driver = self.driver
-        if driver is None:
+        if self.driver is None:
             return WARN, "unconfigured", {}
-        core = driver.core
-        values = {
-            "mode": "hold" if core.mode == MODE_HOLD else "position",
-            "position": "unknown" if core.position is None else f"{core.position:.4f}",
-            "velocity": f"{core.velocity:.4f}",
-            "setpoint": "none" if core.setpoint is None else f"{core.setpoint:.4f}",
-            "device_target_counts": driver.device_target,
-            "commands_accepted": core.stats.accepted, "commands_rejected": core.stats.rejected,
-            "last_rejection": core.stats.last_rejection or "none",
-            "watchdog_trips": core.stats.watchdog_trips,
-            "saturated_position": core.saturated_position, "saturated_velocity": core.saturated_velocity,
-            "unit": self.params["position_unit"],
-        }
-        if not self._active:
-            return WARN, "inactive (lifecycle): holding, commands ignored", values
-        if core.holding_by_watchdog:
-            age = core.command_age or 0.0
-            at = "an unknown position" if core.setpoint is None else f"{core.setpoint:.4f}"
-            return WARN, (f"watchdog: no valid command for {age:.2f} s > command_timeout "
-                          f"{core.config.command_timeout:.2f} s: holding at {at}"), values
-        if core.position is None:
-            return WARN, "no feedback yet: nothing commanded", values
-        if core.stats.accepted == 0:
-            at = "the present position" if core.setpoint is None else f"{core.setpoint:.4f}"
-            return OK, f"no command yet: holding at {at}", values
-        if core.stats.rejected and core.stats.last_rejection:
-            return OK, f"{values['mode']}; last refused command: {core.stats.last_rejection}", values
-        return OK, values["mode"], values
+        return diagnose_actuator(self.driver, self._active, self.params["position_unit"])
 
 
 def main(args: list[str] | None = None) -> int:

@@ -207,6 +207,29 @@ class _StopDuringStartup(BaseException):
     """SIGINT/SIGTERM before the node spins: leave at once, cleanly (not an error)."""
 
 
+def wants_help(args: list[str]) -> bool:
+    """-h/--help among the program's own arguments (those before --ros-args, which stay ROS's)."""
+    own = args[1:args.index("--ros-args")] if "--ros-args" in args else args[1:]
+    return "-h" in own or "--help" in own
+
+
+def help_text(make_node: Callable[[], Node], program: str) -> str:
+    """The node module's docstring and its parameters (every ParamSpec tuple the module holds)."""
+    module = sys.modules.get(getattr(make_node, "__module__", ""), None)
+    specs: dict[str, ParamSpec] = {}
+    for value in vars(module).values() if module is not None else ():
+        if isinstance(value, tuple) and value and all(isinstance(v, ParamSpec) for v in value):
+            for spec in value:
+                specs.setdefault(spec.name, spec)
+    lines = [f"usage: {program} [-h] [--ros-args -p name:=value ...]", ""]
+    lines += [(module.__doc__ or "").strip(), ""] if module is not None else []
+    if specs:
+        lines.append("parameters (set with --ros-args -p name:=value, or a --params-file):")
+        for spec in specs.values():
+            lines.append(f"  {spec.name} (default {spec.default!r}): {spec.full_description()}")
+    return "\n".join(lines).rstrip() + "\n"
+
+
 def run(make_node: Callable[[], Node], args: list[str] | None = None, exit_process: bool = True) -> int:
     """Start rclpy, build the node, spin until SIGINT/SIGTERM, stop it safely.
 
@@ -214,6 +237,11 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, exit_proce
     stopped safely and rclpy has shut down, the interpreter's own teardown of the DDS library adds
     nothing but about half a second (seconds on a loaded machine), and a node must be gone within
     2 s of SIGINT/SIGTERM. Otherwise the exit code is returned to the caller."""
+    argv = sys.argv if args is None else args
+    if wants_help(argv):
+        sys.stdout.write(help_text(make_node, os.path.basename(argv[0]) if argv else "node"))
+        sys.stdout.flush()
+        return 0
     stop = threading.Event()
     spinning = False
 

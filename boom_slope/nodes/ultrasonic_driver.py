@@ -14,8 +14,9 @@ from boom_slope_msgs.msg import ByteFrame
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Range
 
-from boom_slope.drivers.transport import DeviceLink, SerialTransport, TransportError
-from boom_slope.drivers.ultrasonic import ERROR as CORE_ERROR
+from boom_slope.drivers.session import ERROR as CORE_ERROR
+from boom_slope.drivers.session import INFO, DeviceSession
+from boom_slope.drivers.transport import SerialTransport, TransportError
 from boom_slope.drivers.ultrasonic import PARAMS, UltrasonicConfig, UltrasonicCore, validate
 from boom_slope.nodes.runtime import (
     ERROR,
@@ -46,8 +47,7 @@ class UltrasonicDriverNode(LifecycleNode):
         self.params = ValidatedParameters(self, PARAMS, validate=validate, apply=self._apply)
         self.side = self.params["side"]
         self.core = UltrasonicCore(UltrasonicConfig.from_params(self.params.values()))
-        self.link: DeviceLink | None = None
-        self.transport: SerialTransport | None = None
+        self.session: DeviceSession | None = None
         self._configured_at = 0.0
         self._frame_id = sonar_frame(self.side)
         self._transport_values: tuple | None = None
@@ -89,38 +89,51 @@ class UltrasonicDriverNode(LifecycleNode):
         self._active = False
         self._close_transport()
 
+    @property
+    def link(self):
+        return None if self.session is None else self.session.link
+
     # -- transports -------------------------------------------------------------------------
     def _open_transport(self, values: dict) -> None:
         t = now_seconds(self)
         self._configured_at = t
         self._transport_values = tuple(values[k] for k in _TRANSPORT_PARAMS)
         if values["backend"] == "sim":
-            self.link = DeviceLink(f"simulated sensor on {sim_ultrasonic_raw_topic(self.side)}")
-            self.link.opened(t)
+            self.session = DeviceSession(f"simulated sensor on {sim_ultrasonic_raw_topic(self.side)}")
+            self.session.start(t)
             self._subscription = self.create_subscription(
                 ByteFrame, sim_ultrasonic_raw_topic(self.side), self._on_sim_bytes, SENSOR_QOS)
             self._timer = self.create_timer(0.1, self._watch_sim)
             return
-        self.link = DeviceLink(f"serial '{values['device']}'" if values["device"] else "serial",
-                               values["reconnect_min_delay"], values["reconnect_max_delay"])
+        description = f"sensor on '{values['device']}'" if values["device"] else "sensor"
         try:
-            self.transport = SerialTransport(values["device"], values["baudrate"])
+            transport = SerialTransport(values["device"], values["baudrate"])
         except TransportError as exc:
-            self.transport = None
-            self.link.failed(t, str(exc))
-            self.get_logger().warning(f"{exc}; the driver stays up and publishes nothing")
+            self.session = DeviceSession(description, None, values["reconnect_min_delay"],
+                                         values["reconnect_max_delay"])
+            self.session.unavailable(t, str(exc))
+            self._log_notices()
             return
+        self.session = DeviceSession(description, transport, values["reconnect_min_delay"],
+                                     values["reconnect_max_delay"], on_open=lambda _t: self.core.reopened())
         self._timer = self.create_timer(1.0 / values["poll_rate"], self._poll_serial)
         self._poll_serial()
 
     def _close_transport(self) -> None:
-        if self.transport is not None:
-            self.transport.close()
+        if self.session is not None:
+            self.session.close()
+
+    def _log_notices(self) -> None:
+        if self.session is None:
+            return
+        logger = self.get_logger()
+        for notice in self.session.take_notices():
+            (logger.info if notice.level == INFO else logger.warning if notice.level == WARN
+             else logger.error)(notice.text)
 
     def _teardown(self) -> None:
         self._active = False
         self._close_transport()
-        self.transport = None
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
@@ -130,17 +143,16 @@ class UltrasonicDriverNode(LifecycleNode):
         if self._publisher is not None:
             self.destroy_lifecycle_publisher(self._publisher)
             self._publisher = None
-        self.link = None
+        self.session = None
 
     def _apply(self, values: dict) -> None:
         """An accepted parameter change: sensor settings apply at once, a new device reopens."""
         self.core.reconfigure(UltrasonicConfig.from_params(values))
         self._frame_id = values["frame_id"] or sonar_frame(self.side)
-        if self.link is not None:
-            self.link.min_delay, self.link.max_delay = values["reconnect_min_delay"], values["reconnect_max_delay"]
+        if self.session is not None:
+            self.session.set_delays(values["reconnect_min_delay"], values["reconnect_max_delay"])
         if self._publisher is not None and tuple(values[k] for k in _TRANSPORT_PARAMS) != self._transport_values:
             self._close_transport()
-            self.transport = None
             for attr in ("_timer", "_subscription"):
                 entity = getattr(self, attr)
                 if entity is not None:
@@ -149,39 +161,33 @@ class UltrasonicDriverNode(LifecycleNode):
             self._open_transport(values)
 
     def _poll_serial(self) -> None:
-        link, transport = self.link, self.transport
-        if link is None or transport is None:
+        session = self.session
+        if session is None or session.transport is None:
             return
         t = now_seconds(self)
-        if not link.connected:
-            if not link.due(t):
-                return
-            try:
-                transport.open()
-            except TransportError as exc:
-                link.failed(t, str(exc))
-                return
-            link.opened(t)
-            self.get_logger().info(f"opened {transport.path} at {transport.baudrate} baud")
-        try:
-            data = transport.read()
-        except TransportError as exc:
-            link.lost(t, str(exc))
-            self.get_logger().warning(str(exc))
-            return
+        data = session.poll(t)
         if data:
-            self._publish(self.core.feed(data, t - len(data) * self.core.config.byte_time))
-        if self.core.check_silence(t, link.since):
-            transport.close()
-            link.lost(t, f"no valid frame for {self.core.config.frame_timeout:.2f} s")
+            samples = self.core.feed(data, t - len(data) * self.core.config.byte_time)
+            if samples:
+                session.alive()
+            self._publish(samples)
+        if session.connected and self.core.check_silence(t, session.link.since):
+            session.lost(t, f"no valid frame for {self.core.config.frame_timeout:.2f} s "
+                         f"({self.core.status_hint()})")
+        self._log_notices()
 
     def _on_sim_bytes(self, msg) -> None:
         t0 = stamp_to_seconds(msg.header.stamp) or now_seconds(self)
         self._publish(self.core.feed(bytes(msg.data), t0))
 
     def _watch_sim(self) -> None:
-        if self.link is not None:
-            self.core.check_silence(now_seconds(self), self._configured_at)
+        if self.session is not None:
+            t = now_seconds(self)
+            if self.core.check_silence(t, self._configured_at):
+                self.session.say("silent", CORE_ERROR, f"no valid frame on {sim_ultrasonic_raw_topic(self.side)} for "
+                                 f"{self.core.config.frame_timeout:.2f} s: is the simulator (suspension_sim) "
+                                 f"running in this namespace?", t)
+            self._log_notices()
 
     def _publish(self, samples) -> None:
         if not samples or not self._active or self._publisher is None:

@@ -280,7 +280,8 @@ def make_driver(machine: Machine, initial_u: float | None = None):
 def make_jrk(machine: Machine, counts: int):
     """A Jrk G2 device core with its PID tuned for the machine's actuator and load
     (`actuator.servo_gains`; boom_slope.drivers.jrk), and its full-scale duty cycle."""
-    from boom_slope.drivers.jrk import DUTY_MAX, JrkDevice, JrkSettings
+    from boom_slope.drivers.jrk import DUTY_MAX
+    from boom_slope.drivers.jrk_device import JrkDevice, JrkSettings
 
     kp, kd = servo_gains(machine.actuator, machine.plant.load_inertia, machine.potentiometer.counts_per_unit)
     settings = JrkSettings(proportional=jrk_coefficient(kp * DUTY_MAX),
@@ -292,7 +293,7 @@ def make_device(machine: Machine, initial_u: float | None = None):
     u = machine.plant.rest_u if initial_u is None else initial_u
     counts = machine.potentiometer.counts(u)
     device, duty_max = make_jrk(machine, counts)
-    from boom_slope.drivers.jrk import JrkHost
+    from boom_slope.drivers.jrk_host import JrkHost
 
     return JrkDeviceCore(device, JrkHost(), duty_max)
 

@@ -206,7 +206,7 @@ class MotorControllerInput:
         self._table = None
         if per > 0 and abs(per * self.h - self.multisine.period_s) <= 1e-9 * self.multisine.period_s:
             self._table = [self.counts(u) for u in self.multisine.position(np.arange(per) * self.h)]
-        from boom_slope.drivers.jrk import JrkHost
+        from boom_slope.drivers.jrk_host import JrkHost
 
         self._host = JrkHost()
         self.ignored_targets = 0  # the driver's "set target" commands, which the input mode ignores

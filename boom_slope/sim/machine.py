@@ -6,7 +6,7 @@ The devices speak what the real ones speak, so the drivers run exactly their mac
 * each ultrasonic sensor sends `R####\\r` frames (MaxBotix HRXL style, millimetres; encoded by
   `boom_slope.drivers.maxbotix`) at its free-running rate; a frame leaves the sensor its latency
   after the ping;
-* the motor controller is a Jrk G2 (`boom_slope.drivers.jrk.JrkDevice`): it takes the actuator
+* the motor controller is a Jrk G2 (`boom_slope.drivers.jrk_device.JrkDevice`): it takes the actuator
   driver's bytes, answers its reads, runs its PID every plant step and drives the actuator physics
   with its duty cycle (-600..600); the potentiometer's counts are its feedback.
 

@@ -143,7 +143,7 @@ def jrk_coefficient(value: float) -> tuple[int, int]:
 
 
 class JrkDeviceCore:
-    """The Jrk G2 device core (boom_slope.drivers.jrk.JrkDevice): targets arrive as the host's bytes
+    """The Jrk G2 device core (boom_slope.drivers.jrk_device.JrkDevice): targets arrive as the host's bytes
     (JrkHost.set_target), its PID gives the duty cycle (-600..600 -> -1..1)."""
 
     name = "boom_slope.drivers JrkDevice"
