@@ -17,8 +17,8 @@ from sensor_msgs.msg import JointState
 
 from boom_slope.drivers.actuator import Calibration
 from boom_slope.drivers.jrk import JrkError
-from boom_slope.drivers.jrk_device import JrkDevice
-from boom_slope.drivers.jrk_emulator import JrkEmulator
+from boom_slope.drivers.jrk_device import JrkDevice, JrkSettings
+from boom_slope.drivers.jrk_emulator import CONFIGURED_SERIAL_TIMEOUT, JrkEmulator
 from boom_slope.drivers.servo_motor import ServoMotorModel
 from boom_slope.nodes.runtime import RELIABLE_QOS
 
@@ -66,7 +66,7 @@ class Commander:
 
 @pytest.fixture
 def jrk(tmp_path):
-    device = JrkDevice(feedback=CAL.target(0.0))
+    device = JrkDevice(feedback=CAL.target(0.0), settings=JrkSettings(serial_timeout=CONFIGURED_SERIAL_TIMEOUT))
     emulator = JrkEmulator(tmp_path / "jrk", 9600, device,
                            ServoMotorModel(counts=float(CAL.target(0.0)), max_speed=3000.0), period=0.002)
     emulator.start()
@@ -141,7 +141,7 @@ def test_watchdog_holds_when_commands_stop_and_says_so(jrk, probe, start_node):
     states = probe.subscribe(JointState, "/boom/actuator/state")
     diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
     start_node("actuator_driver", "--ros-args", "-p", f"device:={jrk.path}", "-p", "command_timeout:=0.3",
-               "-p", "max_velocity:=0.05")
+               "-p", "max_velocity:=0.05", "-p", "watchdog:=hold")
     wait_until(lambda: len(states) >= 1, TIMEOUT, "joint states")
     cmd = Commander(probe)
     cmd.position(0.2, max_velocity=0.05)  # slow: still moving when the commands stop
@@ -245,3 +245,91 @@ def test_sim_backend_talks_to_a_simulated_device(probe, start_node):
     Commander(probe).position(-0.1, max_velocity=1.0)
     wait_until(lambda: near(states, -0.1, tol=0.001), TIMEOUT, "the simulated actuator at -0.1")
     assert device.target == CAL.target(-0.1)
+
+
+def test_watchdog_stops_the_motor_by_default(jrk, probe, start_node):
+    states = probe.subscribe(JointState, "/boom/actuator/state")
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+    start_node("actuator_driver", "--ros-args", "-p", f"device:={jrk.path}", "-p", "command_timeout:=0.3")
+    cmd = Commander(probe)
+    cmd.position(0.05)
+    wait_until(lambda: near(states, 0.05), TIMEOUT, "the actuator at 0.05 rad")
+    cmd.command = None
+    status = wait_for_status(diagnostics, "actuator", lambda s: "watchdog" in s.message, "the watchdog report")
+    assert level(status) == WARN and "motor stopped" in status.message
+    wait_until(lambda: not jrk.device.motor_enabled, TIMEOUT, "Stop motor")
+    with jrk.lock:
+        assert jrk.device.error_flags_halting & (1 << JrkError.AWAITING_COMMAND)
+
+
+def test_a_killed_driver_is_stopped_by_the_device_s_own_serial_timeout(jrk, probe, start_node):
+    states = probe.subscribe(JointState, "/boom/actuator/state")
+    proc = start_node("actuator_driver", "--ros-args", "-p", f"device:={jrk.path}")
+    cmd = Commander(probe)
+    cmd.position(0.08)
+    wait_until(lambda: near(states, 0.08), TIMEOUT, "the actuator at 0.08 rad")
+    with jrk.lock:
+        assert jrk.device.motor_enabled
+    assert proc.stop(signal.SIGKILL) == -signal.SIGKILL  # no chance to send anything
+    killed = time.monotonic()
+    wait_until(lambda: not jrk.device.motor_enabled, TIMEOUT, "the device's serial timeout")
+    stopped_after = time.monotonic() - killed
+    with jrk.lock:
+        assert jrk.device.error_flags_halting & (1 << JrkError.SERIAL_TIMEOUT), "stopped by something else"
+        assert not jrk.device.error_flags_halting & (1 << JrkError.AWAITING_COMMAND), "the driver sent Stop motor"
+    print(f"killed driver: motor stopped by the device {stopped_after:.3f} s after SIGKILL")
+
+
+def test_a_device_without_serial_timeout_is_refused_and_said_on_the_console(tmp_path, probe, start_node):
+    device = JrkDevice(feedback=CAL.target(0.0))  # serial timeout 0: as from the factory
+    emulator = JrkEmulator(tmp_path / "jrk0", 9600, device, ServoMotorModel(counts=float(CAL.target(0.0))))
+    emulator.start()
+    try:
+        diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+        proc = start_node("actuator_driver", "--ros-args", "-p", f"device:={emulator.path}")
+        Commander(probe).position(0.1)
+        status = wait_for_status(diagnostics, "device", lambda s: "refusing" in s.message, "the refusal")
+        assert level(status) == ERROR and "serial timeout is off" in status.message
+        wait_until(lambda: "refusing to drive the motor" in proc.stderr(), TIMEOUT, "the refusal on the console")
+        with emulator.lock:
+            assert not device.motor_enabled and device.target != CAL.target(0.1)
+    finally:
+        emulator.stop()
+
+
+def test_a_mute_controller_is_an_error_at_once_backs_off_and_is_stopped_when_it_answers(jrk, probe, start_node):
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+    states = probe.subscribe(JointState, "/boom/actuator/state")
+    proc = start_node("actuator_driver", "--ros-args", "-p", f"device:={jrk.path}")
+    cmd = Commander(probe)
+    cmd.position(0.05)
+    wait_until(lambda: near(states, 0.05), TIMEOUT, "the actuator at 0.05 rad")
+    with jrk.lock:
+        jrk.responding = False
+    status = wait_for_status(diagnostics, "device", lambda s: level(s) == ERROR, "the loss reported")
+    assert "motor stopped" in status.message or "lost" in status.message or "retrying" in status.message
+    wait_until(lambda: "Stop motor sent" in proc.stderr(), TIMEOUT, "the fault on the console")
+    wait_until(lambda: "retrying in 1.0 s" in proc.stderr() or "retrying in 2.0 s" in proc.stderr(), 30.0,
+               "the reconnects backing off")
+    with jrk.lock:
+        jrk.responding = True
+    wait_until(lambda: jrk.device.stats.commands > 0 and not jrk.device.motor_enabled, TIMEOUT,
+               "Stop motor when the line comes back")
+    count = len(states)
+    wait_until(lambda: len(states) > count + 2, TIMEOUT, "feedback again")
+    wait_until(lambda: near(states, 0.05), TIMEOUT, "commands followed again")
+
+
+def test_a_missing_device_is_said_on_the_console(tmp_path, start_node):
+    proc = start_node("actuator_driver", "--ros-args", "-p", f"device:={tmp_path / 'nothing'}",
+                      "-p", "reconnect_max_delay:=0.5")
+    wait_until(lambda: "does not exist" in proc.stderr(), TIMEOUT, "the missing device on the console")
+    assert proc.alive()
+
+
+def test_help_prints_and_exits(start_node):
+    proc = start_node("actuator_driver", "--help")
+    wait_until(lambda: not proc.alive(), TIMEOUT, "the exit")
+    assert proc.stop() == 0
+    out = proc.stdout()
+    assert "usage: actuator_driver" in out and "require_serial_timeout" in out and "watchdog" in out

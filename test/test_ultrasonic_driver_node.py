@@ -211,3 +211,22 @@ def test_sim_backend_without_a_simulator_says_what_is_missing(probe, start_node)
     start_node("ultrasonic_driver", "--ros-args", "-p", "backend:=sim", "-p", "frame_timeout:=0.2")
     status = wait_for_status(diagnostics, NODE, lambda s: "simulator" in s.message, "the diagnosis")
     assert level(status) == ERROR and "sim/ultrasonic/left/raw" in status.message
+
+
+def test_a_silent_sensor_is_said_on_the_console_with_back_off(sonar, probe, start_node):
+    ranges = probe.subscribe(Range, TOPIC, qos_profile_sensor_data)
+    proc = start_node("ultrasonic_driver", "--ros-args", "-p", f"device:={sonar.path}", "-p", "frame_timeout:=0.2")
+    wait_until(lambda: len(ranges) >= 2, TIMEOUT, "ranges")
+    sonar.silent = True
+    wait_until(lambda: "no valid frame for 0.20 s" in proc.stderr(), TIMEOUT, "the silence on the console")
+    wait_until(lambda: "retrying in 1.0 s" in proc.stderr(), TIMEOUT, "the reopen backing off")
+    sonar.silent = False
+    count = len(ranges)
+    wait_until(lambda: len(ranges) > count + 2, 30.0, "ranges once it talks again")
+
+
+def test_help_prints_and_exits(start_node):
+    proc = start_node("ultrasonic_driver", "--help")
+    wait_until(lambda: not proc.alive(), TIMEOUT, "the exit")
+    assert proc.stop() == 0
+    assert "usage: ultrasonic_driver" in proc.stdout() and "frame_timeout" in proc.stdout()
