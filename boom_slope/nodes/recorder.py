@@ -2,6 +2,10 @@
 named ones, written to rosbag2 with rosbags (MCAP by default, sqlite3 on request), flushed every
 `flush_period` so that a killed recorder still leaves a bag that reads up to its last flush.
 
+The callbacks only stamp and queue: a `BackgroundWriter` thread writes, flushes and rewrites
+metadata.yaml (every `metadata_period`), so the executor never waits on the disk and messages are
+taken off the middleware as they come, on a busy machine too.
+
 Like `ros2 bag record`, each topic is subscribed with QoS adapted to its publishers (best effort if
 any publisher is; transient local only if all are) and the offered profiles are kept in the bag.
 """
@@ -15,7 +19,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from boom_slope.analysis.bag_writer import BagWriter
+from boom_slope.analysis.bag_writer import BackgroundWriter
 from boom_slope.msgdefs import typestore
 
 ALWAYS = ("/parameter_events", "/diagnostics")
@@ -54,7 +58,7 @@ def _rosbags_qos(profile):
 
 class RecorderNode(Node):
     def __init__(self, output: str | Path, topics: list[str] | None = None, storage: str = "mcap",
-                 flush_period: float = 1.0, use_sim_time: bool = False):
+                 flush_period: float = 0.5, use_sim_time: bool = False, metadata_period: float = 5.0):
         super().__init__("boom_slope_recorder", namespace="/", enable_rosout=False,
                          start_parameter_services=False)
         if use_sim_time:
@@ -62,14 +66,13 @@ class RecorderNode(Node):
 
             self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
         self.wanted = None if topics is None else set(topics) | set(ALWAYS)
-        self.writer = BagWriter(output, typestore(), storage)
+        self.writer = BackgroundWriter(output, typestore(), storage, flush_period, metadata_period)
         self._recorded: dict[str, object] = {}
         self.unknown_types: set[str] = set()
-        # Wall-clock timers: under use_sim_time a simulator holding its clock (waiting to start)
-        # must not stop discovery or flushing.
+        # Wall-clock timer: under use_sim_time a simulator holding its clock (waiting to start)
+        # must not stop discovery (the writer flushes on its own thread, on the wall clock).
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.2, self._discover, clock=steady)
-        self.create_timer(flush_period, self.writer.flush, clock=steady)
         self._discover()
 
     def _qos_for(self, topic: str) -> tuple[QoSProfile, list]:
