@@ -55,10 +55,13 @@ STOP_ORDER = ("slope_controller", "roll_estimator", "ultrasonic_driver", "actuat
 
 
 def sim_graph(preset_file: str | Path, scenario: str, duration: float | None = None, seed: int | None = None,
-              rate_factor: float = 1.0, extra_params_files: Iterable[str | Path] = ()) -> list[NodeLaunch]:
-    """Every node of the graph against the simulator, on simulated time."""
+              rate_factor: float = 1.0, extra_params_files: Iterable[str | Path] = (),
+              lockstep: bool = True) -> list[NodeLaunch]:
+    """Every node of the graph against the simulator, on simulated time (the simulator in lockstep
+    with the loop unless `lockstep` is false)."""
     files = (str(preset_file), *map(str, extra_params_files))
-    sim_params: dict = {"preset": str(preset_file), "scenario": scenario, "rate_factor": float(rate_factor)}
+    sim_params: dict = {"preset": str(preset_file), "scenario": scenario, "rate_factor": float(rate_factor),
+                        "lockstep": bool(lockstep)}
     if duration is not None:
         sim_params["duration"] = float(duration)
     if seed is not None:

@@ -48,6 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--network", action="store_true",
                         help="let the simulated graph be discovered from other hosts (default: this host only, "
                         "so a simulation never talks to a real machine's nodes on the network)")
+    parser.add_argument("--no-lockstep", dest="lockstep", action="store_false",
+                        help="pace the simulator on the wall clock alone (default: lockstep, the simulator "
+                        "steps only when the loop's messages for the last step have arrived, so that the results "
+                        "do not depend on the machine's load)")
     parser.add_argument("--no-analyze", action="store_true", help="record only")
     parser.add_argument("--grace", type=float, default=2.0, metavar="S",
                         help="when a node dies, wall seconds to keep recording the others before stopping them")
@@ -99,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         say(f"controller: {controller_files[0]}")
     nodes = sim_graph(preset, scenario.name if not Path(args.scenario).exists() else args.scenario,
                       duration=duration, seed=args.seed, rate_factor=args.rate_factor,
-                      extra_params_files=controller_files)
+                      extra_params_files=controller_files, lockstep=args.lockstep)
     logs = bag.parent / "logs"
     procs = GraphProcesses(logs)
     probe = GraphProbe()
@@ -127,9 +131,12 @@ def run(args: argparse.Namespace) -> int:
                 say(f"scenario done: {duration:g} s simulated in {time.monotonic() - t0:.1f} s")
         if failure and procs.dead():
             # Keep the others running and recorded a moment, so the bag shows how the graph reacted
-            # (a dead controller: the actuator driver's watchdog holds the actuator).
+            # (a dead controller: the actuator driver's watchdog holds the actuator). In lockstep the
+            # simulator would wait for the dead node: release it to the wall clock first.
             print(f"[sim] {failure.splitlines()[0]}; recording {args.grace:g} s more, then stopping the others",
                   file=sys.stderr, flush=True)
+            if args.lockstep and all(p.launch.name != "suspension_sim" for p in procs.dead()):
+                probe.set_bool_parameter("/boom/suspension_sim", "lockstep", False, timeout=5.0)
             probe.spin_for(args.grace)
     except KeyboardInterrupt:
         failure = "interrupted (Ctrl-C): the graph was stopped and the bag kept"

@@ -85,6 +85,22 @@ class GraphProbe:
             return f"the simulator refused to start: {future.result().message}"
         return None
 
+    def set_bool_parameter(self, node_fqn: str, name: str, value: bool, timeout: float = 10.0) -> str | None:
+        """Set a bool parameter of a node; None when it was accepted, else what went wrong."""
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+
+        client = self.node.create_client(SetParameters, f"{node_fqn}/set_parameters")
+        if not client.wait_for_service(timeout_sec=timeout):
+            return f"service {node_fqn}/set_parameters did not appear within {timeout:g} s"
+        param = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value))
+        future = client.call_async(SetParameters.Request(parameters=[param]))
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+        if not future.done():
+            return f"{node_fqn}/set_parameters did not answer within {timeout:g} s"
+        result = future.result().results[0]
+        return None if result.successful else f"{node_fqn} refused {name}={value}: {result.reason}"
+
     def set_mode(self, service: str, mode: str, procs, timeout: float = 10.0) -> str | None:
         from boom_slope_msgs.srv import SetMode
 

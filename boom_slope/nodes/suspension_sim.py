@@ -18,6 +18,15 @@ The simulation waits at t = 0 (publishing /clock and sim/state at t = 0 twice a 
 nodes have a time) until the service `~/start` (std_srvs/Trigger) is called, which `boom-slope sim`
 does once the graph is connected; `autostart: true` starts it at once (e.g. from a launch file).
 When the scenario ends the simulation stops (the clock stops with it) and the diagnostics say so.
+
+Pacing. With `lockstep` (the default) the simulation advances a plant step only when the loop's
+messages for the last one have arrived (`boom_slope.sim.lockstep`: the estimates of the frames sent,
+the controller's and the actuator driver's ticks), and never faster than `rate_factor`: a seed gives
+the same run on a quiet and on a loaded machine, only slower. A node of the loop that stops
+answering for `lockstep_timeout` wall seconds twice is declared dead (an error naming it, in the log and the
+diagnostics) and no longer waited for. Without `lockstep` (it can be switched off live, as
+`boom-slope sim` does when a node dies) it runs on the wall clock alone (`rate_factor`), as fast as
+it can when it cannot keep up.
 """
 from __future__ import annotations
 
@@ -25,11 +34,12 @@ import math
 import sys
 import time
 
-from boom_slope_msgs.msg import ByteFrame, SuspensionState
+from boom_slope_msgs.msg import BoomRoll, ByteFrame, ControllerStatus, SuspensionState
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from boom_slope.nodes.runtime import (
+    ERROR,
     OK,
     SENSOR_QOS,
     WARN,
@@ -37,13 +47,16 @@ from boom_slope.nodes.runtime import (
     ValidatedParameters,
     run,
     seconds_to_stamp,
+    stamp_to_seconds,
 )
 from boom_slope.params import ParamSpec
 from boom_slope.topics import (
     CLOCK,
+    CONTROLLER_STATUS,
     DEFAULT_NAMESPACE,
     FRAME_BASE,
     NODE_SUSPENSION_SIM,
+    ROLL_ESTIMATE,
     SIDES,
     SIM_ACTUATOR_RAW_IN,
     SIM_ACTUATOR_RAW_OUT,
@@ -67,6 +80,11 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("tick", 0.005, "wall-clock period at which the simulation catches up with real time", "s",
               0.001, 0.1),
     ParamSpec("autostart", False, "start the scenario at once instead of waiting for ~/start", read_only=True),
+    ParamSpec("lockstep", True, "advance a plant step only when the loop's messages for the last one have arrived "
+              "(results independent of the machine's load); false: pace on the wall clock alone"),
+    ParamSpec("lockstep_timeout", 5.0, "wall seconds a lockstep wait may last before it is given up (a lost "
+              "message); a node that keeps it waiting twice with nothing heard is dead, no longer waited for", "s",
+              0.1, 600.0, read_only=True),
 )
 WAITING_PERIOD = 0.5  # s of wall time between the t = 0 clock and state messages while waiting
 
@@ -100,6 +118,15 @@ class SuspensionSimNode(Node):
         from std_srvs.srv import Trigger
 
         self.create_service(Trigger, "~/start", self._on_start)
+        from boom_slope.sim.lockstep import Lockstep
+
+        self.lockstep = Lockstep(self.sim.h, *_loop_periods(values["preset"], timing),
+                                 timeout=values["lockstep_timeout"])
+        self._lockstep_on = values["lockstep"]
+        self._deaths_logged = 0
+        self._clock_pending = False  # lockstep: the last step's frames are out, its clock not yet
+        self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
+        self.create_subscription(ControllerStatus, CONTROLLER_STATUS, self._on_status, SENSOR_QOS)
         self.started = values["autostart"]
         self._last_waiting = -math.inf
         self._rate_factor = values["rate_factor"]
@@ -127,6 +154,16 @@ class SuspensionSimNode(Node):
         self._rate_factor = values["rate_factor"]
         self._publish_clock = values["publish_clock"]
 
+    def _on_estimate(self, msg: BoomRoll) -> None:
+        if self.started and self._lockstep_on:
+            self.lockstep.estimate_received(time.monotonic())
+            self._advance()
+
+    def _on_status(self, msg: ControllerStatus) -> None:
+        if self.started and self._lockstep_on:
+            self.lockstep.status_received(stamp_to_seconds(msg.header.stamp), time.monotonic())
+            self._advance()
+
     def _on_raw_in(self, msg: ByteFrame) -> None:
         answer = self.sim.receive(bytes(msg.data))
         if answer:
@@ -135,6 +172,9 @@ class SuspensionSimNode(Node):
             out.header.frame_id = "actuator"
             out.data = list(answer)
             self._out_pub.publish(out)
+        if self.started and self._lockstep_on:
+            self.lockstep.driver_bytes_received(stamp_to_seconds(msg.header.stamp), time.monotonic())
+            self._advance()
 
     def _on_start(self, request, response):
         sim = self.sim
@@ -145,6 +185,8 @@ class SuspensionSimNode(Node):
         else:
             self.started = True
             self._sim0, self._wall0 = sim.t, time.monotonic()
+            if self._lockstep_on:
+                self._expect_loop()
             response.success = True
             response.message = f"started {self.scenario_name} on {sim.machine.name} ({sim.duration:g} s)"
             self.get_logger().info(response.message)
@@ -163,26 +205,82 @@ class SuspensionSimNode(Node):
                 self._state_pub.publish(self._state_msg(sim.physics.truth()))
             self._sim0, self._wall0 = sim.t, now
             return
+        if self._lockstep_on:
+            self._advance()
+            return
         target = self._sim0 + self._rate_factor * (time.monotonic() - self._wall0)
         if target - sim.t > MAX_LAG:  # cannot keep up: run as fast as we can from here
             self._lag_resets += 1
             self._sim0, self._wall0 = sim.t, time.monotonic()
             target = sim.t + sim.h
         while sim.t + 0.5 * sim.h < target and not sim.finished:
-            for o in sim.step():
-                if o.kind == "ultrasonic":
-                    msg = ByteFrame()
-                    msg.header.stamp = seconds_to_stamp(o.stamp)
-                    msg.header.frame_id = sonar_frame(o.side)
-                    msg.data = list(o.data)
-                    self._raw_pubs[o.side].publish(msg)
-                else:
-                    self._state_pub.publish(self._state_msg(o.truth))
+            self._step()
             if self._publish_clock:
                 self._clock_pub.publish(Clock(clock=seconds_to_stamp(sim.t)))
+        self._finish_if_done()
+
+    def _step(self) -> int:
+        """One plant step; what the devices sent is published; returns the sensor frames sent."""
+        frames = 0
+        for o in self.sim.step():
+            if o.kind == "ultrasonic":
+                msg = ByteFrame()
+                msg.header.stamp = seconds_to_stamp(o.stamp)
+                msg.header.frame_id = sonar_frame(o.side)
+                msg.data = list(o.data)
+                self._raw_pubs[o.side].publish(msg)
+                frames += 1
+            else:
+                self._state_pub.publish(self._state_msg(o.truth))
+        return frames
+
+    def _finish_if_done(self) -> None:
+        sim = self.sim
         if sim.finished:  # the final state, at the scenario's end: who waits for the end sees it
             self._state_pub.publish(self._state_msg(sim.physics.truth()))
             self.get_logger().info(f"scenario finished at {sim.t:.3f} s")
+
+    def _expect_loop(self) -> None:
+        """At the start: wait for every stage of the loop whose publisher is there already."""
+        from boom_slope.sim import lockstep as ls
+
+        for stage, topic in ((ls.ESTIMATOR, ROLL_ESTIMATE), (ls.CONTROLLER, CONTROLLER_STATUS),
+                             (ls.DRIVER, SIM_ACTUATOR_RAW_IN)):
+            if self.count_publishers(self.resolve_topic_name(topic)):
+                self.lockstep.expect(stage)
+
+    def _advance(self) -> None:
+        """Lockstep: as many plant steps as the loop's messages and `rate_factor` allow."""
+        sim = self.sim
+        if sim.finished or not self.started:
+            return
+        now = time.monotonic()
+        target = self._sim0 + self._rate_factor * (now - self._wall0)
+        if target - sim.t > MAX_LAG:  # held back by the loop: pace from here (lockstep: no warning)
+            self._sim0, self._wall0 = sim.t, now
+            target = sim.t + sim.h
+        lockstep = self.lockstep
+        while not sim.finished:
+            wall = time.monotonic()
+            if self._clock_pending:
+                if lockstep.blocking_a(wall):
+                    break
+                if self._publish_clock:
+                    self._clock_pub.publish(Clock(clock=seconds_to_stamp(sim.t)))
+                self._clock_pending = False
+            if lockstep.blocking_b(sim.t, wall) or sim.t + 0.5 * sim.h >= target:
+                break
+            lockstep.frames_sent(self._step())
+            self._clock_pending = True
+        for why in lockstep.deaths[self._deaths_logged:]:
+            self.get_logger().error(why)
+        self._deaths_logged = len(lockstep.deaths)
+        if not sim.finished:
+            return
+        if self._clock_pending and self._publish_clock:
+            self._clock_pub.publish(Clock(clock=seconds_to_stamp(sim.t)))
+            self._clock_pending = False
+        self._finish_if_done()
 
     def _state_msg(self, truth: tuple) -> SuspensionState:
         from boom_slope.sim.physics import TRUTH_FIELDS
@@ -208,11 +306,16 @@ class SuspensionSimNode(Node):
                   "sim_time": f"{sim.t:.3f}", "duration": sim.duration, "rate_factor": self._rate_factor,
                   "achieved_rate_factor": f"{achieved:.2f}", "lag_resets": self._lag_resets,
                   "integrator_rejected_steps": sim.physics.stats.rejected}
+        values["lockstep"] = self._lockstep_on
+        if self._lockstep_on:
+            values.update(self.lockstep.summary())
         if sim.finished:
             return OK, f"finished at {sim.t:.1f} s", values
         if not self.started:
             return OK, "waiting for ~/start", values
-        if self._lag_resets:
+        if self._lockstep_on and self.lockstep.dead():
+            return ERROR, "; ".join(self.lockstep.dead()), values
+        if not self._lockstep_on and self._lag_resets:
             return WARN, f"cannot keep up with rate factor {self._rate_factor:g}", values
         return OK, "running", values
 
@@ -225,6 +328,23 @@ class SuspensionSimNode(Node):
                   "jrk_error_flags_halting": getattr(jrk, "error_flags_halting", "")}
         values.update({k: str(v) for k, v in sim.calibration().items()})
         return OK, "emulating the sensors and the motor controller", values
+
+
+def _loop_periods(preset: str, timing) -> tuple[float, float]:
+    """(controller, actuator driver) tick periods [s]: the nodes' own rates from the preset file,
+    else the scenario's loop timing (the lockstep follows a live change of either)."""
+    from boom_slope.config import node_parameters, preset_path
+    from boom_slope.topics import NODE_ACTUATOR_DRIVER, NODE_SLOPE_CONTROLLER
+
+    controller_rate, driver_rate = timing.controller_rate, timing.driver_rate
+    try:
+        path = preset_path(preset)
+        controller_rate = float(node_parameters(path, f"{DEFAULT_NAMESPACE}/{NODE_SLOPE_CONTROLLER}").get(
+            "loop_rate", controller_rate))
+        driver_rate = float(node_parameters(path, f"{DEFAULT_NAMESPACE}/{NODE_ACTUATOR_DRIVER}").get("rate", driver_rate))
+    except Exception:  # the machine was loaded from this file already: fall back on the scenario's timing
+        pass
+    return 1.0 / controller_rate, 1.0 / driver_rate
 
 
 def _timing_values(timing) -> dict:
