@@ -1,10 +1,10 @@
 """The `actuator_driver` executable as a process: serial through the Jrk emulator on a pty, the sim
 backend against a JrkDevice in the test process, the watchdog, refused commands, device errors,
-unplug and replug, no device, and the stop on exit."""
+unplug and replug, no device, and the stop on exit. What must not happen is checked after the
+driver has demonstrably had the chance (device exchanges and commands counted), not after a sleep."""
 from __future__ import annotations
 
 import signal
-import time
 
 import pytest
 from boom_slope_msgs.msg import ActuatorCommand, ByteFrame
@@ -51,6 +51,7 @@ class Commander:
     def __init__(self, probe):
         self.pub = probe.node.create_publisher(ActuatorCommand, "/boom/actuator/command", RELIABLE_QOS)
         self.command: ActuatorCommand | None = None
+        self.published = 0
         self.timer = probe.node.create_timer(0.05, self._tick)
 
     def position(self, position, max_velocity=0.5):
@@ -60,6 +61,7 @@ class Commander:
     def _tick(self):
         if self.command is not None:
             self.pub.publish(self.command)
+            self.published += 1
 
 
 @pytest.fixture
@@ -70,6 +72,19 @@ def jrk(tmp_path):
     emulator.start()
     yield emulator
     emulator.stop()
+
+
+def device_exchanges(jrk) -> int:
+    with jrk.lock:
+        return jrk.device.stats.commands
+
+
+def wait_driver_cycles(jrk, cycles: int, what: str, cmd: Commander | None = None, commands: int = 0):
+    """Until the driver has spoken to the device `cycles` more times (and, with `cmd`, `commands` more
+    commands were published to it): the chance for whatever must not happen to have happened."""
+    start, published = device_exchanges(jrk), cmd.published if cmd else 0
+    wait_until(lambda: device_exchanges(jrk) >= start + cycles and (cmd is None or cmd.published >= published + commands),
+               TIMEOUT, what)
 
 
 def near(states, position, tol=0.003):
@@ -103,7 +118,7 @@ def test_lifecycle_without_autostart(jrk, probe, start_node):
 
     assert transition(Transition.TRANSITION_CONFIGURE).success
     wait_until(lambda: jrk.device.stats.commands > 0, TIMEOUT, "the device opened and spoken to")
-    time.sleep(0.3)
+    wait_driver_cycles(jrk, 20, "20 device exchanges while configured")  # its feedback answers came back
     assert states == []  # configured, not active
     assert transition(Transition.TRANSITION_ACTIVATE).success
     wait_until(lambda: len(states) >= 3, TIMEOUT, "joint states once active")
@@ -112,7 +127,7 @@ def test_lifecycle_without_autostart(jrk, probe, start_node):
     wait_until(lambda: near(states, 0.05), TIMEOUT, "the actuator at 0.05 rad")
     assert transition(Transition.TRANSITION_DEACTIVATE).success
     cmd.position(0.15)  # an inactive driver must not follow it
-    time.sleep(0.5)
+    wait_driver_cycles(jrk, 20, "device exchanges and commands after the deactivation", cmd, commands=5)
     with jrk.lock:
         # held where it was (within the 3 mrad the move was judged by), nowhere near 0.15 rad
         assert CAL.target(0.044) <= jrk.device.target <= CAL.target(0.056), "deactivated, but the target moved"
