@@ -202,3 +202,32 @@ def test_a_node_that_stops_reporting_is_named(tmp_path):
     assert silent["name"] == "/boom/roll_estimator: estimator" and silent["start"] == pytest.approx(5.5)
     assert "stopped" in silent["message"] and diag["worst"]["/boom/roll_estimator: estimator"] == "SILENT"
     assert diag["worst"]["/boom/suspension_sim: simulation"] == "OK"
+
+
+def test_a_late_recorder_is_not_taken_for_another_clock(tmp_path):
+    """A recorder that falls behind (issue 17: seconds of backlog on a busy machine) on one topic's
+    queue: the median receive − stamp of that topic is seconds off the reference's, but its quickest
+    receptions still show the one clock, so nothing is placed by receive time and the estimator's
+    error is that of the stamps."""
+    from boom_slope.analysis.bag_writer import BagWriter
+    from boom_slope.analysis.synthetic import messages
+    from boom_slope.msgdefs import typestore
+
+    spec = SHORT
+    clean = analyze(write_run(tmp_path / "clean", spec))
+    store = typestore()
+    with BagWriter(tmp_path / "late", store) as writer:
+        for rel in spec.topics:
+            writer.add_topic(spec.topic(rel), TYPES[rel])
+        items = messages(spec)
+        for recv, topic, msgtype, msg in items:
+            # the estimates wait 0 to 3 s in the recorder's queue (median 1.5 s), the rest come through
+            backlog = 3.0 * ((recv * 7.3) % 1.0) if topic == spec.topic(ROLL_ESTIMATE) else 0.0
+            writer.write(topic, round((recv + backlog) * 1e9), store.serialize_cdr(msg, msgtype))
+    late = analyze(tmp_path / "late")
+    assert not any("another clock" in n for n in late.notes), late.notes
+    for path in (("estimator", "error_rms"), ("roll_to_ground", "rms"), ("modes", "seconds", "HOLD")):
+        a, b = clean.metrics, late.metrics
+        for key in path:
+            a, b = a[key], b[key]
+        assert b == pytest.approx(a, rel=1e-9, abs=1e-12), path

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from boom_slope.analysis import metrics as mx
-from boom_slope.analysis.rundata import RunData, role_topic
+from boom_slope.analysis.rundata import SIM_TIME_LIMIT, RunData, role_topic
 
 DEG = 180.0 / math.pi
 MODE_NAMES = {0: "OFF", 1: "AUTO", 2: "MANUAL", 3: "HOLD"}
@@ -548,9 +548,14 @@ class _Evaluator:
             delay = s.receive - s.stamp
             med = float(np.median(delay))
             if s.placed_by_receive or not (-1e-3 <= med <= CLOCK_LATENCY_MAX) or np.all(s.stamp == 0):
+                sim_stamps = bool(np.all(s.stamp < SIM_TIME_LIMIT))
+                sim_receive = bool(np.all(s.receive < SIM_TIME_LIMIT))
+                advice = ("record on the nodes' clock (boom-slope record --use-sim-time with the simulator)"
+                          if sim_stamps and not sim_receive else
+                          "both are on simulated time: the recorder fell that far behind, or the stamps are not "
+                          "the nodes' own" if sim_stamps else "record on the machine's clock")
                 self.skip(f"latency.{key}", f"{s.topic}: its stamps and the recorder's receive times are on different "
-                                            f"clocks (median receive − stamp {med:.6g} s); record on the nodes' clock "
-                                            "(boom-slope record --use-sim-time with the simulator)")
+                                            f"clocks (median receive − stamp {med:.6g} s); {advice}")
                 continue
             section[key] = _stats(delay)
         if "end_to_end" in section:

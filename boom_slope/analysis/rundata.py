@@ -14,7 +14,10 @@ Time: each topic's time axis is its messages' header stamps (ParameterEvent: its
 All stamps are expected on one clock (simulated time, or the machine's): the reference is the first
 of sim/state, roll/estimate, the ranges, ... present. A topic whose stamps are never set, or set on
 another clock (its receive-minus-stamp offset differs from the reference's by more than
-`CLOCK_TOLERANCE`), is placed on the reference clock by its receive time, with a note. Times are
+`CLOCK_TOLERANCE`), is placed on the reference clock by its receive time, with a note. The offset
+is the low percentile `OFFSET_PERCENTILE` of receive − stamp, not the median: a recorder that falls
+behind adds its backlog to the median (seconds, on a busy machine) but rarely to its quickest
+receptions, while another clock shifts every message alike. Times are
 kept as they are when they look like simulated time (the reference starts before `SIM_TIME_LIMIT`),
 else counted from the reference's first sample (`origin`).
 """
@@ -67,6 +70,14 @@ COMMAND_FIELDS = ("mode", "position", "velocity", "max_velocity")
 STATUS_FIELDS = ("mode", "requested_mode", "setpoint", "roll_to_ground", "error", "command_position",
                  "command_velocity", "actuator_position", "saturated_position", "saturated_velocity", "sensitivity",
                  "loop_period", "estimate_age")
+
+
+OFFSET_PERCENTILE = 1.0  # %: receive − stamp of a topic's quickest receptions, its clock's offset
+
+
+def _clock_offset(stamp: np.ndarray, recv: np.ndarray) -> float:
+    """The offset of a topic's stamps from the recorder's clock, robust to the recorder's backlog."""
+    return float(np.percentile(recv - stamp, OFFSET_PERCENTILE))
 
 
 def _stamp(stamp) -> float:
@@ -367,13 +378,13 @@ def _read(reader, path: Path, directory: Path, storage: str, recovered: str | No
             ref.placed_by_receive = True
             notes.append(f"{ref.topic}: header stamps never set; its receive times are used")
         else:
-            ref_offset = float(np.median(ref.receive - ref.stamp))
+            ref_offset = _clock_offset(ref.stamp, ref.receive)
 
     def place(stamp: np.ndarray, recv: np.ndarray, topic: str) -> tuple[np.ndarray, bool]:
         if np.all(stamp == 0):
             notes.append(f"{topic}: stamps never set; placed by its receive times")
             return recv - ref_offset, True
-        offset = float(np.median(recv - stamp))
+        offset = _clock_offset(stamp, recv)
         if abs(offset - ref_offset) > CLOCK_TOLERANCE:
             notes.append(f"{topic} is stamped on another clock than {series[ref_role].topic} (receive − stamp "
                          f"{offset:.6g} s against {ref_offset:.6g} s): placed by its receive times")
