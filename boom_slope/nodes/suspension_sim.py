@@ -331,19 +331,19 @@ class SuspensionSimNode(Node):
 
 
 def _loop_periods(preset: str, timing) -> tuple[float, float]:
-    """(controller, actuator driver) tick periods [s]: the nodes' own rates from the preset file,
-    else the scenario's loop timing (the lockstep follows a live change of either)."""
+    """(controller, actuator driver) tick periods [s]: the nodes' rates from the preset file, else the
+    controller at the scenario's loop rate (which its design is made for) and the driver at its own
+    default; the lockstep follows a live change of either."""
     from boom_slope.config import node_parameters, preset_path
+    from boom_slope.drivers.actuator import PARAMS as DRIVER_PARAMS
     from boom_slope.topics import NODE_ACTUATOR_DRIVER, NODE_SLOPE_CONTROLLER
 
-    controller_rate, driver_rate = timing.controller_rate, timing.driver_rate
-    try:
-        path = preset_path(preset)
-        controller_rate = float(node_parameters(path, f"{DEFAULT_NAMESPACE}/{NODE_SLOPE_CONTROLLER}").get(
-            "loop_rate", controller_rate))
-        driver_rate = float(node_parameters(path, f"{DEFAULT_NAMESPACE}/{NODE_ACTUATOR_DRIVER}").get("rate", driver_rate))
-    except Exception:  # the machine was loaded from this file already: fall back on the scenario's timing
-        pass
+    controller_rate = timing.controller_rate
+    driver_rate = next(p.default for p in DRIVER_PARAMS if p.name == "rate")
+    path = preset_path(preset)  # the machine was loaded from it already: it exists
+    controller_rate = float(node_parameters(path, f"{DEFAULT_NAMESPACE}/{NODE_SLOPE_CONTROLLER}").get(
+        "loop_rate", controller_rate))
+    driver_rate = float(node_parameters(path, f"{DEFAULT_NAMESPACE}/{NODE_ACTUATOR_DRIVER}").get("rate", driver_rate))
     return 1.0 / controller_rate, 1.0 / driver_rate
 
 

@@ -48,6 +48,7 @@ class _Stage:
     period: float = math.nan      # tick period of a ticking stage [s of sim time]
     active: bool = False
     last_stamp: float = -math.inf  # newest stamp received [s of sim time]
+    forgiven_until: float = -math.inf  # a given-up wait: ticks up to this sim time are not waited for
     last_wall: float = -math.inf   # wall time of the newest message
     received: int = 0
     owed: int = 0                  # estimator: estimates still owed for the frames sent
@@ -120,7 +121,7 @@ class Lockstep:
         if s.received == 0:
             return True  # not ticking yet: nothing to wait for
         # the latest tick at or before t is at most one period after the newest stamp seen
-        return t - s.last_stamp < s.period - 0.5 * self.h
+        return t - max(s.last_stamp, s.forgiven_until) < s.period - 0.5 * self.h
 
     def _check(self, names: tuple[str, ...], t: float, wall: float) -> str | None:
         for name in names:
@@ -145,7 +146,7 @@ class Lockstep:
             s.silent_gave_up += 1
             s.owed = 0
             if name in (CONTROLLER, DRIVER):
-                s.last_stamp = t
+                s.forgiven_until = t
         return None
 
     def blocking_a(self, wall: float) -> str | None:
