@@ -23,6 +23,20 @@ from boom_slope.analysis.bag_writer import BackgroundWriter
 from boom_slope.msgdefs import typestore
 
 ALWAYS = ("/parameter_events", "/diagnostics")
+PRIORITY_BOOST = 10  # nice steps above the process's own: the recorder before the nodes it records
+QUEUE_DEPTH = 1000   # per topic on the recorder's side: seconds of backlog at the graph's rates
+
+
+def raise_priority(steps: int = PRIORITY_BOOST) -> str:
+    """Lower this process's nice value by `steps` if allowed; says what it got."""
+    import os
+
+    before = os.nice(0)
+    try:
+        os.nice(-steps)
+    except (PermissionError, OSError) as exc:
+        return f"priority unchanged (nice {before}): {exc}"
+    return f"priority raised: nice {before} -> {os.nice(0)}"
 
 
 def message_class(msgtype: str):
@@ -65,6 +79,7 @@ class RecorderNode(Node):
             from rclpy.parameter import Parameter
 
             self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        self.priority = raise_priority()
         self.wanted = None if topics is None else set(topics) | set(ALWAYS)
         self.writer = BackgroundWriter(output, typestore(), storage, flush_period, metadata_period)
         self._recorded: dict[str, object] = {}
@@ -74,6 +89,7 @@ class RecorderNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.2, self._discover, clock=steady)
         self._discover()
+        self.get_logger().info(f"recording to {output} ({storage}); {self.priority}")
 
     def _qos_for(self, topic: str) -> tuple[QoSProfile, list]:
         infos = self.get_publishers_info_by_topic(topic)
@@ -81,7 +97,7 @@ class RecorderNode(Node):
         best_effort = any(p.reliability == ReliabilityPolicy.BEST_EFFORT for p in profiles)
         latched = bool(profiles) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
         qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=200,
+            history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
             reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )
