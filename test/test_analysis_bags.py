@@ -231,3 +231,49 @@ def test_a_late_recorder_is_not_taken_for_another_clock(tmp_path):
         for key in path:
             a, b = a[key], b[key]
         assert b == pytest.approx(a, rel=1e-9, abs=1e-12), path
+
+
+def test_an_invalid_estimate_span_is_a_gap_in_the_metrics(tmp_path):
+    """Without the simulator's truth the roll comes from the valid estimates; a 3 s invalid span is a
+    gap (issue 17: it was filled with the last valid value). Checked against the bag read directly:
+    each valid sample weighs its own step of the estimate's time axis."""
+    from rosbags.highlevel import AnyReader
+
+    from boom_slope.analysis.bag_writer import BagWriter
+    from boom_slope.analysis.synthetic import messages
+    from boom_slope.msgdefs import typestore
+
+    spec = SHORT.with_(topics=tuple(t for t in ALL_TOPICS if t != SIM_STATE))
+    store = typestore()
+    gap = (5.0, 8.0)
+    with BagWriter(tmp_path / "bag", store) as writer:
+        for rel in spec.topics:
+            writer.add_topic(spec.topic(rel), TYPES[rel])
+        for recv, topic, msgtype, msg in messages(spec):
+            if topic == spec.topic(ROLL_ESTIMATE):
+                t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+                if gap[0] <= t < gap[1]:
+                    msg.valid = False
+                    msg.roll_to_ground = 0.2  # what an invalid estimate may hold: must not count
+            writer.write(topic, round(recv * 1e9), store.serialize_cdr(msg, msgtype))
+    a = analyze(tmp_path / "bag")
+    w0, w1 = a.metrics["window"]["start"], a.metrics["window"]["end"]
+    rows = []
+    with AnyReader([tmp_path / "bag"], default_typestore=store) as reader:
+        for conn, _t, raw in reader.messages():
+            if conn.topic == spec.topic(ROLL_ESTIMATE):
+                m = reader.deserialize(raw, conn.msgtype)
+                rows.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.roll_to_ground, m.valid))
+    rows.sort()
+    t = np.array([r[0] for r in rows])
+    y = np.array([r[1] for r in rows])
+    ok = np.array([r[2] for r in rows])
+    step = np.append(np.diff(t), np.median(np.diff(t)))
+    sel = ok & (t >= w0) & (t <= w1)
+    expected = math.sqrt(np.sum(step[sel] * y[sel] ** 2) / np.sum(step[sel]))
+    filled = np.append(np.diff(t[ok]), np.median(np.diff(t[ok])))  # the old way: the gap on one sample
+    sel_ok = (t[ok] >= w0) & (t[ok] <= w1)
+    old = math.sqrt(np.sum(filled[sel_ok] * y[ok][sel_ok] ** 2) / np.sum(filled[sel_ok]))
+    assert a.metrics["roll_to_ground"]["rms"] == pytest.approx(expected, rel=1e-9)
+    assert abs(old - expected) > 1e-3 * expected  # the check can tell the two apart
+    assert "estimate" in a.metrics["roll_to_ground"]["source"]

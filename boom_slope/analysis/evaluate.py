@@ -183,6 +183,10 @@ def _stats(values) -> dict:
     return {"count": int(v.size), "p50": p["p50"], "p99": p["p99"], "max": float(v.max()), "mean": float(v.mean())}
 
 
+def _weighted_rms(weights: np.ndarray, values: np.ndarray) -> float:
+    return math.sqrt(float(np.sum(weights * values * values) / np.sum(weights))) if values.size else math.nan
+
+
 def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
     """(start, end) of the runs of True in `mask`, each sample holding until the next."""
     if not mask.any():
@@ -291,6 +295,7 @@ class _Evaluator:
 
     def roll(self, out: dict) -> None:
         band = self.o.settle_band
+        weights = None
         if self.sim is not None:
             t, rtg = self.sim.time, self.sim["roll_to_ground"]
             source = f"simulation truth ({self.sim.topic})"
@@ -303,6 +308,9 @@ class _Evaluator:
                 self.skip("roll_to_field", "no sample in the metrics window")
         elif self.est is not None:
             valid = (self.est["valid"] > 0.5) & np.isfinite(self.est["roll_to_ground"])
+            # an invalid span is a gap: a valid sample stands for its own step of the full time axis,
+            # never for the span after it (that would fill the gap with the last valid value)
+            weights = mx.sample_weights(self.est.time)[valid]
             t, rtg = self.est.time[valid], self.est["roll_to_ground"][valid]
             source = f"roll estimate, valid samples ({self.est.topic})"
             self.skip("roll_to_field", f"needs the field's slope: {self.topic('sim_state')} (simulation) is not "
@@ -314,7 +322,9 @@ class _Evaluator:
             self.skip("roll_to_ground", f"needs {self.topic('sim_state')} or {self.topic('estimate')}")
             self.skip("roll_to_field", f"needs {self.topic('sim_state')}")
             return
-        self.roll_series = (t, rtg)
+        if weights is None:
+            weights = mx.sample_weights(t)
+        self.roll_series = (t, rtg, weights)
         m = self.in_window(t)
         if not m.any():
             self.skip("roll_to_ground", "no sample in the metrics window")
@@ -324,7 +334,8 @@ class _Evaluator:
         if not math.isfinite(settled):
             self.skip("roll_to_ground.settled_after", f"|roll to ground| is outside ±{band * DEG:.2g}° at the end")
         out["roll_to_ground"] = {
-            "rms": mx.rms(t[m], rtg[m]), "max": float(np.max(np.abs(rtg[m]))), "mean": float(np.mean(rtg[m])),
+            "rms": _weighted_rms(weights[m], rtg[m]), "max": float(np.max(np.abs(rtg[m]))),
+            "mean": float(np.mean(rtg[m])),
             "final": float(np.mean(rtg[tail])), "settled_after": float(t[0]) + settled, "band": band,
             "source": source}
 
@@ -682,10 +693,10 @@ class _Evaluator:
             seg: dict = {"start": a, "end": b,
                          "changes": [f"{c['node']}: {c['name']} = {c['value']}" for c in changes if c["time"] == a]}
             if self.roll_series is not None:
-                t, r = self.roll_series
+                t, r, w = self.roll_series
                 m = (t >= a) & (t < b)
                 if m.sum() > 1:
-                    seg["roll_to_ground_rms"] = mx.rms(t[m], r[m])
+                    seg["roll_to_ground_rms"] = _weighted_rms(w[m], r[m])
                     seg["roll_to_ground_max"] = float(np.max(np.abs(r[m])))
             if self.tip_series is not None and "tip_height" in out:
                 t, h, _ = self.tip_series

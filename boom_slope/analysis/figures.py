@@ -124,7 +124,9 @@ def timeseries(path: str | Path, analyses: list[Analysis]) -> Path | None:
                   label=f"roll to ground, true{tag}")
         if est is not None and (not many or sim is None):
             ok = est["valid"] > 0.5
-            _line(ax_rtg, est.time[ok], est["roll_to_ground"][ok] * DEG, color="k" if sim is not None else colour,
+            # invalid spans are gaps (NaN breaks the line), not a line drawn across them
+            _line(ax_rtg, est.time, np.where(ok, est["roll_to_ground"], np.nan) * DEG,
+                  color="k" if sim is not None else colour,
                   lw=0.6, alpha=0.55 if sim is not None else 1.0, ls=ls, label=f"estimate (valid){tag}")
         if n == 0:
             band = a.options.settle_band * DEG
