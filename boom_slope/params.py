@@ -13,6 +13,11 @@ from typing import Any
 
 Scalar = bool | int | float | str
 
+# YAML 1.1 (which ROS's command line and parameter files follow) reads these words as booleans, so a
+# choice spelled OFF reaches a node as `false` (`-p mode_on_start:=OFF`, `ros2 param set ... OFF`).
+_YAML_FALSE = frozenset(("n", "no", "off", "false"))
+_YAML_TRUE = frozenset(("y", "yes", "on", "true"))
+
 
 class ParameterError(ValueError):
     """A parameter value was refused; the message names the parameter and says why."""
@@ -42,6 +47,8 @@ class ParamSpec:
     read_only: bool = False
     # Extra constraint on the single value: returns a reason to refuse, or None.
     constraint: Any = field(default=None, compare=False)
+    # Other spellings of the choices: (alias, choice) pairs, e.g. a mode's number.
+    aliases: tuple = ()
 
     @property
     def kind(self) -> type:
@@ -57,15 +64,39 @@ class ParamSpec:
         if self.unit:
             text += f" [{self.unit}]"
         if self.choices:
-            text += f" (one of: {', '.join(map(str, self.choices))})"
+            text += f" (one of: {', '.join(map(str, self.choices))}"
+            if all(isinstance(c, str) for c in self.choices):
+                text += "; any case"
+            if self.aliases:
+                text += "; or " + ", ".join(f"{a!r} for {c}" for a, c in self.aliases)
+            text += ")"
         return text
 
     def coerce(self, value: Any) -> Any:
-        """Accept an int where a float is declared (`ros2 param set ... 7`); nothing else is guessed."""
+        """The declared type's value for what ROS's YAML made of the text given: an int where a float
+        is declared (`-p sensitivity:=7`); for a string with choices, a choice in any case, a
+        boolean that YAML read from a choice's name (OFF -> false) and the aliases. Nothing else
+        is guessed."""
         if self.kind is float and isinstance(value, int) and not isinstance(value, bool):
             return float(value)
         if self.kind is list and isinstance(value, (tuple, array.array)):
             return list(value)  # rclpy hands array parameters over as array.array
+        if self.kind is str and self.choices:
+            return self._choice(value)
+        return value
+
+    def _choice(self, value: Any) -> Any:
+        if isinstance(value, bool):
+            words = _YAML_TRUE if value else _YAML_FALSE
+            matches = [c for c in self.choices if isinstance(c, str) and c.lower() in words]
+            return matches[0] if len(matches) == 1 else value
+        for alias, choice in self.aliases:
+            if type(alias) is type(value) and alias == value:
+                return choice
+        if isinstance(value, str) and value not in self.choices:
+            matches = [c for c in self.choices if isinstance(c, str) and c.lower() == value.lower()]
+            if len(matches) == 1:
+                return matches[0]
         return value
 
     def range_text(self) -> str:

@@ -29,7 +29,8 @@ NODE_PATTERN = "/**/slope_controller"
 SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("loop_rate", 50.0, "controller rate; the design's sampling rate", "Hz", 1.0, 1000.0,
               read_only=True),
-    ParamSpec("mode_on_start", "OFF", "mode requested at start-up", choices=tuple(MODES_BY_NAME)),
+    ParamSpec("mode_on_start", "OFF", "mode requested at start-up", choices=tuple(MODES_BY_NAME),
+              aliases=tuple((number, name) for name, number in MODES_BY_NAME.items())),
     ParamSpec("command_on_estimate", True, "also publish the next period's command as soon as a roll "
               "estimate arrives (the same command the tick sends; a measurement does not wait for the tick)"),
     ParamSpec("sensitivity", 5.0, "operator sensitivity: 1 gentle .. 10 sharp, 5 = as designed "
@@ -52,6 +53,11 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("design.increment_sos", NO_DESIGN,
               "increment filter K(z) = (1 - z^-1) D(z): error (rad) -> target increment per period, as "
               "second-order sections b0 b1 b2 a0 a1 a2 ...; [0.0] = none"),
+    ParamSpec("design.from_preset", False, "with no design given (design.increment_sos [0.0]), design at "
+              "start-up the default for `preset` in the loop of design.scenario, as `boom-slope sim` does "
+              "(what the launch files ask for)", read_only=True),
+    ParamSpec("design.scenario", "", "scenario whose loop (rates, sensors) design.from_preset designs for "
+              "('' the preset's own loop)", read_only=True),
     ParamSpec("plant.name", "", "the plant the design is for"),
     ParamSpec("plant.theta_u_num", NO_DESIGN, "boom roll / actuator position, numerator (descending powers of s)"),
     ParamSpec("plant.theta_u_den", [1.0], "boom roll / actuator position, denominator"),
@@ -158,11 +164,54 @@ def validate_values(values: Mapping[str, Any]) -> str | None:
     if plant is None:
         return ("parameter 'design.increment_sos' is set but 'plant.theta_u_num' is not: without the plant "
                 "the design was made for, no change could be checked")
-    reason = loop_check(filt, plant, sensitivity_gain(settings.sensitivity),
-                        float(values["min_gain_margin_db"]), float(values["min_phase_margin_deg"]))
+    floors = (float(values["min_gain_margin_db"]), float(values["min_phase_margin_deg"]))
+    reason = loop_check(filt, plant, sensitivity_gain(settings.sensitivity), *floors)
     if reason is not None:
-        return f"sensitivity {settings.sensitivity:g} with design '{filt.name}': {reason}"
+        return (f"with sensitivity {settings.sensitivity:g}, design '{filt.name}' on plant '{plant.name}': {reason}; "
+                f"{supported_sensitivity_text(filt, plant, *floors)}")
     return None
+
+
+SENSITIVITY_SPEC = next(s for s in SPECS if s.name == "sensitivity")
+
+
+def supported_sensitivities(filt: IncrementFilter, plant, min_gain_margin_db: float,
+                            min_phase_margin_deg: float, resolution: float = 0.1) -> tuple[float, float] | None:
+    """The sensitivities around the designed 5 for which this design on this plant passes the loop
+    check (with the margin floors): (lo, hi) within the parameter's 1..10 to `resolution`, or None
+    when even 5 fails. Bisection on each side of 5, assuming the accepted set is one interval there
+    (margins fall monotonically as the gain moves away from the design's)."""
+    lo_bound, hi_bound = float(SENSITIVITY_SPEC.minimum), float(SENSITIVITY_SPEC.maximum)
+
+    def ok(s: float) -> bool:
+        return loop_check(filt, plant, sensitivity_gain(s), min_gain_margin_db, min_phase_margin_deg) is None
+
+    nominal = 5.0
+    if not ok(nominal):
+        return None
+
+    def edge(good: float, bound: float) -> float:
+        if ok(bound):
+            return bound
+        bad = bound
+        while abs(bad - good) > resolution:
+            mid = 0.5 * (good + bad)
+            good, bad = (mid, bad) if ok(mid) else (good, mid)
+        return good
+
+    return edge(nominal, lo_bound), edge(nominal, hi_bound)
+
+
+def supported_sensitivity_text(filt: IncrementFilter, plant, min_gain_margin_db: float,
+                               min_phase_margin_deg: float) -> str:
+    span = supported_sensitivities(filt, plant, min_gain_margin_db, min_phase_margin_deg)
+    floors = f"{min_gain_margin_db:g} dB / {min_phase_margin_deg:g}° margin floors"
+    if span is None:
+        return f"this design on this plant holds no sensitivity at all (not even the designed 5) with the {floors}"
+    lo, hi = span
+    # Rounded inwards to 0.1: every value of the stated range is accepted.
+    return (f"this design on this plant holds sensitivity {math.ceil(lo * 10 - 1e-9) / 10:g}.."
+            f"{math.floor(hi * 10 + 1e-9) / 10:g} of the 1..10 range with the {floors}")
 
 
 # ---------------------------------------------------------------------------------------------

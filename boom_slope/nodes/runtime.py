@@ -23,6 +23,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rcl_interfaces.srv import SetParameters
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -123,24 +124,79 @@ def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
     return d
 
 
+def _known_preset(value: str) -> str | None:
+    if not value:
+        return None
+    from boom_slope.config import preset_path
+
+    try:
+        preset_path(value)
+    except ConfigError as exc:
+        return str(exc)
+    return None
+
+
+# Every node takes the machine preset its parameter file came from (launch files pass it), so that
+# a misspelt one stops every node with the reason instead of leaving it on built-in defaults.
+PRESET_SPEC = ParamSpec("preset", "", "machine preset (a name in config/ or a parameter file) the node's "
+                        "parameters come from; an unknown one is refused at start-up ('' none given)",
+                        read_only=True, constraint=_known_preset)
+
+
+def _parameter_type(value: Any):
+    try:
+        return Parameter.Type.from_parameter_value(value)
+    except TypeError:
+        return None
+
+
 class ValidatedParameters:
     """Declares `specs` on `node` and guards every later change.
 
     A change is checked against its spec (type, range, choices) and then, together with the other
     current values, by `validate(values) -> reason | None` (cross-parameter checks, e.g. "this gain
-    makes the loop unstable"). A refusal returns the reason and changes nothing; an accepted change
-    reaches `apply(values)` after it is set."""
+    makes the loop unstable"). A refusal returns the reason, naming the parameters changed, and
+    changes nothing; an accepted change reaches `apply(values)` after it is set.
+
+    Values are taken as ROS's YAML reads the text given, at start-up (`-p`, --params-file) as on
+    every change: ParamSpec.coerce turns them into the declared type (7 for a float, OFF read as
+    false for a mode name). One `ros2 param load` (one SetParameters request, which rclpy would
+    apply one parameter at a time) is checked and applied as a whole: every value of the request
+    that is ours is checked together, whatever their order, and either all are set or none."""
 
     def __init__(self, node: Node, specs: Iterable[ParamSpec],
                  validate: Callable[[dict[str, Any]], str | None] | None = None,
-                 apply: Callable[[dict[str, Any]], None] | None = None):
+                 apply: Callable[[dict[str, Any]], None] | None = None,
+                 complete: Callable[[dict[str, Any]], Mapping[str, Any]] | None = None):
+        """`complete(values)`, at start-up, returns values for parameters not given (e.g. the
+        controller's default design for its preset); it raises ConfigError to refuse the start."""
         self._node = node
         self._specs = {s.name: s for s in specs}
+        self._added = set() if PRESET_SPEC.name in self._specs else {PRESET_SPEC.name}
+        self._specs.setdefault(PRESET_SPEC.name, PRESET_SPEC)
         self._validate = validate
         self._apply = apply
+        self._batch: dict[str, Any] | None = None      # the final values of a SetParameters request
+        self._batch_reason: str | None = None
+        # rclpy reads start-up values (-p, --params-file) into overrides, which must have the declared
+        # type already: coerce them first (read only; declared below with the coerced value).
+        overrides = getattr(node, "_parameter_overrides", {})
+        given = {name: spec.coerce(overrides[name].value) for name, spec in self._specs.items() if name in overrides}
+        if complete is not None:
+            for name, value in given.items():
+                reason = self._specs[name].check(value)
+                if reason is not None:
+                    raise ConfigError(f"parameter '{name}': {reason}")
+            start = {name: given.get(name, spec.default) for name, spec in self._specs.items()}  # with preset
+            for name, value in complete(start).items():
+                given.setdefault(name, self._specs[name].coerce(value))
         for spec in self._specs.values():
             try:
-                node.declare_parameter(spec.name, spec.default, _descriptor(spec))
+                value = given.get(spec.name, spec.default)
+                if spec.name in given and _parameter_type(value) == _parameter_type(spec.default):
+                    node.declare_parameter(spec.name, value, _descriptor(spec), ignore_override=True)
+                else:  # the default, or a value of another type: rclpy says what it expected
+                    node.declare_parameter(spec.name, spec.default, _descriptor(spec))
             except Exception as exc:
                 raise ConfigError(f"parameter '{spec.name}': {exc}") from exc
             reason = spec.check(node.get_parameter(spec.name).value)
@@ -154,9 +210,12 @@ class ValidatedParameters:
         node.add_pre_set_parameters_callback(self._coerce)
         node.add_on_set_parameters_callback(self._check)
         node.add_post_set_parameters_callback(self._after_set)
+        self._take_set_parameters_service()
 
     def values(self) -> dict[str, Any]:
-        return {name: self._specs[name].coerce(self._node.get_parameter(name).value) for name in self._specs}
+        """The node's own parameters (not `preset`, unless the node declares it itself)."""
+        return {name: spec.coerce(self._node.get_parameter(name).value) for name, spec in self._specs.items()
+                if name not in self._added}
 
     def __getitem__(self, name: str) -> Any:
         return self._specs[name].coerce(self._node.get_parameter(name).value)
@@ -165,13 +224,36 @@ class ValidatedParameters:
         out = []
         for p in parameters:
             spec = self._specs.get(p.name)
-            if spec is not None and spec.kind is float and p.type_ == Parameter.Type.INTEGER:
-                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            if spec is not None and p.type_ != Parameter.Type.NOT_SET:
+                value = spec.coerce(p.value)
+                if type(value) is not type(p.value):
+                    try:
+                        p = Parameter(p.name, value=value)
+                    except TypeError:
+                        pass  # not a parameter type: the spec check refuses it with the reason
             out.append(p)
         return out
 
+    def _proposal_reason(self, proposed: dict[str, Any], changed: list[str]) -> str | None:
+        """Why the complete set `proposed` (after changing `changed`) is refused, naming them."""
+        if self._validate is None:
+            return None
+        try:
+            reason = self._validate({k: v for k, v in proposed.items() if k not in self._added})
+        except ParameterError as exc:
+            reason = str(exc)
+        if reason is None:
+            return None
+        names = ", ".join(f"'{n}' = {proposed[n]!r}" for n in changed)
+        return f"parameter{'s' if len(changed) > 1 else ''} {names} refused: {reason}"
+
     def _check(self, parameters: list[Parameter]) -> SetParametersResult:
+        if self._batch is not None:  # one parameter of a SetParameters request checked as a whole
+            if self._batch_reason is not None and any(p.name in self._specs for p in parameters):
+                return SetParametersResult(successful=False, reason=self._batch_reason)
+            return SetParametersResult(successful=True)
         proposed = self.values()
+        changed = []
         for p in parameters:
             spec = self._specs.get(p.name)
             if spec is None:
@@ -180,18 +262,73 @@ class ValidatedParameters:
             if reason is not None:
                 return SetParametersResult(successful=False, reason=str(ParameterError(p.name, reason)))
             proposed[p.name] = spec.coerce(p.value)
-        if self._validate is not None:
-            try:
-                reason = self._validate(proposed)
-            except ParameterError as exc:
-                reason = str(exc)
-            if reason is not None:
-                return SetParametersResult(successful=False, reason=reason)
+            changed.append(p.name)
+        reason = self._proposal_reason(proposed, changed) if changed else None
+        if reason is not None:
+            return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _after_set(self, parameters: list[Parameter]) -> None:
+        if self._batch is not None:
+            return  # applied once, when the whole request is set
         if self._apply is not None and any(p.name in self._specs for p in parameters):
             self._apply(self.values())
+
+    # -- SetParameters as one change ------------------------------------------------------------
+    def _take_set_parameters_service(self) -> None:
+        """rclpy's SetParameters service sets a request's parameters one by one, each checked alone:
+        a design file (filter, plant, limits) could then never load in one pass. Serve it here."""
+        names = {f"{self._node.get_fully_qualified_name().rstrip('/')}/set_parameters",
+                 f"{self._node.get_name()}/set_parameters"}
+        for service in self._node.services:
+            if service.srv_name in names and service.srv_type is SetParameters:
+                service.callback = self._on_set_parameters
+                return
+        raise RuntimeError(f"{self._node.get_fully_qualified_name()} has no set_parameters service to serve")
+
+    def _on_set_parameters(self, request, response):
+        params = [Parameter.from_parameter_msg(p) for p in request.parameters]
+        ours = self._coerce([p for p in params if p.name in self._specs])
+        current = {name: spec.coerce(self._node.get_parameter(name).value) for name, spec in self._specs.items()}
+        proposed = dict(current)
+        unchanged: set[int] = set()
+        reason = None
+        for p in ours:
+            spec = self._specs[p.name]
+            value = spec.coerce(p.value)
+            if spec.read_only and value == current[p.name] and type(value) is type(current[p.name]):
+                unchanged.add(id(p))  # a design file restating the loop rate: nothing to set
+                continue
+            why = spec.check(p.value)
+            if why is None and spec.read_only:
+                why = f"read-only, stays {current[p.name]!r}"
+            if why is not None and reason is None:
+                reason = str(ParameterError(p.name, why))
+            if why is None:
+                proposed[p.name] = value
+        changed = [p.name for p in ours if id(p) not in unchanged]
+        if reason is None and changed:
+            reason = self._proposal_reason(proposed, changed)
+        if reason is not None and len(changed) > 1:
+            reason += f" (none of the {len(changed)} parameters of this request was set)"
+        coerced = {p.name: p for p in ours}
+        self._batch, self._batch_reason = proposed, reason
+        try:
+            for raw in params:
+                p = coerced.get(raw.name, raw)
+                if id(p) in unchanged:
+                    response.results.append(SetParametersResult(successful=True))
+                    continue
+                try:
+                    result = self._node.set_parameters_atomically([p])
+                except Exception as exc:  # e.g. ParameterNotDeclaredException
+                    result = SetParametersResult(successful=False, reason=str(exc))
+                response.results.append(result)
+        finally:
+            self._batch, self._batch_reason = None, None
+        if reason is None and changed and self._apply is not None:
+            self._apply(self.values())
+        return response
 
 
 def side_from_args(args: list[str], default: str = "left") -> str:
