@@ -63,7 +63,8 @@ def sim_graph(preset_file: str | Path, scenario: str, duration: float | None = N
         sim_params["duration"] = float(duration)
     if seed is not None:
         sim_params["seed"] = int(seed)
-    sim_time = {"use_sim_time": True}
+    # every node is told its preset (an unknown one stops it with the reason), as the launch files do
+    sim_time = {"use_sim_time": True, "preset": str(preset_file)}
     nodes = [NodeLaunch("suspension_sim", "suspension_sim", files, sim_params)]
     for side in ("left", "right"):
         nodes.append(NodeLaunch("ultrasonic_driver", NODE_ULTRASONIC[side], files,
@@ -79,12 +80,14 @@ def machine_graph(preset_file: str | Path, devices: dict[str, str],
     """Every node of the graph on the real machine: serial devices, wall-clock time, no simulator.
     `devices` maps 'left', 'right' and 'actuator' to serial device paths."""
     files = (str(preset_file), *map(str, extra_params_files))
+    preset = {"preset": str(preset_file)}
     nodes = [NodeLaunch("ultrasonic_driver", NODE_ULTRASONIC[side], files,
-                        {"side": side, "backend": "serial", "device": devices[side]}) for side in ("left", "right")]
+                        {**preset, "side": side, "backend": "serial", "device": devices[side]})
+             for side in ("left", "right")]
     nodes.append(NodeLaunch("actuator_driver", "actuator_driver", files,
-                            {"backend": "serial", "device": devices["actuator"]}))
-    nodes.append(NodeLaunch("roll_estimator", "roll_estimator", files))
-    nodes.append(NodeLaunch("slope_controller", "slope_controller", files))
+                            {**preset, "backend": "serial", "device": devices["actuator"]}))
+    nodes.append(NodeLaunch("roll_estimator", "roll_estimator", files, dict(preset)))
+    nodes.append(NodeLaunch("slope_controller", "slope_controller", files, {**preset, "design.from_preset": True}))
     return nodes
 
 

@@ -164,20 +164,14 @@ def run(args: argparse.Namespace) -> int:
 def default_controller_file(preset: Path, scenario, path: Path) -> Path:
     """Write the controller design the in-process simulator uses for this machine and this loop
     (boom_slope.control's default, for the loop's rate and delay) as the slope_controller's file."""
-    from boom_slope.control.design import DesignError, design_all
     from boom_slope.control.params import design_parameters, write_param_file
-    from boom_slope.control.plant import PlantError
-    from boom_slope.sim import compose
+    from boom_slope.sim.default_design import DefaultDesignError, default_design
 
-    machine = compose.load_machine(preset)
-    sensors = compose.make_sensors(machine, scenario)
-    timing = compose.loop_timing(machine, scenario)
     try:
-        design = design_all(compose.control_plant(machine, sensors, timing)).design()
-    except (DesignError, PlantError, ArithmeticError, ValueError) as exc:
-        raise CommandError(f"no controller could be designed for {machine.name} ({exc}); give one with "
-                           "--controller FILE (boom-slope design), or run --mode off") from exc
+        design, machine = default_design(preset, scenario)
+    except DefaultDesignError as exc:
+        raise CommandError(f"{exc}; give one with --controller FILE (boom-slope design), or run --mode off") from exc
     write_param_file(path, design_parameters(design), header=(
         f"boom-slope sim: the default design for {machine.name} ({design.kind} '{design.name}'),\n"
-        f"for a {timing.controller_rate:g} Hz loop, as boom-slope simulate uses it"))
+        f"for a {design.loop_rate:g} Hz loop, as boom-slope simulate uses it"))
     return path

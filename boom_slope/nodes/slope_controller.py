@@ -18,7 +18,14 @@ from boom_slope_msgs.srv import SetMode
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from boom_slope.control.params import SPECS, filter_from_values, settings_from_values, validate_values
+from boom_slope.config import ConfigError
+from boom_slope.control.params import (
+    SPEC_NAMES,
+    SPECS,
+    filter_from_values,
+    settings_from_values,
+    validate_values,
+)
 from boom_slope.control.runtime import (
     COMMAND_HOLD,
     MODE_AUTO,
@@ -43,6 +50,7 @@ from boom_slope.nodes.runtime import (
     seconds_to_stamp,
     stamp_to_seconds,
 )
+from boom_slope.params import ParameterError
 from boom_slope.topics import (
     ACTUATOR_COMMAND,
     ACTUATOR_STATE,
@@ -55,6 +63,23 @@ from boom_slope.topics import (
 )
 
 
+def _complete(values) -> dict:
+    """The default design for the preset, when asked for (design.from_preset) and none is given."""
+    if not values["design.from_preset"] or filter_from_values(values) is not None:
+        return {}
+    if not values.get("preset"):
+        raise ConfigError("parameter 'design.from_preset' is true but no 'preset' is given to design for")
+    from boom_slope.sim.default_design import default_design_values
+    from boom_slope.sim.scenario import ScenarioError
+
+    try:
+        return {k: v for k, v in default_design_values(values["preset"], values["design.scenario"]).items()
+                if k in SPEC_NAMES}
+    except (ConfigError, ScenarioError, ParameterError, ValueError) as exc:
+        raise ConfigError(f"parameter 'design.from_preset': preset '{values['preset']}', scenario "
+                          f"'{values['design.scenario']}': {exc}") from exc
+
+
 def _validate(values) -> str | None:
     reason = validate_values(values)
     if reason is None and values["mode_on_start"] in ("AUTO", "MANUAL") and filter_from_values(values) is None:
@@ -65,8 +90,11 @@ def _validate(values) -> str | None:
 class SlopeControllerNode(Node):
     def __init__(self):
         super().__init__(NODE_SLOPE_CONTROLLER, namespace=DEFAULT_NAMESPACE)
-        self.params = ValidatedParameters(self, SPECS, validate=_validate, apply=self._apply)
+        self.params = ValidatedParameters(self, SPECS, validate=_validate, apply=self._apply, complete=_complete)
         values = self.params.values()
+        if values["design.from_preset"] and values["design.name"]:
+            self.get_logger().info(f"design '{values['design.name']}' ({values['design.kind']}) for preset "
+                                   f"{self.get_parameter('preset').value} (design.from_preset)")
         self._design_key = (list(values["design.increment_sos"]), values["design.name"])
         self.core = SlopeController(filter_from_values(values), settings_from_values(values),
                                     mode=MODES_BY_NAME[values["mode_on_start"]])
