@@ -104,3 +104,48 @@ def test_malformed_values_are_refused_with_the_reason(design):
 def test_no_design_is_a_valid_state():
     values = complete_values({})
     assert filter_from_values(values) is None and validate_values(values) is None
+
+
+def test_mode_names_survive_ros_yaml():
+    """OFF reaches a node as `false` (YAML 1.1); names in any case and the modes' numbers are taken."""
+    from boom_slope.control.runtime import MODES_BY_NAME
+
+    spec = next(s for s in SPECS if s.name == "mode_on_start")
+    for given, expected in ((False, "OFF"), ("off", "OFF"), ("Auto", "AUTO"), ("manual", "MANUAL"),
+                            (0, "OFF"), (3, "HOLD"), ("HOLD", "HOLD")):
+        assert spec.coerce(given) == expected and spec.check(given) is None, given
+    for bad in (True, 4, -1, 1.0, "FAST", ""):
+        assert spec.check(bad) is not None, bad
+    assert set(MODES_BY_NAME) <= set(spec.choices)
+    assert "any case" in spec.full_description() and "0 for OFF" in spec.full_description()
+
+
+def test_a_loop_refusal_states_the_sensitivities_the_design_holds():
+    from boom_slope.control.design import paper_lead_design
+    from boom_slope.control.params import (
+        design_parameters,
+        filter_from_values,
+        plant_from_values,
+        supported_sensitivities,
+        validate_values,
+    )
+    from boom_slope.control.reference import lab_cable_plant
+
+    lab = lab_cable_plant()
+    wp, _ = lab.resonance()
+    values = complete_values(design_parameters(paper_lead_design(lab, 20.0, 0.35 * wp, 0.5, 8 * wp, 4 * wp)))
+    floors = (values["min_gain_margin_db"], values["min_phase_margin_deg"])
+    span = supported_sensitivities(filter_from_values(values), plant_from_values(values), *floors)
+    assert span is not None and span[0] <= 5.0 <= span[1]
+    from boom_slope.control.params import loop_check
+    from boom_slope.control.runtime import sensitivity_gain
+
+    filt, plant = filter_from_values(values), plant_from_values(values)
+    for s in (span[0], span[1]):  # the edges pass; a step beyond (inside 1..10) does not
+        assert loop_check(filt, plant, sensitivity_gain(s), *floors) is None
+    if span[1] < 10.0:
+        assert loop_check(filt, plant, sensitivity_gain(min(10.0, span[1] + 0.11)), *floors) is not None
+        values["sensitivity"] = 10.0
+        assert "holds sensitivity" in validate_values(values)
+    values["sensitivity"], values["plant.delay"] = 5.0, 1.9
+    assert "holds no sensitivity at all" in validate_values(values)

@@ -91,8 +91,8 @@ def set_param(probe, name, value):
     return call(probe, SetParameters, f"{NODE}/set_parameters", req).results[0]
 
 
-def get_param(probe, name):
-    res = call(probe, GetParameters, f"{NODE}/get_parameters", GetParameters.Request(names=[name]))
+def get_param(probe, name, timeout=10.0):
+    res = call(probe, GetParameters, f"{NODE}/get_parameters", GetParameters.Request(names=[name]), timeout)
     return Parameter.from_parameter_msg(ParameterMsg(name=name, value=res.values[0])).value
 
 
@@ -277,3 +277,91 @@ def test_limits_come_from_the_design_file_in_the_drivers_positions(probe, start_
     position = [c.position for c in list(machine.commands) if c.mode == ActuatorCommand.MODE_POSITION]
     assert min(position) >= 0.7 - 1e-9 and max(position) <= 0.8 + 1e-12
     assert all(c.max_velocity == pytest.approx(0.05) for c in list(machine.commands))
+
+
+# -- parameters as ROS's YAML reads them (issue 16) ------------------------------------------------
+
+def test_start_up_takes_integers_for_floats_and_mode_names_as_yaml_reads_them(probe, start_node, design_file):
+    """`-p sensitivity:=7` is an INTEGER, `-p mode_on_start:=OFF` a boolean (YAML 1.1) to rclpy."""
+    proc = start_node("slope_controller", "--ros-args", "--params-file", str(design_file),
+                      "-p", "sensitivity:=7", "-p", "deadband:=0", "-p", "mode_on_start:=OFF")
+    probe.wait_for_node(NODE, timeout=20.0)
+    get_param(probe, "sensitivity", timeout=60.0)  # answered once the node spins (its start-up checks done)
+    assert get_param(probe, "sensitivity") == 7.0 and isinstance(get_param(probe, "sensitivity"), float)
+    assert get_param(probe, "mode_on_start") == "OFF"
+    for value, expected in ((False, "OFF"), ("auto", "AUTO"), (2, "MANUAL"), ("Hold", "HOLD")):
+        result = set_param(probe, "mode_on_start", value)
+        assert result.successful, (value, result.reason)
+        assert get_param(probe, "mode_on_start") == expected
+    for bad in (True, 7, "FAST"):
+        result = set_param(probe, "mode_on_start", bad)
+        assert not result.successful and "mode_on_start" in result.reason, (bad, result.reason)
+    assert get_param(probe, "mode_on_start") == "HOLD"
+    assert proc.alive(), proc.stderr()
+
+
+def test_a_design_request_is_applied_as_a_whole_whatever_its_order(probe, start_node, design_values):
+    """One SetParameters request (what `ros2 param load FILE` sends) with the filter before the plant
+    it is for: set in one pass; and a request with one bad value sets none of it."""
+    start_node("slope_controller")
+    probe.wait_for_node(NODE, timeout=20.0)
+    get_param(probe, "design.name", timeout=60.0)
+    machine = Machine(probe)
+    design = {k: v for k, v in design_values.items()
+              if k.startswith(("design.", "plant.", "limits.")) or k == "loop_rate"}
+    ordered = sorted(design.items(), key=lambda kv: (not kv[0].startswith("design."), kv[0]))
+
+    def request(items):
+        return SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in items])
+
+    bad = [(k, 1.9 if k == "plant.delay" else v) for k, v in ordered]  # a delay this design cannot hold
+    results = call(probe, SetParameters, f"{NODE}/set_parameters", request(bad)).results
+    outcome = {k: r for (k, _), r in zip(bad, results)}
+    for k, r in outcome.items():  # refused, but for the read-only ones restated unchanged
+        assert r.successful == (k in ("loop_rate", "design.from_preset", "design.scenario")), (k, r.reason)
+    reason = outcome["design.increment_sos"].reason
+    assert "'plant.delay' = 1.9" in reason and "'design.increment_sos' = [" in reason and "none of the" in reason
+    assert outcome["plant.delay"].reason == reason
+    assert get_param(probe, "design.name") == "" and get_param(probe, "plant.delay") == 0.05
+
+    results = call(probe, SetParameters, f"{NODE}/set_parameters", request(ordered)).results
+    assert all(r.successful for r in results), [r.reason for r in results if not r.successful]
+    assert get_param(probe, "design.name") == "test_lead"
+    wait_until(lambda: getattr(latest(machine.status), "design", "") == "test_lead", 10.0, "the design live")
+    assert set_mode(probe, SetMode.Request.MODE_AUTO).success
+
+
+def test_a_refused_plant_change_names_the_plant_parameter_and_the_sensitivities_held(probe, start_node,
+                                                                                     design_file):
+    start_node("slope_controller", "--ros-args", "--params-file", str(design_file))
+    probe.wait_for_node(NODE, timeout=20.0)
+    get_param(probe, "plant.delay", timeout=60.0)
+    result = set_param(probe, "plant.delay", 1.9)
+    assert not result.successful
+    assert result.reason.startswith("parameter 'plant.delay' = 1.9 refused: "), result.reason
+    assert "holds no sensitivity at all" in result.reason, result.reason
+    result = set_param(probe, "sensitivity", 10.0)
+    if not result.successful:  # this design may not hold 10: then the refusal says what it holds
+        assert "'sensitivity' = 10.0 refused" in result.reason and "holds sensitivity" in result.reason
+    assert get_param(probe, "plant.delay") == 0.05
+
+
+def test_an_unknown_preset_is_refused_at_start(start_node):
+    proc = start_node("slope_controller", "--ros-args", "-p", "preset:=nope")
+    wait_until(lambda: not proc.alive(), 30.0, "the node to refuse the preset and exit")
+    assert proc.stop() == 2
+    assert "parameter 'preset'" in proc.stderr() and "unknown preset 'nope'" in proc.stderr(), proc.stderr()
+
+
+def test_design_from_preset_designs_the_default_at_start_and_runs_auto(probe, start_node):
+    from boom_slope.sim.default_design import default_design_values
+
+    expected = default_design_values("lab_cable", "slanted_step")
+    start_node("slope_controller", "--ros-args", "-p", "preset:=lab_cable", "-p", "design.from_preset:=true",
+               "-p", "design.scenario:=slanted_step", "-p", "mode_on_start:=AUTO")
+    probe.wait_for_node(NODE, timeout=20.0)
+    # the design takes seconds (tens on a loaded machine) before the node answers
+    assert get_param(probe, "design.name", timeout=240.0) == expected["design.name"]
+    assert list(get_param(probe, "design.increment_sos")) == pytest.approx(expected["design.increment_sos"])
+    machine = Machine(probe)
+    wait_until(lambda: getattr(latest(machine.status), "mode", None) == ControllerStatus.MODE_AUTO, 30.0, "AUTO")

@@ -143,6 +143,13 @@ PRESET_SPEC = ParamSpec("preset", "", "machine preset (a name in config/ or a pa
                         read_only=True, constraint=_known_preset)
 
 
+def _short(value: Any) -> str:
+    text = repr(value)
+    if isinstance(value, (list, tuple)) and len(text) > 40:
+        return f"[{len(value)} values]"
+    return text
+
+
 def _parameter_type(value: Any):
     try:
         return Parameter.Type.from_parameter_value(value)
@@ -226,7 +233,7 @@ class ValidatedParameters:
             spec = self._specs.get(p.name)
             if spec is not None and p.type_ != Parameter.Type.NOT_SET:
                 value = spec.coerce(p.value)
-                if type(value) is not type(p.value):
+                if type(value) is not type(p.value) or (isinstance(value, str) and value != p.value):
                     try:
                         p = Parameter(p.name, value=value)
                     except TypeError:
@@ -244,7 +251,7 @@ class ValidatedParameters:
             reason = str(exc)
         if reason is None:
             return None
-        names = ", ".join(f"'{n}' = {proposed[n]!r}" for n in changed)
+        names = ", ".join(f"'{n}' = {_short(proposed[n])}" for n in changed)
         return f"parameter{'s' if len(changed) > 1 else ''} {names} refused: {reason}"
 
     def _check(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -318,6 +325,9 @@ class ValidatedParameters:
                 p = coerced.get(raw.name, raw)
                 if id(p) in unchanged:
                     response.results.append(SetParametersResult(successful=True))
+                    continue
+                if reason is not None and p.name in self._specs:  # refused as a whole, with our reason
+                    response.results.append(SetParametersResult(successful=False, reason=reason))
                     continue
                 try:
                     result = self._node.set_parameters_atomically([p])
