@@ -29,6 +29,9 @@ SET_MODE_SERVICE = "controller/set_mode"
 
 FRAME_BASE = "base_link"
 FRAME_BOOM = "boom_link"
+# the IMUs' own frames (REP 145: a sensor_msgs/Imu is in its sensor's frame)
+FRAME_IMU = {"frame": "imu_frame_link", "boom": "imu_boom_link"}
+IMU_TOPICS = {"frame": IMU_FRAME, "boom": IMU_BOOM}
 
 
 def sonar_frame(side: str) -> str:

@@ -66,6 +66,22 @@
       min_range: 0.3
       max_range: 5.0
       update_rate: 10.0
+    # A 6-axis MEMS IMU on the frame's centre section and one on the boom's centre section (each
+    # optional: false = not fitted). ASSUMED: an industrial part in the class of ST's ISM330DHCX,
+    # its datasheet's typical figures where it has them:
+    imu:
+      frame: true                      # fitted: the sprayer's roll sensor (commercial systems have two)
+      boom: true                       # fitted: the boom's roll sensor
+      rate: 100.0                      # Hz; ASSUMED: output data rate the driver is set to (104 Hz class)
+      latency: 0.005                   # s; ASSUMED: the part's filter group delay plus the bus and the driver
+      gyro_noise_density: 8.7e-5       # rad/s/sqrt(Hz); ASSUMED: 5 mdps/sqrt(Hz), the datasheet's typical
+      gyro_bias_instability: 5.0e-5    # rad/s; ASSUMED: about 10 deg/h, typical of industrial MEMS gyros
+      gyro_bias_time: 100.0            # s; ASSUMED: correlation time of the bias' wander
+      gyro_initial_bias: 2.0e-3        # rad/s; ASSUMED: 0.1 deg/s left after the start-up zero-rate calibration
+      accel_noise_density: 6.0e-4      # m/s^2/sqrt(Hz); ASSUMED: 60 ug/sqrt(Hz), the datasheet's typical
+      accel_bias: 0.02                 # m/s^2; ASSUMED: 2 mg left after a level calibration (0.1 deg of roll)
+      frame_mount: [0.0, 0.0]          # m; ASSUMED: at the boom's pivot point on the frame
+      boom_mount_y: 0.0                # m; ASSUMED: on the boom's centre section
 
 /**/actuator_driver:
   ros__parameters:

@@ -275,7 +275,7 @@ def _run_node_core(sim):
         for o in sim.step():
             if o.kind == "state":
                 truth.append(o.truth)
-            else:
+            elif o.kind == "ultrasonic":
                 frames[o.side].append((o.stamp, o.data))
     return np.array(truth), frames
 

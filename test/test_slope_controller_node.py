@@ -277,3 +277,17 @@ def test_limits_come_from_the_design_file_in_the_drivers_positions(probe, start_
     position = [c.position for c in list(machine.commands) if c.mode == ActuatorCommand.MODE_POSITION]
     assert min(position) >= 0.7 - 1e-9 and max(position) <= 0.8 + 1e-12
     assert all(c.max_velocity == pytest.approx(0.05) for c in list(machine.commands))
+
+
+def test_the_estimate_the_controller_reads_carries_the_frame_roll_and_the_tip_heights():
+
+    from boom_slope.nodes.slope_controller import estimate_from_msg
+
+    msg = BoomRoll()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 500_000_000
+    msg.valid, msg.roll_to_ground = True, 0.01
+    msg.frame_roll, msg.frame_roll_rate = 0.05, -0.2
+    msg.tip_height_left, msg.tip_height_right = 0.4, 0.7
+    e = estimate_from_msg(msg)
+    assert (e.stamp, e.valid, e.roll_to_ground) == (12.5, True, 0.01)
+    assert (e.frame_roll, e.frame_roll_rate, e.tip_height_left, e.tip_height_right) == (0.05, -0.2, 0.4, 0.7)

@@ -49,3 +49,48 @@ class ComplementaryRollFilter:
         self.roll = alpha * (self.roll + gyro_x * dt) + (1.0 - alpha) * measured
         self.stamp = stamp
         return self.roll
+
+
+SOURCE_RANGES = 1     # boom_slope_msgs/BoomRoll.SOURCE_RANGES
+SOURCE_BOOM_IMU = 2   # BoomRoll.SOURCE_BOOM_IMU
+SOURCE_FRAME_IMU = 4  # BoomRoll.SOURCE_FRAME_IMU
+IMU_SOURCES = {"boom": SOURCE_BOOM_IMU, "frame": SOURCE_FRAME_IMU}
+
+
+class InertialChannel:
+    """One IMU's raw samples (gyro x, accelerometer y and z) as the estimator keeps them: the latest
+    roll rate and its stamp, the absolute roll from `ComplementaryRollFilter`, and what was refused.
+
+    A sample is refused (counted, nothing changes) when a value is not finite or its stamp is older
+    than the latest accepted one."""
+
+    def __init__(self, tau: float = 1.0):
+        self.filter = ComplementaryRollFilter(tau)
+        self.rate: float | None = None
+        self.roll: float | None = None
+        self.stamp: float | None = None
+        self.accepted = 0
+        self.invalid = 0
+        self.out_of_order = 0
+
+    def update(self, gyro_x: float, accel_y: float, accel_z: float, stamp: float) -> bool:
+        if not all(math.isfinite(v) for v in (gyro_x, accel_y, accel_z, stamp)):
+            self.invalid += 1
+            return False
+        if self.stamp is not None and stamp <= self.stamp:
+            self.out_of_order += 1
+            return False
+        if accel_y == 0.0 and accel_z == 0.0:
+            self.invalid += 1  # no gravity at all: not an accelerometer reading
+            return False
+        self.roll = self.filter.update(gyro_x, accel_y, accel_z, stamp)
+        self.rate = gyro_x
+        self.stamp = stamp
+        self.accepted += 1
+        return True
+
+    def fresh(self, t: float, timeout: float) -> bool:
+        return self.stamp is not None and abs(t - self.stamp) <= timeout
+
+    def counters(self) -> dict[str, int]:
+        return {"accepted": self.accepted, "invalid": self.invalid, "out_of_order": self.out_of_order}

@@ -52,6 +52,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
+from boom_slope.estimation.imu import IMU_SOURCES, SOURCE_RANGES, InertialChannel
 from boom_slope.params import ParamSpec
 
 STATUS_OK = 0
@@ -95,6 +96,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               maximum=10.0),
     ParamSpec("imu_timeout", 0.2, "an IMU sample older than this is not fused", unit="s", minimum=0.001,
               maximum=10.0),
+    ParamSpec("imu_gravity_tau", 1.0, "time constant pulling a raw IMU's integrated roll rate towards its "
+              "accelerometer's gravity direction (complementary filter)", unit="s", minimum=0.01, maximum=100.0),
 )
 # parameter name -> RollEstimatorConfig field, where they differ
 PARAM_FIELDS = {"sensors.left_y": "y_left", "sensors.right_y": "y_right"}
@@ -117,6 +120,7 @@ class RollEstimatorConfig:
     relock_count: int = 3
     rate_window: float = 0.3
     imu_timeout: float = 0.2
+    imu_gravity_tau: float = 1.0
 
     def __post_init__(self):
         reason = check_config(self)
@@ -145,7 +149,7 @@ def check_config(config: RollEstimatorConfig) -> str | None:
     if config.relock_count < 2:
         return f"relock_count must be at least 2 samples, got {config.relock_count}"
     for name in ("max_pair_age", "timeout", "max_step", "rate_window", "imu_timeout", "range_noise",
-                 "height_acceleration"):
+                 "height_acceleration", "imu_gravity_tau"):
         if not getattr(config, name) > 0:
             return f"{name} must be > 0, got {getattr(config, name)!r}"
     return None
@@ -355,6 +359,8 @@ class RollEstimator:
         }
         self._pairs: deque[tuple[float, float, float]] = deque()  # (stamp, roll, mean height)
         self._imu: tuple[float, float] | None = None  # (stamp, boom roll)
+        # raw IMUs (gyro + accelerometer): the boom's and the frame's
+        self.inertial = {name: InertialChannel(self.config.imu_gravity_tau) for name in IMU_SOURCES}
         # What estimate(t) returns depends on t only through staleness and the IMU's freshness: the
         # answer is kept for the inputs seen so far (`_version` counts them) and those two flags.
         self._version = 0
@@ -383,6 +389,33 @@ class RollEstimator:
             self._imu = (float(stamp), float(boom_roll))
             self._version += 1
 
+    def update_inertial(self, which: str, gyro_x: float, accel_y: float, accel_z: float, stamp: float) -> bool:
+        """A raw IMU sample of the 'boom' or the 'frame' IMU at `stamp`: roll rate about x [rad/s] and
+        the accelerometer's y and z [m/s^2] (REP 103/145 body axes). Returns True when accepted."""
+        try:
+            channel = self.inertial[which]
+        except KeyError:
+            raise ValueError(f"IMU must be one of {', '.join(IMU_SOURCES)}, got {which!r}") from None
+        self._version += 1
+        return channel.update(float(gyro_x), float(accel_y), float(accel_z), float(stamp))
+
+    def _inertial_fields(self, t: float) -> dict:
+        """The IMU fields of the estimate at `t` and the sources bits of the fresh IMUs."""
+        nan = math.nan
+        timeout = self.config.imu_timeout
+        boom, frame = self.inertial["boom"], self.inertial["frame"]
+        out = {"sources": 0, "boom_roll_rate": nan, "frame_roll": nan, "frame_roll_rate": nan,
+               "inertial_boom_roll": nan}
+        if boom.fresh(t, timeout):
+            out["sources"] |= IMU_SOURCES["boom"]
+            out["boom_roll_rate"] = boom.rate
+            out["inertial_boom_roll"] = boom.roll
+        if frame.fresh(t, timeout):
+            out["sources"] |= IMU_SOURCES["frame"]
+            out["frame_roll"] = frame.roll
+            out["frame_roll_rate"] = frame.rate
+        return out
+
     def _add_pair(self) -> None:
         left, right = self.sides["left"], self.sides["right"]
         if left.height is None or right.height is None:
@@ -404,6 +437,10 @@ class RollEstimator:
         nan = math.nan
         imu_fresh = self._imu is not None and abs(t - self._imu[0]) <= cfg.imu_timeout
         boom_roll = self._imu[1] if imu_fresh else nan
+        inertial = self._inertial_fields(t)
+        raw_boom_roll = inertial.pop("inertial_boom_roll")
+        if not imu_fresh and raw_boom_roll == raw_boom_roll:  # a raw boom IMU's roll when no fused one
+            imu_fresh, boom_roll = True, raw_boom_roll
         rejected = (left.counters.rejected, right.counters.rejected)
         if left.height is None or right.height is None or len(self._pairs) < 2:
             stamp = max((s.stamp for s in (left, right) if s.stamp is not None), default=t)
@@ -416,10 +453,10 @@ class RollEstimator:
                 age_left=nan if left.stamp is None else stamp - left.stamp,
                 age_right=nan if right.stamp is None else stamp - right.stamp,
                 rejected_left=rejected[0], rejected_right=rejected[1],
-                imu_fused=imu_fresh, boom_roll=boom_roll, field_slope=nan)
+                imu_fused=imu_fresh, boom_roll=boom_roll, field_slope=nan, **inertial)
         stamp = max(left.stamp, right.stamp)
         stale = t - left.stamp > cfg.timeout or t - right.stamp > cfg.timeout
-        key = (self._version, stale, imu_fresh)
+        key = (self._version, stale, imu_fresh, inertial["sources"])
         if key == self._answer_key:
             return self._answer
         if stale:
@@ -431,6 +468,7 @@ class RollEstimator:
             status = STATUS_OK
         valid = not stale
         if valid:
+            inertial["sources"] |= SOURCE_RANGES
             roll = math.atan2(left.height - right.height, cfg.baseline)
             roll_rate, height_rate = self._pair_rates()
             difference = left.height - right.height
@@ -443,7 +481,7 @@ class RollEstimator:
             height_mean=mean, height_rate=height_rate, age_left=stamp - left.stamp,
             age_right=stamp - right.stamp, rejected_left=rejected[0], rejected_right=rejected[1],
             imu_fused=imu_fresh, boom_roll=boom_roll,
-            field_slope=boom_roll - roll if (imu_fresh and valid) else nan)
+            field_slope=boom_roll - roll if (imu_fresh and valid) else nan, **inertial)
         self._answer_key, self._answer = key, answer
         return answer
 

@@ -62,6 +62,14 @@ def _validate(values) -> str | None:
     return reason
 
 
+def estimate_from_msg(msg: BoomRoll) -> RollEstimate:
+    """What the controller reads of a BoomRoll: roll to ground and its validity, the frame's roll and
+    rate (NaN without a frame IMU) and the tips' heights over the ground line (NaN when unknown)."""
+    return RollEstimate(stamp_to_seconds(msg.header.stamp), float(msg.roll_to_ground), bool(msg.valid),
+                        frame_roll=float(msg.frame_roll), frame_roll_rate=float(msg.frame_roll_rate),
+                        tip_height_left=float(msg.tip_height_left), tip_height_right=float(msg.tip_height_right))
+
+
 class SlopeControllerNode(Node):
     def __init__(self):
         super().__init__(NODE_SLOPE_CONTROLLER, namespace=DEFAULT_NAMESPACE)
@@ -87,7 +95,7 @@ class SlopeControllerNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------
     def _on_estimate(self, msg: BoomRoll) -> None:
-        self._estimate = RollEstimate(stamp_to_seconds(msg.header.stamp), float(msg.roll_to_ground), bool(msg.valid))
+        self._estimate = estimate_from_msg(msg)
         self._estimate_stamp = msg.header.stamp
         if self.params["command_on_estimate"]:
             command = self.core.preview(now_seconds(self), self._estimate, self._actuator)

@@ -9,7 +9,12 @@ real time or faster (`rate_factor` simulated seconds per wall second), and publi
 * `sim/actuator/raw_out`: the motor controller's (Jrk G2) answers to the bytes the actuator driver
   sends on `sim/actuator/raw_in` (raw device bytes: sensor-data QoS, like the driver's; its host
   side times out and re-asks a lost answer, as on a serial line);
-* `sim/state` (boom_slope_msgs/SuspensionState): the ground truth, at `state_rate`.
+* `sim/state` (boom_slope_msgs/SuspensionState): the ground truth, at `state_rate`;
+* `imu/frame` and `imu/boom` (sensor_msgs/Imu, REP 145) for the IMUs the preset's `imu:` section
+  fits: gyro and accelerometer, no orientation (orientation_covariance[0] = -1), the covariances
+  of the unit's white noise, frame_id `imu_frame_link` / `imu_boom_link`, stamped when measured and
+  sent when the unit's latency is over. The planar model has no pitch, yaw or longitudinal motion:
+  angular_velocity y, z and linear_acceleration x are 0.
 
 The machine comes from `preset` (a preset name or a parameter file, read with boom_slope.config:
 the same file the other nodes get with --params-file), what happens to it from `scenario`.
@@ -28,6 +33,7 @@ import time
 from boom_slope_msgs.msg import ByteFrame, SuspensionState
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
 
 from boom_slope.nodes.runtime import (
     OK,
@@ -43,6 +49,8 @@ from boom_slope.topics import (
     CLOCK,
     DEFAULT_NAMESPACE,
     FRAME_BASE,
+    FRAME_IMU,
+    IMU_TOPICS,
     NODE_SUSPENSION_SIM,
     SIDES,
     SIM_ACTUATOR_RAW_IN,
@@ -96,6 +104,11 @@ class SuspensionSimNode(Node):
                           for side in SIDES}
         self._out_pub = self.create_publisher(ByteFrame, SIM_ACTUATOR_RAW_OUT, SENSOR_QOS)
         self._state_pub = self.create_publisher(SuspensionState, SIM_STATE, SENSOR_QOS)
+        self._imu_pubs = {name: self.create_publisher(Imu, IMU_TOPICS[name], SENSOR_QOS) for name in self.sim.imus}
+        spec = self.sim.imu_spec
+        self._gyro_var = (spec.gyro_noise_density ** 2 * spec.rate + spec.gyro_bias_instability ** 2
+                          + spec.gyro_initial_bias ** 2)
+        self._accel_var = spec.accel_noise_density ** 2 * spec.rate + spec.accel_bias ** 2
         self.create_subscription(ByteFrame, SIM_ACTUATOR_RAW_IN, self._on_raw_in, SENSOR_QOS)
         from std_srvs.srv import Trigger
 
@@ -176,6 +189,8 @@ class SuspensionSimNode(Node):
                     msg.header.frame_id = sonar_frame(o.side)
                     msg.data = list(o.data)
                     self._raw_pubs[o.side].publish(msg)
+                elif o.kind == "imu":
+                    self._imu_pubs[o.side].publish(self._imu_msg(o))
                 else:
                     self._state_pub.publish(self._state_msg(o.truth))
             if self._publish_clock:
@@ -183,6 +198,19 @@ class SuspensionSimNode(Node):
         if sim.finished:  # the final state, at the scenario's end: who waits for the end sees it
             self._state_pub.publish(self._state_msg(sim.physics.truth()))
             self.get_logger().info(f"scenario finished at {sim.t:.3f} s")
+
+    def _imu_msg(self, o) -> Imu:
+        msg = Imu()
+        msg.header.stamp = seconds_to_stamp(o.stamp)
+        msg.header.frame_id = FRAME_IMU[o.side]
+        gyro, ay, az = o.truth
+        msg.orientation_covariance[0] = -1.0  # REP 145: no orientation estimate
+        msg.angular_velocity.x = float(gyro)
+        msg.linear_acceleration.y, msg.linear_acceleration.z = float(ay), float(az)
+        for i in (0, 4, 8):
+            msg.angular_velocity_covariance[i] = self._gyro_var
+            msg.linear_acceleration_covariance[i] = self._accel_var
+        return msg
 
     def _state_msg(self, truth: tuple) -> SuspensionState:
         from boom_slope.sim.physics import TRUTH_FIELDS

@@ -297,6 +297,19 @@ def make_device(machine: Machine, initial_u: float | None = None):
     return JrkDeviceCore(device, JrkHost(), duty_max)
 
 
+def imu_spec(machine: Machine, scenario: Scenario | None = None):
+    """The IMUs of a run (boom_slope.sim.imu.ImuSpec): the preset's `imu:` section, then the
+    scenario's `imu:` overrides (e.g. `imu: {boom: false}`). A preset without one fits none."""
+    from boom_slope.sim.imu import ImuSpec
+
+    values = dict((machine.shared or {}).get("imu") or {})
+    path = f"{machine.source or machine.name}: imu"
+    if scenario is not None and scenario.raw.get("imu"):
+        values.update(scenario.raw["imu"])
+        path = f"{scenario.name}: imu"
+    return ImuSpec.from_mapping(values, path)
+
+
 def loop_timing(machine: Machine, scenario: Scenario) -> LoopTiming:
     """The loop's rates from the nodes' parameters (the actuator driver's `rate`, the controller's
     `loop_rate`), overridden by what the scenario's `timing:` section says."""
@@ -504,8 +517,9 @@ def open_loop(scenario: Scenario, machine: Machine, sensors: dict[str, Ultrasoni
 def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller", seed: int | None = None,
                 controller_file: str | Path | None = None, timing: LoopTiming | None = None,
                 tolerance: Tolerance | None = None, error_control: bool = True, controller=None,
-                estimator=None) -> SimResult:
-    """One run. `controller` / `estimator` objects replace the composed ones (plug-in parts)."""
+                estimator=None, imus=None) -> SimResult:
+    """One run. `controller` / `estimator` objects replace the composed ones (plug-in parts); `imus`
+    (an ImuSpec, or a mapping of its fields) replaces the preset's and scenario's IMUs."""
     seed = scenario.seed if seed is None else int(seed)
     timing = timing or loop_timing(machine, scenario)
     machine.reset()
@@ -537,12 +551,18 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
         experiment = ExcitationParts(scenario.excitation, machine, timing.h)
         device, driver, estimator = experiment.wrap(device, driver, estimator)
     range_drivers = make_range_drivers(machine, sensors)
+    from boom_slope.sim.imu import ImuSpec, make_imus
+
+    spec = imus if isinstance(imus, ImuSpec) else (
+        imu_spec(machine, scenario) if imus is None else ImuSpec.from_mapping(dict(imus), "imus"))
+    units = make_imus(spec, ol.n_steps, timing.h, streams)
     loop = ClosedLoop(machine.plant, machine.actuator, machine.potentiometer, sensors, estimator, controller,
-                      driver, device, timing, tolerance, error_control, range_drivers)
+                      driver, device, timing, tolerance, error_control, range_drivers, units)
     out = loop.run(ol, streams["potentiometer"], initial_u)
     parts = {"ranges": _name(range_drivers["left"]), "estimator": _name(estimator),
              "controller": _name(controller), "driver": _name(driver), "device": _name(device),
-             "plant": type(machine.plant.model).__name__}
+             "plant": type(machine.plant.model).__name__,
+             "imus": ", ".join(f"{name} IMU" for name in units) or "none"}
     result = SimResult(
         scenario=scenario.name, variant=variant, preset=machine.name, seed=seed, h=timing.h,
         duration=ol.duration, series=out["series"], pings=out["pings"], integrator=out["integrator"],

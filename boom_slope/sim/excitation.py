@@ -315,6 +315,10 @@ class RecordingEstimator:
         self.estimates.append(tuple(float(getattr(e, name)) for name in ESTIMATE_FIELDS))
         return accepted
 
+    def update_inertial(self, which: str, gyro_x: float, accel_y: float, accel_z: float, stamp: float):
+        update = getattr(self.estimator, "update_inertial", None)  # an estimator without IMU inputs ignores them
+        return False if update is None else update(which, gyro_x, accel_y, accel_z, stamp)
+
     def estimate(self, t: float):
         return self.estimator.estimate(t)
 

@@ -81,7 +81,8 @@ class LoopTiming:
 class ClosedLoop:
     def __init__(self, plant, actuator, potentiometer, sensors, estimator, controller, driver, device,
                  timing: LoopTiming | None = None, tolerance: Tolerance | None = None,
-                 error_control: bool = True, range_drivers: dict | None = None):
+                 error_control: bool = True, range_drivers: dict | None = None, imus: dict | None = None):
+        self.imus = dict(imus or {})  # boom_slope.sim.imu SimulatedImu by name ('frame', 'boom')
         self.range_drivers = range_drivers or {side: DirectRanges() for side in SIDES}
         self.plant = plant
         self.actuator = actuator
@@ -150,9 +151,27 @@ class ClosedLoop:
         target_counts = driver.target_counts
         set_feedback, set_target, device_update = device.set_feedback, device.set_target, device.update
         feedback_counts, advance, truth = phys.feedback_counts, phys.advance, phys.truth
+        # the IMUs' samples (sim.imu): to an estimator that takes raw IMU samples, `latency` later
+        update_inertial = getattr(estimator, "update_inertial", None)
+        sampler = None
+        if self.imus and update_inertial is not None:
+            from boom_slope.sim.imu import ImuSampler
+
+            sampler = ImuSampler(phys, self.imus)
+        inertial: deque = deque()
 
         for k in range(n + 1):
             t = k * h
+            # -- IMUs: sampled every step they are due, delivered on the step their latency ends -----
+            if sampler is not None:
+                for sample in sampler.step():
+                    inertial.append(sample)
+                if inertial:
+                    due = [x for x in inertial if x[5] <= k]
+                    if due:
+                        for name, gyro, ay, az, stamp, _ in due:
+                            update_inertial(name, gyro, ay, az, stamp)
+                        inertial = deque(x for x in inertial if x[5] > k)
             # -- sensors: ping on the plant step nearest to their own clock --------------------------
             if phys.next_ping_step == k:
                 for si, i in phys.due_pings():

@@ -20,7 +20,16 @@ from dataclasses import dataclass
 
 from boom_slope.params import ParameterError
 from boom_slope.sim import signals as sig
-from boom_slope.sim.compose import Machine, load_machine, make_jrk, make_sensors, open_loop, settled_actuator
+from boom_slope.sim.compose import (
+    Machine,
+    imu_spec,
+    load_machine,
+    make_jrk,
+    make_sensors,
+    open_loop,
+    settled_actuator,
+)
+from boom_slope.sim.imu import ImuSampler, make_imus
 from boom_slope.sim.integrate import Tolerance
 from boom_slope.sim.loop import LoopTiming
 from boom_slope.sim.physics import TRUTH_FIELDS, Physics
@@ -29,7 +38,9 @@ from boom_slope.sim.scenario import Scenario
 
 @dataclass(frozen=True)
 class Output:
-    """Something the machine sent: kind 'ultrasonic' (side, frame bytes) or 'state' (truth tuple)."""
+    """Something the machine sent: kind 'ultrasonic' (side, frame bytes), 'state' (truth tuple) or
+    'imu' (side: the unit, 'frame' or 'boom'; truth: (gyro x rad/s, accel y, accel z m/s^2); stamp:
+    the measurement's time, sent when its latency is over)."""
 
     kind: str
     stamp: float
@@ -54,6 +65,11 @@ class MachineSimulator:
         initial_u = settled_actuator(m.plant, ol) if scenario.start == "settled" else None
         self.physics = Physics(m.plant, m.actuator, m.potentiometer, self.sensors, ol, streams["potentiometer"],
                                tolerance, error_control, initial_u)
+        # the IMUs of the preset and scenario (boom_slope.sim.imu), sampled as the in-process loop does
+        self.imu_spec = imu_spec(m, scenario)
+        self.imus = make_imus(self.imu_spec, ol.n_steps, self.timing.h, streams)
+        self._imu_sampler = ImuSampler(self.physics, self.imus) if self.imus else None
+        self._imu_pending: list = []
         counts = self.physics.feedback_counts()
         self.jrk, self.duty_max = make_jrk(m, counts)
         self.jrk.set_feedback(counts)
@@ -112,6 +128,12 @@ class MachineSimulator:
         k = phys.k
         t = phys.t
         out = []
+        if self._imu_sampler is not None:
+            self._imu_pending.extend(self._imu_sampler.step())
+            due = [x for x in self._imu_pending if x[5] <= k]
+            if due:
+                self._imu_pending = [x for x in self._imu_pending if x[5] > k]
+                out.extend(Output("imu", stamp, name, truth=(gyro, ay, az)) for name, gyro, ay, az, stamp, _ in due)
         for si, i in phys.due_pings():
             reported, _, _ = phys.ping(si, i)
             side = sig.SIDES[si]

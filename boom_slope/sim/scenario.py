@@ -49,7 +49,8 @@ VARIANTS = ("controller", "passive", "dampers", "excitation")
 SECTIONS = {"field_drive": ("field", "tractor"), "shaker": ("shaker",), "plates": ("plates",),
             "slant": ("slant",)}
 TOP_KEYS = {"description", "kind", "duration", "seed", "sensor", "timing", "variants", "dampers",
-            "dampers_damping_ratio", "start", "field", "tractor", "shaker", "plates", "slant", "excitation"}
+            "dampers_damping_ratio", "start", "field", "tractor", "shaker", "plates", "slant", "excitation",
+            "imu"}  # imu: overrides of the preset's imu: section (boom_slope.sim.imu.ImuSpec)
 MAX_DURATION = 24 * 3600.0
 
 
@@ -154,6 +155,10 @@ def _from_mapping(data: dict, name: str, source: str) -> Scenario:
     sensor_overrides = dict(data.get("sensor") or {})
     sensor = UltrasonicSensor.from_mapping(sensor_overrides, "sensor")
     timing = LoopTiming.from_mapping(data.get("timing"), "timing")
+    if data.get("imu") is not None:  # checked here (names, ranges); merged over the preset's at run time
+        from boom_slope.sim.imu import ImuSpec
+
+        ImuSpec.from_mapping(data["imu"], "imu")
     variants = data.get("variants", ["controller"])
     if not isinstance(variants, list) or not variants or any(v not in VARIANTS for v in variants):
         raise ParameterError("variants", f"expected a list of {', '.join(VARIANTS)}, got {variants!r}")

@@ -20,7 +20,9 @@ from boom_slope.sim.tractor import Tractor, frame_kinematics
 from boom_slope.sim.ultrasonic import UltrasonicSensor
 
 SIDES = ("left", "right")
-STREAMS = ("roughness", "canopy", "canopy_echo", "sensor_left", "sensor_right", "potentiometer", "phases")
+# appended streams leave the earlier ones as they were (SeedSequence.spawn children are by index)
+STREAMS = ("roughness", "canopy", "canopy_echo", "sensor_left", "sensor_right", "potentiometer", "phases",
+           "imu_frame", "imu_boom")
 
 
 def random_streams(seed: int) -> dict[str, np.random.Generator]:
