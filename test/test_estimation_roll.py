@@ -375,3 +375,20 @@ def test_bad_configuration_is_refused_with_the_reason():
     assert "REP 103" in validate({**values, "sensors.left_y": -2.0})
     with pytest.raises(ValueError, match="side"):
         RollEstimator().update("middle", 0.8, 0.0)
+
+
+def test_tip_heights_are_the_ground_line_at_the_tips_plus_their_height_over_the_sensors():
+    from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
+
+    cfg = RollEstimatorConfig(y_left=1.5, y_right=-1.7, half_width=2.5, mount_z=-0.08)
+    est = RollEstimator(cfg)
+    for k in range(6):
+        t = 0.1 * k
+        est.update("left", 0.62, t)
+        est.update("right", 0.94, t + 0.01)
+    e = est.estimate(0.6)
+    # independent: the line through (1.5, 0.62) and (-1.7, 0.94), evaluated at +-2.5, tips 0.08 m up
+    line = np.polyfit([1.5, -1.7], [0.62, 0.94], 1)
+    assert e.tip_height_left == pytest.approx(np.polyval(line, 2.5) + 0.08, abs=1e-12)
+    assert e.tip_height_right == pytest.approx(np.polyval(line, -2.5) + 0.08, abs=1e-12)
+    assert e.tip_height_left < e.height_left < e.height_right < e.tip_height_right

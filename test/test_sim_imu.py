@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from boom_slope.params import ParameterError
-from boom_slope.sim.compose import load_machine, run_variant
+from boom_slope.sim.compose import load_machine, make_sensors, run_variant
 from boom_slope.sim.imu import GRAVITY, ImuSpec, SimulatedImu, frame_point_acceleration, specific_force
 from boom_slope.sim.scenario import load_scenario, scenario_from_mapping
 
@@ -199,3 +199,47 @@ def test_a_run_without_imus_fills_no_imu_fields():
     assert result.parts["imus"] == "none" and spy.samples == []
     late = [row for row in controller.seen if row[0] > 2.0]
     assert late and all(row[1] == 1 and math.isnan(row[2]) and math.isnan(row[3]) for row in late)
+
+
+class TipSpy:
+    """The passive suspension, keeping the estimate's tip heights."""
+
+    name = "tip spy"
+
+    def __init__(self):
+        from boom_slope.sim.parts import PassiveController
+
+        self.passive = PassiveController()
+        self.seen: list = []
+
+    def step(self, t, estimate, position):
+        if estimate is not None and estimate.valid:
+            self.seen.append((t, estimate.stamp, estimate.tip_height_left, estimate.tip_height_right))
+        return self.passive.step(t, estimate, position)
+
+
+@pytest.mark.parametrize("preset", ["lab_cable", "inuma_sprayer"])
+def test_tip_heights_in_the_loop_follow_the_true_tips_over_a_plane(preset):
+    """On a plane (the slant rig: no roughness, no canopy) the ground line through the sensors is the
+    ground under the tips too: the estimate's tip heights are the truth's, to the range noise and the
+    sample's age."""
+    machine = load_machine(preset)
+    sc = scenario_from_mapping({"kind": "slant", "duration": 12.0, "variants": ["passive"],
+                                "slant": {"slope": 0.035, "ramp_time": 1.0},
+                                "sensor": {"dropout_probability": 0.0, "false_echo_probability": 0.0,
+                                           "noise_std": 0.0}}, "plane")
+    spy = TipSpy()
+    result = run_variant(sc, machine, "controller", controller=spy)
+    truth = result.series
+    # where both sensors see the plane within their range (nearer than min_range they report too close)
+    seen = np.array([r for r in spy.seen if r[0] > 1.0])
+    low = np.minimum(np.interp(seen[:, 1], truth["t"], truth["height_left"]),
+                     np.interp(seen[:, 1], truth["t"], truth["height_right"]))
+    rows = seen[low > make_sensors(machine, sc)["left"].min_range + 0.05]
+    assert len(rows) > 0.3 * len(seen)
+    for column, name in ((2, "tip_height_left"), (3, "tip_height_right")):
+        expected = np.interp(rows[:, 1], truth["t"], truth[name])  # the truth at the samples' stamp
+        swing = np.max(np.abs(np.diff(truth[name]))) / np.diff(truth["t"])[0]  # fastest tip speed, m/s
+        tolerance = 0.002 + swing * 0.2  # mm resolution and the other side's sample up to 0.1 s older
+        assert np.max(np.abs(rows[:, column] - expected)) < tolerance
+    assert np.ptp(truth["tip_height_left"]) > 0.05  # the boom really swung

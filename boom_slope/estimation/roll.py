@@ -71,6 +71,13 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("sensors.left_y", 1.8, "lateral position of the left sensor in boom_link (REP 103: y left)",
               unit="m"),
     ParamSpec("sensors.right_y", -1.8, "lateral position of the right sensor in boom_link", unit="m"),
+    # where the tips are, for their heights over the ground line: the shared `machine:` and `sensors:`
+    # entries the suspension models read (tips on the boom's reference line z = 0, sensor faces at
+    # mount_z), so that the tips the estimator protects are the model's
+    ParamSpec("machine.boom_half_width", 2.0, "lateral distance from the boom's centre to each tip", unit="m",
+              minimum=0.01, maximum=30.0),
+    ParamSpec("sensors.mount_z", -0.05, "height of the sensors' faces above the boom's reference line, on which "
+              "the tips are", unit="m", minimum=-5.0, maximum=5.0),
     ParamSpec("offset_left", 0.0, "added to the left range: mounting height of the sensor face above the "
               "boom's reference line", unit="m", minimum=-2.0, maximum=2.0),
     ParamSpec("offset_right", 0.0, "added to the right range", unit="m", minimum=-2.0, maximum=2.0),
@@ -100,13 +107,16 @@ PARAMS: tuple[ParamSpec, ...] = (
               "accelerometer's gravity direction (complementary filter)", unit="s", minimum=0.01, maximum=100.0),
 )
 # parameter name -> RollEstimatorConfig field, where they differ
-PARAM_FIELDS = {"sensors.left_y": "y_left", "sensors.right_y": "y_right"}
+PARAM_FIELDS = {"sensors.left_y": "y_left", "sensors.right_y": "y_right", "machine.boom_half_width": "half_width",
+                "sensors.mount_z": "mount_z"}
 
 
 @dataclass(frozen=True)
 class RollEstimatorConfig:
     y_left: float = 1.8
     y_right: float = -1.8
+    half_width: float = 2.0
+    mount_z: float = -0.05
     offset_left: float = 0.0
     offset_right: float = 0.0
     max_pair_age: float = 0.15
@@ -153,6 +163,16 @@ def check_config(config: RollEstimatorConfig) -> str | None:
         if not getattr(config, name) > 0:
             return f"{name} must be > 0, got {getattr(config, name)!r}"
     return None
+
+
+def tip_heights(config: RollEstimatorConfig, height_left: float, height_right: float) -> tuple[float, float]:
+    """Heights of the left and right tip over the ground line through the two sensors' heights (boom
+    frame, small roll to ground): the line's height at y = +-half_width, plus the tips' height above the
+    sensor faces (-mount_z)."""
+    slope = (height_left - height_right) / config.baseline
+    rise = -config.mount_z
+    w = config.half_width
+    return (height_right + slope * (w - config.y_right) + rise, height_right + slope * (-w - config.y_right) + rise)
 
 
 def validate(values: dict[str, Any]) -> str | None:
@@ -473,15 +493,17 @@ class RollEstimator:
             roll_rate, height_rate = self._pair_rates()
             difference = left.height - right.height
             mean = 0.5 * (left.height + right.height)
+            tip_left, tip_right = tip_heights(cfg, left.height, right.height)
         else:
-            roll = roll_rate = height_rate = difference = mean = nan
+            roll = roll_rate = height_rate = difference = mean = tip_left = tip_right = nan
         answer = RollEstimate(
             stamp=stamp, valid=valid, status=status, roll_to_ground=roll, roll_to_ground_rate=roll_rate,
             height_left=left.height, height_right=right.height, height_difference=difference,
             height_mean=mean, height_rate=height_rate, age_left=stamp - left.stamp,
             age_right=stamp - right.stamp, rejected_left=rejected[0], rejected_right=rejected[1],
             imu_fused=imu_fresh, boom_roll=boom_roll,
-            field_slope=boom_roll - roll if (imu_fresh and valid) else nan, **inertial)
+            field_slope=boom_roll - roll if (imu_fresh and valid) else nan,
+            tip_height_left=tip_left, tip_height_right=tip_right, **inertial)
         self._answer_key, self._answer = key, answer
         return answer
 

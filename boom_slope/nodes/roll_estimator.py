@@ -129,8 +129,14 @@ class RollEstimatorNode(Node):
         msg.status = est.status
         for name in ("roll_to_ground", "roll_to_ground_rate", "height_left", "height_right",
                      "height_difference", "height_mean", "height_rate", "age_left", "age_right",
-                     "boom_roll", "field_slope"):
+                     "boom_roll", "field_slope", "boom_roll_rate", "frame_roll", "frame_roll_rate",
+                     "tip_height_left", "tip_height_right", "ground_fit_residual"):
             setattr(msg, name, float(getattr(est, name)))
+        msg.sources = int(est.sources)
+        msg.sensor_ids = list(est.sensor_ids)
+        msg.sensor_y = [float(v) for v in est.sensor_y]
+        msg.sensor_heights = [float(v) for v in est.sensor_heights]
+        msg.sensor_used = [bool(v) for v in est.sensor_used]
         msg.rejected_left = est.rejected_left
         msg.rejected_right = est.rejected_right
         msg.imu_fused = est.imu_fused

@@ -210,6 +210,11 @@ def estimator_values(machine: Machine) -> dict[str, Any]:
     values, given = node_values(machine, "roll_estimator", PARAMS)
     if not {"sensors.left_y", "sensors.right_y"} & given:  # a machine given as a dict: no file
         values.update({"sensors.left_y": y_left, "sensors.right_y": y_right})
+    # the tips and the sensors' mounting height of the machine's own geometry (tips at z = 0)
+    if "machine.boom_half_width" not in given:
+        values["machine.boom_half_width"] = 0.5 * (machine.plant.tip_y[0] - machine.plant.tip_y[1])
+    if "sensors.mount_z" not in given:
+        values["sensors.mount_z"] = 0.5 * sum(machine.plant.sensor_z)
     return values
 
 
