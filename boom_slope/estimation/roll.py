@@ -52,7 +52,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
-from boom_slope.estimation.imu import IMU_SOURCES, SOURCE_RANGES, InertialChannel
+from boom_slope.estimation.fusion import Handover, RollFusion
+from boom_slope.estimation.imu import IMU_SOURCES, SOURCE_BOOM_IMU, SOURCE_RANGES, InertialChannel
 from boom_slope.params import ParamSpec
 
 STATUS_OK = 0
@@ -103,6 +104,21 @@ PARAMS: tuple[ParamSpec, ...] = (
               maximum=10.0),
     ParamSpec("imu_timeout", 0.2, "an IMU sample older than this is not fused", unit="s", minimum=0.001,
               maximum=10.0),
+    ParamSpec("fuse_gyro", True, "fuse a raw boom IMU's gyro into roll_to_ground (Kalman filter, "
+              "boom_slope.estimation.fusion); false: roll_to_ground from the ranges alone"),
+    ParamSpec("slope_rate_noise", 0.05, "how fast the ground line's slope under the boom changes unseen by "
+              "the gyro (process noise density of roll to ground): larger trusts the ranges more",
+              unit="rad/s/sqrt(Hz)", minimum=1e-4, maximum=10.0),
+    ParamSpec("gyro_noise", 1e-3, "boom gyro's white noise density as the filter assumes it",
+              unit="rad/s/sqrt(Hz)", minimum=1e-6, maximum=1.0),
+    ParamSpec("gyro_bias_walk", 1e-4, "random walk of the boom gyro's bias", unit="rad/s/sqrt(s)",
+              minimum=1e-7, maximum=1.0),
+    ParamSpec("gyro_bias_limit", 0.05, "a boom gyro whose bias, estimated against the ranges, exceeds this is "
+              "faulty (not fused again until the estimator restarts)", unit="rad/s", minimum=1e-3, maximum=10.0),
+    ParamSpec("gyro_stuck_count", 25, "this many identical boom gyro samples in a row: the gyro is stuck (faulty)",
+              minimum=3, maximum=100000),
+    ParamSpec("fallback_tau", 0.5, "when the gyro leaves the estimate, the difference to the ranges' roll "
+              "fades with this time constant (no jump)", unit="s", minimum=0.01, maximum=60.0),
     ParamSpec("imu_gravity_tau", 1.0, "time constant pulling a raw IMU's integrated roll rate towards its "
               "accelerometer's gravity direction (complementary filter)", unit="s", minimum=0.01, maximum=100.0),
 )
@@ -131,6 +147,13 @@ class RollEstimatorConfig:
     rate_window: float = 0.3
     imu_timeout: float = 0.2
     imu_gravity_tau: float = 1.0
+    fuse_gyro: bool = True
+    slope_rate_noise: float = 0.05
+    gyro_noise: float = 1e-3
+    gyro_bias_walk: float = 1e-4
+    gyro_bias_limit: float = 0.05
+    gyro_stuck_count: int = 25
+    fallback_tau: float = 0.5
 
     def __post_init__(self):
         reason = check_config(self)
@@ -381,6 +404,13 @@ class RollEstimator:
         self._imu: tuple[float, float] | None = None  # (stamp, boom roll)
         # raw IMUs (gyro + accelerometer): the boom's and the frame's
         self.inertial = {name: InertialChannel(self.config.imu_gravity_tau) for name in IMU_SOURCES}
+        cfg = self.config
+        self.fusion = RollFusion(cfg.slope_rate_noise, cfg.gyro_noise, cfg.gyro_bias_walk, bias_limit=cfg.gyro_bias_limit,
+                                 stuck_count=cfg.gyro_stuck_count)
+        self.handover = Handover(cfg.fallback_tau)
+        self._fusing = False  # was the last estimate fused?
+        self._fusion_innovations: deque[float] = deque(maxlen=15)
+        self._range_roll_sigma = math.sqrt(2.0) * cfg.range_noise / cfg.baseline
         # What estimate(t) returns depends on t only through staleness and the IMU's freshness: the
         # answer is kept for the inputs seen so far (`_version` counts them) and those two flags.
         self._version = 0
@@ -401,6 +431,7 @@ class RollEstimator:
         accepted = filt.update(float(range_m), float(stamp), min_range)
         if accepted:
             self._add_pair()
+            self._fusion_update()
         return accepted
 
     def update_imu(self, boom_roll: float, stamp: float) -> None:
@@ -417,7 +448,48 @@ class RollEstimator:
         except KeyError:
             raise ValueError(f"IMU must be one of {', '.join(IMU_SOURCES)}, got {which!r}") from None
         self._version += 1
-        return channel.update(float(gyro_x), float(accel_y), float(accel_z), float(stamp))
+        accepted = channel.update(float(gyro_x), float(accel_y), float(accel_z), float(stamp))
+        if accepted and which == "boom" and self.config.fuse_gyro:
+            self._fuse_gyro(float(gyro_x), float(stamp))
+        return accepted
+
+    def _fuse_gyro(self, gyro: float, stamp: float) -> None:
+        fusion = self.fusion
+        fusion.check_stuck(gyro)
+        if fusion.fault is not None:
+            return
+        if fusion.started and stamp - fusion.stamp > self.config.imu_timeout:
+            fusion.reset()  # a gap in the gyro: start again from the present estimate
+        if not fusion.started:
+            raw = self._raw_roll()
+            if raw is None:
+                return
+            # from the value the estimate has now (the ranges' plus what is left of a handover): no jump
+            fusion.start(raw + self.handover.value(stamp), stamp, self._range_roll_sigma)
+            self._fusion_innovations.clear()
+            return
+        fusion.predict(gyro, stamp)
+
+    def _raw_roll(self) -> float | None:
+        left, right = self.sides["left"], self.sides["right"]
+        if left.height is None or right.height is None:
+            return None
+        return math.atan2(left.height - right.height, self.config.baseline)
+
+    def _fusion_update(self) -> None:
+        """A new pair of ranges corrects the fused roll (measured at the mean of its two stamps)."""
+        fusion = self.fusion
+        if not fusion.started or fusion.fault is not None:
+            return
+        left, right = self.sides["left"], self.sides["right"]
+        z = math.atan2(left.height - right.height, self.config.baseline)
+        t_z = 0.5 * (left.stamp + right.stamp)
+        recent = self._fusion_innovations
+        sigma = self._range_roll_sigma
+        if len(recent) >= 5:  # the ground's and the crop's own roughness: what the ranges really scatter by
+            # (capped: a faulty gyro's growing innovations must not buy it the ranges' silence)
+            sigma = min(max(sigma, MAD_TO_SIGMA * _median([abs(x) for x in recent])), 5.0 * self._range_roll_sigma)
+        recent.append(fusion.update(z, t_z, sigma))
 
     def _inertial_fields(self, t: float) -> dict:
         """The IMU fields of the estimate at `t` and the sources bits of the fresh IMUs."""
@@ -476,7 +548,15 @@ class RollEstimator:
                 imu_fused=imu_fresh, boom_roll=boom_roll, field_slope=nan, **inertial)
         stamp = max(left.stamp, right.stamp)
         stale = t - left.stamp > cfg.timeout or t - right.stamp > cfg.timeout
-        key = (self._version, stale, imu_fresh, inertial["sources"])
+        fused = (not stale and cfg.fuse_gyro and bool(inertial["sources"] & SOURCE_BOOM_IMU)
+                 and self.fusion.started and self.fusion.fault is None)
+        if self._fusing and not fused and not stale:  # the gyro left: fade from its last value
+            raw = self._raw_roll()
+            self.handover.begin(self.fusion.roll - raw, t)
+            self._version += 1
+        self._fusing = fused
+        handing_over = not fused and self.handover.t0 is not None and t - self.handover.t0 < 10 * cfg.fallback_tau
+        key = (self._version, stale, imu_fresh, inertial["sources"], t if handing_over else None)
         if key == self._answer_key:
             return self._answer
         if stale:
@@ -494,6 +574,16 @@ class RollEstimator:
             difference = left.height - right.height
             mean = 0.5 * (left.height + right.height)
             tip_left, tip_right = tip_heights(cfg, left.height, right.height)
+            if fused:
+                # the gyro's fast roll about the ranges' slow ground line: the tips turn with the boom
+                turn = math.tan(self.fusion.roll) - math.tan(roll)
+                tip_left, tip_right = tip_left + cfg.half_width * turn, tip_right - cfg.half_width * turn
+                roll, roll_rate = self.fusion.roll, self.fusion.rate
+                stamp = max(stamp, self.fusion.stamp)
+            elif handing_over:
+                roll += self.handover.value(t)
+            if not fused:
+                inertial["sources"] &= ~SOURCE_BOOM_IMU
         else:
             roll = roll_rate = height_rate = difference = mean = tip_left = tip_right = nan
         answer = RollEstimate(

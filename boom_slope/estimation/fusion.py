@@ -1,0 +1,166 @@
+"""Roll to ground from the boom gyro and the ranges: a two-state Kalman filter, pure.
+
+Why a Kalman filter and not a fixed complementary filter: the ranges arrive irregularly (two free-
+running sensors, dropouts, rejected outliers), late (the sensor's latency and the pair's age) and
+with a noise that changes with the ground and the crop; the gyro has a bias that must be learnt from
+the ranges. A KF weights each range by the time since the last one and by its noise, estimates the
+bias as a state, and says its own variance. Its steady state is a complementary filter (fast part
+from the gyro, slow part from the ranges) with the crossover set by the ratio of the two noises.
+
+    roll_to_ground = boom_roll - ground_slope         (the slope of the ground line under the boom)
+    state x = [r, b]: r roll to ground, b the boom gyro's bias
+    predict (each gyro sample g over dt):  r += (g - b) dt;  b random walk
+        process noise: the gyro's white noise, the ground slope's own change (`slope_rate_noise`:
+        the ground under a moving boom changes slope, which the gyro cannot see), the bias' walk
+    update (each range pair z = atan2(h_l - h_r, y_l - y_r), measured at t_z < now):
+        the innovation is taken against the filter's own estimate at t_z (kept in a short history),
+        so the ranges' delay does not delay the estimate: their information corrects the present.
+
+Faults, detected against the ranges: a bias estimate beyond `bias_limit` (a biased gyro, or one
+stuck at a non-zero value: the ranges say the boom is not turning), or `stuck_count` identical
+samples in a row (stuck at any value, zero included). A faulted gyro is no longer fused (latched,
+counted) and the estimate falls back to the ranges without a jump (`RollFusion.handover`).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+
+class RollFusion:
+    """The filter. `predict(gyro, stamp)` per boom gyro sample, `update(z, t_z, sigma)` per range
+    pair, `roll`/`rate`/`bias` the present estimate."""
+
+    def __init__(self, slope_rate_noise: float = 0.05, gyro_noise: float = 1e-3, bias_walk: float = 1e-4,
+                 initial_bias_sigma: float = 0.01, bias_limit: float = 0.05, stuck_count: int = 25,
+                 history: float = 1.0, consistency_window: int = 40, consistency_limit: float = 1.5):
+        self.q_r = slope_rate_noise ** 2
+        self.q_g = gyro_noise ** 2
+        self.q_b = bias_walk ** 2
+        self.initial_bias_sigma = initial_bias_sigma
+        self.bias_limit = bias_limit
+        self.stuck_count = stuck_count
+        self.history_span = history
+        self.consistency_window = consistency_window
+        self.consistency_limit = consistency_limit
+        self.reset()
+        self.faults = 0
+        self.fault: str | None = None
+
+    def reset(self) -> None:
+        self.roll: float | None = None  # None: not started
+        self.bias = 0.0
+        self.rate = 0.0
+        self.stamp: float | None = None
+        self.p = [[0.0, 0.0], [0.0, 0.0]]
+        self.history: deque[tuple[float, float]] = deque()
+        self._last_gyro: float | None = None
+        self._same = 0
+        self._normalised: deque[float] = deque(maxlen=self.consistency_window)
+
+    @property
+    def started(self) -> bool:
+        return self.roll is not None
+
+    def start(self, roll: float, stamp: float, sigma: float) -> None:
+        self.roll, self.stamp = float(roll), float(stamp)
+        self.p = [[sigma * sigma, 0.0], [0.0, self.initial_bias_sigma ** 2]]
+        self.history = deque([(self.stamp, self.roll)])
+
+    def _set_fault(self, reason: str) -> None:
+        if self.fault is None:
+            self.fault = reason
+            self.faults += 1
+
+    def check_stuck(self, gyro: float) -> None:
+        if gyro == self._last_gyro:
+            self._same += 1
+            if self._same + 1 >= self.stuck_count:
+                self._set_fault(f"gyro stuck at {gyro:+.5f} rad/s ({self._same + 1} identical samples)")
+        else:
+            self._same = 0
+        self._last_gyro = gyro
+
+    def predict(self, gyro: float, stamp: float) -> None:
+        if self.roll is None or stamp <= self.stamp:
+            return
+        dt = min(stamp - self.stamp, 0.2)  # a gap: do not integrate across it blindly
+        rate = gyro - self.bias
+        self.roll += rate * dt
+        self.rate = rate
+        (p00, p01), (p10, p11) = self.p
+        # F = [[1, -dt], [0, 1]]
+        p00 = p00 - dt * (p10 + p01) + dt * dt * p11 + (self.q_r + self.q_g) * dt
+        p01 = p01 - dt * p11
+        p11 = p11 + self.q_b * dt
+        self.p = [[p00, p01], [p01, p11]]
+        self.stamp = stamp
+        self.history.append((stamp, self.roll))
+        horizon = stamp - self.history_span
+        while len(self.history) > 2 and self.history[0][0] < horizon:
+            self.history.popleft()
+
+    def roll_at(self, t: float) -> float:
+        """The filter's own estimate at a past time t (linear between its samples)."""
+        h = self.history
+        if t >= h[-1][0]:
+            return h[-1][1]
+        if t <= h[0][0]:
+            return h[0][1]
+        hi = len(h) - 1
+        while hi > 0 and h[hi - 1][0] > t:
+            hi -= 1
+        (t0, r0), (t1, r1) = h[hi - 1], h[hi]
+        return r0 + (r1 - r0) * (t - t0) / (t1 - t0) if t1 > t0 else r1
+
+    def update(self, z: float, t_z: float, sigma: float) -> float:
+        """A range pair's roll z measured at t_z with noise sigma; returns the innovation."""
+        innovation = z - self.roll_at(t_z)
+        (p00, p01), (_, p11) = self.p
+        s = p00 + sigma * sigma
+        k0, k1 = p00 / s, p01 / s
+        self.roll += k0 * innovation
+        self.bias += k1 * innovation
+        # shift the kept history with the correction, so a later, older measurement sees it
+        self.history = deque((t, r + k0 * innovation) for t, r in self.history)
+        self.p = [[(1 - k0) * p00, (1 - k0) * p01], [(1 - k0) * p01, p11 - k1 * p01]]
+        if abs(self.bias) > self.bias_limit:
+            self._set_fault(f"gyro bias {self.bias:+.4f} rad/s beyond {self.bias_limit:g} rad/s against the ranges")
+        # a gyro that disagrees with the ranges makes the innovations one-sided: over the window their
+        # mean dwarfs their spread, which a gyro that agrees (zero-mean innovations, even over a rough
+        # ground or a crop) does not do
+        window = self._normalised
+        window.append(innovation)
+        if len(window) == window.maxlen:
+            n = len(window)
+            mean = sum(window) / n
+            spread = math.sqrt(sum((x - mean) ** 2 for x in window) / (n - 1))
+            if abs(mean) > self.consistency_limit * spread:
+                self._set_fault(f"gyro bias against the ranges: the last {n} innovations are one-sided "
+                                f"(mean {mean:+.4f} rad, {abs(mean) / max(spread, 1e-12):.1f}x their spread)")
+        return innovation
+
+    @property
+    def sigma(self) -> float:
+        return math.sqrt(max(self.p[0][0], 0.0))
+
+
+class Handover:
+    """A step-free change of source: the new source's value plus an offset that starts at the jump and
+    decays with time constant `tau`."""
+
+    def __init__(self, tau: float):
+        self.tau = tau
+        self.offset = 0.0
+        self.t0: float | None = None
+
+    def begin(self, jump: float, t: float) -> None:
+        self.offset, self.t0 = jump, t
+
+    def value(self, t: float) -> float:
+        if self.t0 is None:
+            return 0.0
+        return self.offset * math.exp(-max(0.0, t - self.t0) / self.tau)
+
+
+__all__ = ["Handover", "RollFusion"]
