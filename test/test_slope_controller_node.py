@@ -365,3 +365,17 @@ def test_design_from_preset_designs_the_default_at_start_and_runs_auto(probe, st
     assert list(get_param(probe, "design.increment_sos")) == pytest.approx(expected["design.increment_sos"])
     machine = Machine(probe)
     wait_until(lambda: getattr(latest(machine.status), "mode", None) == ControllerStatus.MODE_AUTO, 30.0, "AUTO")
+
+
+def test_the_estimate_the_controller_reads_carries_the_frame_roll_and_the_tip_heights():
+
+    from boom_slope.nodes.slope_controller import estimate_from_msg
+
+    msg = BoomRoll()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 500_000_000
+    msg.valid, msg.roll_to_ground = True, 0.01
+    msg.frame_roll, msg.frame_roll_rate = 0.05, -0.2
+    msg.tip_height_left, msg.tip_height_right = 0.4, 0.7
+    e = estimate_from_msg(msg)
+    assert (e.stamp, e.valid, e.roll_to_ground) == (12.5, True, 0.01)
+    assert (e.frame_roll, e.frame_roll_rate, e.tip_height_left, e.tip_height_right) == (0.05, -0.2, 0.4, 0.7)
