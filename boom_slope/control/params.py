@@ -41,6 +41,11 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("estimate_timeout", 0.25, "an older roll estimate puts the controller in HOLD", "s", 0.01, 5.0),
     ParamSpec("max_lead_time", 0.5, "the target never leads the actuator by more than max_velocity x this",
               "s", 0.05, 10.0),
+    ParamSpec("min_tip_height", 0.2, "a boom tip whose height above the ground, predicted tip_horizon ahead "
+              "from its falling rate, comes below this is lifted first (priority over following the slope)",
+              "m", 0.0, 3.0),
+    ParamSpec("tip_horizon", 0.5, "how far ahead a falling tip's height is predicted for min_tip_height "
+              "(about the loop's delay plus the boom's response to the actuator)", "s", 0.0, 5.0),
     ParamSpec("limits.position_min", -1.0, "actuator stroke, lower end, in the position the actuator driver "
               "reports (the design file sets it from the machine's end stops)", "rad or m", -10.0, 10.0),
     ParamSpec("limits.position_max", 1.0, "actuator stroke, upper end (the design file sets it from the "
@@ -75,6 +80,7 @@ def settings_from_values(values: Mapping[str, Any]) -> ControllerSettings:
         deadband=float(values["deadband"]), manual_tilt=float(values["manual_tilt"]),
         setpoint_rate=float(values["setpoint_rate"]), estimate_timeout=float(values["estimate_timeout"]),
         max_lead_time=float(values["max_lead_time"]),
+        min_tip_height=float(values["min_tip_height"]), tip_horizon=float(values["tip_horizon"]),
     )
 
 

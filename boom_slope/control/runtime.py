@@ -31,6 +31,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from boom_slope.control.tip_guard import IDLE, TipGuard, TipGuardSettings
+
 MODE_OFF = 0
 MODE_AUTO = 1
 MODE_MANUAL = 2
@@ -95,6 +97,14 @@ class ControllerStatus:
     sensitivity: float
     loop_period: float
     estimate_age: float
+    # tip protection (boom_slope.control.tip_guard): GUARD_* action, the heights it saw and predicted
+    tip_guard: int = 0
+    tip_guard_reason: str = ""
+    min_tip_height: float = math.nan
+    tip_height_left: float = math.nan
+    tip_height_right: float = math.nan
+    tip_predicted_left: float = math.nan
+    tip_predicted_right: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -186,6 +196,8 @@ class ControllerSettings:
     setpoint_rate: float = 0.1      # rad/s: how fast the setpoint moves to a new goal
     estimate_timeout: float = 0.25  # s: an older estimate puts the controller in HOLD
     max_lead_time: float = 0.5      # s: the target leads the actuator by at most max_velocity * this
+    min_tip_height: float = 0.2     # m: a tip predicted below this is lifted first (tip_guard)
+    tip_horizon: float = 0.5        # s: how far ahead a falling tip's height is predicted
 
     def __post_init__(self):
         checks = [
@@ -196,15 +208,20 @@ class ControllerSettings:
             (self.setpoint_rate > 0, "setpoint_rate must be > 0"),
             (self.estimate_timeout > 0, "estimate_timeout must be > 0"),
             (self.max_lead_time > 0, "max_lead_time must be > 0"),
+            (self.tip_horizon >= 0, "tip_horizon must be >= 0"),
         ]
         for value in (self.position_min, self.position_max, self.max_velocity, self.sensitivity,
                       self.deadband, self.manual_tilt, self.setpoint_rate, self.estimate_timeout,
-                      self.max_lead_time):
+                      self.max_lead_time, self.min_tip_height, self.tip_horizon):
             if not math.isfinite(value):
                 raise ValueError(f"controller settings must be finite, got {value!r}")
         for ok, why in checks:
             if not ok:
                 raise ValueError(f"controller settings: {why}")
+
+
+def _guard_settings(settings: ControllerSettings) -> TipGuardSettings:
+    return TipGuardSettings(min_tip_height=settings.min_tip_height, horizon=settings.tip_horizon)
 
 
 class SlopeController:
@@ -226,6 +243,7 @@ class SlopeController:
         self._error = 0.0
         self._last_t: float | None = None
         self._reason = ""
+        self._tip_guard = TipGuard(_guard_settings(settings))
         self.status: ControllerStatus | None = None  # of the last step
 
     # -- configuration ------------------------------------------------------------------------
@@ -263,6 +281,7 @@ class SlopeController:
         """Apply new settings without a bump: the target stays, increments are scaled from now on."""
         self._settings = settings
         self._gain = sensitivity_gain(settings.sensitivity)
+        self._tip_guard.update_settings(_guard_settings(settings))
         if self._running:
             self._target = min(max(self._target, settings.position_min), settings.position_max)
 
@@ -305,12 +324,13 @@ class SlopeController:
         if self.hold_reason(t_next, estimate, actuator_position):
             return None
         saved = (self._target, self._setpoint, self._error, self._last_t, self._mode, self._reason,
-                 self.status, [list(section) for section in self._filter.state])
+                 self.status, [list(section) for section in self._filter.state], self._tip_guard.snapshot())
         try:
             return self.step(t_next, estimate, actuator_position)
         finally:
             (self._target, self._setpoint, self._error, self._last_t, self._mode, self._reason,
-             self.status, self._filter.state) = saved
+             self.status, self._filter.state, guard) = saved
+            self._tip_guard.restore(guard)
 
     def step(self, t: float, estimate: RollEstimate | None, actuator_position: float | None) -> ActuatorCommand:
         """One loop period at time t (s) with the newest estimate (None: none yet) and the actuator's
@@ -350,6 +370,7 @@ class SlopeController:
             self._error = error
             increment = self._gain * self._filter.step(error)
             limit = s.max_velocity * dt
+            increment, guard = self._guard_tips(estimate, increment, limit)
             if abs(increment) > limit:
                 increment = math.copysign(limit, increment)
                 sat_vel = True
@@ -367,6 +388,8 @@ class SlopeController:
             command = ActuatorCommand(stamp, COMMAND_POSITION, target, velocity, s.max_velocity)
         else:
             self._running = False
+            self._tip_guard.reset()
+            guard = IDLE
             self._mode = MODE_OFF if requested == MODE_OFF else MODE_HOLD
             self._target = actuator
             self._setpoint = 0.0 if requested != MODE_MANUAL else s.manual_tilt
@@ -380,5 +403,22 @@ class SlopeController:
             command_position=command.position, command_velocity=velocity, actuator_position=actuator,
             saturated_position=sat_pos, saturated_velocity=sat_vel, sensitivity=s.sensitivity,
             loop_period=dt, estimate_age=age,
+            tip_guard=guard.action, tip_guard_reason=guard.reason, min_tip_height=s.min_tip_height,
+            tip_height_left=guard.height_left, tip_height_right=guard.height_right,
+            tip_predicted_left=guard.predicted_left, tip_predicted_right=guard.predicted_right,
         )
         return command
+
+    def _guard_tips(self, estimate, increment: float, limit: float):
+        """Tip protection's hook (boom_slope.control.tip_guard): the increment, replaced by a lift
+        of the low tip when the slope loop's own increment lifts it less; and the guard's state."""
+        guard = self._tip_guard.update(estimate.stamp, getattr(estimate, "tip_height_left", math.nan),
+                                       getattr(estimate, "tip_height_right", math.nan))
+        # the design's sign: a positive error (more roll wanted, left tip up) gives increments of this sign
+        sign = math.copysign(1.0, self._design.dc_gain()) if self._design.dc_gain() != 0.0 else 0.0
+        direction = guard.lift_direction * sign
+        if direction:
+            lift = direction * limit * self._tip_guard.lift_fraction(guard.deficit)
+            if increment * direction < lift * direction:
+                increment = lift
+        return increment, guard
