@@ -49,8 +49,9 @@ def composed_run(machine, scenario, variant: str, reference: bool) -> dict:
     if variant == "passive":
         device = MotorOff(device)
     loop_class = ReferenceClosedLoop if reference else ClosedLoop
+    # the reference predates the tips' contact with the ground: both without it
     loop = loop_class(machine.plant, machine.actuator, machine.potentiometer, sensors, estimator, controller,
-                      driver, device, timing, None, True, compose.make_range_drivers(machine, sensors))
+                      driver, device, timing, None, True, compose.make_range_drivers(machine, sensors), contact=None)
     return loop.run(ol, streams["potentiometer"], initial_u)
 
 
@@ -75,6 +76,8 @@ def test_the_fast_loop_computes_what_the_reference_loop_computed(name, variant, 
     assert fast["integrator"] == ref["integrator"] or "cable" in name or "inuma" in name
     exact = not ("cable" in name or "inuma" in name)
     for key in ref["series"]:
+        if key.startswith("tip_contact"):
+            continue  # not in the reference's truth
         a, b = fast["series"][key], ref["series"][key]
         if exact and BIT_FOR_BIT:
             np.testing.assert_array_equal(a, b, err_msg=key)

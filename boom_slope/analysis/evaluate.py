@@ -404,6 +404,20 @@ class _Evaluator:
         out["tip_height"] = {**hm.to_dict(), "target": target, "target_source": target_source,
                              "source": source, "at": kind}
 
+    def tip_strikes(self, out: dict) -> None:
+        """Tips at or below the ground: from the simulator's true tip heights only (a real machine's
+        estimate cannot see a tip in the soil)."""
+        if self.sim is None:
+            self.skip("tip_strikes", f"needs {self.topic('sim_state')} (the true tip heights)")
+            return
+        t = self.sim.time
+        m = self.in_window(t)
+        if not m.any():
+            self.skip("tip_strikes", "no sample in the metrics window")
+            return
+        out["tip_strikes"] = mx.tip_strikes(t[m], self.sim["tip_height_left"][m],
+                                            self.sim["tip_height_right"][m]).to_dict()
+
     def slope_changes(self, out: dict) -> None:
         band = self.o.settle_band
         if self.sim is not None:
@@ -804,7 +818,7 @@ def evaluate(run: RunData, options: Options | None = None, label: str | None = N
     ev.identity(out)
     out["bag"] = ev.bag()
     out["window"] = {"start": ev.window[0], "end": ev.window[1]}
-    for section in (ev.roll, ev.estimator, ev.tip_height, ev.slope_changes, ev.actuator, ev.modes, ev.sensors,
+    for section in (ev.tip_strikes, ev.roll, ev.estimator, ev.tip_height, ev.slope_changes, ev.actuator, ev.modes, ev.sensors,
                     ev.latency, ev.controller, ev.transmissibility, ev.parameters, ev.segments, ev.diagnostics):
         section(out)
     out["notes"] = ev.notes

@@ -192,3 +192,39 @@ def percentiles(values, qs=(50, 99)) -> dict[str, float]:
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     return {f"p{q}": (float(np.percentile(v, q)) if v.size else float("nan")) for q in qs}
+
+
+@dataclass(frozen=True)
+class TipStrikes:
+    """Boom tips at or below the ground: strikes (a tip entering the ground; left and right counted
+    apart), the time with a tip in the ground, and the deepest a tip went (m below; 0 when none)."""
+
+    count: int
+    count_left: int
+    count_right: int
+    time: float      # s with either tip at or below the ground
+    share: float     # of the time
+    deepest: float   # m below the ground, >= 0
+
+    def to_dict(self) -> dict:
+        return {"count": self.count, "count_left": self.count_left, "count_right": self.count_right,
+                "time": self.time, "share": self.share, "deepest": self.deepest}
+
+
+def tip_strikes(t, tip_left, tip_right) -> TipStrikes:
+    """TipStrikes from true tip heights above the ground under them (m; NaN samples count as clear)."""
+    t, left, right = _as_series(t, tip_left, tip_right)
+    if t.size == 0:
+        return TipStrikes(0, 0, 0, 0.0, math.nan, 0.0)
+    down_l = np.nan_to_num(left, nan=np.inf) <= 0.0
+    down_r = np.nan_to_num(right, nan=np.inf) <= 0.0
+
+    def entries(down: np.ndarray) -> int:
+        return int(down[0]) + int(np.sum(down[1:] & ~down[:-1]))
+
+    either = down_l | down_r
+    w = sample_weights(t)
+    depth = -np.concatenate([left[down_l], right[down_r]])
+    n_l, n_r = entries(down_l), entries(down_r)
+    return TipStrikes(n_l + n_r, n_l, n_r, float(np.sum(w[either])), weighted_share(t, either),
+                      float(np.max(depth)) if depth.size else 0.0)

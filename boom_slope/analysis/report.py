@@ -53,6 +53,9 @@ class Row:
 
 
 ROWS = (
+    Row("tip_strikes.count", "Tip strikes (a tip entering the ground)", "", 1.0, "lower"),
+    Row("tip_strikes.time", "Time with a tip in the ground", "s", 1.0, "lower"),
+    Row("tip_strikes.deepest", "Deepest tip strike", "cm", 100.0, "lower"),
     Row("roll_to_ground.rms", "Roll to ground, RMS", "°", DEG, "lower"),
     Row("roll_to_ground.max", "Roll to ground, largest", "°", DEG, "lower"),
     Row("roll_to_ground.final", "Roll to ground at the end (mean of the last 5 s)", "°", DEG, "zero"),
@@ -129,7 +132,7 @@ def _distinct_labels(analyses: list[Analysis]) -> None:
             a.metrics["label"] = a.label
 
 
-GROUPS = (("roll_to_", "Boom roll"), ("estimator.", "Boom roll"), ("tip_height.", "Boom-tip height"),
+GROUPS = (("tip_strikes.", "Tip strikes"), ("roll_to_", "Boom roll"), ("estimator.", "Boom roll"), ("tip_height.", "Boom-tip height"),
           ("settling.", "Slope changes"), ("actuator.", "Actuator"), ("modes.", "Controller"),
           ("controller.", "Controller"), ("sensors.", "Sensors and latency"), ("latency.", "Sensors and latency"),
           ("transmissibility.", "Transmissibility"))
@@ -140,6 +143,8 @@ def group_of(key: str) -> str:
 
 
 SIMULATOR_NAMES = {
+    "tip_strikes": "tip_strikes.count", "tip_strike_time": "tip_strikes.time",
+    "tip_strike_deepest": "tip_strikes.deepest",
     "roll_to_ground_rms": "roll_to_ground.rms", "roll_to_ground_max": "roll_to_ground.max",
     "roll_to_field_rms": "roll_to_field.rms", "final_roll_to_ground": "roll_to_ground.final",
     "settling_time": "roll_to_ground.settled_after", "tip_height_error_rms": "tip_height.rmsd",

@@ -62,6 +62,9 @@ def report(results) -> str:
     lines = [f"scenario {first.scenario} on {first.preset}, seed {first.seed}, {first.duration:g} s simulated "
              f"at {1.0 / first.h:g} Hz"]
     rows = [
+        ("tip strikes", lambda m: f"{m['tip_strikes']:.0f}"),
+        ("tip in the ground for", lambda m: f"{m['tip_strike_time']:.1f} s ({m['tip_strike_share'] * 100:.1f} %)"),
+        ("deepest tip strike", lambda m: _fmt(m["tip_strike_deepest"], "m")),
         ("roll to ground RMS", lambda m: _fmt(m["roll_to_ground_rms"], "°", deg)),
         ("roll to ground max", lambda m: _fmt(m["roll_to_ground_max"], "°", deg)),
         ("final roll to ground", lambda m: _fmt(m["final_roll_to_ground"], "°", deg)),

@@ -368,6 +368,14 @@ class CableKernel:
     def closure(self, th_r: float, u: float) -> complex:
         return self._close(th_r, u, complex(math.cos(th_r), math.sin(th_r)))[0]
 
+    def peek_closure(self, th_r: float, u: float) -> complex:
+        """`closure` leaving the warm start as it was (a look that changes no later solve's bits)."""
+        saved = (self._c, self._th, self._u)
+        try:
+            return self.closure(th_r, u)
+        finally:
+            self._c, self._th, self._u = saved
+
     def kin(self, th_r: float, u: float, thd: float, ud: float):
         r = complex(math.cos(th_r), math.sin(th_r))
         c, v1, e1, wl1, p1, v2, e2, wl2, p2, det = self._close(th_r, u, r)

@@ -196,6 +196,9 @@ class SuspensionSimNode(Node):
                      "boom_roll_rate", "roll_to_field", "roll_to_ground", "actuator_position", "actuator_velocity",
                      "actuator_power", "height_left", "height_right", "tip_height_left", "tip_height_right"):
             setattr(msg, name, float(v[name]))
+        for side in ("left", "right"):
+            setattr(msg, f"tip_contact_{side}", bool(v[f"tip_contact_{side}"]))
+            setattr(msg, f"tip_contact_force_{side}", float(v[f"tip_contact_force_{side}"]))
         return msg
 
     def _diagnose(self):

@@ -38,6 +38,7 @@ from boom_slope.sim.parts import (
     UltrasonicDriverCore,
     jrk_coefficient,
 )
+from boom_slope.sim.physics import TIP_CONTACT, TipContact
 from boom_slope.sim.plant import SimPlant
 from boom_slope.sim.result import SimResult
 from boom_slope.sim.scenario import Scenario, load_scenario
@@ -504,8 +505,9 @@ def open_loop(scenario: Scenario, machine: Machine, sensors: dict[str, Ultrasoni
 def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller", seed: int | None = None,
                 controller_file: str | Path | None = None, timing: LoopTiming | None = None,
                 tolerance: Tolerance | None = None, error_control: bool = True, controller=None,
-                estimator=None) -> SimResult:
-    """One run. `controller` / `estimator` objects replace the composed ones (plug-in parts)."""
+                estimator=None, contact: TipContact | None = TIP_CONTACT) -> SimResult:
+    """One run. `controller` / `estimator` objects replace the composed ones (plug-in parts);
+    `contact` a sim.physics.TipContact, or None for tips that pass through the soil (comparisons)."""
     seed = scenario.seed if seed is None else int(seed)
     timing = timing or loop_timing(machine, scenario)
     machine.reset()
@@ -538,7 +540,7 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
         device, driver, estimator = experiment.wrap(device, driver, estimator)
     range_drivers = make_range_drivers(machine, sensors)
     loop = ClosedLoop(machine.plant, machine.actuator, machine.potentiometer, sensors, estimator, controller,
-                      driver, device, timing, tolerance, error_control, range_drivers)
+                      driver, device, timing, tolerance, error_control, range_drivers, contact)
     out = loop.run(ol, streams["potentiometer"], initial_u)
     parts = {"ranges": _name(range_drivers["left"]), "estimator": _name(estimator),
              "controller": _name(controller), "driver": _name(driver), "device": _name(device),

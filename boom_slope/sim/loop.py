@@ -33,7 +33,7 @@ import numpy as np
 from boom_slope.params import ParameterError, ParamSpec
 from boom_slope.sim.integrate import Tolerance
 from boom_slope.sim.parts import DirectRanges
-from boom_slope.sim.physics import TRUTH_FIELDS, Physics, equilibrium
+from boom_slope.sim.physics import TIP_CONTACT, TRUTH_FIELDS, Physics, TipContact, equilibrium
 from boom_slope.sim.signals import SIDES, OpenLoop
 from boom_slope.sim.spec import build
 
@@ -81,7 +81,9 @@ class LoopTiming:
 class ClosedLoop:
     def __init__(self, plant, actuator, potentiometer, sensors, estimator, controller, driver, device,
                  timing: LoopTiming | None = None, tolerance: Tolerance | None = None,
-                 error_control: bool = True, range_drivers: dict | None = None):
+                 error_control: bool = True, range_drivers: dict | None = None,
+                 contact: TipContact | None = TIP_CONTACT):
+        self.contact = contact  # tip-ground contact (None: tips pass through the soil, as before it existed)
         self.range_drivers = range_drivers or {side: DirectRanges() for side in SIDES}
         self.plant = plant
         self.actuator = actuator
@@ -105,7 +107,7 @@ class ClosedLoop:
             raise ValueError(f"open-loop signals were made for h={h!r} s, the loop runs at {timing.h!r} s")
         n = ol.n_steps
         phys = Physics(self.plant, self.actuator, self.pot, self.sensors, ol, pot_rng, self.tolerance,
-                       self.error_control, initial_u)
+                       self.error_control, initial_u, self.contact)
         estimator, controller, driver, device = self.estimator, self.controller, self.driver, self.device
         counts = phys.feedback_counts()
         device.set_feedback(counts)

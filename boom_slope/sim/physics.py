@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from array import array
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,8 +30,42 @@ TRUTH_FIELDS = (
     "t", "distance", "speed", "field_slope", "frame_roll", "frame_roll_rate", "boom_roll", "boom_roll_rate",
     "roll_to_field", "roll_to_ground", "actuator_position", "actuator_velocity", "actuator_force",
     "actuator_power", "motor_power", "drive", "height_left", "height_right", "tip_height_left",
-    "tip_height_right",
+    "tip_height_right", "tip_contact_left", "tip_contact_right", "tip_contact_force_left", "tip_contact_force_right",
 )
+
+
+@dataclass(frozen=True)
+class TipContact:
+    """Tip-ground contact: a stiff, lossy, one-sided contact (penalty spring and damper on the tip's
+    penetration below the ground under it; it pushes, never pulls). Not a breakaway: the breakaway
+    hinges of real booms yield fore and aft, outside the roll plane this simulator models.
+
+    A tip p below the ground under it (measured vertically; p' its rate, a finite difference over the
+    last step) gets F = max(0, k p + c p'), acting on the boom's roll as the generalized force
+    Q = F dh/dθ (h = -p, the tip's height above the ground): the gradient of the penalty's potential,
+    a frictionless force along the ground's normal (its vertical part is F). Its acceleration Q / M
+    (M the boom's generalized inertia in θ, from the plant's kinetic energy) is held over the step. c = 2 ζ sqrt(k m_tip), m_tip = M / (dz_tip/dθ)^2
+    the boom's effective mass at the tip, so every machine's contact has the same damping ratio.
+
+    k = 2e4 N/m: a boom-end skid pressed into tilled soil (a plate of about 0.1 m x 0.2 m on soil of
+    about 1e6 N/m^3 subgrade modulus); stiff enough that the machines' gravity moments hold a tip a
+    few millimetres deep (paper_pendulum 5 degrees off rest: about 30 N at the tip, 1.5 mm). zeta = 0.7:
+    soil is plastic, a tip digging in does not bounce. The contact's frequency is at most 8 Hz on the
+    presets (lab_cable, the lightest tip), so the 100 Hz step resolves it; the force held over a step
+    adds h^2 w^2 / 2 of energy a step, which zeta > h w / 4 more than takes away. The contact's
+    reaction on the actuator's load is left out (second order: the load is the boom's own weight)."""
+
+    stiffness: float = 2.0e4      # N/m
+    damping_ratio: float = 0.7
+
+    def __post_init__(self):
+        if not (self.stiffness > 0 and math.isfinite(self.stiffness)):
+            raise ValueError(f"tip contact: stiffness must be a positive number of N/m, got {self.stiffness!r}")
+        if not (self.damping_ratio >= 0 and math.isfinite(self.damping_ratio)):
+            raise ValueError(f"tip contact: damping_ratio must be >= 0, got {self.damping_ratio!r}")
+
+
+TIP_CONTACT = TipContact()
 
 
 def equilibrium(plant, u: float, roll: float, acc_y: float = 0.0, acc_z: float = 0.0, guess: float = 0.0) -> float:
@@ -59,7 +94,11 @@ def fast_array(x) -> array:
 
 class Physics:
     def __init__(self, plant, actuator, potentiometer, sensors, ol: OpenLoop, pot_rng: np.random.Generator,
-                 tolerance: Tolerance | None = None, error_control: bool = True, initial_u: float | None = None):
+                 tolerance: Tolerance | None = None, error_control: bool = True, initial_u: float | None = None,
+                 contact: TipContact | None = TIP_CONTACT):
+        self.contact = contact
+        self.contact_force = [0.0, 0.0]   # N, at the left and right tip over the last step
+        self.contact_steps = 0            # plant steps with a tip in contact
         self.plant, self.actuator, self.pot, self.sensors, self.ol = plant, actuator, potentiometer, sensors, ol
         plant.reset()  # the plant's warm starts from before (e.g. a settled start's search) must not count
         self.h = ol.h
@@ -85,6 +124,7 @@ class Physics:
         self._load_inertia = plant.load_inertia
         self._counts = potentiometer.counts
         self._world_points = getattr(plant, "world_points", None) or self._pose_points
+        self._peek_points = getattr(plant, "peek_points", None) or self._world_points
         self._pose_k = -1
         self._pose_at = ()
         # initial state: the boom at rest on the first frame sample, unless the scenario releases it
@@ -114,6 +154,51 @@ class Physics:
         self._schedule = schedule
         self._next_ping = 0
         self.next_ping_step = schedule[0][0]  # the step of the next ping (cheap to test every step)
+        self._penetration = list(self._tip_penetrations())  # of the last step: the contact's rate
+
+    # -- tip-ground contact -------------------------------------------------------------------------
+    def _tip_penetrations(self) -> tuple[float, float]:
+        """How far each tip is below the ground under it now (m; negative: above)."""
+        k, j, tan = self.k, 2 * self.k, math.tan
+        if self._pose_k == k:
+            points = self._pose_at
+        else:
+            points = self._peek_points(self.theta, self.act.position, self.roll[j], self.frame_y[j], self.frame_z[j])
+        return tuple((zs[k] + (p.real - y0) * tan(ss[k])) - p.imag
+                     for p, (y0, zs, ss) in zip(points[2:], self.lines[2:]))
+
+    def _contact_acceleration(self) -> float:
+        """The boom's roll acceleration from the tips' contact with the ground at this step (TipContact)."""
+        pen = self._tip_penetrations()
+        last = self._penetration
+        self._penetration = list(pen)
+        if pen[0] <= 0.0 and pen[1] <= 0.0:
+            self.contact_force[0] = self.contact_force[1] = 0.0
+            return 0.0
+        c = self.contact
+        k, j, h = self.k, 2 * self.k, self.h
+        theta, u, roll = self.theta, self.act.position, self.roll[j]
+        inputs = (u, 0.0, 0.0, roll, 0.0, 0.0, 0.0, 0.0)
+        # generalized inertia in θ: twice the kinetic energy at θ' = 1, everything else still
+        inertia = 2.0 * (self.plant.energy((theta, 1.0), inputs) - self.plant.energy((theta, 0.0), inputs))
+        d = 1e-6
+        up = self._peek_points(theta + d, u, roll, self.frame_y[j], self.frame_z[j])
+        down = self._peek_points(theta - d, u, roll, self.frame_y[j], self.frame_z[j])
+        q = 0.0
+        for i in (0, 1):
+            if pen[i] <= 0.0:
+                self.contact_force[i] = 0.0
+                continue
+            slope = math.tan(self.lines[2 + i][2][k])
+            dp = (up[2 + i] - down[2 + i]) / (2.0 * d)
+            lever = dp.imag - dp.real * slope   # d(height above the ground)/dθ
+            m_tip = inertia / (lever * lever) if lever else math.inf
+            damping = 2.0 * c.damping_ratio * math.sqrt(c.stiffness * m_tip) if math.isfinite(m_tip) else 0.0
+            force = max(0.0, c.stiffness * pen[i] + damping * (pen[i] - last[i]) / h)
+            self.contact_force[i] = force
+            q += force * lever
+        self.contact_steps += 1
+        return q / inertia
 
     def _pose_points(self, theta, u, roll, origin_y, origin_z):
         """world_points for a plant that only has boom_pose."""
@@ -186,14 +271,21 @@ class Physics:
         h, k = self.h, self.k
         j = 2 * k
         act = self.act
+        contact = self._contact_acceleration() if self.contact is not None else 0.0
         self._actuator_step(act, duty, h, self.force, self._load_inertia)
         roll, roll_r, roll_a, acc_y, acc_z = self.roll, self.roll_r, self.roll_a, self.acc_y, self.acc_z
         evaluate = self._evaluate
+        if contact:
+            plant_evaluate = evaluate
+
+            def evaluate(state, inputs):
+                alpha, force = plant_evaluate(state, inputs)
+                return alpha + contact, force
         theta, omega = self.theta, self.omega
         u0, w0, a0 = act.u0, act.w0, act.a0
         da, ah = act.a1 - a0, act.h
         if act.continuous:
-            alpha1 = self.alpha
+            alpha1 = self.alpha + contact if contact else self.alpha
             used = 4
         else:
             alpha1 = evaluate((theta, omega), (u0, w0, a0, roll[j], roll_r[j], roll_a[j], acc_y[j], acc_z[j]))[0]
@@ -234,7 +326,8 @@ class Physics:
                 self._accepted += 1
                 if e > self._max_error:
                     self._max_error = e
-        self.theta, self.omega, self.alpha, self.force = th1, om1, alpha5, force5
+        # the stored acceleration is the plant's own: the next step adds its own contact
+        self.theta, self.omega, self.alpha, self.force = th1, om1, (alpha5 - contact if contact else alpha5), force5
         self.k = k + 1
         stats.steps += 1
 
@@ -268,4 +361,5 @@ class Physics:
         fs = st["field_slope"][k]
         return (self.t, st["distance"][k], st["speed"][k], fs, self.roll[j], self.roll_r[j], theta, self.omega,
                 theta - fs, math.atan2(heights[0] - heights[1], self.baseline), act.position, act.velocity,
-                self.force, self.force * act.velocity, act.motor_power, act.drive, *heights)
+                self.force, self.force * act.velocity, act.motor_power, act.drive, *heights,
+                1.0 if heights[2] <= 0.0 else 0.0, 1.0 if heights[3] <= 0.0 else 0.0, *self.contact_force)

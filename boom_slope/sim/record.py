@@ -68,6 +68,11 @@ def write_bag(result, path: str | Path, *, namespace: str = DEFAULT_NAMESPACE, s
     state_type = "boom_slope_msgs/msg/SuspensionState"
     for k, t in enumerate(s["t"]):
         values = {name: float(s[name][k]) for name in STATE_FIELDS}
+        for side in ("left", "right"):
+            values[f"tip_contact_{side}"] = bool(s[f"tip_contact_{side}"][k] > 0.5) if f"tip_contact_{side}" in s \
+                else bool(values[f"tip_height_{side}"] <= 0.0)
+            values[f"tip_contact_force_{side}"] = float(s[f"tip_contact_force_{side}"][k]) \
+                if f"tip_contact_force_{side}" in s else 0.0
         items.append((float(t), _topic(SIM_STATE, namespace), state_type,
                       T[state_type](header=header(float(t), FRAME_BASE), scenario=result.scenario, **values)))
     measured = getattr(result, "measured", None) or {}

@@ -58,7 +58,15 @@ class SimResult:
         u = s["actuator_position"]
         speed = np.abs(s["actuator_velocity"])
         tail = t >= t[-1] - min(5.0, 0.25 * t[-1])
+        from boom_slope.analysis.metrics import tip_strikes
+
+        strikes = tip_strikes(t[keep], s["tip_height_left"][keep], s["tip_height_right"][keep])
         out = {
+            # first: a tip in the soil is the failure that matters most (the contact holds it there)
+            "tip_strikes": float(strikes.count),
+            "tip_strike_time": strikes.time,
+            "tip_strike_share": strikes.share,
+            "tip_strike_deepest": strikes.deepest,
             "roll_to_ground_rms": _rms(rtg),
             "roll_to_ground_max": float(np.max(np.abs(rtg))),
             "roll_to_field_rms": _rms(rtf),

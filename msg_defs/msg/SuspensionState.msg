@@ -19,3 +19,8 @@ float64 height_left           # m, true height of the left sensor above the grou
 float64 height_right          # m, true height of the right sensor above the ground below it
 float64 tip_height_left       # m, true height of the left boom tip above the ground below it
 float64 tip_height_right      # m, true height of the right boom tip above the ground below it
+# Tip-ground contact (the simulator's TipContact: a stiff, lossy one-sided contact, see sim/physics.py)
+bool tip_contact_left         # the left tip is at or below the ground under it (a tip strike)
+bool tip_contact_right        # the right tip is at or below the ground under it
+float64 tip_contact_force_left   # N, the ground's vertical force on the left tip
+float64 tip_contact_force_right  # N, the ground's vertical force on the right tip

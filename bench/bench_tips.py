@@ -1,0 +1,64 @@
+"""Tip strikes on hill_drive under each preset's default design (issue 14 item 4), in one run:
+
+- before: the tips pass through the soil (no contact) and the controller is not told the tip heights,
+  as on main before tip protection: the share of time a tip is below the soil and how deep;
+- after: the simulator's tip-ground contact (sim.physics.TipContact) and the controller's tip guard
+  (min_tip_height, when the estimate carries tip heights): strikes, time in the ground, deepest.
+
+Prints `name: value` lines.  python bench/bench_tips.py [PRESET ...] [--duration S]
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+
+PRESETS = ("paper_pendulum", "inuma_sprayer", "trapezium_example", "curved_profile_example", "lab_cable")
+
+
+class _NoTips:
+    """The estimator as on main: the estimates' tip heights unknown (NaN)."""
+
+    def __init__(self, inner):
+        self._inner = inner
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+    def estimate(self, t):
+        e = self._inner.estimate(t)
+        return dataclasses.replace(e, tip_height_left=math.nan, tip_height_right=math.nan)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from boom_slope.sim.compose import load_machine, make_estimator, make_sensors, run_variant
+    from boom_slope.sim.scenario import load_scenario
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("presets", nargs="*", default=list(PRESETS))
+    parser.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    args = parser.parse_args(argv)
+    scenario = load_scenario("hill_drive")
+    if args.duration:
+        scenario = scenario.with_(duration=args.duration)
+    for preset in args.presets:
+        machine = load_machine(preset)
+        sensors = make_sensors(machine, scenario)
+        before = run_variant(scenario, machine, "controller", contact=None,
+                             estimator=_NoTips(make_estimator(machine, sensors))).metrics()
+        after = run_variant(scenario, machine, "controller").metrics()
+        print(f"{preset}.before.tip_below_soil_share: {before['tip_strike_share']:.4f}")
+        print(f"{preset}.before.deepest_m: {before['tip_strike_deepest']:.3f}")
+        print(f"{preset}.after.tip_strikes: {after['tip_strikes']:.0f}")
+        print(f"{preset}.after.tip_in_ground_share: {after['tip_strike_share']:.4f}")
+        print(f"{preset}.after.tip_in_ground_s: {after['tip_strike_time']:.1f}")
+        print(f"{preset}.after.deepest_m: {after['tip_strike_deepest']:.4f}")
+        print(f"{preset}.roll_to_ground_rms_deg.before_after: {math.degrees(before['roll_to_ground_rms']):.2f} "
+              f"{math.degrees(after['roll_to_ground_rms']):.2f}")
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
