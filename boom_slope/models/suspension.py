@@ -408,6 +408,44 @@ class Suspension:
                     self._fail(f"actuator.{name}", f"the chain cannot close at u = {u:.6g} {self.actuator_unit}: {exc}")
                 if theta is None or not self._static_stiffness(theta, u) > 0.0:
                     self._fail(f"actuator.{name}", f"no stable equilibrium at u = {u:.6g} {self.actuator_unit}")
+        if self.kind == "cable":
+            self._check_cables()
+
+    def _check_cables(self) -> None:
+        """Both cable halves in tension at rest, over the stroke, and with the frame rolled by
+        ±cables.CHECK_SLOPE: a cable cannot push (`boom_slope.models.cables`)."""
+        from .cables import CHECK_SLOPE, slack_half, static_tensions
+
+        weight = self.params["boom_mass"] * self.gravity
+        keys = ("machine.left_attachment", "machine.right_attachment")
+        cg = self.params["boom_cg"]
+        clamps = (self.params["left_attachment"][0], self.params["right_attachment"][0])
+
+        def check(theta: float, u: float, roll: float, where: str) -> None:
+            tensions = static_tensions(self, theta, u, roll)
+            i = slack_half(tensions, weight)
+            if i is not None:
+                side = ("left", "right")[i]
+                self._fail(keys[i], f"the {side} cable half would have to push {where} (tension {tensions[i]:.3g} N, "
+                           f"the other half {tensions[1 - i]:.3g} N, boom roll {math.degrees(theta):.1f}°): cables "
+                           f"cannot push, the boom would hang on one half; machine.boom_cg is at y = {cg[0]:.3g} m, "
+                           f"the clamps at y = {clamps[0]:.3g} and {clamps[1]:.3g} m")
+
+        check(self.rest_theta, self.rest_u, 0.0, "at rest")
+        lo, hi = self.actuator_range
+        for roll in (0.0, -CHECK_SLOPE, CHECK_SLOPE):
+            where_roll = "" if roll == 0.0 else f", the frame rolled {math.degrees(roll):+.0f}°"
+            for end in (lo, hi):
+                theta = self.rest_theta + roll
+                for i in range(0, 5):  # the tensions are smooth in u: five points to each end stop
+                    u = self.rest_u + (end - self.rest_u) * i / 4
+                    try:
+                        theta = self.equilibrium(u, theta, roll)
+                    except ClosureError:
+                        break  # the stroke's own checks (above, and the slope maps) say why
+                    if theta is None:
+                        break
+                    check(theta, u, roll, f"at u = {u:.4g} {self.actuator_unit}{where_roll}")
 
     def _static_stiffness(self, theta: float, u: float, roll: float = 0.0) -> float:
         h = 1e-6

@@ -1,0 +1,36 @@
+"""Cables cannot push: the tension in each half of a cable suspension's cable at rest.
+
+At a static equilibrium (boom, frame and actuator still, θ'' = 0) the multipliers of the generic
+mechanism's cable constraints (`mechanism.Cable`: length(q) - L = 0) are the halves' tensions: the
+constraint force on the boom is -λ ∂length/∂q, a pull towards the pulley for λ > 0. A half whose
+tension would be negative would have to push: a real cable goes slack there and the one-degree-of-
+freedom model (both halves taut) no longer describes the machine. `Suspension` refuses such a
+geometry (`slack_reason`), at rest, over the actuator's stroke and with the frame rolled by
+±`CHECK_SLOPE`, and the simulator reports a half going slack in motion (`tensions_in_motion`).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .jet import Jet
+
+CHECK_SLOPE = math.radians(10.0)   # frame roll the cables are checked at: every preset follows ±10°
+MIN_TENSION_SHARE = 0.0            # a tension at or below this share of the boom's weight is slack
+
+
+def static_tensions(susp, theta: float, u: float, roll: float = 0.0) -> tuple[float, float]:
+    """(left, right) tension (N) in the cable halves with the boom still at θ, the actuator at u and the
+    frame still and rolled by `roll`; meaningful at a rest angle θ (θ'' = 0), where it is statics."""
+    mech = susp.mechanism
+    q = mech.solve_positions(theta, u, roll)
+    frame = (Jet(0.0), Jet(0.0), Jet(roll))
+    _, lam, _ = mech.accelerations(q, np.zeros_like(q), u, 0.0, 0.0, frame)
+    return float(lam[0]), float(lam[1])
+
+
+def slack_half(tensions: tuple[float, float], weight: float) -> int | None:
+    """0 (left) or 1 (right) for the half with the lower tension when it is slack, else None."""
+    i = 0 if tensions[0] <= tensions[1] else 1
+    return i if tensions[i] <= MIN_TENSION_SHARE * weight else None
