@@ -5,6 +5,7 @@ driver has demonstrably had the chance (device exchanges and commands counted), 
 from __future__ import annotations
 
 import signal
+import time
 
 import pytest
 from boom_slope_msgs.msg import ActuatorCommand, ByteFrame

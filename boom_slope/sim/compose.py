@@ -38,6 +38,7 @@ from boom_slope.sim.parts import (
     UltrasonicDriverCore,
     jrk_coefficient,
 )
+from boom_slope.sim.physics import TIP_CONTACT, TipContact
 from boom_slope.sim.plant import SimPlant
 from boom_slope.sim.result import SimResult
 from boom_slope.sim.scenario import Scenario, load_scenario
@@ -523,9 +524,10 @@ def open_loop(scenario: Scenario, machine: Machine, sensors: dict[str, Ultrasoni
 def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller", seed: int | None = None,
                 controller_file: str | Path | None = None, timing: LoopTiming | None = None,
                 tolerance: Tolerance | None = None, error_control: bool = True, controller=None,
-                estimator=None, imus=None) -> SimResult:
+                estimator=None, imus=None, contact: TipContact | None = TIP_CONTACT) -> SimResult:
     """One run. `controller` / `estimator` objects replace the composed ones (plug-in parts); `imus`
-    (an ImuSpec, or a mapping of its fields) replaces the preset's and scenario's IMUs."""
+    (an ImuSpec, or a mapping of its fields) replaces the preset's and scenario's IMUs; `contact` a
+    sim.physics.TipContact, or None for tips that pass through the soil (comparisons)."""
     seed = scenario.seed if seed is None else int(seed)
     timing = timing or loop_timing(machine, scenario)
     machine.reset()
@@ -563,7 +565,7 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
         imu_spec(machine, scenario) if imus is None else ImuSpec.from_mapping(dict(imus), "imus"))
     units = make_imus(spec, ol.n_steps, timing.h, streams)
     loop = ClosedLoop(machine.plant, machine.actuator, machine.potentiometer, sensors, estimator, controller,
-                      driver, device, timing, tolerance, error_control, range_drivers, units)
+                      driver, device, timing, tolerance, error_control, range_drivers, units, contact)
     out = loop.run(ol, streams["potentiometer"], initial_u)
     parts = {"ranges": _name(range_drivers["left"]), "estimator": _name(estimator),
              "controller": _name(controller), "driver": _name(driver), "device": _name(device),
