@@ -103,6 +103,7 @@ class DesignOptions:
     target_damping: float = 0.42              # dominant damping the LQG design must reach
     finalists: int = 4                        # LQG candidates measured on the design step with limits
     horizon: float | None = None              # s; None: default_horizon(plant)
+    feedforward: bool = True                  # design the frame-roll feedforward (needs theta_phi)
 
     def bandwidth(self, plant: Plant) -> float:
         if self.noise_bandwidth is not None:
@@ -175,6 +176,7 @@ class ControllerDesign:
     continuous: Rational | None = None         # C(s), the integrator included (paper_lead)
     prewarp: float | None = None
     parameters: dict[str, Any] = field(default_factory=dict, compare=False)
+    feedforward: Any = field(default=None, compare=False)  # FeedforwardDesign (frame roll), None: feedback only
 
     @property
     def loop_rate(self) -> float:
@@ -894,6 +896,7 @@ class DesignSet:
     step: SlantedStep | None = None    # the design step as measured
     step_bound: str = ""               # why it is smaller than asked ("" when it is not)
     choice: str = ""                   # why the default is the default
+    feedforward_note: str = ""         # why there is no feedforward ("" when there is, or none was asked)
 
     def design(self, kind: str | None = None) -> ControllerDesign:
         kind = kind or self.default
@@ -985,6 +988,10 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
             failures[kind] = str(exc)
     if not results:
         raise DesignError("; ".join(failures.values()))
+    ff_note = ""
+    if options.feedforward:
+        ff, ff_note = _feedforward(plant)
+        results = {k: replace(r, design=replace(r.design, feedforward=ff)) for k, r in results.items()}
     step = analyzer.step
     name = getattr(evaluator, "name", type(evaluator).__name__)
     try:
@@ -1002,4 +1009,51 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
     default = min(results, key=lambda kind: scores[kind].key())
     choice = "; ".join(f"{kind}: {scores[kind].describe()}" for kind in results) + note
     return DesignSet(plant, options, analyzer.horizon, results, failures, measured, default, evaluator=name,
-                     step=step, step_bound=analyzer.step_bound, choice=f"measured by the {name}: {choice}")
+                     step=step, step_bound=analyzer.step_bound, choice=f"measured by the {name}: {choice}",
+                     feedforward_note=ff_note)
+
+
+# ---------------------------------------------------------------------------------------------
+# Frame-roll feedforward (boom_slope.control.feedforward_design), added to every design
+
+def _feedforward(plant: Plant):
+    from boom_slope.control.feedforward_design import FeedforwardError, design_feedforward
+
+    if plant.theta_phi is None:
+        return None, "the plant has no frame-roll model (theta_phi): feedback only"
+    try:
+        return design_feedforward(plant), ""
+    except (FeedforwardError, np.linalg.LinAlgError) as exc:
+        return None, f"no feedforward: {exc}"
+
+
+def feedforward_effect(analyzer: Analyzer, design: ControllerDesign) -> dict[str, Any]:
+    """What the design's feedforward does, in the linear model: the design step's roll to ground with
+    the feedback alone, the feedforward alone (its target clipped to the actuator's speed and stroke),
+    and both (the feedback acting on what the clipped feedforward leaves); the flat-field
+    transmissibility of the tractor's roll at 1 and 2 Hz without and with it; its peak speed."""
+    from boom_slope.control.feedforward_design import flat_field_transmissibility, slope_response
+
+    ff = design.feedforward
+    plant = analyzer.plant
+    sc = analyzer.scenario
+    if ff is None:
+        return {}
+    loop = closed_loop(design.controller(), analyzer.sampled)
+    fb = loop.simulate(sc.disturbance)[:, LOOP_ROLL]
+    alone, target = slope_response(plant, ff, sc.t, sc.slope)
+    both = loop.simulate(alone)[:, LOOP_ROLL]
+    passive = sc.disturbance
+
+    def figures(r):
+        return {"peak_deg": math.degrees(float(np.max(np.abs(r)))),
+                "rms_deg": math.degrees(float(np.sqrt(np.mean(np.square(r)))))}
+
+    w = 2 * math.pi * np.array([1.0, 2.0])
+    return {**ff.as_dict(),
+            "design_step": {"passive": figures(passive), "feedback": figures(fb), "feedforward_alone": figures(alone),
+                            "feedback_and_feedforward": figures(both)},
+            "flat_field_transmissibility_1hz_2hz": {
+                "without": flat_field_transmissibility(plant, None, w).tolist(),
+                "with": flat_field_transmissibility(plant, ff, w).tolist()},
+            "peak_speed_over_max": float(np.max(np.abs(np.diff(target)))) / (plant.period * plant.actuator.max_velocity)}

@@ -52,6 +52,11 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("design.increment_sos", NO_DESIGN,
               "increment filter K(z) = (1 - z^-1) D(z): error (rad) -> target increment per period, as "
               "second-order sections b0 b1 b2 a0 a1 a2 ...; [0.0] = none"),
+    ParamSpec("design.feedforward_sos", NO_DESIGN,
+              "frame-roll feedforward K_ff(z) = (1 - z^-1) F(z): frame roll (rad, frame IMU) -> target increment "
+              "per period, as second-order sections b0 b1 b2 a0 a1 a2 ...; [0.0] = none (feedback only)"),
+    ParamSpec("feedforward", True, "add the design's frame-roll feedforward when the roll estimate carries a "
+              "frame roll (false: feedback only)"),
     ParamSpec("plant.name", "", "the plant the design is for"),
     ParamSpec("plant.theta_u_num", NO_DESIGN, "boom roll / actuator position, numerator (descending powers of s)"),
     ParamSpec("plant.theta_u_den", [1.0], "boom roll / actuator position, denominator"),
@@ -74,7 +79,7 @@ def settings_from_values(values: Mapping[str, Any]) -> ControllerSettings:
         max_velocity=float(values["limits.max_velocity"]), sensitivity=float(values["sensitivity"]),
         deadband=float(values["deadband"]), manual_tilt=float(values["manual_tilt"]),
         setpoint_rate=float(values["setpoint_rate"]), estimate_timeout=float(values["estimate_timeout"]),
-        max_lead_time=float(values["max_lead_time"]),
+        max_lead_time=float(values["max_lead_time"]), feedforward=bool(values["feedforward"]),
     )
 
 
@@ -87,6 +92,15 @@ def filter_from_values(values: Mapping[str, Any]) -> IncrementFilter | None:
     if _is_none(sos) and len(sos) <= 1:
         return None
     name = str(values["design.name"]) or "unnamed design"
+    return IncrementFilter.from_flat(name, float(values["loop_rate"]), sos)
+
+
+def feedforward_from_values(values: Mapping[str, Any]) -> IncrementFilter | None:
+    """The design's frame-roll feedforward (None: the file has none)."""
+    sos = list(values["design.feedforward_sos"])
+    if _is_none(sos) and len(sos) <= 1:
+        return None
+    name = (str(values["design.name"]) or "unnamed design") + " feedforward"
     return IncrementFilter.from_flat(name, float(values["loop_rate"]), sos)
 
 
@@ -149,6 +163,12 @@ def validate_values(values: Mapping[str, Any]) -> str | None:
         filt = filter_from_values(values)
     except ValueError as exc:
         return f"parameter 'design.increment_sos': {exc}"
+    try:
+        ff = feedforward_from_values(values)
+    except ValueError as exc:
+        return f"parameter 'design.feedforward_sos': {exc}"
+    if ff is not None and filt is None:
+        return "parameter 'design.feedforward_sos' is set without a feedback design (design.increment_sos)"
     if filt is None:
         return None
     try:
@@ -196,6 +216,9 @@ def design_parameters(design, settings_overrides: Mapping[str, Any] | None = Non
         "design.kind": design.kind,
         "design.increment_sos": [float(c) for c in design.increment_filter().flat()],
     })
+    ff = getattr(design, "feedforward", None)
+    values["design.feedforward_sos"] = [float(c) for c in ff.increment_filter(design.name).flat()] \
+        if ff is not None else list(NO_DESIGN)
     values.update(settings_overrides or {})
     return values
 

@@ -6,7 +6,14 @@ from typing import Any
 
 import numpy as np
 
-from boom_slope.control.design import Analyzer, DesignSet, bounds, integral_gain, transmissibility
+from boom_slope.control.design import (
+    Analyzer,
+    DesignSet,
+    bounds,
+    feedforward_effect,
+    integral_gain,
+    transmissibility,
+)
 
 
 def _finite(x: float) -> float | str:
@@ -76,6 +83,7 @@ def report(ds: DesignSet) -> dict[str, Any]:
         "choice": ds.choice,
         "designs": {},
         "failures": ds.failures,
+        "feedforward_note": ds.feedforward_note,
         "measured": {k: v.metrics.as_dict() | _travel(v) for k, v in ds.measured.items()},
     }
     if plant.theta_phi is not None:
@@ -88,6 +96,8 @@ def report(ds: DesignSet) -> dict[str, Any]:
             "increment_sections": len(d.sections()), "analysis": result.analysis.as_dict(),
             "bounds": bounds(analyzer, result), "considered": result.considered, "refused": result.refused,
         }
+        if d.feedforward is not None:
+            entry["feedforward"] = feedforward_effect(analyzer, d)
         if d.continuous is not None:
             entry["continuous"] = d.continuous.as_dict()
             entry["prewarp_rad_s"] = d.prewarp
@@ -131,6 +141,18 @@ def summary(ds: DesignSet) -> str:
         more = next(v for k, v in b.items() if k.startswith("refused_at"))
         lines.append(f"  {kind} bound by {b['binding']} ({b['used'][b['binding']]:.2f} of its limit)"
                      + (f"; more gain refused: {more}" if more else ""))
+    for kind, entry in rep["designs"].items():
+        ff = entry.get("feedforward")
+        if ff:
+            st = ff["design_step"]
+            lines.append(f"  {kind} + frame-roll feedforward ({ff['bandwidth_hz']:.2f} Hz): design step peak roll to "
+                         f"ground {st['passive']['peak_deg']:.2f}° passive, {st['feedback']['peak_deg']:.2f}° feedback, "
+                         f"{st['feedback_and_feedforward']['peak_deg']:.2f}° with the feedforward (linear model); "
+                         "tractor roll at 1 Hz " + "{:.2f} -> {:.2f}".format(
+                             ff["flat_field_transmissibility_1hz_2hz"]["without"][0],
+                             ff["flat_field_transmissibility_1hz_2hz"]["with"][0]))
+    if rep.get("feedforward_note"):
+        lines.append(f"  feedforward: {rep['feedforward_note']}")
     trans = rep.get("transmissibility", {})
     if trans:
         lines.append("  tractor-roll transmissibility peak: " + ", ".join(

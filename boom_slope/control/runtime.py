@@ -17,7 +17,11 @@ increments to the actuator target. That form is what makes the limits and the tr
   position, the filter starts in the steady state of zero error and the setpoint starts at the
   measured roll and moves to its goal (0 in AUTO, the tilt in MANUAL) at setpoint_rate;
 - bumpless parameter changes: the sensitivity scales the increments, not the position; a new
-  filter starts in the steady state of the present error.
+  filter starts in the steady state of the present error;
+- the frame-roll feedforward (boom_slope.control.feedforward), when the design has one, the setting
+  allows it and the estimate carries a frame roll, adds its own increment to the feedback's before
+  the limits; without a frame roll the controller runs feedback-only, and switching between the two
+  is bumpless.
 
 `SlopeController.preview(t, estimate, actuator_position)` is the command the next period's step
 will give with this estimate, computed now and changing nothing: the node publishes it as soon as
@@ -186,6 +190,7 @@ class ControllerSettings:
     setpoint_rate: float = 0.1      # rad/s: how fast the setpoint moves to a new goal
     estimate_timeout: float = 0.25  # s: an older estimate puts the controller in HOLD
     max_lead_time: float = 0.5      # s: the target leads the actuator by at most max_velocity * this
+    feedforward: bool = True        # run the frame-roll feedforward when the design has one
 
     def __post_init__(self):
         checks = [
@@ -210,7 +215,11 @@ class ControllerSettings:
 class SlopeController:
     """Modes OFF, AUTO, MANUAL, HOLD; HOLD whenever the estimate is stale or invalid (see module doc)."""
 
-    def __init__(self, design: IncrementFilter | None, settings: ControllerSettings, mode: int = MODE_OFF):
+    def __init__(self, design: IncrementFilter | None, settings: ControllerSettings, mode: int = MODE_OFF,
+                 feedforward: IncrementFilter | None = None):
+        from boom_slope.control.feedforward import FrameRollFeedforward
+
+        self._feedforward = FrameRollFeedforward(feedforward)
         self._design = design
         self._filter = SosState(design) if design is not None else None
         self._settings = settings
@@ -232,6 +241,15 @@ class SlopeController:
     @property
     def design(self) -> IncrementFilter | None:
         return self._design
+
+    @property
+    def feedforward(self) -> IncrementFilter | None:
+        return self._feedforward.design
+
+    @property
+    def feedforward_active(self) -> bool:
+        """The last step added the frame-roll feedforward."""
+        return self._running and self._feedforward.live
 
     @property
     def settings(self) -> ControllerSettings:
@@ -275,6 +293,13 @@ class SlopeController:
         if self._filter is not None and self._running:
             self._filter.settle(self._error)
 
+    def update_feedforward(self, feedforward: IncrementFilter | None) -> None:
+        """Swap the frame-roll feedforward without a bump: the new one starts in the steady state of
+        the next frame roll (its increment then is 0)."""
+        from boom_slope.control.feedforward import FrameRollFeedforward
+
+        self._feedforward = FrameRollFeedforward(feedforward)
+
     # -- the loop -----------------------------------------------------------------------------
     def hold_reason(self, t: float, estimate: RollEstimate | None, actuator_position: float | None) -> str:
         if self._design is None:
@@ -306,11 +331,13 @@ class SlopeController:
             return None
         saved = (self._target, self._setpoint, self._error, self._last_t, self._mode, self._reason,
                  self.status, [list(section) for section in self._filter.state])
+        saved_ff = self._feedforward.snapshot()
         try:
             return self.step(t_next, estimate, actuator_position)
         finally:
             (self._target, self._setpoint, self._error, self._last_t, self._mode, self._reason,
              self.status, self._filter.state) = saved
+            self._feedforward.restore(saved_ff)
 
     def step(self, t: float, estimate: RollEstimate | None, actuator_position: float | None) -> ActuatorCommand:
         """One loop period at time t (s) with the newest estimate (None: none yet) and the actuator's
@@ -349,6 +376,8 @@ class SlopeController:
                 error -= math.copysign(s.deadband, error)
             self._error = error
             increment = self._gain * self._filter.step(error)
+            # the frame-roll feedforward (boom_slope.control.feedforward): not scaled by the sensitivity
+            increment += self._feedforward.increment(estimate.frame_roll, s.feedforward)
             limit = s.max_velocity * dt
             if abs(increment) > limit:
                 increment = math.copysign(limit, increment)
@@ -367,6 +396,7 @@ class SlopeController:
             command = ActuatorCommand(stamp, COMMAND_POSITION, target, velocity, s.max_velocity)
         else:
             self._running = False
+            self._feedforward.stop()
             self._mode = MODE_OFF if requested == MODE_OFF else MODE_HOLD
             self._target = actuator
             self._setpoint = 0.0 if requested != MODE_MANUAL else s.manual_tilt

@@ -18,7 +18,13 @@ from boom_slope_msgs.srv import SetMode
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from boom_slope.control.params import SPECS, filter_from_values, settings_from_values, validate_values
+from boom_slope.control.params import (
+    SPECS,
+    feedforward_from_values,
+    filter_from_values,
+    settings_from_values,
+    validate_values,
+)
 from boom_slope.control.runtime import (
     COMMAND_HOLD,
     MODE_AUTO,
@@ -68,8 +74,10 @@ class SlopeControllerNode(Node):
         self.params = ValidatedParameters(self, SPECS, validate=_validate, apply=self._apply)
         values = self.params.values()
         self._design_key = (list(values["design.increment_sos"]), values["design.name"])
+        self._feedforward_key = list(values["design.feedforward_sos"])
         self.core = SlopeController(filter_from_values(values), settings_from_values(values),
-                                    mode=MODES_BY_NAME[values["mode_on_start"]])
+                                    mode=MODES_BY_NAME[values["mode_on_start"]],
+                                    feedforward=feedforward_from_values(values))
         self._estimate: RollEstimate | None = None
         self._estimate_stamp = None           # the message's own stamp, echoed on the command
         self._actuator: float | None = None
@@ -87,7 +95,8 @@ class SlopeControllerNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------
     def _on_estimate(self, msg: BoomRoll) -> None:
-        self._estimate = RollEstimate(stamp_to_seconds(msg.header.stamp), float(msg.roll_to_ground), bool(msg.valid))
+        self._estimate = RollEstimate(stamp_to_seconds(msg.header.stamp), float(msg.roll_to_ground), bool(msg.valid),
+                                      frame_roll=float(msg.frame_roll), frame_roll_rate=float(msg.frame_roll_rate))
         self._estimate_stamp = msg.header.stamp
         if self.params["command_on_estimate"]:
             command = self.core.preview(now_seconds(self), self._estimate, self._actuator)
@@ -104,6 +113,9 @@ class SlopeControllerNode(Node):
         if design != self._design_key:
             self._design_key = design
             self.core.update_design(filter_from_values(values))
+        if list(values["design.feedforward_sos"]) != self._feedforward_key:
+            self._feedforward_key = list(values["design.feedforward_sos"])
+            self.core.update_feedforward(feedforward_from_values(values))
 
     def _on_set_mode(self, request, response):
         ok, message = self.core.request_mode(int(request.mode))

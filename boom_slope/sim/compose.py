@@ -388,14 +388,20 @@ class NamedController:
 def controller_from_values(values: dict[str, Any], name: str) -> NamedController:
     """The SlopeController the slope_controller node runs for these parameter values (its filter, its
     settings and limits, in AUTO): one reading of a design, for the node, a file and the simulator."""
-    from boom_slope.control.params import complete_values, filter_from_values, settings_from_values
+    from boom_slope.control.params import (
+        complete_values,
+        feedforward_from_values,
+        filter_from_values,
+        settings_from_values,
+    )
     from boom_slope.control.runtime import MODE_AUTO, SlopeController
 
     values = complete_values(values)
     design = filter_from_values(values)
     if design is None:
         raise ParameterError("controller", f"{name} holds no controller design (design.increment_sos)")
-    return NamedController(SlopeController(design, settings_from_values(values), mode=MODE_AUTO), name)
+    return NamedController(SlopeController(design, settings_from_values(values), mode=MODE_AUTO,
+                                           feedforward=feedforward_from_values(values)), name)
 
 
 def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
