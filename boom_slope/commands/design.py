@@ -166,6 +166,7 @@ def run(args: argparse.Namespace) -> int:
             f"slanted {math.degrees(abs(ds.step.amplitude)):.2f} deg step in the {ds.evaluator}: settles in "
             f"{ds.measured[chosen.kind].metrics.settling_time:.2f} s" + (f" ({ds.step_bound})" if ds.step_bound else ""),
             f"chosen: {ds.choice}",
+            *_robustness_header(rep, chosen.kind),
         ])
         args.output.parent.mkdir(parents=True, exist_ok=True)
         write_param_file(args.output, values, header=header)
@@ -180,3 +181,25 @@ def run(args: argparse.Namespace) -> int:
         for p in plots:
             print(f"  figure: {p}")
     return 0
+
+
+def _robustness_header(rep: dict, kind: str) -> list[str]:
+    entry = rep["designs"].get(kind, {})
+    lines = []
+    rob = entry.get("robustness")
+    if rob:
+        w, of = rob["worst"], rob["worst_of"]
+        lines.append(f"over the plant set (resonance +-15/30 %, damping x0.5/x2, delay +50 %) worst gain margin "
+                     f"{w['gain_margin_db']:.1f} dB ({of['gain_margin_db']}), phase margin "
+                     f"{w['phase_margin_deg']:.1f} deg ({of['phase_margin_deg']}), damping {w['min_damping']:.3f} "
+                     f"({of['min_damping']})")
+    sens = entry.get("supported_sensitivity")
+    if sens:
+        lines.append(f"supported sensitivity {sens['min']:g}..{sens['max']:g}"
+                     + ("" if not sens["refused"] else "; the node refuses the others: " + "; ".join(
+                         f"{k}: {v}" for k, v in list(sens["refused"].items())[:2])))
+    ff = entry.get("feedforward")
+    if ff:
+        lines.append(f"frame-roll feedforward {ff['bandwidth_hz']:.2f} Hz (design.feedforward_sos; parameter "
+                     "feedforward: false switches it off; without a frame IMU the controller runs feedback-only)")
+    return lines

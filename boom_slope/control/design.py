@@ -156,6 +156,17 @@ def passive_swing(plant: Plant, step: SlantedStep) -> float:
     return max(1.0, float(np.max(np.abs(theta - phi))))
 
 
+def passive_settling_time(plant: Plant, step: SlantedStep) -> float:
+    """The time the passive suspension's resonance takes to decay from the design step to its
+    tolerance, ln(|amplitude| / tolerance) / (ζ ω) of θ/u's slowest oscillatory pole pair (inf when it is
+    undamped): a controller that brings the boom to the ground slower than that does nothing useful."""
+    wp, zp = plant.resonance()
+    ratio = abs(step.amplitude) / step.tolerance
+    if ratio <= 1.0:
+        return 0.0
+    return math.log(ratio) / (zp * wp) if zp * wp > 0 else math.inf
+
+
 def step_actuator_change(plant: Plant, amplitude: float) -> float:
     """The actuator change (deviation from rest) that puts the boom parallel to a slope of `amplitude`
     on which the frame stands: θ/u(0) u = (1 - θ/φ(0)) amplitude."""
@@ -550,6 +561,49 @@ class DesignResult:
     analysis: LoopAnalysis
     considered: int
     refused: dict[str, int]
+    robustness: Any = None      # boom_slope.control.robustness.Robustness of the design
+
+
+def robust_refusal(analyzer: Analyzer, design: ControllerDesign) -> str | None:
+    """Why the design's loop fails a floor on one of the plant set's gated variants (None: it holds
+    them; boom_slope.control.robustness)."""
+    from boom_slope.control.robustness import check
+
+    o = analyzer.options
+    floor = (lambda q: o.damping_floor(q)) if o.min_damping_all is None else (lambda q: float(o.min_damping_all))
+    rob = check(design.controller(), analyzer.plant, o.min_gain_margin_db, o.min_phase_margin_deg, floor,
+                stop_at_refusal=True)
+    return None if rob.refusal is None else f"not robust: {rob.refusal}"
+
+
+BACKOFF_DB = (0.5, 1.0, 1.5, 2.0, 3.0, 4.5, 6.0)  # gain reductions tried to make a design robust
+
+
+def robust_backoff(analyzer: Analyzer, design: ControllerDesign, analysis: LoopAnalysis,
+                   envelope_amplitude: float | None):
+    """(design, analysis, None) when the design holds the floors over the plant set's gated variants;
+    else the design with its gain backed off by the least of BACKOFF_DB that makes it hold them and
+    still meets every requirement; else (design, analysis, why not)."""
+    reason = robust_refusal(analyzer, design)
+    if reason is None:
+        return design, analysis, None
+    for db in BACKOFF_DB:
+        softer = design.scaled(10 ** (-db / 20.0))
+        a = analyzer.analyse(softer)
+        if analyzer.refusal(a, envelope_amplitude) is not None:
+            continue
+        if robust_refusal(analyzer, softer) is None:
+            return replace(softer, parameters={**softer.parameters, "robust_backoff_db": db}), a, None
+    return design, analysis, reason
+
+
+def robustness(analyzer: Analyzer, design: ControllerDesign):
+    """The design's loop over the whole plant set (boom_slope.control.robustness.Robustness)."""
+    from boom_slope.control.robustness import check
+
+    o = analyzer.options
+    floor = (lambda q: o.damping_floor(q)) if o.min_damping_all is None else (lambda q: float(o.min_damping_all))
+    return check(design.controller(), analyzer.plant, o.min_gain_margin_db, o.min_phase_margin_deg, floor)
 
 
 def _tally(refused: dict[str, int], reason: str) -> None:
@@ -633,6 +687,8 @@ def design_paper_lead(plant: Plant, options: DesignOptions | None = None,
         if reason is None:
             analysis = analyzer.with_margins(design, analysis)
             reason = analyzer.refusal(analysis, env)
+        if reason is None:
+            design, analysis, reason = robust_backoff(analyzer, design, analysis, env)
         if reason is not None:
             _tally(refused, reason)
             continue
@@ -641,7 +697,7 @@ def design_paper_lead(plant: Plant, options: DesignOptions | None = None,
         raise DesignError(f"paper-style design for '{plant.name}': no placement meets the requirements "
                           f"({len(loci)} admissible root-locus points; refused: {refused})")
     best = min(accepted, key=lambda x: (x[1], -x[0]))
-    return DesignResult(best[2], best[3], len(loci), refused)
+    return DesignResult(best[2], best[3], len(loci), refused, robustness(analyzer, best[2]))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -800,6 +856,8 @@ def design_lqg(plant: Plant, options: DesignOptions | None = None, analyzer: Ana
             break
         full = analyzer.with_margins(design, cheap)
         reason = analyzer.refusal(full, options.small_signal_amplitude)
+        if reason is None:
+            design, full, reason = robust_backoff(analyzer, design, full, options.small_signal_amplitude)
         if reason is not None:
             _tally(refused, reason)
             continue
@@ -810,7 +868,7 @@ def design_lqg(plant: Plant, options: DesignOptions | None = None, analyzer: Ana
         raise DesignError(f"LQG design for '{plant.name}': no weights meet the requirements "
                           f"(considered {considered}; refused: {refused})")
     best = min(finalists, key=lambda x: (x[0], x[1]))
-    return DesignResult(best[2], best[3], considered, refused)
+    return DesignResult(best[2], best[3], considered, refused, robustness(analyzer, best[2]))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1005,6 +1063,17 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
         evaluator = LinearPlantEvaluator()
         name = evaluator.name
         measured = _measure(plant, results, evaluator, step, analyzer.horizon, measure_passive)
+    # a design that does nothing useful is a refusal: settling the design step slower than the passive
+    # suspension's own resonance decays
+    passive_settling = passive_settling_time(plant, step)
+    for kind in list(results):
+        settling = measured[kind].metrics.settling_time
+        if math.isfinite(passive_settling) and not settling <= passive_settling:
+            failures[kind] = (f"{kind} design for '{plant.name}' does nothing useful: it settles the design step in "
+                              f"{settling:.1f} s, slower than the passive suspension's resonance decays ({passive_settling:.1f} s)")
+            del results[kind]
+    if not results:
+        raise DesignError("; ".join(failures.values()))
     scores = {kind: score(r, measured[kind], step.tolerance) for kind, r in results.items()}
     default = min(results, key=lambda kind: scores[kind].key())
     choice = "; ".join(f"{kind}: {scores[kind].describe()}" for kind in results) + note

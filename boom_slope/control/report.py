@@ -98,6 +98,9 @@ def report(ds: DesignSet) -> dict[str, Any]:
         }
         if d.feedforward is not None:
             entry["feedforward"] = feedforward_effect(analyzer, d)
+        if result.robustness is not None:
+            entry["robustness"] = result.robustness.as_dict()
+        entry["supported_sensitivity"] = supported_range(d)
         if d.continuous is not None:
             entry["continuous"] = d.continuous.as_dict()
             entry["prewarp_rad_s"] = d.prewarp
@@ -106,6 +109,17 @@ def report(ds: DesignSet) -> dict[str, Any]:
             out["transmissibility"][kind] = _transmissibility_summary(ds, d)
             out["shaker_transmissibility"][kind] = _transmissibility_summary(ds, d, ground_follows_frame=True)
     return _clean(out)
+
+
+def supported_range(design) -> dict[str, Any]:
+    """The operator sensitivities (1..10) the node accepts with this design at its default floors."""
+    from boom_slope.control.params import SPECS
+    from boom_slope.control.robustness import supported_sensitivity
+
+    floors = {s.name: s.default for s in SPECS if s.name in ("min_gain_margin_db", "min_phase_margin_deg")}
+    lo, hi, refused = supported_sensitivity(design.increment_filter(), design.plant, floors["min_gain_margin_db"],
+                                            floors["min_phase_margin_deg"])
+    return {"min": lo, "max": hi, "refused": {f"{k:g}": v for k, v in refused.items()}}
 
 
 def _travel(response) -> dict[str, float]:
@@ -151,6 +165,18 @@ def summary(ds: DesignSet) -> str:
                          "tractor roll at 1 Hz " + "{:.2f} -> {:.2f}".format(
                              ff["flat_field_transmissibility_1hz_2hz"]["without"][0],
                              ff["flat_field_transmissibility_1hz_2hz"]["with"][0]))
+    for kind, entry in rep["designs"].items():
+        rob = entry.get("robustness")
+        if rob:
+            w = rob["worst"]
+            of = rob["worst_of"]
+            lines.append(f"  {kind} over the plant set (resonance ±15/30 %, damping x0.5/x2, delay +50 %): worst "
+                         f"GM {_fmt(w['gain_margin_db'], '.1f', ' dB')} ({of['gain_margin_db']}), PM "
+                         f"{_fmt(w['phase_margin_deg'], '.0f', '°')} ({of['phase_margin_deg']}), damping "
+                         f"{_fmt(w['min_damping'], '.3f')} ({of['min_damping']})")
+        sens = entry.get("supported_sensitivity")
+        if sens:
+            lines.append(f"  {kind} supported sensitivity {sens['min']:g}..{sens['max']:g}")
     if rep.get("feedforward_note"):
         lines.append(f"  feedforward: {rep['feedforward_note']}")
     trans = rep.get("transmissibility", {})

@@ -26,14 +26,17 @@ from boom_slope.control.runtime import ControllerSettings, IncrementFilter
 SCENARIOS = ("slanted_step", "hill_drive", "turn_on_slope", "two_plate_bench", "shaker_sweep")
 
 
-def controller_values(plant, design: IncrementFilter, settings: ControllerSettings | None = None) -> dict[str, Any]:
-    """The slope_controller parameters for an increment filter on a plant (what `boom-slope design`
-    writes for it), with `settings` (in the actuator's own coordinate) replacing the defaults."""
-    from boom_slope.control.params import plant_values
+def controller_values(plant, design: IncrementFilter, settings: ControllerSettings | None = None,
+                      feedforward: IncrementFilter | None = None) -> dict[str, Any]:
+    """The slope_controller parameters for an increment filter (and a frame-roll feedforward) on a
+    plant (what `boom-slope design` writes for it), with `settings` (in the actuator's own coordinate)
+    replacing the defaults."""
+    from boom_slope.control.params import NO_DESIGN, plant_values
 
     values = plant_values(plant)
     values.update({"loop_rate": float(design.loop_rate), "design.name": design.name,
-                   "design.increment_sos": design.flat()})
+                   "design.increment_sos": design.flat(),
+                   "design.feedforward_sos": feedforward.flat() if feedforward is not None else list(NO_DESIGN)})
     if settings is not None:
         values.update({"limits.position_min": settings.position_min, "limits.position_max": settings.position_max,
                        "limits.max_velocity": settings.max_velocity, "sensitivity": settings.sensitivity,
@@ -78,8 +81,10 @@ class SimulatorEvaluator:
         return LoopTiming.from_mapping({**fields, "controller_rate": float(loop_rate)}, "timing")
 
     def run(self, scenario, plant, design: IncrementFilter | None, settings: ControllerSettings | None = None,
-            variant: str | None = None, seed: int | None = None):
-        """One run of a scenario: the design as the node would run it (None: passive, or `variant`)."""
+            variant: str | None = None, seed: int | None = None, feedforward: IncrementFilter | None = None,
+            estimator=None):
+        """One run of a scenario: the design (and its feedforward) as the node would run it (None:
+        passive, or `variant`); `estimator` replaces the composed one."""
         from boom_slope.sim.compose import controller_from_values, run_variant
 
         seed = self.seed if seed is None else seed
@@ -87,10 +92,11 @@ class SimulatorEvaluator:
             return run_variant(scenario, self.machine, variant or "passive", seed=seed)
         if abs(design.loop_rate - plant.loop_rate) > 1e-9:
             raise ValueError(f"design runs at {design.loop_rate} Hz, the plant's loop at {plant.loop_rate} Hz")
-        controller = controller_from_values(controller_values(plant, design, settings),
+        controller = controller_from_values(controller_values(plant, design, settings, feedforward),
                                             f"boom_slope.control '{design.name}'")
         return run_variant(scenario, self.machine, "controller", seed=seed,
-                           timing=self.timing(scenario, design.loop_rate), controller=controller)
+                           timing=self.timing(scenario, design.loop_rate), controller=controller,
+                           estimator=estimator)
 
     def slanted_step(self, plant, design: IncrementFilter | None, settings: ControllerSettings | None,
                      scenario: SlantedStep, horizon: float, *, dampers: bool = False) -> StepResponse:

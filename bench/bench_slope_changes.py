@@ -1,0 +1,199 @@
+"""Slope changes: what the controller does where it matters (issue 14 item 6).
+
+Every preset on hill_drive and turn_on_slope (the scenarios' own seeds), in the in-process simulator:
+- `passive`: the suspension alone;
+- `feedback`: today's feedback-only design (`boom-slope design PRESET` without its feedforward; what
+  runs without a frame IMU);
+- `new`: the same design with its frame-roll feedforward.
+Figures: the peak and RMS roll to ground over the run (after the warm-up), as ratios to the passive
+boom's in the same run. Goals: peak <= 0.5x passive, RMS <= 0.35x passive.
+
+The clean ramp: the slanted step (frame and field together) of 8 degrees in 3 s, RMS roll to ground
+over 20 s, against the bound a quadratic program over the linearised plant gives with the loop's delay
+and the actuator's speed (boom_slope.control.bound, computed in this run). Goal: within 10x of it.
+
+Then each preset's robustness table (the chosen design's worst gain margin, phase margin and damping
+over the plant set: resonance +-15 % and +-30 %, damping x0.5 and x2, delay +50 %), its supported
+sensitivity range, and how long the design took (goal <= 30 s; the machine's load disturbs this).
+
+The frame roll. Until the in-process loop carries a simulated frame IMU (the `sensing` work), the
+roll estimate has no frame roll and the feedforward does nothing. `--frame-imu ideal` (default when
+the estimate has none) gives the controller the simulated frame's true roll, `--imu-delay` late, no
+noise: the feedforward's effect with a good frame IMU, said in the output (`frame_roll_source`).
+
+    python bench/bench_slope_changes.py [--presets lab_cable inuma_sprayer] [--scenarios hill_drive]
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+
+SCENARIOS = ("hill_drive", "turn_on_slope")
+PEAK_GOAL = 0.5
+RMS_GOAL = 0.35
+QP_GOAL = 10.0
+RAMP = (math.radians(8.0), 3.0)
+RAMP_WINDOW = 20.0
+
+
+class TrueFrameRoll:
+    """A roll estimator whose estimates also carry the simulated frame's true roll, `delay` late (an
+    ideal frame IMU): the frame's motion is open-loop, so it is read from the run's own signals."""
+
+    def __init__(self, inner, ol, delay: float):
+        self.inner = inner
+        self.name = f"{getattr(inner, 'name', type(inner).__name__)} + true frame roll"
+        self._t = np.arange(len(ol.half["frame_roll"])) * (0.5 * ol.h)
+        self._roll = np.asarray(ol.half["frame_roll"], float)
+        self._rate = np.asarray(ol.half["frame_roll_rate"], float)
+        self.delay = delay
+        self.update = inner.update
+
+    def estimate(self, t: float):
+        e = self.inner.estimate(t)
+        if e is None:
+            return None
+        tt = max(t - self.delay, 0.0)
+        return replace(e, frame_roll=float(np.interp(tt, self._t, self._roll)),
+                       frame_roll_rate=float(np.interp(tt, self._t, self._rate)))
+
+
+def estimator_for(evaluator, scenario, design, seed, mode: str, delay: float):
+    """(estimator or None, frame_roll_source) for a run of `scenario`."""
+    from boom_slope.sim import signals as sig
+    from boom_slope.sim.compose import make_estimator, make_sensors, open_loop
+
+    machine = evaluator.machine
+    sensors = make_sensors(machine, scenario)
+    estimator = make_estimator(machine, sensors)
+    timing = evaluator.timing(scenario, design.loop_rate)
+    seed = scenario.seed if seed is None else seed
+    ol = open_loop(scenario, machine, sensors, timing.h, sig.random_streams(seed))
+    if mode == "none":
+        return None, "none"
+    if mode == "ideal":
+        machine.reset()
+        return TrueFrameRoll(estimator, ol, delay), f"ideal frame IMU ({delay * 1e3:.0f} ms late, no noise)"
+    return None, "the roll estimator's"
+
+
+def estimate_has_frame_roll(evaluator, scenario) -> bool:
+    """Does the composed estimator fill frame_roll in this run's loop (the simulated frame IMU)?"""
+    result = evaluator.run(scenario.with_(duration=2.0), None, None, variant="passive")
+    series = result.series
+    return "estimate_frame_roll" in series and bool(np.any(np.isfinite(series["estimate_frame_roll"])))
+
+
+def ramp_rms(result, window: float) -> float:
+    s = result.series
+    keep = s["t"] <= window
+    return float(np.sqrt(np.mean(np.square(s["roll_to_ground"][keep]))))
+
+
+def main(argv=None) -> int:
+    from boom_slope.config import list_presets
+    from boom_slope.control.bound import passive_disturbance, qp_bound
+    from boom_slope.control.design import DesignError, DesignOptions
+    from boom_slope.control.evaluate import SlantedStep
+    from boom_slope.control.report import supported_range
+    from boom_slope.control.simulated import SimulatorEvaluator, design_machine
+    from boom_slope.sim.compose import design_plant, load_machine
+    from boom_slope.sim.scenario import load_scenario
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--presets", nargs="*", default=None, help="default: every preset")
+    parser.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
+    parser.add_argument("--frame-imu", choices=("auto", "ideal", "estimator"), default="auto",
+                        help="where the frame roll comes from (auto: the estimator's when it has one, else ideal)")
+    parser.add_argument("--imu-delay", type=float, default=0.01, help="ideal frame IMU's delay, s")
+    args = parser.parse_args(argv)
+    presets = args.presets or list_presets()
+    goals = {"peak": [], "rms": [], "qp": []}
+    for preset in presets:
+        machine = load_machine(preset)
+        plant = design_plant(machine)
+        t0 = time.perf_counter()
+        try:
+            ds = design_machine(machine, plant, DesignOptions())
+        except (DesignError, ArithmeticError, ValueError) as exc:
+            print(f"{preset}.design: refused: {exc}")
+            continue
+        design_time = time.perf_counter() - t0
+        chosen = ds.design()
+        fb = chosen.increment_filter()
+        ff = chosen.feedforward.increment_filter(chosen.name) if chosen.feedforward is not None else None
+        print(f"{preset}.design_time_s: {design_time:.1f}")
+        print(f"{preset}.design_time_goal_30s: {'met' if design_time <= 30.0 else 'missed'}")
+        print(f"{preset}.design: {chosen.kind} '{chosen.name}'" + (f", feedforward {chosen.feedforward.bandwidth / (2 * math.pi):.3f} Hz"
+                                                                   if ff is not None else ", no feedforward"))
+        rob = ds.results[chosen.kind].robustness
+        if rob is not None:
+            for key, value in rob.worst.items():
+                print(f"{preset}.robust_worst_{key}: {value:.3f} ({rob.worst_of[key]})")
+        sens = supported_range(chosen)
+        print(f"{preset}.supported_sensitivity: {sens['min']:g}..{sens['max']:g}")
+        evaluator = SimulatorEvaluator(machine)
+        for name in args.scenarios:
+            sc = load_scenario(name)
+            mode = args.frame_imu
+            if mode == "auto":
+                mode = "estimator" if estimate_has_frame_roll(evaluator, sc) else "ideal"
+            estimator, source = estimator_for(evaluator, sc, fb, None, mode, args.imu_delay)
+            runs = {
+                "passive": evaluator.run(sc, plant, None, variant="passive"),
+                "feedback": evaluator.run(sc, plant, fb),
+                "new": evaluator.run(sc, plant, fb, feedforward=ff, estimator=estimator),
+            }
+            m = {k: r.metrics() for k, r in runs.items()}
+            p_peak, p_rms = m["passive"]["roll_to_ground_max"], m["passive"]["roll_to_ground_rms"]
+            print(f"{preset}.{name}.frame_roll_source: {source}")
+            for variant in ("passive", "feedback", "new"):
+                print(f"{preset}.{name}.{variant}_peak_deg: {math.degrees(m[variant]['roll_to_ground_max']):.3f}")
+                print(f"{preset}.{name}.{variant}_rms_deg: {math.degrees(m[variant]['roll_to_ground_rms']):.3f}")
+            for variant in ("feedback", "new"):
+                peak = m[variant]["roll_to_ground_max"] / p_peak
+                rms = m[variant]["roll_to_ground_rms"] / p_rms
+                print(f"{preset}.{name}.{variant}_peak_over_passive: {peak:.3f}")
+                print(f"{preset}.{name}.{variant}_rms_over_passive: {rms:.3f}")
+            peak = m["new"]["roll_to_ground_max"] / p_peak
+            rms = m["new"]["roll_to_ground_rms"] / p_rms
+            goals["peak"].append(peak <= PEAK_GOAL)
+            goals["rms"].append(rms <= RMS_GOAL)
+            print(f"{preset}.{name}.peak_goal_{PEAK_GOAL:g}x: {'met' if peak <= PEAK_GOAL else 'missed'}")
+            print(f"{preset}.{name}.rms_goal_{RMS_GOAL:g}x: {'met' if rms <= RMS_GOAL else 'missed'}")
+        # the clean ramp against the QP bound
+        step = SlantedStep(amplitude=RAMP[0], ramp_time=RAMP[1])
+        sc = evaluator.scenario(step, RAMP_WINDOW + 5.0)
+        mode = args.frame_imu
+        if mode == "auto":
+            mode = "estimator" if estimate_has_frame_roll(evaluator, sc) else "ideal"
+        estimator, source = estimator_for(evaluator, sc, fb, None, mode, args.imu_delay)
+        ramp = {"passive": evaluator.run(sc, plant, None, variant="passive"),
+                "feedback": evaluator.run(sc, plant, fb),
+                "new": evaluator.run(sc, plant, fb, feedforward=ff, estimator=estimator)}
+        t = np.arange(0.0, RAMP_WINDOW, plant.period)
+        bound = qp_bound(plant, t, passive_disturbance(plant, t, step.angle(t)))
+        print(f"{preset}.ramp_8deg_3s.frame_roll_source: {source}")
+        print(f"{preset}.ramp_8deg_3s.qp_bound_rms_deg: {math.degrees(bound.rms):.4f}")
+        print(f"{preset}.ramp_8deg_3s.qp_bound_stroke_ratio: {bound.stroke_ratio:.2f}")
+        for variant, r in ramp.items():
+            print(f"{preset}.ramp_8deg_3s.{variant}_rms_deg: {math.degrees(ramp_rms(r, RAMP_WINDOW)):.4f}")
+        for variant in ("feedback", "new"):
+            ratio = ramp_rms(ramp[variant], RAMP_WINDOW) / bound.rms if bound.rms > 0 else math.inf
+            print(f"{preset}.ramp_8deg_3s.{variant}_over_qp: {ratio:.1f}")
+        ratio = ramp_rms(ramp["new"], RAMP_WINDOW) / bound.rms if bound.rms > 0 else math.inf
+        goals["qp"].append(ratio <= QP_GOAL)
+        print(f"{preset}.ramp_8deg_3s.qp_goal_{QP_GOAL:g}x: {'met' if ratio <= QP_GOAL else 'missed'}")
+        sys.stdout.flush()
+    for key, results in goals.items():
+        print(f"goals_{key}_met: {sum(results)}/{len(results)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,81 @@
+"""What the actuator could do at best: a quadratic program over the linearised plant.
+
+Given the roll to ground the passive boom would have, d(t) (the actuator held), the best any
+controller could do with this actuator is the target u(t) that minimises Σ r_k², r = d + G u, where G
+is the actuated path θ/u · servo sampled with a zero-order hold, subject to
+- the actuator's speed: |u_k - u_(k-1)| <= max_velocity · T,
+- the loop's delay: u stays at rest until `delay` after the disturbance starts (no controller
+  can answer a slope change it has not measured yet),
+- the stroke is checked afterwards (`stroke_ratio`; not a constraint: the slopes asked are inside it).
+With the increments w as the variables, u = cumsum(w) and G u = S w with S the Toeplitz matrix of the
+sampled step response, a bounded least-squares problem (scipy.optimize.lsq_linear). The force-speed
+line is not modelled, so this is a bound: no controller on this linear plant does better.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg, optimize, signal
+
+from boom_slope.control.plant import Plant
+
+
+@dataclass(frozen=True)
+class Bound:
+    t: np.ndarray
+    roll_to_ground: np.ndarray   # rad, the optimum
+    target: np.ndarray           # actuator target (deviation from rest)
+    rms: float                   # rad over the window
+    peak: float                  # rad
+    stroke_ratio: float          # peak |target| / the stroke's end on that side
+    converged: bool
+
+
+def step_response(plant: Plant, period: float, n: int) -> np.ndarray:
+    """The ZOH-sampled unit step response of θ/u · servo, n samples (s_0 = D)."""
+    tf = plant.actuated()
+    a, b, c, d = signal.tf2ss(np.asarray(tf.num, float), np.asarray(tf.den, float))
+    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), period, method="zoh")
+    x = np.zeros((ad.shape[0], 1))
+    out = np.empty(n)
+    for k in range(n):
+        out[k] = float((cd @ x + dd)[0, 0])
+        x = ad @ x + bd
+    return out
+
+
+def qp_bound(plant: Plant, t: np.ndarray, disturbance: np.ndarray, delay: float | None = None,
+             period: float = 0.1) -> Bound:
+    """The bound for a disturbance d(t) (roll to ground with the actuator held, rad, starting at rest
+    at t[0]), resampled at `period`; `delay` (s) default: the plant's loop delay."""
+    delay = plant.delay if delay is None else float(delay)
+    grid = np.arange(t[0], t[-1] + 0.5 * period, period)
+    d = np.interp(grid, t, disturbance)
+    n = len(grid)
+    s = step_response(plant, period, n)
+    S = linalg.toeplitz(s, np.zeros(n))
+    limit = plant.actuator.max_velocity * period
+    # the disturbance's start: the first sample it leaves rest by 1e-6 of its peak
+    moving = np.flatnonzero(np.abs(d - d[0]) > 1e-6 * max(np.max(np.abs(d - d[0])), 1e-12))
+    start = int(moving[0]) if moving.size else 0
+    free = np.arange(n) >= start + math.ceil(delay / period - 1e-9)
+    lo = np.where(free, -limit, -1e-15)
+    hi = np.where(free, limit, 1e-15)
+    res = optimize.lsq_linear(S, -d, bounds=(lo, hi), method="trf", lsmr_tol="auto", max_iter=500)
+    w = res.x
+    u = np.cumsum(w)
+    r = d + S @ w
+    act = plant.actuator
+    stroke = max(float(np.max(u)) / act.position_max if act.position_max > 0 else 0.0,
+                 float(np.min(u)) / act.position_min if act.position_min < 0 else 0.0)
+    return Bound(grid, r, u, float(np.sqrt(np.mean(r ** 2))), float(np.max(np.abs(r))), stroke,
+                 bool(res.success))
+
+
+def passive_disturbance(plant: Plant, t: np.ndarray, slope: np.ndarray) -> np.ndarray:
+    """(θ/φ - 1) φ: the passive boom's roll to ground when the frame stands on the slope φ(t)."""
+    from boom_slope.control.evaluate import _lsim
+
+    return _lsim(plant.theta_phi, t, slope) - slope
