@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -33,6 +34,8 @@ class Variant:
     delay_scale: float = 1.0
     gate: bool = False
 
+
+MARGIN_POINTS = 800  # frequency grid of the variants' margins (crossings refined): 150 a decade
 
 PLANT_SET = (
     Variant("resonance -15%", resonance_scale=0.85, gate=True),
@@ -107,15 +110,22 @@ class LoopFigures:
                 "min_damping": self.min_damping}
 
 
-def loop_figures(controller, plant: Plant) -> LoopFigures:
-    sampled = sample_plant(plant)
+@lru_cache(maxsize=64)
+def _sampled(plant: Plant, v: Variant):
+    """The variant plant and its sampled loop: the same for every candidate of one design."""
+    q = variant_plant(plant, v)
+    return q, sample_plant(q)
+
+
+def loop_figures(controller, plant: Plant, sampled=None) -> LoopFigures:
+    sampled = sampled if sampled is not None else sample_plant(plant)
     pz = closed_loop(controller, sampled).poles()
     pz = pz[np.abs(pz) > 1e-7]
     stable = bool(np.all(np.abs(pz) < 1.0 - 1e-12))
     if not stable:
         return LoopFigures(False, -math.inf, math.inf, -math.inf, -math.inf)
     zeta = damping(z_to_s(pz, plant.period))
-    m = margins(controller, sampled)
+    m = margins(controller, sampled, points=MARGIN_POINTS)
     return LoopFigures(True, m.gain_margin_db, m.gain_margin_low_db, m.phase_margin_deg,
                        float(np.min(zeta)) if zeta.size else 1.0)
 
@@ -146,8 +156,8 @@ def check(controller, plant: Plant, min_gain_margin_db: float, min_phase_margin_
     for v in ordered:
         if stop_at_refusal and refusal is not None:
             break
-        q = variant_plant(plant, v)
-        f = loop_figures(controller, q)
+        q, sampled = _sampled(plant, v)
+        f = loop_figures(controller, q, sampled)
         figures[v.name] = f
         damping_floor = floor_of(q)
         if refusal is None and v.gate:
