@@ -22,6 +22,7 @@ from boom_slope.config import ConfigError
 from boom_slope.control.params import (
     SPEC_NAMES,
     SPECS,
+    feedforward_from_values,
     filter_from_values,
     settings_from_values,
     validate_values,
@@ -104,8 +105,10 @@ class SlopeControllerNode(Node):
             self.get_logger().info(f"design '{values['design.name']}' ({values['design.kind']}) for preset "
                                    f"{self.get_parameter('preset').value} (design.from_preset)")
         self._design_key = (list(values["design.increment_sos"]), values["design.name"])
+        self._feedforward_key = list(values["design.feedforward_sos"])
         self.core = SlopeController(filter_from_values(values), settings_from_values(values),
-                                    mode=MODES_BY_NAME[values["mode_on_start"]])
+                                    mode=MODES_BY_NAME[values["mode_on_start"]],
+                                    feedforward=feedforward_from_values(values))
         self._estimate: RollEstimate | None = None
         self._estimate_stamp = None           # the message's own stamp, echoed on the command
         self._actuator: float | None = None
@@ -140,6 +143,9 @@ class SlopeControllerNode(Node):
         if design != self._design_key:
             self._design_key = design
             self.core.update_design(filter_from_values(values))
+        if list(values["design.feedforward_sos"]) != self._feedforward_key:
+            self._feedforward_key = list(values["design.feedforward_sos"])
+            self.core.update_feedforward(feedforward_from_values(values))
 
     def _on_set_mode(self, request, response):
         ok, message = self.core.request_mode(int(request.mode))
