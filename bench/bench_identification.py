@@ -32,7 +32,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from boom_slope.identification import FrequencyResponse, fisher_covariance, fit_rational
-from boom_slope.identification.rational import modal_values
+from boom_slope.identification.rational import leading_normalised_modal_values, modal_values
 from boom_slope.identification.synthetic import frequency_response, noisy_frf, second_order
 
 FN, ZETA = 0.3, 0.05
@@ -66,6 +66,9 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--e2e-runs", type=int, default=6, help="seeds of the in-simulator experiment (0: skip)")
     parser.add_argument("--graph", action="store_true", help="also run the experiment through the node graph")
+    parser.add_argument("--sweep-runs", type=int, default=300, help="Monte Carlo runs of the swept-sine and "
+                        "unknown-delay cases (0: skip)")
+    parser.add_argument("--scan-runs", type=int, default=40, help="runs of the order scan in each of those cases")
     args = parser.parse_args()
     if args.runs < 300:
         print("the goals are judged on at least 300 runs", file=sys.stderr)
@@ -109,7 +112,7 @@ def main() -> int:
                     scipy_better += 1  # would mean our LM stopped short of the optimum
                 else:
                     fn_scipy, _ = fn_zeta(np.r_[1.0, theta[3:]])
-                    scipy_diff = max(scipy_diff, abs(fn_scipy - fits["ml"].natural_frequency_hz) / FN)
+                    scipy_diff = max(scipy_diff, abs(fn_scipy - fn_zeta(fits["ml"].den)[0]) / FN)
         print(f"crb_fn_std_hz.{tag}: {crb.frequency_std_hz:.4e}")
         print(f"crb_zeta_std.{tag}: {crb.damping_std:.4e}")
         rmse = {}
@@ -152,9 +155,127 @@ def main() -> int:
                 print(f"{name}: {'met' if met else 'missed'}")
                 if not met:
                     missed.append(name)
+    if args.sweep_runs > 0:
+        missed += sweep_cases(args.sweep_runs, args.scan_runs, args.seed)
     if args.e2e_runs > 0:
         missed += end_to_end(args.e2e_runs, args.graph)
     return 1 if missed else 0
+
+
+# -- swept sine and unknown delay (issue 18) ----------------------------------------------------
+#
+# A lightly damped arm like the issue's: resonance 2 Hz with ζ = 0.05, anti-resonance 3 Hz with
+# ζ = 0.03, DC gain 1; one logarithmic sweep 0.5 → 10 Hz over a 4 s record at 500 Hz (0.25 Hz
+# lines: the resonance's half-power band is 0.2 Hz, under one line), output noise 2 % of the
+# response's RMS, white. Estimator: the LPM (noise variance) and the ML fit on the DFT lines with a
+# transient term. The Cramér–Rao bound is that of the same fit with the true noise variance.
+
+SW_FS, SW_T, SW_F0, SW_F1 = 500.0, 4.0, 0.5, 10.0
+SW_FN, SW_ZETA, SW_ZN, SW_ZZETA = 2.0, 0.05, 3.0, 0.03
+SW_DEN = second_order(SW_FN, SW_ZETA)
+SW_NUM = (SW_FN / SW_ZN) ** 2 * second_order(SW_ZN, SW_ZZETA)
+SW_BAND = (0.6, 9.0)
+SW_NOISE = 0.02
+SW_DELAY = 0.0044  # s, the issue's unmodelled delay (2.2 samples)
+
+
+def _sweep_record(delay: float):
+    from scipy import signal
+
+    t = np.arange(round(SW_T * SW_FS)) / SW_FS
+
+    def sweep(tt):
+        return 0.01 * signal.chirp(np.maximum(tt, 0.0), SW_F0, SW_T, SW_F1, method="logarithmic", phi=-90) * (tt >= 0)
+
+    # the plant driven by the continuous sweep, delayed; sampled at the record's instants
+    _, y0, _ = signal.lsim(signal.lti(SW_NUM, SW_DEN), sweep(t - delay), t)
+    return t, sweep(t), np.asarray(y0)
+
+
+def _sweep_crb(u, y0, sigma, delay_free: bool, delay: float):
+    from boom_slope.identification.lpm import Experiment, local_polynomial
+
+    est = local_polynomial(u, y0, SW_FS, frequency_range=SW_BAND)
+    e = est.experiment
+    true = Experiment(e.frequency_hz, e.input_spectrum, e.output_spectrum,
+                      np.full(e.lines, 4 * sigma ** 2 / u.size), np.zeros(e.lines), np.zeros(e.lines, complex), None)
+    frf = FrequencyResponse(e.frequency_hz, est.response, np.full(e.lines, 1.0), method="LPM", experiments=(true,))
+    cov = fisher_covariance(SW_NUM, SW_DEN, frf, delay=delay, delay_free=delay_free)
+    crb = modal_values(SW_DEN, cov, [4, 3])
+    anti = leading_normalised_modal_values(SW_NUM, cov[:3, :3])
+    return crb, anti, (math.sqrt(cov[-1, -1]) if delay_free else None)
+
+
+def sweep_cases(runs: int, scan_runs: int, seed: int) -> list[str]:
+    from boom_slope.identification.lpm import local_polynomial_frf
+    from boom_slope.identification.order import scan_orders
+
+    missed = []
+    print(f"sweep.runs: {runs}")
+    print(f"sweep.scan_runs: {scan_runs}")
+    for case, delay in (("sweep", 0.0), ("delay", SW_DELAY)):
+        t, u, y0 = _sweep_record(delay)
+        sigma = SW_NOISE * float(np.std(y0))
+        crb, crb_anti, crb_delay = _sweep_crb(u, y0, sigma, delay > 0, delay)
+        rng = np.random.default_rng([seed, 18, round(delay * 1e4)])
+        est, stated, anti, delays, costs, seconds = [], [], [], [], [], 0.0
+        for _ in range(runs):
+            y = y0 + sigma * rng.standard_normal(t.size)
+            t0 = time.perf_counter()
+            frf = local_polynomial_frf([(u, y)], SW_FS, frequency_range=SW_BAND)
+            fit = fit_rational(frf, (2, 2), delay=None if delay > 0 else 0.0)
+            seconds += time.perf_counter() - t0
+            pole = modal_values(fit.den, fit.covariance, [4, 3])
+            zero = leading_normalised_modal_values(fit.num, fit.covariance[:3, :3])
+            est.append((pole.frequency_hz, pole.damping_ratio))
+            stated.append((pole.frequency_std_hz, pole.damping_std))
+            anti.append(zero.damping_ratio)
+            delays.append(fit.delay_s)
+            costs.append(fit.cost_ratio)
+        est, stated, anti, delays = np.array(est), np.array(stated), np.array(anti), np.array(delays)
+        fn_rmse = math.sqrt(np.mean((est[:, 0] - SW_FN) ** 2))
+        z_rmse = math.sqrt(np.mean((est[:, 1] - SW_ZETA) ** 2))
+        anti_rel = math.sqrt(np.mean(((anti - SW_ZZETA) / SW_ZZETA) ** 2))
+        print(f"{case}.crb_fn_std_hz: {crb.frequency_std_hz:.4e}")
+        print(f"{case}.crb_zeta_std: {crb.damping_std:.4e}")
+        print(f"{case}.crb_zero_zeta_std: {crb_anti.damping_std:.4e}")
+        print(f"{case}.fn_rmse_hz: {fn_rmse:.4e}")
+        print(f"{case}.zeta_rmse: {z_rmse:.4e}")
+        print(f"{case}.fn_rmse_over_crb: {fn_rmse / crb.frequency_std_hz:.3f}")
+        print(f"{case}.zeta_rmse_over_crb: {z_rmse / crb.damping_std:.3f}")
+        print(f"{case}.stated_fn_std_over_rmse: {np.sqrt(np.mean(stated[:, 0] ** 2)) / fn_rmse:.3f}")
+        print(f"{case}.stated_zeta_std_over_rmse: {np.sqrt(np.mean(stated[:, 1] ** 2)) / z_rmse:.3f}")
+        print(f"{case}.zero_zeta_rms_relative_error: {anti_rel:.4f}")
+        print(f"{case}.cost_over_expected_mean: {np.mean(costs):.3f}")
+        print(f"{case}.ms_per_estimate_and_fit: {1e3 * seconds / runs:.1f}")
+        goals = [(f"goal.{case}.fn_rmse_within_1.5_crb", fn_rmse <= 1.5 * crb.frequency_std_hz),
+                 (f"goal.{case}.zeta_rmse_within_1.5_crb", z_rmse <= 1.5 * crb.damping_std),
+                 (f"goal.{case}.zero_zeta_within_10pct", anti_rel <= 0.10)]
+        if delay > 0:
+            err = np.abs(delays - delay)
+            print(f"{case}.delay_rmse_s: {math.sqrt(np.mean(err ** 2)):.3e}")
+            print(f"{case}.delay_crb_std_s: {crb_delay:.3e}")
+            print(f"{case}.delay_max_error_samples: {np.max(err) * SW_FS:.3f}")
+            goals.append((f"goal.{case}.delay_within_one_sample", bool(np.all(err <= 1.0 / SW_FS))))
+        # the order and the delay found by the scan (default criterion: the cost test)
+        right, picks = 0, {}
+        for _ in range(scan_runs):
+            y = y0 + sigma * rng.standard_normal(t.size)
+            frf = local_polynomial_frf([(u, y)], SW_FS, frequency_range=SW_BAND)
+            scan = scan_orders(frf, max_order=4)
+            got = (scan.fit.orders, scan.fit.delay_std_s is not None)
+            picks[got] = picks.get(got, 0) + 1
+            # right: the plant's orders, and its delay (none, or SW_DELAY) within one sample
+            right += scan.fit.orders == (2, 2) and abs(scan.fit.delay_s - delay) <= 1.0 / SW_FS
+        share = right / max(scan_runs, 1)
+        print(f"{case}.order_right_share: {share:.3f}")
+        print(f"{case}.order_picks: " + "; ".join(f"{o}{' + delay' if d else ''} x{n}" for (o, d), n in picks.items()))
+        goals.append((f"goal.{case}.order_right_in_95pct", share >= 0.95))
+        for name, met in goals:
+            print(f"{name}: {'met' if met else 'missed'}")
+            if not met:
+                missed.append(name)
+    return missed
 
 
 # -- end to end in the simulator ----------------------------------------------------------------

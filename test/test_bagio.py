@@ -35,7 +35,10 @@ def boom_roll(store, t: float, roll: float, valid: bool = True):
     fields.update(roll_to_ground=roll, height_left=0.5, height_right=0.5)
     return store.types["boom_slope_msgs/msg/BoomRoll"](
         header=_header(store, t), valid=valid, status=0 if valid else 2, rejected_left=0, rejected_right=0,
-        imu_fused=False, boom_roll=float("nan"), field_slope=float("nan"), **fields)
+        imu_fused=False, boom_roll=float("nan"), field_slope=float("nan"), sources=1, boom_roll_rate=float("nan"),
+        frame_roll=float("nan"), frame_roll_rate=float("nan"), tip_height_left=float("nan"),
+        tip_height_right=float("nan"), sensor_ids=["left", "right"], sensor_y=np.array([1.0, -1.0]),
+        sensor_heights=np.array([0.5, 0.5]), sensor_used=np.array([True, True]), ground_fit_residual=0.0, **fields)
 
 
 def suspension_state(store, t: float, actuator: float, roll: float):

@@ -199,17 +199,20 @@ def test_a_bag_without_the_roll_topic_fails_naming_it(tmp_path, data, capsys):
 @pytest.mark.parametrize("mutate, extra, match", [
     (None, ["--input", "gamm"], "has no column 'gamm' for the input"),
     (lambda c: c.replace(c.splitlines()[40], c.splitlines()[40].split(",")[0] + ",0,nan,0", 1),
-     ["--input", "gamma", "--output", "theta"], "signal 'actuator_position': 1 non-finite value"),
+     ["--input", "gamma", "--output", "theta"], "signal 'gamma': 1 non-finite value"),
     (lambda c: c.replace(c.splitlines()[40], c.splitlines()[40].split(",")[0] + ",0,x,0", 1),
      ["--input", "gamma", "--output", "theta"], "row 41, column 'gamma': 'x' is not a number"),
-    (None, ["--input", "spare", "--output", "theta"], "input 'actuator_position' is constant"),
+    (None, ["--input", "spare", "--output", "theta"], "input 'spare' is constant"),
     (None, ["--input", "gamma", "--output", "theta", "--preset", "no_such_machine"],
      "unknown preset 'no_such_machine'" if (Path(__file__).parent.parent / "config").is_dir()
      else "cannot find boom_slope's config directory"),  # before the presets land
     (None, ["--input", "gamma", "--output", "theta", "--estimator", "periodic"], "needs --period or --excitation"),
     (None, ["--input", "gamma", "--output", "theta", "--period", "-3"], "--period must be positive"),
+    (None, ["--input", "gamma", "--output", "theta", "--period", "40", "--fmin", "0.06", "--fmax", "0.08",
+            "--orders", "2", "2", "--delay", "0"], "needs at least 5 frequency lines"),
     (None, ["--input", "gamma", "--output", "theta", "--period", "40", "--fmin", "0.06", "--fmax", "0.08"],
-     "needs at least 5 frequency lines"),
+     "no model order fits these data; the smallest, (0, 1): the (0, 1) model has 3 free parameters and needs at "
+     "least 3 frequency lines"),
 ])
 def test_bad_csv_input_fails_with_one_clear_line(csv_file, tmp_path, capsys, mutate, extra, match):
     if mutate is not None:

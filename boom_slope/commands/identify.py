@@ -150,8 +150,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="numerator and denominator orders (default: found by the order scan)")
     fit.add_argument("--max-order", type=int, default=4, metavar="N",
                      help="highest denominator order of the scan (default: %(default)s)")
-    fit.add_argument("--criterion", choices=("mdl", "aic"), default="mdl",
-                     help="order criterion among the fits that pass the misfit test (default: %(default)s)")
+    fit.add_argument("--criterion", choices=("cost", "mdl", "aic"), default="cost",
+                     help="order criterion: cost (the fewest parameters whose ML cost passes the misfit test), or "
+                     "the lowest MDL or AIC among those that pass (default: %(default)s)")
     fit.add_argument("--delay", default="auto", metavar="S|auto",
                      help="the model's pure delay e^(-s tau) in seconds, or auto: estimated in the ML fit and kept "
                      "when the criterion says it is worth its parameter (default: %(default)s)")
@@ -218,7 +219,7 @@ def _design_excitation(args) -> int:
     from boom_slope.config import ConfigError
     from boom_slope.params import ParameterError
 
-    if args.source is not None:
+    if args.source:
         raise CommandError("--design-excitation designs an experiment; give no INPUT with it")
     if args.preset is None and args.scenario is not None:
         raise CommandError("--design-excitation needs --preset: the machine whose actuator plays it")
@@ -403,6 +404,9 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError("--estimator periodic needs --period or --excitation")
     if args.estimator in ("H1", "H2", "LPM"):
         period, harmonics = None, None
+    estimator = args.estimator
+    if estimator == "auto" and period is None and args.segment is not None:
+        estimator = "H1"  # a Welch segment asks for Welch
     selection = BagSelection(
         input_topic=args.input_topic, input_field=args.input_field, output_topic=args.output_topic,
         output_field=args.output_field, reference=args.reference, sim_truth=args.sim_truth, time=args.time,
@@ -439,7 +443,7 @@ def run(args: argparse.Namespace) -> int:
             records, orders=None if args.orders is None else tuple(args.orders), delay=delay,
             max_order=args.max_order, criterion=args.criterion, stable=not args.no_stable, method=args.method,
             noise_model=args.noise_model, max_delay=args.max_delay, period=period, harmonics=harmonics,
-            skip_periods=args.skip_periods, estimator=args.estimator, segment_s=args.segment,
+            skip_periods=args.skip_periods, estimator=estimator, segment_s=args.segment,
             sample_rate=args.sample_rate, frequency_range=frequency_range, max_gap=args.max_gap,
             input_delay=args.input_delay, output_delay=args.output_delay, input_resolution=resolution,
             input_name=input_name, output_name=output_name)

@@ -93,43 +93,51 @@ class LocalPolynomialEstimate:
     model_error: np.ndarray  # lines whose local residual is the polynomial's misfit, not noise
 
 
-# The noise spectrum is taken as smooth over this many lines either side (a running median of the
-# local estimates): near a resonance a few lines wide the local polynomial cannot follow G (or the
-# transient) and its residual there is model error, not noise, by orders of magnitude; left in, it
-# would take the weight off exactly the lines that carry the resonance.
+# The noise spectrum is taken as smooth over this many lines either side: near a resonance a few
+# lines wide the local polynomial cannot follow G (or the transient) and its residual there is model
+# error, not noise, by orders of magnitude; left in, it would take the weight off exactly the lines
+# that carry the resonance, which may be most of a short record's band.
 NOISE_HALF_WINDOW = 15
-# a local estimate this far above the running median (ratio) is model error: χ²(2q)/2q exceeds
-# 3.5× its median with probability below 0.1 % for q ≥ 5
-OUTLIER_RATIO = 3.5
+# a local estimate beyond this quantile of σ² χ²(2q)/2q is model error (a false flag in 1000)
+OUTLIER_QUANTILE = 0.999
+# the first level, before anything is flagged: this quantile of the window, robust to up to 75 %
+# of its lines being model error
+FIRST_QUANTILE = 0.25
+MIN_CLEAN_LINES = 5
 
 
 def smooth_variance(local: np.ndarray, q: int, half_window: int = NOISE_HALF_WINDOW
                     ) -> tuple[np.ndarray, np.ndarray, int]:
-    """The noise variance of each line from the local estimates `local` (each σ² χ²(2q)/2q): the
-    running median over ±`half_window` lines of those not flagged as model error (a local estimate
-    OUTLIER_RATIO or more above the median; iterated), divided by the median's bias for χ²(2q)/2q.
-    Returns (variance, flagged lines, the equivalent degrees of freedom of the smoothed estimate)."""
+    """The noise variance of each line from the local estimates `local` (each σ² χ²(2q)/2q where
+    the polynomial follows the data): a first level from the lower quartile of the lines within
+    ±`half_window` (scaled by the quartile of χ²(2q)/2q), lines beyond the OUTLIER_QUANTILE of that
+    level flagged as model error, then the median of the unflagged lines in the window (scaled by
+    the median of χ²(2q)/2q), flagging again until nothing changes. A window with fewer than
+    MIN_CLEAN_LINES unflagged lines takes the whole band's. Returns (variance, flagged lines, the
+    equivalent degrees of freedom of the smoothed estimate)."""
     from scipy import stats
 
     local = np.asarray(local, dtype=float)
     if half_window <= 0:
         return local, np.zeros(local.size, dtype=bool), q
-    bias = float(stats.chi2.median(2 * q)) / (2 * q)
-    flagged = np.zeros(local.size, dtype=bool)
-    level = local
-    for _ in range(4):
-        med = np.empty(local.size)
-        for i in range(local.size):
-            lo, hi = max(0, i - half_window), min(local.size, i + half_window + 1)
+    x = stats.chi2(2 * q, scale=1.0 / (2 * q))
+    first, median, limit = float(x.ppf(FIRST_QUANTILE)), float(x.median()), float(x.ppf(OUTLIER_QUANTILE))
+    windows = [(max(0, i - half_window), min(local.size, i + half_window + 1)) for i in range(local.size)]
+    level = np.array([np.quantile(local[lo:hi], FIRST_QUANTILE) for lo, hi in windows]) / first
+    flagged = local > limit * level
+    for _ in range(6):
+        clean_all = local[~flagged] if (~flagged).any() else local
+        new_level = np.empty(local.size)
+        for i, (lo, hi) in enumerate(windows):
             pool = local[lo:hi][~flagged[lo:hi]]
-            med[i] = np.median(pool) if pool.size else np.median(local[lo:hi])
-        new = local > OUTLIER_RATIO * med
-        level = med / bias
+            new_level[i] = np.median(pool if pool.size >= MIN_CLEAN_LINES else clean_all) / median
+        level = new_level
+        new = local > limit * level
         if np.array_equal(new, flagged):
             break
         flagged = new
-    # a median of m values of χ²(2q) has about 2/π of the mean's information: 2q m (2/π) real dof
-    used = max(1, min(local.size, 2 * half_window + 1) - int(flagged.sum() * min(1.0, (2 * half_window + 1) / max(local.size, 1))))
+    # a median of m values has about 2/π of the mean's information: 2q m (2/π) real dof
+    used = max(1, min(int((~flagged).sum()), 2 * half_window + 1))
     dof = max(q, int(q * used * 2 / math.pi))
     return level, flagged, dof
 

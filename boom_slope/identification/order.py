@@ -9,15 +9,20 @@ aside, with the reason, when its fit has a pole–zero cancellation, a pole or z
 the band (at 0 or at infinity to the data), or a pole on the stability boundary: each says the
 order is higher than the data support.
 
-Criterion (Pintelon & Schoukens, *System Identification*, 2nd ed., sec. 11.3): the minimum
-description length of the normalised cost,
+Criteria (Pintelon & Schoukens, *System Identification*, 2nd ed., sec. 11.3), with V(θ̂) the ML cost
+(normalised by the noise), F the lines and n_θ every free parameter (coefficients, delay, the
+records' transient terms):
 
-    MDL = V(θ̂) · (1 + n_θ ln(2F) / (2F))
+* `cost` (the default): the cost test. The candidate with the fewest free parameters whose cost
+  passes the misfit test (within its 99.9 % quantile for a correct model, `rational.cost_quantile`);
+  among those with as many, the lowest MDL. A correct model passes 999 times in 1000, and a smaller
+  one that passes is all the data support; a larger one adds parameters the noise level cannot ask
+  for. MDL and AIC, which trade a cost drop against a fixed penalty per parameter, take a needless
+  pole (or delay) in a few per cent of records at a few dozen lines.
+* `mdl`: the minimum description length V(θ̂) · (1 + n_θ ln(2F) / (2F)); `aic`: V(θ̂) · (1 + 2 n_θ / (2F));
+  the lowest among the candidates that pass the misfit test.
 
-with F the lines and n_θ every free parameter (coefficients, delay, the records' transient terms);
-`criterion='aic'` uses 1 + 2 n_θ / (2F). Among the candidates whose cost also passes the misfit test
-(`rational.cost_quantile`), the lowest criterion wins; if none passes, the lowest criterion overall
-(and the fit's own misfit warning says so).
+If none passes, the lowest MDL (or AIC) overall wins, and the fit's own misfit warning says so.
 """
 from __future__ import annotations
 
@@ -35,7 +40,7 @@ from boom_slope.identification.rational import (
     fit_rational,
 )
 
-CRITERIA = ("mdl", "aic")
+CRITERIA = ("cost", "mdl", "aic")
 DEFAULT_MAX_ORDER = 4
 
 
@@ -122,7 +127,7 @@ def _nested_starts(parent: RationalFit, na: int, nb: int) -> list[tuple[np.ndarr
 
 
 def scan_orders(frf: FrequencyResponse, *, max_order: int = DEFAULT_MAX_ORDER, orders=None,
-                delay: float | str | None = "scan", criterion: str = "mdl", stable: bool = True,
+                delay: float | str | None = "scan", criterion: str = "cost", stable: bool = True,
                 noise_model: str = "auto", max_delay: float | None = None,
                 proper: bool = True) -> OrderScan:
     """Fit every candidate and choose (module docstring). `orders`: a list of (na, nb) to try
@@ -130,6 +135,8 @@ def scan_orders(frf: FrequencyResponse, *, max_order: int = DEFAULT_MAX_ORDER, o
     with an estimated delay), None (always estimated) or seconds (given)."""
     if criterion not in CRITERIA:
         raise IdentificationError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    parsimony = criterion == "cost"
+    penalty = "aic" if criterion == "aic" else "mdl"
     if orders is None:
         if not (isinstance(max_order, int) and 1 <= max_order <= 8):
             raise IdentificationError(f"max_order must be 1..8, got {max_order!r}")
@@ -162,42 +169,48 @@ def scan_orders(frf: FrequencyResponse, *, max_order: int = DEFAULT_MAX_ORDER, o
             note = _degenerate(fit)
             passes = fit.cost <= cost_quantile(rows, fit.free_parameters, frf.variance_dof)
             candidates.append(Candidate((na, nb), free, fit.cost, fit.expected_cost,
-                                        _criterion(fit, rows, criterion), passes, note, fit))
+                                        _criterion(fit, rows, penalty), passes, note, fit))
     if delay == "scan":
-        chosen = _choose([c for c in candidates if not c.note])
+        chosen = _choose([c for c in candidates if not c.note], parsimony)
         if chosen is not None:
             na, nb = chosen.orders
             try:
                 fit = fit_rational(frf, (na, nb), delay=0.0, stable=stable, noise_model=noise_model)
                 rows = _rows(frf, fit)
                 candidates.append(Candidate((na, nb), False, fit.cost, fit.expected_cost,
-                                            _criterion(fit, rows, criterion),
+                                            _criterion(fit, rows, penalty),
                                             fit.cost <= cost_quantile(rows, fit.free_parameters, frf.variance_dof),
                                             _degenerate(fit), fit))
             except IdentificationError as exc:
                 errors.append(f"({na}, {nb}) without delay: {exc}")
     usable = [c for c in candidates if not c.note]
     if not usable:
-        why = "; ".join(errors[:3]) or "every candidate was degenerate"
-        raise IdentificationError(f"no model order fits these data: {why}")
+        if not candidates and errors:
+            raise IdentificationError(f"no model order fits these data; the smallest, {errors[0]}")
+        raise IdentificationError("no model order fits these data: every candidate was degenerate ("
+                                  + "; ".join(f"{c.label}: {c.note}" for c in candidates[:4]) + ")")
     passing = [c for c in usable if c.passes]
-    best = _choose(usable)
-    name = criterion.upper()
+    best = _choose(usable, parsimony)
+    name = {"cost": "the cost test (fewest parameters that pass, then MDL)"}.get(criterion, criterion.upper())
     summary = (f"orders {best.label} chosen by {name} among {len(candidates)} candidates"
                f" ({len(candidates) - len(usable)} set aside as degenerate"
                f"{', none passes the misfit test' if not passing else ''})")
     warnings = []
     if not passing:
-        warnings.append(f"no candidate order explains the data to the noise level; {best.label} has the lowest {name}")
+        warnings.append(f"no candidate order explains the data to the noise level; {best.label} has the lowest {penalty.upper()}")
     return OrderScan(best.fit, tuple(candidates), name, summary, tuple(warnings))
 
 
-def _choose(usable: list[Candidate]) -> Candidate | None:
-    """The lowest criterion among those passing the misfit test, else among all."""
+def _choose(usable: list[Candidate], parsimony: bool) -> Candidate | None:
+    """The fewest free parameters among those passing the misfit test (`parsimony`; then the lowest
+    criterion), or the lowest criterion among those passing; else the lowest criterion of all."""
     if not usable:
         return None
-    pool = [c for c in usable if c.passes] or usable
-    return min(pool, key=lambda c: c.criterion)
+    passing = [c for c in usable if c.passes]
+    if parsimony and passing:
+        fewest = min(c.fit.free_parameters for c in passing)
+        passing = [c for c in passing if c.fit.free_parameters == fewest]
+    return min(passing or usable, key=lambda c: c.criterion)
 
 
 def _rows(frf: FrequencyResponse, fit: RationalFit) -> int:

@@ -340,7 +340,7 @@ def estimate_frf_records(records, *, period: float | None = None, harmonics=None
 
 
 def identify_records(records, *, orders: tuple[int, int] | None = None, delay: float | str | None = "scan",
-                     max_order: int = 4, criterion: str = "mdl", stable: bool = True, method: str = "ml",
+                     max_order: int = 4, criterion: str = "cost", stable: bool = True, method: str = "ml",
                      noise_model: str = "auto", max_delay: float | None = None, validate: bool = True,
                      **frf_options) -> Identification:
     """From one or several `Record`s to a fitted model: the FRF (`estimate_frf_records` options),

@@ -273,6 +273,9 @@ def _levenberg_marquardt(problem: _Problem, theta, *, stable: bool, max_iteratio
             if stable and problem.nb and not _is_stable(problem.split(trial)[1]):
                 lam *= 10
                 continue
+            if problem.free_delay and problem.delay_of(trial) < 0:  # causal: no step to a negative delay
+                lam *= 10
+                continue
             e_t, jac_t = problem.residual_jacobian(trial)
             r_t = np.concatenate([e_t.real, e_t.imag])
             cost_t = float(r_t @ r_t)
@@ -897,7 +900,11 @@ def fisher_covariance(num, den, frf: FrequencyResponse, *, noise_model: str = "a
     problem = _Problem(frf, na, nb, _resolve_noise_model(frf, noise_model), delay=None if delay_free else delay,
                        transient_order=transient_order)
     phys_asc = np.concatenate([num[::-1], den[1:][::-1], [delay] * problem.n_delay, np.zeros(problem.n_transient)])
-    _, jac = problem.residual_jacobian(phys_asc * problem.factor)
+    theta = phys_asc * problem.factor
+    if problem.n_transient:  # the transients that noise-free records hold, so that the residual is (near) 0
+        _, _, _, _, err = problem._parts(theta)
+        theta[problem.n_core + problem.n_delay:] = problem._lstsq(problem.tmat, -err)
+    _, jac = problem.residual_jacobian(theta)
     cov = _covariance_scaled(problem, jac) / np.outer(problem.factor, problem.factor)
     order = np.concatenate([np.arange(na, -1, -1), na + 1 + np.arange(nb - 1, -1, -1),
                             problem.n_core + np.arange(problem.n_delay)])

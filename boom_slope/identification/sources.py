@@ -183,11 +183,11 @@ def read_table(path: str | Path, *, input_column: str | None = None, output_colu
     data = np.empty((len(data_rows), len(names)))
     for r, (row, line) in enumerate(zip(data_rows, data_lines)):
         if len(row) != len(names):
-            raise IdentificationError(f"table '{path}' line {line}: {len(row)} cells, the header has {len(names)}")
+            raise IdentificationError(f"table '{path}' row {line}: {len(row)} cells, the header has {len(names)}")
         for j, cell in enumerate(row):
             value = _number(cell)
             if value is None:
-                raise IdentificationError(f"table '{path}' line {line}, column '{names[j]}': {cell!r} is not a number")
+                raise IdentificationError(f"table '{path}' row {line}, column '{names[j]}': {cell!r} is not a number")
             data[r, j] = value
     lowered = [n.lower() for n in names]
 
@@ -221,7 +221,9 @@ def read_table(path: str | Path, *, input_column: str | None = None, output_colu
         if scale is None:
             raise IdentificationError(f"table '{path}': time column '{names[it]}' is in '{units[it]}'; give it in s")
         t = t * scale
-    notes = {"columns": {"time": names[it], "input": names[iu], "output": names[iy]}}
+    kind = "csv" if path.suffix.lower() == ".csv" else "table"
+    notes = {"input": f"{kind} column '{names[iu]}'", "output": f"{kind} column '{names[iy]}'",
+             "time": f"{kind} column '{names[it]}'", "input_samples": int(t.size), "output_samples": int(t.size)}
     return MeasuredSignals(t, data[:, iu], t.copy(), data[:, iy], names[iu], names[iy], units[iu], units[iy],
                            str(path), notes=notes)
 
@@ -330,7 +332,7 @@ def read_bag(path: str | Path, selection: BagSelection = BagSelection()) -> Meas
     t_y, y = sy.time, sy[out_field]
     if is_roll and out_field in ("boom_roll", "field_slope") and np.isnan(y).all():
         raise IdentificationError(f"'{out_topic}:{out_field}' is NaN throughout: it is set only when a boom IMU is "
-                                  "fused; use the output field roll_to_ground")
+                                  "fused; use --output-field roll_to_ground")
     keep_y = np.ones(t_y.size, dtype=bool)
     dropped = 0
     if drop_invalid:
