@@ -99,8 +99,8 @@ def _degenerate(fit: RationalFit) -> str:
     return ""
 
 
-def _nested_starts(parent: RationalFit, na: int, nb: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(num, den) of orders (na, nb) with the response of `parent`: added zero–pole pairs (zero 5 %
+def _nested_starts(parent: RationalFit, na: int, nb: int) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """(num, den, delay) of orders (na, nb) with the response of `parent`: added zero–pole pairs (zero 5 %
     above the pole) at the band's bottom, middle and top, and extra poles a decade above the band
     with their gain restored."""
     pa, pb = parent.orders
@@ -122,7 +122,7 @@ def _nested_starts(parent: RationalFit, na: int, nb: int) -> list[tuple[np.ndarr
             den = np.polymul(den, [1.0, far])
         for _ in range(extra_zeros):
             num = np.polymul(num, [1.0 / far, 1.0])
-        starts.append((num, den))
+        starts.append((num, den, parent.delay_s))
     return starts
 
 

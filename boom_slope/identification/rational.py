@@ -273,9 +273,9 @@ def _levenberg_marquardt(problem: _Problem, theta, *, stable: bool, max_iteratio
             if stable and problem.nb and not _is_stable(problem.split(trial)[1]):
                 lam *= 10
                 continue
-            if problem.free_delay and problem.delay_of(trial) < 0:  # causal: no step to a negative delay
-                lam *= 10
-                continue
+            if problem.free_delay and trial[problem.n_core] < 0:  # causal: the step projected onto τ ≥ 0
+                trial = trial.copy()
+                trial[problem.n_core] = 0.0
             e_t, jac_t = problem.residual_jacobian(trial)
             r_t = np.concatenate([e_t.real, e_t.imag])
             cost_t = float(r_t @ r_t)
@@ -657,7 +657,7 @@ def fit_rational(frf: FrequencyResponse, orders: tuple[int, int] = (2, 2), *, me
     """Fit N(s)/D(s) e^(−sτ) of `orders` = (numerator order, denominator order) to `frf` (module
     docstring). `method`: 'levy', 'sk' or 'ml' (each starts from the previous); `stable`: keep the
     poles in the left half-plane. `delay`: τ in seconds, or None to estimate it in the ML fit (the
-    starts then scan 0..`max_delay`). `starts`: further (num, den) starting models for the ML fit
+    starts then scan 0..`max_delay`). `starts`: further (num, den[, delay]) starting models for the ML fit
     (e.g. a lower-order fit with a pole and a zero added); the lowest cost wins. For an FRF with
     records (`local_polynomial_frf`) each record's transient is modelled by a polynomial of
     `transient_order` (default max(na, nb)). Raises IdentificationError instead of returning
@@ -729,7 +729,8 @@ def fit_rational(frf: FrequencyResponse, orders: tuple[int, int] = (2, 2), *, me
     else:
         # a few of the best delay starts (a delay's cost has a local minimum per phase turn), and the given starts
         runs = [th for _, th in candidates[:3]]
-        for num0, den0 in starts:
+        for start in starts:
+            num0, den0 = start[0], start[1]
             num0 = np.atleast_1d(np.asarray(num0, dtype=float))
             den0 = np.atleast_1d(np.asarray(den0, dtype=float))
             if num0.size - 1 != na or den0.size - 1 != nb or den0[0] == 0:
@@ -737,7 +738,9 @@ def fit_rational(frf: FrequencyResponse, orders: tuple[int, int] = (2, 2), *, me
             den0 = den0 / den0[0]
             num0 = num0 / den0[0]
             core = np.concatenate([num0[::-1], den0[1:][::-1]]) * problem.factor[: problem.n_core]
-            tau0 = problem.delay_of(runs[0])
+            # the start's own delay (a nested fit's), else the best of the delay grid's
+            tau0 = float(start[2]) * problem.w_scale if len(start) > 2 and problem.free_delay else \
+                problem.delay_of(runs[0])
             th = problem.numerator_for(core[na + 1:], weights / np.abs(
                 problem.powers[:, :nb] @ core[na + 1:] + problem.powers[:, nb]), tau0) if problem.n_transient else \
                 problem._with_delay(core, tau0)
