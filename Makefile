@@ -3,6 +3,9 @@
 #   make test    the test suite (lint included)
 #   make bench   every benchmark under bench/, printing `name: value` lines
 #   make colcon  the ROS 2 install path: colcon build of both packages on top of the venv's ROS wheels
+#   make ros2-check  the real `ros2` tools (run, launch, param, lifecycle, service, topic) against the
+#                colcon install, from the upstream sources in ../shared/upstream (or $BOOM_SLOPE_UPSTREAM);
+#                skipped with one line saying why where they are absent
 # Variables: PYTHON (interpreter for the venv), VENV (its folder), NUMPY (pinned numpy version),
 #            PYTEST_ARGS (extra pytest arguments).
 
@@ -18,7 +21,7 @@ STAMP_MSGS := $(VENV)/.stamp-msgs
 STAMP_PKG := $(VENV)/.stamp-package
 MSG_FILES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv) msg_defs/CMakeLists.txt msg_defs/package.xml
 
-.PHONY: setup test demo bench lint colcon clean
+.PHONY: setup test demo bench lint colcon ros2-check clean
 
 setup: $(STAMP_PKG)
 
@@ -53,5 +56,12 @@ bench: $(STAMP_PKG)
 colcon: $(STAMP_PKG)
 	bash tools/colcon_check.sh $(VENV)
 
+# tools/ros2_install.py exits 3 (with its one line) when there are no upstream archives.
+ros2-check: $(STAMP_PKG)
+	@$(VPY) tools/ros2_install.py $(VENV); code=$$?; \
+	if [ $$code = 3 ]; then echo "ros2-check: 0 passed, 0 failed (skipped)"; exit 0; fi; \
+	[ $$code = 0 ] || exit $$code; \
+	BOOM_SLOPE_ROS2_ENV=$(abspath $(VENV))-ros2/env.json $(VPY) -m pytest test/ros2 -p no:cacheprovider -v $(PYTEST_ARGS)
+
 clean:
-	rm -rf $(VENV) build install log runs .pytest_cache
+	rm -rf $(VENV) $(VENV)-ros2 build install log runs .pytest_cache

@@ -1,0 +1,123 @@
+"""`ros2 launch` of both launch files, `ros2 topic echo/hz` on the launched graph (issue 16)."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import time
+
+from ros2_harness import poll, wait_for_nodes
+
+GRAPH = ["/boom/suspension_sim", "/boom/ultrasonic_left", "/boom/ultrasonic_right", "/boom/actuator_driver",
+         "/boom/roll_estimator", "/boom/slope_controller"]
+# A short run: the slanted step and the boom's settling after it, at twice real time.
+SCENARIO, DURATION, RATE = "slanted_step", 30.0, 2
+
+
+def roll_to_ground_rms(metrics: dict) -> float:
+    """metrics["roll_to_ground"]["rms"] of `boom-slope analyze --json` / `boom-slope sim --json`."""
+    if "roll_to_ground" in metrics:
+        return float(metrics["roll_to_ground"]["rms"])
+    for value in metrics.values():
+        if isinstance(value, dict):
+            try:
+                return roll_to_ground_rms(value)
+            except KeyError:
+                pass
+    raise KeyError("roll_to_ground")
+
+
+def sim_time(tool) -> float:
+    out = tool("ros2", "topic", "echo", "--once", "--field", "clock.sec", "/clock", timeout=60).stdout
+    numbers = re.findall(r"^\d+", out, re.M)
+    return float(numbers[0]) if numbers else -1.0
+
+
+def children_of(pid: int) -> list[tuple[int, str]]:
+    """(pid, command line) of every process below `pid`."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == pid:
+            out.append((int(entry), cmd))
+            out.extend(children_of(int(entry)))
+    return out
+
+
+def test_sim_launch_closes_the_loop_in_auto_like_boom_slope_sim(tool, tmp_path):
+    launch = tool.start("ros2", "launch", "boom_slope", "sim.launch.xml", f"scenario:={SCENARIO}",
+                        f"duration:={DURATION}", f"rate_factor:={RATE}", "autostart:=false")
+    wait_for_nodes(tool, GRAPH, timeout=120, watch=launch)
+    bag = tmp_path / "launch_bag"
+    recorder = tool.start("boom-slope", "record", "-o", str(bag), "--use-sim-time")
+    poll(lambda: "AUTO" in tool("ros2", "param", "get", "/boom/slope_controller", "mode_on_start").stdout, 30,
+         "mode_on_start AUTO")
+    poll(lambda: "/boom/sim/state" in tool("ros2", "topic", "list").stdout, 30, "sim/state")
+    time.sleep(2.0)  # the recorder's subscriptions matched (it records what it sees from here on)
+    out = tool("ros2", "service", "call", "/boom/suspension_sim/start", "std_srvs/srv/Trigger", check=True).stdout
+    assert "success=True" in out, out
+    status = tool("ros2", "topic", "echo", "--once", "/boom/controller/status", timeout=60).stdout
+    assert re.search(r"^design: .+", status, re.M) and "requested_mode: 1" in status, status
+    hz = tool.start("ros2", "topic", "hz", "/boom/controller/status")
+    poll(lambda: "average rate" in hz.output(), 60, "ros2 topic hz output")
+    hz.stop()
+    rate = float(re.findall(r"average rate: ([\d.]+)", hz.output())[-1])
+    assert rate > 0, hz.output()
+    poll(lambda: sim_time(tool) >= DURATION, DURATION / RATE * 4 + 60, f"{DURATION:g} s simulated")
+    time.sleep(2.0)
+    assert recorder.stop() == 0, recorder.output()
+    assert launch.alive(), launch.output()[-3000:]
+    assert launch.stop() == 0, launch.output()[-3000:]
+    log = launch.output()
+    assert "design '" in log and "(design.from_preset)" in log, log[-3000:]
+
+    analyzed = tool("boom-slope", "analyze", str(bag), "--json", "--preset", "lab_cable", check=True, timeout=300)
+    launched = roll_to_ground_rms(json.loads(analyzed.stdout))
+    reference = tool("boom-slope", "sim", "--scenario", SCENARIO, "--duration", str(DURATION), "--rate-factor",
+                     str(RATE), "--record", str(tmp_path / "sim" / "bag"), "--json", check=True, timeout=600)
+    expected = roll_to_ground_rms(json.loads(reference.stdout))
+    print(f"roll to ground RMS: ros2 launch {launched:.5f} rad, boom-slope sim {expected:.5f} rad")
+    # Two runs of the same graph on a loaded machine differ by their timing only.
+    assert abs(launched - expected) <= 0.2 * expected + 2e-4, (launched, expected)
+
+
+def test_sim_launch_shuts_down_when_the_simulator_dies(tool):
+    launch = tool.start("ros2", "launch", "boom_slope", "sim.launch.xml", f"scenario:={SCENARIO}",
+                        "autostart:=false")
+    wait_for_nodes(tool, GRAPH, timeout=120, watch=launch)
+    sims = [pid for pid, cmd in children_of(launch.popen.pid) if "suspension_sim" in cmd and "__node:=" in cmd]
+    assert sims, children_of(launch.popen.pid)
+    os.kill(sims[-1], signal.SIGKILL)
+    code = launch.wait(90)
+    assert code is not None, f"launch still running after its simulator died:\n{launch.output()[-3000:]}"
+    left = children_of(launch.popen.pid)
+    assert not left, left
+
+
+def test_an_unknown_preset_is_refused_by_every_node(tool):
+    launch = tool.start("ros2", "launch", "boom_slope", "sim.launch.xml", "preset:=nope")
+    code = launch.wait(180)
+    log = launch.output()
+    assert code is not None, f"launch still running with preset:=nope:\n{log[-3000:]}"
+    refusing = {n for n in re.findall(r"\[(\w+)-\d+\].*unknown preset 'nope'", log)}
+    assert {"suspension_sim", "ultrasonic_driver", "actuator_driver", "roll_estimator",
+            "slope_controller"} <= refusing, log[-4000:]
+
+
+def test_machine_launch_without_devices_says_so_on_the_console(tool, tmp_path):
+    devices = {side: str(tmp_path / f"no-{side}") for side in ("left", "right", "actuator")}
+    launch = tool.start("ros2", "launch", "boom_slope", "machine.launch.xml",
+                        *(f"{k}:={v}" for k, v in devices.items()))
+    for path in devices.values():
+        poll(lambda path=path: re.search(rf"ERROR.*{re.escape(path)}", launch.output()), 120,
+             f"a console error naming {path}")
+    assert launch.stop() == 0, launch.output()[-3000:]
