@@ -204,6 +204,9 @@ class ActuatorDriverNode(LifecycleNode):
             self.transport.open()
         except TransportError as exc:
             self.link.failed(t, str(exc))
+            # on the console too (launch shows it), not only on /diagnostics; at most every 30 s
+            self.get_logger().error(f"{exc}; retrying, the actuator stays unpowered until it opens",
+                                    throttle_duration_sec=30.0)
             return
         self.link.opened(t)
         self.driver.host.reset()

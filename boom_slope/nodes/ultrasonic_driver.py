@@ -160,6 +160,8 @@ class UltrasonicDriverNode(LifecycleNode):
                 transport.open()
             except TransportError as exc:
                 link.failed(t, str(exc))
+                # on the console too (launch shows it), not only on /diagnostics; at most every 30 s
+                self.get_logger().error(f"{exc}; retrying, no ranges until it opens", throttle_duration_sec=30.0)
                 return
             link.opened(t)
             self.get_logger().info(f"opened {transport.path} at {transport.baudrate} baud")
