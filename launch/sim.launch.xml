@@ -23,7 +23,7 @@
     <push_ros_namespace namespace="boom"/>
     <node pkg="boom_slope" exec="suspension_sim" name="suspension_sim" output="screen" on_exit="shutdown">
       <param from="$(var params)"/>
-      <param name="preset" value="$(var params)"/>
+      <param name="preset" value="$(var preset)"/>
       <param name="scenario" value="$(var scenario)"/>
       <param name="rate_factor" value="$(var rate_factor)"/>
       <param name="duration" value="$(var duration)"/>
