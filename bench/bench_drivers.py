@@ -7,6 +7,12 @@ Goals are ratios against what the same run measures or what the line allows:
 * estimator: one range update plus one estimate, in microseconds, and the CPU share at two 10 Hz
   sensors; goal < 0.1 %.
 * Jrk poll cycle (driver core + device core, bytes both ways) against the cycle budget at 25 Hz.
+* detection times of the actuator driver (driver core + device core + motor on a simulated clock,
+  9600 baud, 25 Hz): a corrupted answer (refused when it arrives, in answers), answers corrupted
+  from then on until the ERROR that stops the motor, a mute device until the ERROR (goal <= 0.5 s),
+  a blocked motor until the stall stop (stall_timeout 1 s), and, with a real `actuator_driver`
+  process against the emulator on a pty, a SIGKILL until the device's own serial timeout (0.2 s)
+  has stopped the motor (`--no-process` skips that one).
 
 `--plot PATH` also draws the estimator on a synthetic drive (true heights -> the device's bytes ->
 the parser -> the estimator), with outliers and dropouts, to PATH (PNG).
@@ -21,10 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from boom_slope.drivers.actuator import MODE_POSITION, ActuatorConfig, ActuatorDriverCore
-from boom_slope.drivers.jrk_device import JrkDevice
+from boom_slope.drivers.actuator import MODE_POSITION, ActuatorConfig, ActuatorDriverCore, byte_time
+from boom_slope.drivers.jrk_device import JrkDevice, JrkSettings
 from boom_slope.drivers.jrk_host import JrkHost
 from boom_slope.drivers.maxbotix import BAUDRATE, FRAME_LENGTH, MaxSonarDevice, MaxSonarParser, frame_duration
+from boom_slope.drivers.servo_motor import ServoMotorModel
 from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
 
 
@@ -99,7 +106,7 @@ def bench_estimator(rng) -> None:
 
 def bench_jrk_cycle() -> None:
     driver = ActuatorDriverCore(ActuatorConfig(), JrkHost())
-    device = JrkDevice()
+    device = JrkDevice(settings=JrkSettings(serial_timeout=0.2))
     n = 5000
 
     def run():
@@ -190,14 +197,120 @@ def plot_estimator(path: Path, rng) -> None:
     print(f"plot.roll_error_max_rad: {err.max():.4f}")
 
 
+def _simulated_driver(max_speed=1500.0):
+    """Driver core, device and motor on one simulated clock; returns (step(duration, fault), parts)."""
+    driver = ActuatorDriverCore(ActuatorConfig(), JrkHost(), byte_time=byte_time(9600))
+    device = JrkDevice(feedback=2048, settings=JrkSettings(serial_timeout=0.2))
+    motor = ServoMotorModel(counts=2048.0, max_speed=max_speed)
+    driver.start(0.0)
+    clock = {"t": 0.0, "next": 0.0}
+
+    def run(duration, answers=lambda a: a, until=lambda: False):
+        end = clock["t"] + duration
+        while clock["t"] < end:
+            t = clock["t"]
+            if t >= clock["next"] - 1e-12:
+                clock["next"] += 0.04
+                driver.core.command(MODE_POSITION, 0.2, 0.0, 0.25, t)
+                answer = answers(device.receive(driver.cycle(t), t))
+                if answer:
+                    driver.receive(answer, t + 0.015)
+                if until():
+                    return t
+            clock["t"] = t + 0.001
+            device.set_feedback(motor.step(0.001, device.update(clock["t"])))
+        return math.nan
+
+    return run, driver, device, motor
+
+
+def bench_detection() -> None:
+    def flip(answer):  # one bit of the scaled feedback
+        return answer[:4] + bytes([answer[4] ^ 0x04]) + answer[5:] if len(answer) > 5 else answer
+
+    run, driver, _, _ = _simulated_driver()
+    run(1.0)
+    refused = driver.host.stats.rejected
+    published = driver.stats.states
+    run(0.04, answers=flip)  # exactly one cycle's answers corrupted
+    print(f"detect.corrupted_answers_refused: {driver.host.stats.rejected - refused}")
+    print(f"detect.corrupted_answers_published: {driver.stats.states - published}")
+    run(0.5)
+    begin = _now(run, driver)
+    fault_at = run(3.0, answers=flip, until=lambda: driver.fault is not None)
+    print(f"detect.bad_answers_to_error_and_stop_s: {fault_at - begin:.3f}")
+
+    run, driver, _, _ = _simulated_driver()
+    run(1.0)
+    begin = _now(run, driver)
+    fault_at = run(3.0, answers=lambda a: b"", until=lambda: driver.fault is not None)
+    print(f"detect.mute_device_to_error_and_stop_s: {fault_at - begin:.3f}")
+    print("detect.mute_device_goal_s: 0.5")
+
+    run, driver, _device, motor = _simulated_driver()
+    run(0.3)
+    motor.max_speed = 0.0  # blocked
+    begin = _now(run, driver)
+    stall_at = run(5.0, until=lambda: driver.core.stop_reason == "stall")
+    print(f"detect.blocked_motor_to_stall_stop_s: {stall_at - begin:.3f}")
+    print(f"detect.stall_timeout_s: {driver.config.stall_timeout:.3f}")
+
+
+def _now(run, driver) -> float:
+    """The simulated clock's time of the driver's last cycle."""
+    return driver.core._last_step or 0.0
+
+
+def bench_killed_driver() -> None:
+    """SIGKILL a real actuator_driver process, time until the emulated device's serial timeout stops it."""
+    import os
+    import signal
+    import subprocess
+    import tempfile
+
+    from boom_slope.drivers.jrk_emulator import CONFIGURED_SERIAL_TIMEOUT, JrkEmulator
+
+    with tempfile.TemporaryDirectory() as tmp:
+        emulator = JrkEmulator(Path(tmp) / "jrk", 9600, period=0.001)
+        emulator.start()
+        env = dict(os.environ)
+        if "BOOM_SLOPE_TEST_DOMAIN" in env:
+            env["ROS_DOMAIN_ID"] = env["BOOM_SLOPE_TEST_DOMAIN"]
+        exe = Path(sys.executable).parent / "actuator_driver"
+        proc = subprocess.Popen([str(exe), "--ros-args", "-p", f"device:={emulator.path}", "-p", "startup:=hold"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+        try:
+            deadline = time.monotonic() + 60.0
+            while time.monotonic() < deadline and not emulator.device.motor_enabled:
+                time.sleep(0.01)
+            if not emulator.device.motor_enabled:
+                print("detect.killed_driver_to_motor_stop_s: nan")
+                return
+            time.sleep(0.5)
+            proc.send_signal(signal.SIGKILL)
+            killed = time.monotonic()
+            while emulator.device.motor_enabled and time.monotonic() - killed < 10.0:
+                time.sleep(0.001)
+            print(f"detect.killed_driver_to_motor_stop_s: {time.monotonic() - killed:.3f}")
+            print(f"detect.device_serial_timeout_s: {CONFIGURED_SERIAL_TIMEOUT:.3f}")
+        finally:
+            proc.kill()
+            proc.wait()
+            emulator.stop()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--plot", type=Path, default=None, help="also draw the estimator figure to this PNG")
+    parser.add_argument("--no-process", action="store_true", help="skip the SIGKILL of a real driver process")
     args, _ = parser.parse_known_args(argv)
     rng = np.random.default_rng(2003)
     bench_parser(rng)
     bench_estimator(rng)
     bench_jrk_cycle()
+    bench_detection()
+    if not args.no_process:
+        bench_killed_driver()
     if args.plot is not None:
         plot_estimator(args.plot, rng)
     return 0

@@ -309,8 +309,9 @@ def test_a_mute_controller_is_an_error_at_once_backs_off_and_is_stopped_when_it_
     status = wait_for_status(diagnostics, "device", lambda s: level(s) == ERROR, "the loss reported")
     assert "motor stopped" in status.message or "lost" in status.message or "retrying" in status.message
     wait_until(lambda: "Stop motor sent" in proc.stderr(), TIMEOUT, "the fault on the console")
-    wait_until(lambda: "retrying in 1.0 s" in proc.stderr() or "retrying in 2.0 s" in proc.stderr(), 30.0,
-               "the reconnects backing off")
+    wait_for_status(diagnostics, "device",
+                    lambda s: float({kv.key: kv.value for kv in s.values}.get("retry_delay", 0)) >= 1.0,
+                    "the reconnects backing off (a port that opens is not a device that answers)", timeout=30.0)
     with jrk.lock:
         jrk.responding = True
     wait_until(lambda: jrk.device.stats.commands > 0 and not jrk.device.motor_enabled, TIMEOUT,

@@ -187,18 +187,19 @@ def test_poll_cycle_drives_the_device_to_the_commanded_position():
     assert states, "no state from the device"
     assert states[-1].position == pytest.approx(0.15, abs=2 * abs(CAL.per_count))
     assert device.motor_enabled
-    # The first cycle stops the motor and reads the settings back. Then the device samples when the
-    # read has arrived: 3 bytes into the second cycle (no target yet, the driver has measured
-    # nothing), 2 + 3 bytes into the next ones (set target, then the read).
-    assert states[0].stamp == pytest.approx(0.04 + 3 * 10 / 9600)
-    assert states[1].stamp == pytest.approx(0.08 + 5 * 10 / 9600)
+    # The first two cycles stop the motor and read the settings back (twice: they must agree). Then
+    # the device samples when the read has arrived: 3 bytes into the third cycle (no target yet, the
+    # driver has measured nothing), 2 + 3 bytes into the next ones (set target, then the read).
+    assert states[0].stamp == pytest.approx(0.08 + 3 * 10 / 9600)
+    assert states[1].stamp == pytest.approx(0.12 + 5 * 10 / 9600)
 
 
 def test_feedback_disconnect_publishes_no_state():
     driver = ActuatorDriverCore(ActuatorConfig(), JrkHost())
     device = JrkDevice(feedback=2000, settings=JrkSettings(serial_timeout=0.2))
-    assert driver.receive(device.receive(driver.cycle(0.0), 0.0), 0.01) == []  # the settings read back
-    states = driver.receive(device.receive(driver.cycle(0.04), 0.04), 0.05)
+    for t in (0.0, 0.04):  # the settings read back, twice
+        assert driver.receive(device.receive(driver.cycle(t), t), t + 0.01) == []
+    states = driver.receive(device.receive(driver.cycle(0.08), 0.08), 0.09)
     assert len(states) == 1
     device.set_condition(JrkError.FEEDBACK_DISCONNECT, True)
     driver.receive(device.receive(driver.cycle(0.1), 0.1), 0.11)  # learns the flag

@@ -3,6 +3,8 @@ back-off that only an answering device resets, throttled console lines, the prot
 on every reopen (a half sensor frame never joins the next one), and `--help` in the shared entry."""
 from __future__ import annotations
 
+from itertools import pairwise
+
 from boom_slope.drivers.session import ERROR, INFO, ConsoleThrottle, DeviceSession
 from boom_slope.drivers.transport import TransportError
 from boom_slope.drivers.ultrasonic import UltrasonicCore
@@ -55,7 +57,7 @@ def test_a_missing_device_is_an_error_on_the_console_and_retried_with_back_off()
             attempts.append(t)
         session.poll(t)
         t = round(t + 0.1, 6)
-    gaps = [b - a for a, b in zip(attempts, attempts[1:])]
+    gaps = [b - a for a, b in pairwise(attempts)]
     assert gaps[:4] == [0.5, 1.0, 2.0, 4.0] and max(gaps) == 4.0
     notices = session.take_notices()
     assert notices[0].level == ERROR and "does not exist" in notices[0].text

@@ -478,6 +478,13 @@ class DeviceSettings:
             serial_timeout_stops=bool(u16(Setting.ERROR_ENABLE) >> JrkError.SERIAL_TIMEOUT & 1),
         )
 
+    def implausible(self) -> str | None:
+        """Why these cannot be a Jrk's settings (a misaligned or garbled answer), or None."""
+        for name in ("feedback_error_minimum", "feedback_error_maximum", "feedback_minimum", "feedback_maximum"):
+            if getattr(self, name) > COUNTS_MAX:
+                return f"EEPROM {name} {getattr(self, name)} > {COUNTS_MAX}"
+        return None
+
     def serial_timeout_problem(self, longest: float) -> str | None:
         """Why a killed driver would leave this device running, or None."""
         if self.serial_timeout <= 0.0:
@@ -500,11 +507,12 @@ class DriverLimits:
     feedback_check_tolerance: int = 0
     require_serial_timeout: bool = True
     serial_timeout_max: float = 0.5
+    check_serial_timeout: bool = True  # False: the simulator's device, no driver process of its own to lose
 
     @classmethod
     def from_params(cls, values: dict[str, Any], check_serial_timeout: bool = True) -> DriverLimits:
         return cls(values["bad_answers_fault"], values["device_timeout"], values["feedback_check_tolerance"],
-                   values["require_serial_timeout"] and check_serial_timeout, values["serial_timeout_max"])
+                   values["require_serial_timeout"], values["serial_timeout_max"], check_serial_timeout)
 
 
 @dataclass
@@ -592,7 +600,8 @@ class ActuatorDriverCore:
         if self.settings is None:  # nothing is driven before the device's settings are known
             if self.host.ready(t) and self.refusal is None:
                 for offset, length in DeviceSettings.READS:
-                    out += self.host.read_eeprom(offset, length, t + (len(out) + 3) * self.byte_time)
+                    if len(self._blocks.get(offset, ())) < 2:
+                        out += self.host.read_eeprom(offset, length, t + (len(out) + 3) * self.byte_time)
             return bytes(out)
         target = None if self.refusal or self.fault else self.core.step(t)
         if self.core.stop_requested:
@@ -669,10 +678,23 @@ class ActuatorDriverCore:
             values = response.values
             name = response.request.name
             if name == "eeprom":
-                self._blocks[response.request.offset] = values["raw"]
+                # Settings answers carry no check either: each block is read twice and must agree,
+                # and the values must be possible, before anything is driven with them.
+                reads = self._blocks.setdefault(response.request.offset, [])
+                reads.append(values["raw"])
+                if len(reads) == 2 and reads[0] != reads[1]:
+                    self._blocks = {}
+                    self._refuse(t, f"EEPROM settings at 0x{response.request.offset:02x} read twice, differently")
+                    break
                 self.host.accepted()
-                if len(self._blocks) == len(DeviceSettings.READS):
-                    self.settings = DeviceSettings.from_blocks(self._blocks)
+                if len(self._blocks) == len(DeviceSettings.READS) and all(len(r) == 2 for r in self._blocks.values()):
+                    settings = DeviceSettings.from_blocks({k: r[0] for k, r in self._blocks.items()})
+                    reason = settings.implausible()
+                    if reason is not None:
+                        self._blocks = {}
+                        self._refuse(t, reason)
+                        break
+                    self.settings = settings
                     self._judge_settings()
                     self.last_good = t
                 continue
@@ -734,6 +756,9 @@ class ActuatorDriverCore:
                              self.error_flags_halting or 0)
 
     def _judge_settings(self) -> None:
+        if not self.limits.check_serial_timeout:
+            self.refusal = self.warning = None
+            return
         problem = self.settings.serial_timeout_problem(self.limits.serial_timeout_max)
         self.refusal = problem if self.limits.require_serial_timeout else None
         self.warning = problem if not self.limits.require_serial_timeout else None
@@ -778,13 +803,13 @@ def diagnose_device(driver: ActuatorDriverCore, line: tuple[int, str] | None, hi
         serial_timeout="unknown" if settings is None else f"{settings.serial_timeout:.2f}")
     if line is not None:
         return line[0], line[1], values
+    if not driver.answered and stats.timeouts + stats.rejected > 0:
+        return ERROR, f"no valid answer to {stats.requests} reads: {hint_no_answer}", values
     if driver.fault is not None:
         return ERROR, f"motor stopped: {driver.fault}", values
     if driver.refusal is not None:
         return ERROR, f"refusing to drive the motor: {driver.refusal}", values
     if settings is None or driver.last_state is None:
-        if stats.responses == 0 and stats.requests > 0:
-            return ERROR, f"no answer to {stats.requests} reads: {hint_no_answer}", values
         return WARN, "reading the device's settings" if settings is None else "waiting for the first feedback", values
     if driver.feedback_disconnected:
         return ERROR, "device reports feedback disconnect: position unknown, not published", values

@@ -28,6 +28,7 @@ from boom_slope.drivers.actuator import (
 from boom_slope.drivers.jrk_host import JrkHost
 from boom_slope.drivers.session import ERROR as CORE_ERROR
 from boom_slope.drivers.session import INFO, DeviceSession
+from boom_slope.drivers.session import WARN as CORE_WARN
 from boom_slope.drivers.transport import SerialTransport, TransportError
 from boom_slope.nodes.runtime import (
     RELIABLE_QOS,
@@ -35,6 +36,7 @@ from boom_slope.nodes.runtime import (
     WARN,
     Diagnostics,
     ValidatedParameters,
+    log_notices,
     now_seconds,
     run,
     seconds_to_stamp,
@@ -65,6 +67,7 @@ class ActuatorDriverNode(LifecycleNode):
         self._entities: list = []  # timers and subscriptions of the configured state
         self._active = False
         self._last_rejection_logged = 0.0
+        self._said = (None, None, False, None)  # fault, refusal, stall, warning last said on the console
         self.diagnostics = Diagnostics(self, hardware_id="actuator_driver")
         self.diagnostics.add("device", self._diagnose_device)
         self.diagnostics.add("actuator", self._diagnose_actuator)
@@ -205,12 +208,8 @@ class ActuatorDriverNode(LifecycleNode):
         session.flush()
 
     def _log_notices(self) -> None:
-        if self.session is None:
-            return
-        logger = self.get_logger()
-        for notice in self.session.take_notices():
-            (logger.info if notice.level == INFO else logger.warning if notice.level == WARN
-             else logger.error)(notice.text)
+        if self.session is not None:
+            log_notices(self, self.session.take_notices())
 
     def _poll_serial(self) -> None:
         session = self.session
@@ -234,8 +233,9 @@ class ActuatorDriverNode(LifecycleNode):
         t = now_seconds(self)
         if not self._active:
             driver.core.hold()
-        fault, refusal, stalled = driver.fault, driver.refusal, driver.core.stop_reason == "stall"
+        fault, refusal, stalled, warning = self._said
         self._send(driver.cycle(t))
+        self._said = (driver.fault, driver.refusal, driver.core.stop_reason == "stall", driver.warning)
         if driver.fault is not None and fault is None:
             session.say("fault", CORE_ERROR, f"motor controller: {driver.fault}; Stop motor sent", t)
         elif driver.fault is None and fault is not None:
@@ -244,8 +244,8 @@ class ActuatorDriverNode(LifecycleNode):
         if driver.refusal is not None and refusal is None:
             session.say("refusal", CORE_ERROR, f"refusing to drive the motor: {driver.refusal} (or set "
                         "require_serial_timeout:=false)", t)
-        if driver.warning is not None:
-            session.say("warning", WARN, f"DRIVING WITHOUT A SAFE SERIAL TIMEOUT: {driver.warning}; a killed "
+        if driver.warning is not None and warning is None:
+            session.say("warning", CORE_WARN, f"DRIVING WITHOUT A SAFE SERIAL TIMEOUT: {driver.warning}; a killed "
                         "driver leaves the motor running", t)
         if driver.core.stop_reason == "stall" and not stalled:
             session.say("stall", CORE_ERROR, "actuator stall: the motor did not follow for stall_timeout "
@@ -253,7 +253,10 @@ class ActuatorDriverNode(LifecycleNode):
         if driver.answered and driver.host.stats.consecutive_failures == 0:
             session.alive()
         if driver.host.stats.consecutive_timeouts >= self.params["lost_after_timeouts"] and self._raw_pub is None:
-            session.lost(t, f"no answer to {driver.host.stats.consecutive_timeouts} reads in a row")
+            reason = f"no answer to {driver.host.stats.consecutive_timeouts} reads in a row"
+            if not driver.answered:
+                reason += f" ({self._diagnose_device()[1]})"
+            session.lost(t, reason)
             driver.device_lost()
         self._log_notices()
 

@@ -207,6 +207,20 @@ class _StopDuringStartup(BaseException):
     """SIGINT/SIGTERM before the node spins: leave at once, cleanly (not an error)."""
 
 
+def log_notices(node: Node, notices) -> None:
+    """A driver core's console lines (boom_slope.drivers.session.Notice) on the node's logger; one
+    call site per severity, as rclpy's logger requires."""
+    logger = node.get_logger()
+    for notice in notices:
+        level = notice.level if isinstance(notice.level, int) else notice.level[0]
+        if level < 0:
+            logger.info(notice.text)
+        elif level == WARN[0]:
+            logger.warning(notice.text)
+        else:
+            logger.error(notice.text)
+
+
 def wants_help(args: list[str]) -> bool:
     """-h/--help among the program's own arguments (those before --ros-args, which stay ROS's)."""
     own = args[1:args.index("--ros-args")] if "--ros-args" in args else args[1:]

@@ -15,7 +15,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import Range
 
 from boom_slope.drivers.session import ERROR as CORE_ERROR
-from boom_slope.drivers.session import INFO, DeviceSession
+from boom_slope.drivers.session import DeviceSession
 from boom_slope.drivers.transport import SerialTransport, TransportError
 from boom_slope.drivers.ultrasonic import PARAMS, UltrasonicConfig, UltrasonicCore, validate
 from boom_slope.nodes.runtime import (
@@ -24,6 +24,7 @@ from boom_slope.nodes.runtime import (
     WARN,
     Diagnostics,
     ValidatedParameters,
+    log_notices,
     now_seconds,
     run,
     seconds_to_stamp,
@@ -124,12 +125,8 @@ class UltrasonicDriverNode(LifecycleNode):
             self.session.close()
 
     def _log_notices(self) -> None:
-        if self.session is None:
-            return
-        logger = self.get_logger()
-        for notice in self.session.take_notices():
-            (logger.info if notice.level == INFO else logger.warning if notice.level == WARN
-             else logger.error)(notice.text)
+        if self.session is not None:
+            log_notices(self, self.session.take_notices())
 
     def _teardown(self) -> None:
         self._active = False
