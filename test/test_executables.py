@@ -50,6 +50,15 @@ def test_node_starts_and_stops_cleanly(executable, sig, probe, start_node):
     assert "Traceback" not in err and "Exception" not in err, err
 
 
+@pytest.mark.parametrize("executable", sorted(NODES))
+def test_node_help_prints_usage_and_parameters_without_starting(executable):
+    out = subprocess.run([str(BIN / executable), "--help"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith(f"usage: {executable}") and "--ros-args" in out.stdout
+    assert "parameters (set with --ros-args" in out.stdout and "(default " in out.stdout
+    assert "Traceback" not in out.stderr
+
+
 def test_ultrasonic_driver_takes_its_name_from_the_side(probe, start_node):
     start_node("ultrasonic_driver", "--ros-args", "-p", "side:=right")
     probe.wait_for_node("/boom/ultrasonic_right", timeout=15.0)
