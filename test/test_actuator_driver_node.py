@@ -66,7 +66,8 @@ class Commander:
 
 @pytest.fixture
 def jrk(tmp_path):
-    device = JrkDevice(feedback=CAL.target(0.0), settings=JrkSettings(serial_timeout=CONFIGURED_SERIAL_TIMEOUT))
+    device = JrkDevice(feedback=CAL.target(0.0), crc=True,  # set up as the README says
+                       settings=JrkSettings(serial_timeout=CONFIGURED_SERIAL_TIMEOUT))
     emulator = JrkEmulator(tmp_path / "jrk", 9600, device,
                            ServoMotorModel(counts=float(CAL.target(0.0)), max_speed=3000.0), period=0.002)
     emulator.start()
@@ -227,7 +228,7 @@ def test_no_device_configured_stays_up_and_publishes_nothing(probe, start_node):
 def test_sim_backend_talks_to_a_simulated_device(probe, start_node):
     """The test process plays the simulator: the driver's bytes go to a JrkDevice, its answers come
     back as ByteFrames stamped with the device's time."""
-    device = JrkDevice(feedback=CAL.target(0.0))
+    device = JrkDevice(feedback=CAL.target(0.0), crc=True)  # the simulator's Jrk has "Enable CRC", as the driver
     answers = probe.node.create_publisher(ByteFrame, "/boom/sim/actuator/raw_out", qos_profile_sensor_data)
 
     def on_bytes(msg):
@@ -281,7 +282,7 @@ def test_a_killed_driver_is_stopped_by_the_device_s_own_serial_timeout(jrk, prob
 
 
 def test_a_device_without_serial_timeout_is_refused_and_said_on_the_console(tmp_path, probe, start_node):
-    device = JrkDevice(feedback=CAL.target(0.0))  # serial timeout 0: as from the factory
+    device = JrkDevice(feedback=CAL.target(0.0), crc=True)  # serial timeout 0: as from the factory
     emulator = JrkEmulator(tmp_path / "jrk0", 9600, device, ServoMotorModel(counts=float(CAL.target(0.0))))
     emulator.start()
     try:

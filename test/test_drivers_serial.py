@@ -148,10 +148,10 @@ def test_device_link_backs_off_and_resets():
 class ControllerDriver:
     """The actuator driver's loop, without ROS: a cycle every 40 ms, reads as often as possible."""
 
-    def __init__(self, path, baudrate=9600, device_number=None):
+    def __init__(self, path, baudrate=9600, device_number=None, crc=False):
         self.transport = SerialTransport(str(path), baudrate)
         self.driver = ActuatorDriverCore(ActuatorConfig(max_velocity=1.0),
-                                         JrkHost(device_number, response_timeout=0.1),
+                                         JrkHost(device_number, crc, response_timeout=0.1),
                                          byte_time=byte_time(baudrate))
         self.states = []
         self.next_cycle = 0.0
@@ -270,7 +270,7 @@ def test_jrk_emulator_runs_by_hand(tmp_path):
     proc, first = run_emulator("boom_slope.drivers.jrk_emulator", "--link", str(link), "--feedback", "1500")
     try:
         assert "Jrk G2 emulator on /dev/pts/" in first
-        ctl = ControllerDriver(link)
+        ctl = ControllerDriver(link, crc=True)  # the emulator requires the CRC, as a Jrk set up for the driver
         ctl.transport.open()
         poll(ctl.step, lambda: bool(ctl.states), what="feedback from the emulator process")
         assert ctl.states[-1].feedback_counts == 1500

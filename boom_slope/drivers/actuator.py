@@ -81,7 +81,10 @@ PARAMS: tuple[ParamSpec, ...] = (
               minimum=1200, maximum=1_500_000),
     ParamSpec("device_number", -1, "Pololu-protocol device number 0..127; -1: compact protocol",
               minimum=-1, maximum=127),
-    ParamSpec("crc", False, "append the CRC-7 byte to every command (the Jrk's 'Enable CRC' setting)"),
+    # On by default: with the Jrk's "Enable CRC" set it ignores a command whose CRC-7 is wrong, so a
+    # flipped bit on the line can never become a wrong target (its answers carry no CRC: checked here).
+    ParamSpec("crc", True, "append the CRC-7 byte to every command; must match the Jrk's 'Enable CRC' setting "
+              "(on in the simulator and the emulator)"),
     ParamSpec("rate", 25.0, "control and state rate (one target and one feedback read per cycle)",
               unit="Hz", minimum=1.0, maximum=200.0),
     ParamSpec("joint_name", "boom_tilt_actuator", "joint name in actuator/state"),

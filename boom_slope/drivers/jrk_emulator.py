@@ -10,7 +10,8 @@ moves the feedback with `ServoMotorModel`. The tests use `JrkEmulator` directly:
 drop, add or flip bytes of each answer on its way to the host), error conditions through `device`.
 
 Like a Jrk set up as the README says, the emulated device has its serial timeout on (0.2 s, its
-error enabled: no command for that long stops the motor), so that a killed driver stops it.
+error enabled: no command for that long stops the motor), so that a killed driver stops it, and
+requires the CRC-7 byte on every command (`--no-crc` plays a Jrk without "Enable CRC").
 """
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ class JrkEmulator(PtyEmulator):
     def __init__(self, link: str | Path | None = None, baudrate: int = 9600,
                  device: JrkDevice | None = None, motor: ServoMotorModel | None = None,
                  period: float = 0.001, seed: int = 0):
-        self.device = device or JrkDevice(settings=JrkSettings(serial_timeout=CONFIGURED_SERIAL_TIMEOUT))
+        self.device = device or JrkDevice(crc=True, settings=JrkSettings(serial_timeout=CONFIGURED_SERIAL_TIMEOUT))
         self.motor = motor or ServoMotorModel(counts=float(self.device.feedback))
         self.port = PtyPort(link, baudrate, seed=seed)
         self.period = period
@@ -74,14 +75,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baud", type=int, default=9600, help="the emulated Jrk's baud rate")
     parser.add_argument("--device-number", type=int, default=DEFAULT_DEVICE_NUMBER,
                         help="Pololu-protocol device number")
-    parser.add_argument("--crc", action="store_true", help="require the CRC-7 byte on commands")
+    parser.add_argument("--no-crc", action="store_true",
+                        help="do not require the CRC-7 byte on commands (the driver then needs -p crc:=false)")
     parser.add_argument("--feedback", type=int, default=2048, help="potentiometer counts at start")
     parser.add_argument("--max-speed", type=float, default=1500.0, help="motor speed at full duty [counts/s]")
     parser.add_argument("--serial-timeout", type=float, default=CONFIGURED_SERIAL_TIMEOUT,
                         help="stop the motor when no command for this long [s] (0: off, as a Jrk fresh from "
                              "the factory; the driver then refuses it unless require_serial_timeout:=false)")
     args = parser.parse_args(argv)
-    device = JrkDevice(args.device_number, crc=args.crc, feedback=args.feedback,
+    device = JrkDevice(args.device_number, crc=not args.no_crc, feedback=args.feedback,
                        settings=JrkSettings(serial_timeout=args.serial_timeout))
     emulator = JrkEmulator(args.link, args.baud, device,
                            ServoMotorModel(max_speed=args.max_speed, counts=float(args.feedback)))

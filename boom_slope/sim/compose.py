@@ -286,7 +286,8 @@ def make_jrk(machine: Machine, counts: int):
     kp, kd = servo_gains(machine.actuator, machine.plant.load_inertia, machine.potentiometer.counts_per_unit)
     settings = JrkSettings(proportional=jrk_coefficient(kp * DUTY_MAX),
                            derivative=jrk_coefficient(kd * DUTY_MAX / JrkSettings.pid_period))
-    return JrkDevice(feedback=counts, settings=settings), DUTY_MAX
+    crc = bool(actuator_driver_values(machine)["crc"])  # the simulated Jrk's "Enable CRC" matches the driver
+    return JrkDevice(feedback=counts, settings=settings, crc=crc), DUTY_MAX
 
 
 def make_device(machine: Machine, initial_u: float | None = None):
@@ -295,7 +296,7 @@ def make_device(machine: Machine, initial_u: float | None = None):
     device, duty_max = make_jrk(machine, counts)
     from boom_slope.drivers.jrk_host import JrkHost
 
-    return JrkDeviceCore(device, JrkHost(), duty_max)
+    return JrkDeviceCore(device, JrkHost(crc=device.crc), duty_max)
 
 
 def loop_timing(machine: Machine, scenario: Scenario) -> LoopTiming:

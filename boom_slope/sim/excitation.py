@@ -227,6 +227,8 @@ class MotorControllerInput:
 
     def drive(self, jrk, k: int, t: float) -> None:
         """Set the Jrk device's target for plant step k (before its PID runs at time t)."""
+        if self._host.framing.crc != jrk.crc:  # speak the device's framing (its "Enable CRC")
+            self._host = type(self._host)(crc=jrk.crc)
         jrk.receive(self._host.set_target(self.target(k)), t)
 
 
