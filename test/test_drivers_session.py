@@ -135,3 +135,26 @@ def test_help_is_the_program_s_own_argument_only():
     text = help_text(actuator_driver.ActuatorDriverNode, "actuator_driver")
     assert text.startswith("usage: actuator_driver") and "`actuator_driver`" in text
     assert "require_serial_timeout (default True)" in text and "watchdog (default 'stop')" in text
+
+
+def test_sensor_diagnosis_puts_the_line_first_then_the_core():
+    from boom_slope.drivers.ultrasonic import diagnose_sensor
+
+    port = FakePort()
+    core = UltrasonicCore()
+    session = DeviceSession("sensor on '/dev/fake'", port, on_open=lambda t: core.reopened())
+    port.present = False
+    session.poll(0.0)
+    level, message, values = diagnose_sensor(core, session, 0.1, True)
+    assert level == ERROR and "does not exist" in message and values["connects"] == 0
+    port.present = True
+    session.poll(1.0)
+    port.incoming += b"R0800\r"
+    core.feed(session.poll(1.1), 1.1)
+    assert diagnose_sensor(core, session, 1.2, True)[0] == 0  # OK
+    assert diagnose_sensor(core, session, 1.3, False)[0] == 1  # WARN: inactive
+    sim_core, sim_session = UltrasonicCore(), DeviceSession("simulated sensor", None)
+    sim_session.start(0.0)
+    assert sim_core.check_silence(2.0, 0.0)  # nothing on the topic for 2 s
+    level, message, _ = diagnose_sensor(sim_core, sim_session, 2.0, True, "sim/ultrasonic/left/raw")
+    assert level == ERROR and "no bytes on sim/ultrasonic/left/raw" in message

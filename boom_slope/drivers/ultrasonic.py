@@ -225,3 +225,20 @@ class UltrasonicCore:
             return OK, f"{last.kind.value} ({rate:.1f} Hz)", values
         return OK, f"{last.range:.3f} m at {rate:.1f} Hz", values
 
+
+
+def diagnose_sensor(core: UltrasonicCore, session, t: float, active: bool,
+                    sim_topic: str | None = None) -> tuple[int, str, dict[str, Any]]:
+    """/diagnostics for one sensor: the session's line first (not connected: ERROR, with the core's
+    own diagnosis when it has one), then the core's. `sim_topic`: the simulator's topic on the sim
+    backend (named when nothing ever arrived on it)."""
+    level, message, values = core.status(t)
+    values = dict(values, **session.values(), active=active)
+    line = session.health(t)
+    if line is not None:
+        return ERROR, line[1] + (f"; {message}" if level == ERROR else ""), values
+    if sim_topic is not None and level == ERROR and core.last_sample is None:
+        return ERROR, f"no bytes on {sim_topic}: is the simulator (suspension_sim) running in this namespace?", values
+    if not active:
+        return WARN, f"inactive (lifecycle), not publishing; {message}", values
+    return level, message, values

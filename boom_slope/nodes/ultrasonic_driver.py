@@ -17,9 +17,8 @@ from sensor_msgs.msg import Range
 from boom_slope.drivers.session import ERROR as CORE_ERROR
 from boom_slope.drivers.session import DeviceSession
 from boom_slope.drivers.transport import SerialTransport, TransportError
-from boom_slope.drivers.ultrasonic import PARAMS, UltrasonicConfig, UltrasonicCore, validate
+from boom_slope.drivers.ultrasonic import PARAMS, UltrasonicConfig, UltrasonicCore, diagnose_sensor, validate
 from boom_slope.nodes.runtime import (
-    ERROR,
     SENSOR_QOS,
     WARN,
     Diagnostics,
@@ -203,20 +202,12 @@ class UltrasonicDriverNode(LifecycleNode):
 
     # -- diagnostics ------------------------------------------------------------------------
     def _diagnose(self):
-        t = now_seconds(self)
-        link = self.link
-        if link is None:
+        if self.session is None:
             return WARN, "unconfigured (lifecycle): no device open", self.core.counters()
-        level, message, values = self.core.status(t)
-        values = dict(values, backend=self.params["backend"], device=self.params["device"],
-                      connects=link.connects, losses=link.losses, active=self._active)
-        if not link.connected:
-            return ERROR, link.describe(t) + (f"; {message}" if level == CORE_ERROR else ""), values
-        if self.params["backend"] == "sim" and level == CORE_ERROR and self.core.last_sample is None:
-            return ERROR, (f"no bytes on {sim_ultrasonic_raw_topic(self.side)}: is the simulator "
-                           f"(suspension_sim) running in this namespace?"), values
-        if not self._active:
-            return WARN, f"inactive (lifecycle), not publishing; {message}", values
+        level, message, values = diagnose_sensor(self.core, self.session, now_seconds(self), self._active,
+                                                 sim_ultrasonic_raw_topic(self.side)
+                                                 if self.params["backend"] == "sim" else None)
+        values.update(backend=self.params["backend"], device=self.params["device"])
         return level, message, values
 
 
