@@ -69,7 +69,8 @@ class Commander:
 
 @pytest.fixture
 def jrk(tmp_path):
-    device = JrkDevice(feedback=CAL.target(0.0), settings=JrkSettings(serial_timeout=CONFIGURED_SERIAL_TIMEOUT))
+    device = JrkDevice(feedback=CAL.target(0.0), crc=True,  # set up as the README says
+                       settings=JrkSettings(serial_timeout=CONFIGURED_SERIAL_TIMEOUT))
     emulator = JrkEmulator(tmp_path / "jrk", 9600, device,
                            ServoMotorModel(counts=float(CAL.target(0.0)), max_speed=3000.0), period=0.002)
     emulator.start()
@@ -243,7 +244,7 @@ def test_no_device_configured_stays_up_and_publishes_nothing(probe, start_node):
 def test_sim_backend_talks_to_a_simulated_device(probe, start_node):
     """The test process plays the simulator: the driver's bytes go to a JrkDevice, its answers come
     back as ByteFrames stamped with the device's time."""
-    device = JrkDevice(feedback=CAL.target(0.0))
+    device = JrkDevice(feedback=CAL.target(0.0), crc=True)  # the simulator's Jrk has "Enable CRC", as the driver
     answers = probe.node.create_publisher(ByteFrame, "/boom/sim/actuator/raw_out", qos_profile_sensor_data)
 
     def on_bytes(msg):
@@ -297,7 +298,7 @@ def test_a_killed_driver_is_stopped_by_the_device_s_own_serial_timeout(jrk, prob
 
 
 def test_a_device_without_serial_timeout_is_refused_and_said_on_the_console(tmp_path, probe, start_node):
-    device = JrkDevice(feedback=CAL.target(0.0))  # serial timeout 0: as from the factory
+    device = JrkDevice(feedback=CAL.target(0.0), crc=True)  # serial timeout 0: as from the factory
     emulator = JrkEmulator(tmp_path / "jrk0", 9600, device, ServoMotorModel(counts=float(CAL.target(0.0))))
     emulator.start()
     try:
@@ -325,8 +326,9 @@ def test_a_mute_controller_is_an_error_at_once_backs_off_and_is_stopped_when_it_
     status = wait_for_status(diagnostics, "device", lambda s: level(s) == ERROR, "the loss reported")
     assert "motor stopped" in status.message or "lost" in status.message or "retrying" in status.message
     wait_until(lambda: "Stop motor sent" in proc.stderr(), TIMEOUT, "the fault on the console")
-    wait_until(lambda: "retrying in 1.0 s" in proc.stderr() or "retrying in 2.0 s" in proc.stderr(), 30.0,
-               "the reconnects backing off")
+    wait_for_status(diagnostics, "device",
+                    lambda s: float({kv.key: kv.value for kv in s.values}.get("retry_delay", 0)) >= 1.0,
+                    "the reconnects backing off (a port that opens is not a device that answers)", timeout=30.0)
     with jrk.lock:
         jrk.responding = True
     wait_until(lambda: jrk.device.stats.commands > 0 and not jrk.device.motor_enabled, TIMEOUT,
