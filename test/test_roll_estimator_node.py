@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from boom_slope_msgs.msg import BoomRoll
 from diagnostic_msgs.msg import DiagnosticArray
@@ -97,6 +98,7 @@ def test_imu_gives_boom_roll_and_field_slope(probe, start_node):
     def publish_imu():
         msg = Imu()
         msg.header.stamp = probe.node.get_clock().now().to_msg()
+        msg.header.frame_id = "imu_boom_link"
         msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = quat
         imu_pub.publish(msg)
 
@@ -116,3 +118,96 @@ def test_parameters_are_validated(probe, start_node):
     wait_until(future.done, TIMEOUT, "the answer")
     result = future.result().results[0]
     assert not result.successful and "REP 103" in result.reason
+
+
+class RawImu:
+    """Publishes raw samples (no orientation, REP 145) of one IMU at 100 Hz, stamped now + `offset`,
+    rolled by `roll` and turning at `rate` about x (plus a real gyro's noise: a gyro reading the same
+    value 25 times in a row is stuck), with `frame_id`; `running` False stops it."""
+
+    def __init__(self, probe, name, roll=0.0, rate=0.0, frame_id=None):
+        self.probe, self.roll, self.rate = probe, roll, rate
+        self.frame_id = f"imu_{name}_link" if frame_id is None else frame_id
+        self.offset = 0.0
+        self.gyro = None  # a value that replaces the gyro's (e.g. NaN)
+        self.running = True
+        self.rng = np.random.default_rng(7)
+        self.pub = probe.node.create_publisher(Imu, f"/boom/imu/{name}", qos_profile_sensor_data)
+        self.timer = probe.node.create_timer(0.01, self._tick)
+
+    def _tick(self):
+        if not self.running:
+            return
+        msg = Imu()
+        now = self.probe.node.get_clock().now().nanoseconds * 1e-9 + self.offset
+        msg.header.stamp.sec = int(now)
+        msg.header.stamp.nanosec = int((now - int(now)) * 1e9)
+        msg.header.frame_id = self.frame_id
+        msg.orientation_covariance[0] = -1.0
+        msg.angular_velocity.x = self.rate + self.rng.normal(0.0, 1e-4) if self.gyro is None else self.gyro
+        msg.linear_acceleration.y = 9.80665 * math.sin(self.roll)
+        msg.linear_acceleration.z = 9.80665 * math.cos(self.roll)
+        self.pub.publish(msg)
+
+
+def _values(diagnostics):
+    """The roll estimator's latest diagnostic key-values."""
+    for array in reversed(list(diagnostics)):
+        for status in array.status:
+            if "roll_estimator" in status.name:
+                return {kv.key: kv.value for kv in status.values}, status.message
+    return {}, ""
+
+
+def test_raw_frame_and_boom_imus_fill_the_estimate_and_say_their_sources(probe, start_node):
+    out = probe.subscribe(BoomRoll, "/boom/roll/estimate", qos_profile_sensor_data)
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+    start_node("roll_estimator")
+    Sensors(probe, left=0.9, right=0.7)
+    RawImu(probe, "frame", roll=0.08, rate=0.0)
+    RawImu(probe, "boom", roll=0.02, rate=0.0)
+    every = BoomRoll.SOURCE_RANGES | BoomRoll.SOURCE_BOOM_IMU | BoomRoll.SOURCE_FRAME_IMU
+    wait_until(lambda: any(m.valid and m.sources == every for m in out), TIMEOUT, "an estimate from every source")
+    msg = [m for m in out if m.valid and m.sources == every][-1]
+    assert msg.frame_roll == pytest.approx(0.08, abs=1e-3) and abs(msg.frame_roll_rate) < 1e-3
+    assert abs(msg.boom_roll_rate) < 1e-3
+    # a still boom: the fused roll to ground is the ranges' (the filter started there, the gyro reads ~0)
+    assert msg.roll_to_ground == pytest.approx(math.atan2(0.2, 3.6), abs=1e-3)
+    assert math.isfinite(msg.tip_height_left) and math.isfinite(msg.tip_height_right)
+    wait_until(lambda: "ranges + boom IMU + frame IMU" in _values(diagnostics)[1], TIMEOUT, "the sources diagnosed")
+
+
+@pytest.mark.parametrize("fault, reason", [
+    ("nan", "not_finite"), ("frame_id", "wrong_frame_id"), ("future", "from_the_future"), ("old", "too_old")])
+def test_bad_imu_samples_are_counted_dropped_and_reported(probe, start_node, fault, reason):
+    out = probe.subscribe(BoomRoll, "/boom/roll/estimate", qos_profile_sensor_data)
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+    start_node("roll_estimator")
+    Sensors(probe, left=0.9, right=0.7)
+    imu = RawImu(probe, "boom", roll=0.02, frame_id="imu_mast_link" if fault == "frame_id" else None)
+    if fault == "nan":
+        imu.gyro = math.nan
+    imu.offset = {"future": 5.0, "old": -5.0}.get(fault, 0.0)
+    wait_until(lambda: int(_values(diagnostics)[0].get(f"boom_imu_{reason}", "0")) > 10, TIMEOUT,
+               f"the {reason} count")
+    values = _values(diagnostics)[0]
+    assert values["boom_imu_accepted"] == "0" and values["boom_imu_last_refusal"]
+    recent = [m for m in out if m.valid][-5:]
+    assert recent and all(m.sources == BoomRoll.SOURCE_RANGES for m in recent)  # the ranges alone
+    assert all(m.roll_to_ground == pytest.approx(math.atan2(0.2, 3.6), abs=1e-6) for m in recent)
+
+
+def test_an_imu_that_stops_drops_out_of_the_sources_and_is_reported(probe, start_node):
+    out = probe.subscribe(BoomRoll, "/boom/roll/estimate", qos_profile_sensor_data)
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+    start_node("roll_estimator")
+    Sensors(probe, left=0.9, right=0.7)
+    imu = RawImu(probe, "frame", roll=0.05)
+    wait_until(lambda: any(m.sources & BoomRoll.SOURCE_FRAME_IMU for m in out), TIMEOUT, "the frame IMU used")
+    imu.running = False
+    n = len(out)
+    wait_until(lambda: any(m.valid and not m.sources & BoomRoll.SOURCE_FRAME_IMU for m in list(out)[n:]), TIMEOUT,
+               "the frame IMU dropped")
+    later = [m for m in list(out)[n:] if not m.sources & BoomRoll.SOURCE_FRAME_IMU]
+    assert math.isnan(later[-1].frame_roll)
+    wait_until(lambda: "frame IMU stopped" in _values(diagnostics)[1], TIMEOUT, "the stopped IMU reported")

@@ -143,3 +143,24 @@ def test_bad_parameters_stop_the_node_with_the_reason(start_node, param, words):
     for word in words:
         assert word in err
     assert "Traceback" not in err
+
+
+def test_the_imus_are_published_as_rep_145_raw_imus(probe, start_node):
+    from sensor_msgs.msg import Imu
+
+    from boom_slope.nodes.runtime import SENSOR_QOS
+
+    imus = {name: probe.subscribe(Imu, f"/boom/imu/{name}", SENSOR_QOS) for name in ("frame", "boom")}
+    _start(start_node, "scenario:=slanted_step", "preset:=lab_cable", "rate_factor:=2.0", "autostart:=true")
+    wait_until(lambda: all(len(m) >= 50 for m in imus.values()), 60.0, "50 samples of each IMU")
+    for name, msgs in imus.items():
+        got = list(msgs)
+        assert {m.header.frame_id for m in got} == {f"imu_{name}_link"}
+        assert all(m.orientation_covariance[0] == -1.0 for m in got)  # no orientation
+        assert all(m.angular_velocity_covariance[0] > 0.0 and m.linear_acceleration_covariance[0] > 0.0 for m in got)
+        stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got]
+        assert all(b > a for a, b in itertools.pairwise(stamps))
+        rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+        assert 90.0 < rate < 110.0  # the preset's 100 Hz, in simulated time
+        # gravity, the boom and the frame near level
+        assert all(abs(math.hypot(m.linear_acceleration.y, m.linear_acceleration.z) - 9.81) < 1.0 for m in got)

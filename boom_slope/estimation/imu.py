@@ -94,3 +94,38 @@ class InertialChannel:
 
     def counters(self) -> dict[str, int]:
         return {"accepted": self.accepted, "invalid": self.invalid, "out_of_order": self.out_of_order}
+
+
+class ImuInputGate:
+    """What the roll estimator node checks of a sensor_msgs/Imu before it reaches the estimator: every
+    refusal counted by its reason (`refused`) and the latest reason kept (`last_reason`), nothing else
+    changes. `expected_frame_id` empty accepts any frame."""
+
+    REASONS = ("not_finite", "wrong_frame_id", "from_the_future", "too_old")
+
+    def __init__(self, expected_frame_id: str = "", max_future: float = 0.1, max_age: float = 1.0):
+        self.expected_frame_id = expected_frame_id
+        self.max_future = max_future
+        self.max_age = max_age
+        self.refused = {reason: 0 for reason in self.REASONS}
+        self.accepted = 0
+        self.last_reason = ""
+
+    def check(self, frame_id: str, stamp: float, now: float, values) -> str | None:
+        """The reason to drop the sample, or None (then it is counted as accepted)."""
+        reason = None
+        if self.expected_frame_id and frame_id != self.expected_frame_id:
+            reason = "wrong_frame_id"
+            text = f"frame_id {frame_id!r}, expected {self.expected_frame_id!r}"
+        elif not all(math.isfinite(v) for v in values) or not math.isfinite(stamp):
+            reason, text = "not_finite", "a value is NaN or infinite"
+        elif stamp > now + self.max_future:
+            reason, text = "from_the_future", f"stamped {stamp - now:.3f} s in the future"
+        elif stamp < now - self.max_age:
+            reason, text = "too_old", f"stamped {now - stamp:.3f} s in the past"
+        if reason is None:
+            self.accepted += 1
+            return None
+        self.refused[reason] += 1
+        self.last_reason = text
+        return text

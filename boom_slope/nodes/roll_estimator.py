@@ -1,4 +1,13 @@
-"""`roll_estimator`: left and right ranges (+ optional boom IMU) -> roll/estimate (BoomRoll).
+"""`roll_estimator`: left and right ranges (+ optional frame and boom IMUs) -> roll/estimate (BoomRoll).
+
+IMUs (sensor_msgs/Imu, REP 145) on imu/frame and imu/boom, each optional (`use_frame_imu`,
+`use_imu`): one without orientation (orientation_covariance[0] == -1) gives its gyro x and
+accelerometer y, z to the estimator raw (the boom's gyro is fused into roll_to_ground, the frame's
+gives frame_roll and its rate); a boom IMU with an orientation gives boom_roll (and field_slope).
+A sample with a NaN, another frame_id than `<imu>_frame_id` (empty: any), a stamp more than
+`imu_max_future` ahead of the node's clock or more than `imu_max_age` behind it is counted by its
+reason, dropped and reported on /diagnostics; an IMU that stops drops out of `sources` after the
+estimator's `imu_timeout`, the estimate falling back to the other sources without a jump.
 
 Publishes on every range sample (lowest latency) and at least at `min_publish_rate`, so that a
 sensor falling silent shows as a stale, invalid estimate rather than as no news. The estimation
@@ -13,7 +22,7 @@ from boom_slope_msgs.msg import BoomRoll
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, Range
 
-from boom_slope.estimation.imu import ComplementaryRollFilter, quaternion_roll
+from boom_slope.estimation.imu import ImuInputGate, quaternion_roll
 from boom_slope.estimation.roll import PARAMS as ESTIMATOR_PARAMS
 from boom_slope.estimation.roll import STATUS_NAMES, RollEstimator, RollEstimatorConfig, validate
 from boom_slope.nodes.runtime import (
@@ -33,7 +42,8 @@ from boom_slope.params import ParamSpec
 from boom_slope.topics import (
     DEFAULT_NAMESPACE,
     FRAME_BOOM,
-    IMU,
+    FRAME_IMU,
+    IMU_TOPICS,
     NODE_ROLL_ESTIMATOR,
     ROLL_ESTIMATE,
     SIDES,
@@ -41,11 +51,17 @@ from boom_slope.topics import (
 )
 
 NODE_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec("use_imu", False, "fuse a boom IMU (imu/data) for absolute boom roll and the field slope"),
+    ParamSpec("use_imu", True, "fuse a boom IMU (imu/boom): its gyro into roll_to_ground, absolute boom roll and "
+              "the field slope"),
+    ParamSpec("use_frame_imu", True, "use a frame IMU (imu/frame): frame_roll and frame_roll_rate"),
+    ParamSpec("boom_imu_frame_id", FRAME_IMU["boom"], "frame_id a boom IMU sample must carry (empty: any)"),
+    ParamSpec("frame_imu_frame_id", FRAME_IMU["frame"], "frame_id a frame IMU sample must carry (empty: any)"),
+    ParamSpec("imu_max_future", 0.1, "an IMU sample stamped further ahead of the node's clock is dropped",
+              unit="s", minimum=0.0, maximum=10.0),
+    ParamSpec("imu_max_age", 1.0, "an IMU sample stamped further behind the node's clock is dropped", unit="s",
+              minimum=0.001, maximum=60.0),
     ParamSpec("imu_roll_offset", 0.0, "added to the IMU's roll: its mounting misalignment about x", unit="rad",
               minimum=-0.5, maximum=0.5),
-    ParamSpec("imu_filter_tau", 1.0, "complementary filter time constant, for an IMU without orientation",
-              unit="s", minimum=0.01, maximum=100.0),
     ParamSpec("frame_id", FRAME_BOOM, "frame_id of the estimate"),
     ParamSpec("min_publish_rate", 10.0, "publish at least this often, even with no new samples", unit="Hz",
               minimum=0.1, maximum=1000.0),
@@ -58,33 +74,41 @@ class RollEstimatorNode(Node):
         self.params = ValidatedParameters(self, ESTIMATOR_PARAMS + NODE_PARAMS,
                                           validate=validate, apply=self._apply)
         self.estimator = RollEstimator(RollEstimatorConfig.from_params(self.params.values()))
-        self.imu_filter = ComplementaryRollFilter(self.params["imu_filter_tau"])
         self.out_of_limits = {side: 0 for side in SIDES}
         self.imu_samples = 0
         self.imu_refused = 0
+        self.gates = {}
         self._last_publish = -math.inf
         self._pub = self.create_publisher(BoomRoll, ROLL_ESTIMATE, RELIABLE_QOS)
         for side in SIDES:
             self.create_subscription(Range, range_topic(side), lambda msg, s=side: self._on_range(s, msg),
                                      SENSOR_QOS)
-        self._imu_sub = None
-        self._set_imu(self.params["use_imu"])
+        self._imu_subs = {}
+        self._set_imus(self.params.values())
         self._timer = self.create_timer(1.0 / self.params["min_publish_rate"], self._on_timer)
         self.diagnostics = Diagnostics(self, hardware_id="roll_estimator")
         self.diagnostics.add("estimate", self._diagnose)
 
-    def _set_imu(self, enabled: bool) -> None:
-        if enabled and self._imu_sub is None:
-            self._imu_sub = self.create_subscription(Imu, IMU, self._on_imu, SENSOR_QOS)
-        elif not enabled and self._imu_sub is not None:
-            self.destroy_subscription(self._imu_sub)
-            self._imu_sub = None
+    def _set_imus(self, values: dict) -> None:
+        wanted = {"boom": values["use_imu"], "frame": values["use_frame_imu"]}
+        for name, enabled in wanted.items():
+            old = self.gates.get(name)
+            gate = ImuInputGate(values[f"{name}_imu_frame_id"], values["imu_max_future"], values["imu_max_age"])
+            if old is not None:  # the counts survive a change of the checks
+                gate.refused, gate.accepted, gate.last_reason = old.refused, old.accepted, old.last_reason
+            self.gates[name] = gate
+            sub = self._imu_subs.get(name)
+            if enabled and sub is None:
+                self._imu_subs[name] = self.create_subscription(
+                    Imu, IMU_TOPICS[name], lambda msg, n=name: self._on_imu(n, msg), SENSOR_QOS)
+            elif not enabled and sub is not None:
+                self.destroy_subscription(sub)
+                del self._imu_subs[name]
 
     def _apply(self, values: dict) -> None:
         """An accepted change: the estimator restarts with the new geometry and gates."""
         self.estimator = RollEstimator(RollEstimatorConfig.from_params(values))
-        self.imu_filter = ComplementaryRollFilter(values["imu_filter_tau"])
-        self._set_imu(values["use_imu"])
+        self._set_imus(values)
         self.destroy_timer(self._timer)
         self._timer = self.create_timer(1.0 / values["min_publish_rate"], self._on_timer)
         self.get_logger().info("parameters changed: estimator restarted")
@@ -98,15 +122,27 @@ class RollEstimatorNode(Node):
         self.estimator.update(side, value, stamp_to_seconds(msg.header.stamp), float(msg.min_range))
         self._publish(now_seconds(self))
 
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_imu(self, name: str, msg: Imu) -> None:
         stamp = stamp_to_seconds(msg.header.stamp)
+        raw = msg.orientation_covariance[0] == -1.0  # REP 145: no orientation estimate
+        o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
+        values = (w.x, a.y, a.z) if raw else (o.x, o.y, o.z, o.w)
+        reason = self.gates[name].check(msg.header.frame_id, stamp, now_seconds(self), values)
+        if reason is not None:
+            self.imu_refused += 1
+            self.get_logger().warning(f"{name} IMU sample dropped: {reason}", throttle_duration_sec=5.0)
+            return
+        if raw:
+            self.imu_samples += 1
+            self.estimator.update_inertial(name, w.x, a.y, a.z, stamp)
+            return
+        if name != "boom":
+            self.imu_refused += 1
+            self.get_logger().warning("frame IMU: only raw samples (no orientation) are used",
+                                      throttle_duration_sec=5.0)
+            return
         try:
-            if msg.orientation_covariance[0] == -1.0:  # REP 145: no orientation estimate
-                roll = self.imu_filter.update(msg.angular_velocity.x, msg.linear_acceleration.y,
-                                              msg.linear_acceleration.z, stamp)
-            else:
-                o = msg.orientation
-                roll = quaternion_roll(o.x, o.y, o.z, o.w)
+            roll = quaternion_roll(o.x, o.y, o.z, o.w)
         except ValueError as exc:
             self.imu_refused += 1
             self.get_logger().warning(f"IMU sample refused: {exc}", throttle_duration_sec=5.0)
@@ -148,18 +184,38 @@ class RollEstimatorNode(Node):
         values = {f"{side}_{k}": v for side, c in counters.items() for k, v in c.items()}
         values.update({f"{side}_out_of_limits": n for side, n in self.out_of_limits.items()})
         values.update(status=STATUS_NAMES[est.status], imu_samples=self.imu_samples,
-                      imu_refused=self.imu_refused, imu_fused=est.imu_fused)
+                      imu_refused=self.imu_refused, imu_fused=est.imu_fused, sources=_sources_text(est.sources))
+        for name, gate in self.gates.items():
+            values.update({f"{name}_imu_{reason}": n for reason, n in gate.refused.items()})
+            values[f"{name}_imu_accepted"] = gate.accepted
+            if gate.last_reason:
+                values[f"{name}_imu_last_refusal"] = gate.last_reason
+        fusion = self.estimator.fusion
+        values["gyro_faults"] = fusion.faults
+        if fusion.fault is not None:
+            values["gyro_fault"] = fusion.fault
         if est.valid:
             values["roll_to_ground"] = f"{est.roll_to_ground:.4f}"
             text = f"{STATUS_NAMES[est.status]}: roll to ground {est.roll_to_ground:+.4f} rad"
-            if self.params["use_imu"] and not est.imu_fused:
-                return WARN, text + "; IMU enabled but no fresh IMU sample", values
+            text += f" from {_sources_text(est.sources)}"
+            if fusion.fault is not None:
+                return WARN, text + f"; boom gyro left out: {fusion.fault}", values
+            t = now_seconds(self)
+            stopped = [f"{name} IMU stopped {t - c.stamp:.2f} s ago" for name, c in self.estimator.inertial.items()
+                       if c.stamp is not None and t - c.stamp > self.estimator.config.imu_timeout]
+            if stopped:
+                return WARN, text + "; " + ", ".join(stopped), values
             return (OK if est.status == 0 else WARN), text, values
         missing = [side for side, f in self.estimator.sides.items() if f.height is None]
         if missing:
             return ERROR, f"invalid: no accepted sample yet from {' and '.join(missing)}", values
         return ERROR, (f"invalid ({STATUS_NAMES[est.status]}): last samples {est.age_left:.2f} s / "
                        f"{est.age_right:.2f} s apart, newest {now_seconds(self) - est.stamp:.2f} s old"), values
+
+
+def _sources_text(sources: int) -> str:
+    names = [name for bit, name in ((1, "ranges"), (2, "boom IMU"), (4, "frame IMU")) if sources & bit]
+    return " + ".join(names) or "nothing"
 
 
 def main(args: list[str] | None = None) -> int:
