@@ -114,3 +114,28 @@ def test_bad_raw_imu_samples_are_counted_and_change_nothing():
     assert est.estimate(2.99).roll_to_ground == before.roll_to_ground
     with pytest.raises(ValueError, match="IMU must be one of"):
         est.update_inertial("mast", 0.0, 0.0, G, 3.0)
+
+
+def test_the_closed_form_model_predicts_the_filters_noise_and_crossover():
+    """A still boom over level ground: ranges of 1 cm noise per side at 20 pairs/s, a gyro of white
+    noise only. The filter's own estimate scatters as `fusion_model` says, and its settled gain is the
+    crossover over the pair rate."""
+    from boom_slope.estimation.fusion import RollFusion, fusion_model
+
+    rng = np.random.default_rng(5)
+    slope_noise, gyro_noise, sigma = 0.05, 1e-3, math.sqrt(2) * 0.01 / 3.6
+    f = RollFusion(slope_noise, gyro_noise, bias_walk=1e-7, initial_bias_sigma=1e-6, stuck_count=10 ** 9,
+                   consistency_limit=1e9)
+    f.start(0.0, 0.0, sigma)
+    out = []
+    for k in range(1, 200_001):  # ending on an update
+        t = k * 0.01
+        f.predict(rng.normal(0.0, gyro_noise * 10.0), t)  # 100 Hz: sigma = density * sqrt(rate)
+        if k % 5 == 0:
+            f.update(rng.normal(0.0, sigma), t, sigma)
+            out.append(f.roll)
+    model = fusion_model(slope_noise, gyro_noise, sigma, 20.0, 0.0, 100.0, 0.0)
+    assert np.std(out[1000:]) == pytest.approx(model.noise_std, rel=0.1)
+    gain = (f.p[0][0] + (slope_noise ** 2 + gyro_noise ** 2) * 0.05) / (
+        f.p[0][0] + (slope_noise ** 2 + gyro_noise ** 2) * 0.05 + sigma ** 2)  # the next update's gain
+    assert -math.log(1.0 - gain) * 20.0 == pytest.approx(model.crossover, rel=0.05)

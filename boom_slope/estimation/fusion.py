@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass
 
 
 class RollFusion:
@@ -163,4 +164,41 @@ class Handover:
         return self.offset * math.exp(-max(0.0, t - self.t0) / self.tau)
 
 
-__all__ = ["Handover", "RollFusion"]
+@dataclass(frozen=True)
+class FusionModel:
+    """What the controller design needs to know of the fused roll to ground (`fusion_model`)."""
+
+    crossover: float     # rad/s: below it the ranges lead, above it the gyro
+    loop_delay: float    # s: delay of the boom's own motion in the estimate (the gyro's path)
+    ground_delay: float  # s: low-frequency delay of a change of the ground's slope (the ranges' path)
+    noise_std: float     # rad: standard deviation of the estimate on a still boom over still ground
+
+
+def fusion_model(slope_rate_noise: float, gyro_noise: float, range_sigma: float, range_rate: float,
+                 range_delay: float, imu_rate: float, imu_latency: float) -> FusionModel:
+    """The fused estimate's steady state, in closed form (the scalar discrete Riccati equation of
+    `RollFusion` with its bias known): roll to ground is a random walk of density
+    q = slope_rate_noise^2 + gyro_noise^2, corrected by range pairs of variance range_sigma^2 every
+    T = 1 / range_rate. P- = (Q + sqrt(Q^2 + 4 Q sigma^2)) / 2 with Q = q T, gain K = P- / (P- + sigma^2).
+
+    * the boom's own motion (what the actuator moves, what the loop closes on) reaches the estimate
+      through the gyro: delayed by the IMU's latency and half its sample period (`loop_delay`);
+    * a change of the ground's slope, which the gyro does not see, through the ranges' discrete
+      first-order low-pass (pole 1 - K): range_delay + T / 2 + (1 - K) T / K at low frequency
+      (`ground_delay`); `crossover` = -ln(1 - K) / T;
+    * noise on a still boom over still ground, just after a range pair: the error recursion
+      e+ = (1 - K)(e+ + gyro noise over T) + K v, V+ = ((1 - K)^2 gyro_noise^2 T + K^2 sigma^2) / (1 - (1 - K)^2).
+    """
+    period = 1.0 / range_rate
+    big_q = (slope_rate_noise ** 2 + gyro_noise ** 2) * period
+    r = range_sigma ** 2
+    p_prior = 0.5 * (big_q + math.sqrt(big_q * big_q + 4.0 * big_q * r))
+    k = p_prior / (p_prior + r)
+    a = 1.0 - k
+    variance = (a * a * gyro_noise ** 2 * period + k * k * r) / (1.0 - a * a)
+    crossover = -math.log(a) / period if a > 0.0 else math.inf
+    return FusionModel(crossover, imu_latency + 0.5 / imu_rate, range_delay + 0.5 * period + a * period / k,
+                       math.sqrt(variance))
+
+
+__all__ = ["FusionModel", "Handover", "RollFusion", "fusion_model"]
