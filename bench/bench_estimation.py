@@ -8,6 +8,7 @@ the plant's) and compared with the true roll to ground:
 * `<set>.delay_ms`: the lag that maximises the cross-correlation of the estimate with the truth
   (parabolic interpolation between plant steps);
 * `<set>.aligned_error_rms_mrad`: the error RMS once shifted by that delay (the estimate's noise);
+* the canopy under each echo mode (`<set>_soil`, `<set>_hybrid`; the default 'crop' is `<set>`);
 * goals as ratios against ranges-only measured in the same run: with both IMUs error RMS <= 0.5x
   (`both_imus.error_ratio`) and delay <= 0.25x (`both_imus.delay_ratio`).
 
@@ -30,6 +31,8 @@ SETS = {
     "boom_imu": {"frame": False, "boom": True},
     "both_imus": {"frame": True, "boom": True},
 }
+# hill_drive's young cereal canopy under each echo mode (both IMUs; 'crop' is both_imus above)
+ECHO_SETS = {"both_imus_soil": "soil", "both_imus_hybrid": "hybrid", "ranges_only_soil": "soil"}
 
 
 def delay_of(estimate: np.ndarray, truth: np.ndarray, h: float) -> float:
@@ -49,10 +52,15 @@ def delay_of(estimate: np.ndarray, truth: np.ndarray, h: float) -> float:
     return (lags[i] + shift) * h
 
 
-def measure(scenario, machine, imus: dict) -> dict:
+def measure(scenario, machine, imus: dict, **estimator_overrides) -> dict:
+    import dataclasses
+
+    from boom_slope.estimation.roll import RollEstimator
     from boom_slope.sim.compose import make_estimator, run_variant
 
     estimator = make_estimator(machine)
+    if estimator_overrides:
+        estimator = RollEstimator(dataclasses.replace(estimator.config, **estimator_overrides))
     result = run_variant(scenario, machine, "passive", imus=imus, estimator=estimator)
     s = result.series
     keep = (s["t"] > LEAD_IN) & (s["estimate_valid"] > 0.5) & np.isfinite(s["estimate_roll"])
@@ -91,8 +99,13 @@ def main(argv: list[str] | None = None) -> int:
         figures[name] = measure(scenario, machine, imus)
         for key, value in figures[name].items():
             print(f"{name}.{key}: {value:.3f}", flush=True)
+    for name, mode in ECHO_SETS.items():
+        imus = SETS["ranges_only" if name.startswith("ranges_only") else "both_imus"]
+        figures[name] = measure(scenario, machine, imus, echo_mode=mode)
+        for key, value in figures[name].items():
+            print(f"{name}.{key}: {value:.3f}", flush=True)
     base_fig = figures["ranges_only"]
-    for name in SETS:
+    for name in figures:
         if name == "ranges_only":
             continue
         f = figures[name]

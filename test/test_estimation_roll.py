@@ -392,3 +392,36 @@ def test_tip_heights_are_the_ground_line_at_the_tips_plus_their_height_over_the_
     assert e.tip_height_left == pytest.approx(np.polyval(line, 2.5) + 0.08, abs=1e-12)
     assert e.tip_height_right == pytest.approx(np.polyval(line, -2.5) + 0.08, abs=1e-12)
     assert e.tip_height_left < e.height_left < e.height_right < e.tip_height_right
+
+
+@pytest.mark.parametrize("mode", ["crop", "soil", "hybrid"])
+def test_echo_modes_follow_the_canopy_the_soil_or_a_blend(mode):
+    """A first-echo sensor over a sparse crop: 60 % of the pings return from the canopy top (0.25 m
+    above the ground, 2 cm rough), the rest from the ground. CROP follows the canopy, SOIL the ground,
+    HYBRID half-way; the roll to ground is the ground's in every mode."""
+    from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
+
+    rng = np.random.default_rng(11)
+    est = RollEstimator(RollEstimatorConfig(echo_mode=mode, soil_share=0.5))
+    ground = {"left": 0.9, "right": 0.7}
+    heights = []
+    for k in range(600):  # 30 s at 20 Hz per side
+        t = 0.05 * k
+        for side in ("left", "right"):
+            canopy = rng.random() < 0.6
+            value = ground[side] - (0.25 + rng.normal(0.0, 0.02) if canopy else 0.0) + rng.normal(0.0, 0.003)
+            est.update(side, value, t + (0.01 if side == "right" else 0.0))
+        e = est.estimate(t + 0.01)
+        if t > 5.0:
+            heights.append((e.height_left, e.height_right, e.roll_to_ground))
+    h = np.array(heights)
+    expected = {"crop": 0.25, "soil": 0.0, "hybrid": 0.125}[mode]  # how far above the ground it follows
+    assert np.median(ground["left"] - h[:, 0]) == pytest.approx(expected, abs=0.04)
+    assert np.median(ground["right"] - h[:, 1]) == pytest.approx(expected, abs=0.04)
+    assert np.median(h[:, 2]) == pytest.approx(math.atan2(0.2, 3.6), abs=0.01)
+
+
+def test_an_unknown_echo_mode_is_refused():
+    from boom_slope.estimation.roll import validate
+
+    assert "echo_mode" in validate({"echo_mode": "canopy"})

@@ -62,6 +62,7 @@ STATUS_STALE = 2
 STATUS_NO_DATA = 3
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_COASTING: "coasting", STATUS_STALE: "stale", STATUS_NO_DATA: "no data"}
 
+ECHO_MODES = ("crop", "soil", "hybrid")
 MAD_TO_SIGMA = 1.4826  # MAD of a normal distribution times this = its standard deviation
 
 # Lab set-up (Deprez et al. 2003): a 4 m beam with a sensor left and right of the centre. Assumed
@@ -104,6 +105,15 @@ PARAMS: tuple[ParamSpec, ...] = (
               maximum=10.0),
     ParamSpec("imu_timeout", 0.2, "an IMU sample older than this is not fused", unit="s", minimum=0.001,
               maximum=10.0),
+    ParamSpec("echo_mode", "crop", "what a first-echo sensor over a crop follows: 'crop' the canopy top (every "
+              "echo as it comes), 'soil' the ground seen through the gaps (a high percentile of the side's "
+              "ranges over echo_window), 'hybrid' a blend of the two (soil_share of soil)",
+              choices=("crop", "soil", "hybrid")),
+    ParamSpec("echo_window", 2.0, "time span of the ranges the soil percentile is taken over", unit="s",
+              minimum=0.1, maximum=60.0),
+    ParamSpec("soil_percentile", 90.0, "percentile of the recent ranges taken as the soil (the longest ranges "
+              "are the echoes through the gaps)", unit="%", minimum=50.0, maximum=100.0),
+    ParamSpec("soil_share", 0.5, "hybrid: the soil's share of the blend", minimum=0.0, maximum=1.0),
     ParamSpec("fuse_gyro", True, "fuse a raw boom IMU's gyro into roll_to_ground (Kalman filter, "
               "boom_slope.estimation.fusion); false: roll_to_ground from the ranges alone"),
     ParamSpec("slope_rate_noise", 0.05, "how fast the ground line's slope under the boom changes unseen by "
@@ -147,6 +157,10 @@ class RollEstimatorConfig:
     rate_window: float = 0.3
     imu_timeout: float = 0.2
     imu_gravity_tau: float = 1.0
+    echo_mode: str = "crop"
+    echo_window: float = 2.0
+    soil_percentile: float = 90.0
+    soil_share: float = 0.5
     fuse_gyro: bool = True
     slope_rate_noise: float = 0.05
     gyro_noise: float = 1e-3
@@ -177,6 +191,8 @@ def check_config(config: RollEstimatorConfig) -> str | None:
                 "REP 103 has y pointing left")
     if config.max_pair_age > config.timeout:
         return f"max_pair_age ({config.max_pair_age} s) must not exceed timeout ({config.timeout} s)"
+    if config.echo_mode not in ECHO_MODES:
+        return f"echo_mode must be one of {', '.join(ECHO_MODES)}, got {config.echo_mode!r}"
     if config.gate_window < 3:
         return f"gate_window must be at least 3 samples, got {config.gate_window}"
     if config.relock_count < 2:
@@ -390,6 +406,38 @@ def _slope(points: list[tuple[float, float]]) -> float:
     return sum([x * (p[1] - mean_v) for x, p in zip(dt, points)]) / stt
 
 
+class EchoSelector:
+    """One side's echo mode (RollEstimatorConfig.echo_mode): the range the side's filter gets.
+
+    'crop' passes every range (a first-echo sensor over a crop sees mostly the canopy top); 'soil'
+    gives the `soil_percentile` of the finite ranges of the last `echo_window` seconds (the longest
+    ranges are the pings that went through the gaps to the ground: it lags by up to the window);
+    'hybrid' blends the two, `soil_share` of soil. REP 117 codes pass unchanged."""
+
+    def __init__(self, config: RollEstimatorConfig):
+        self.mode = config.echo_mode
+        self.window = config.echo_window
+        self.fraction = config.soil_percentile / 100.0
+        self.share = config.soil_share
+        self.recent: deque[tuple[float, float]] = deque()
+
+    def select(self, range_m: float, stamp: float) -> float:
+        if self.mode == "crop" or not math.isfinite(range_m):
+            return range_m
+        recent = self.recent
+        recent.append((stamp, range_m))
+        while recent[0][0] < stamp - self.window:
+            recent.popleft()
+        values = sorted(v for _, v in recent)
+        # the percentile, linear between order statistics
+        x = self.fraction * (len(values) - 1)
+        i = int(x)
+        soil = values[i] if i + 1 >= len(values) else values[i] + (x - i) * (values[i + 1] - values[i])
+        if self.mode == "soil":
+            return soil
+        return self.share * soil + (1.0 - self.share) * range_m
+
+
 class RollEstimator:
     """`update(side, range_m, stamp)` per range sample, `update_imu(roll, stamp)` per IMU sample,
     `estimate(t)` whenever an answer is needed. Pure and deterministic: time is an argument."""
@@ -400,6 +448,7 @@ class RollEstimator:
             "left": SideFilter(self.config, self.config.offset_left),
             "right": SideFilter(self.config, self.config.offset_right),
         }
+        self.echo = {side: EchoSelector(self.config) for side in self.sides}
         self._pairs: deque[tuple[float, float, float]] = deque()  # (stamp, roll, mean height)
         self._imu: tuple[float, float] | None = None  # (stamp, boom roll)
         # raw IMUs (gyro + accelerometer): the boom's and the frame's
@@ -428,7 +477,8 @@ class RollEstimator:
         except KeyError:
             raise ValueError(f"side must be 'left' or 'right', got {side!r}") from None
         self._version += 1  # even a refused sample changes counters and freshness
-        accepted = filt.update(float(range_m), float(stamp), min_range)
+        range_m = self.echo[side].select(float(range_m), float(stamp))
+        accepted = filt.update(range_m, float(stamp), min_range)
         if accepted:
             self._add_pair()
             self._fusion_update()
