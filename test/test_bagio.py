@@ -2,6 +2,7 @@
 time axes, windows, and errors that name the missing bag, topic, field or element."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +44,9 @@ def suspension_state(store, t: float, actuator: float, roll: float):
              "roll_to_field", "roll_to_ground", "actuator_position", "actuator_velocity", "actuator_power",
              "height_left", "height_right", "tip_height_left", "tip_height_right")
     fields = dict.fromkeys(names, 0.0)
-    fields.update(actuator_position=actuator, boom_roll=roll)
+    fields.update(actuator_position=actuator, boom_roll=roll, tip_contact_left=False, tip_contact_right=False,
+                  tip_contact_force_left=0.0, tip_contact_force_right=0.0, cable_tension_left=math.nan,
+                  cable_tension_right=math.nan)
     return store.types["boom_slope_msgs/msg/SuspensionState"](
         header=_header(store, t, "base_link"), scenario="multisine", **fields)
 

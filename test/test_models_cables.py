@@ -14,6 +14,7 @@ from boom_slope.config import load_param_file, preset_path
 from boom_slope.models import suspension as suspension_module
 from boom_slope.models import suspension_from_dict
 from boom_slope.models.cables import CHECK_SLOPE, static_tensions
+from boom_slope.models.kernels import Inputs
 from boom_slope.params import ParameterError
 
 
@@ -84,3 +85,50 @@ def test_a_centre_of_gravity_outside_a_clamp_is_refused_naming_the_key(monkeypat
     assert right < 0.0 < left
     assert f"tension {right:.3g} N" in str(refused.value)
     assert static_tensions(susp, susp.rest_theta, susp.rest_u) == pytest.approx((left, right), rel=1e-6, abs=1e-9)
+
+
+@pytest.mark.parametrize("preset", ["lab_cable", "inuma_sprayer"])
+def test_tensions_in_motion_are_the_multipliers_at_rest_and_scale_with_vertical_acceleration(preset):
+    """Newton for the centre of gravity split along the free cables (tensions_in_motion) against the
+    Lagrange multipliers at rest; a frame accelerating vertically by a_z scales both by 1 + a_z / g
+    (the boom stays at rest: only the apparent gravity changes), so from a_z = -g on both are slack."""
+    susp = suspension_from_dict(_shared(preset), preset)
+    u, roll = susp.rest_u + 0.5 * (susp.actuator_range[0] - susp.rest_u), -CHECK_SLOPE
+    theta = susp.equilibrium(u, susp.rest_theta + roll, roll)
+    static = static_tensions(susp, theta, u, roll)
+    moving = susp.cable_tensions((theta, 0.0), Inputs(u, roll=roll))
+    assert moving == pytest.approx(static, rel=1e-9)
+    for a_z in (-4.0, -9.80665, -12.0, 3.0):
+        got = susp.cable_tensions((theta, 0.0), Inputs(u, roll=roll, accel_y=0.0, accel_z=a_z))
+        want = tuple(t * (1.0 + a_z / 9.80665) for t in static)
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-9 * max(static))
+    assert max(susp.cable_tensions((theta, 0.0), Inputs(u, roll=roll, accel_z=-12.0))) < 0.0
+
+
+def test_the_simulator_reports_a_cable_going_slack_in_motion():
+    """A lab_cable copy with the centre of gravity 15 cm off centre (still inside the clamps, so
+    accepted: both halves taut at rest) released from 15° off its rest: in the swing the left half
+    would have to push. At rest again the recorded tensions are the statics'."""
+    from boom_slope.sim.compose import load_machine, run_variant
+    from boom_slope.sim.scenario import load_scenario, scenario_from_mapping
+
+    shared = _shared("lab_cable", boom_cg=[0.15, -0.55])
+    machine = load_machine(shared | {"name": "lab_cable_cg_off_centre", "source": str(preset_path("lab_cable"))})
+    base = load_scenario("slanted_step")
+    raw = dict(base.raw) | {"duration": 30.0, "slant": {"slope": 0.0, "ramp_time": 0.0, "release_roll": 0.26}}
+    result = run_variant(scenario_from_mapping(raw, "release"), machine, "passive")
+    s, m = result.series, result.metrics()
+    assert m["cable_slack_events"] >= 1 and m["cable_slack_time"] > 0.0 and m["cable_tension_min"] < 0.0
+    slack = np.minimum(s["cable_tension_left"], s["cable_tension_right"]) <= 0.0
+    assert m["cable_tension_min"] == pytest.approx(float(np.min(s["cable_tension_left"])))
+    assert not slack[-1]
+    susp = machine.plant.model
+    final = static_tensions(susp, float(s["boom_roll"][-1]), float(s["actuator_position"][-1]),
+                            float(s["frame_roll"][-1]))
+    # the swing has nearly died out after 30 s: within 1 % of the weight
+    weight = susp.params["boom_mass"] * 9.80665
+    assert s["cable_tension_left"][-1] == pytest.approx(final[0], abs=0.01 * weight)
+    assert s["cable_tension_right"][-1] == pytest.approx(final[1], abs=0.01 * weight)
+    from boom_slope.commands.simulate import report
+
+    assert "cable slack" in report([result]) and "no cables" not in report([result])

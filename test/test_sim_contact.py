@@ -79,11 +79,15 @@ def test_a_tip_strike_in_motion_stays_shallow_and_is_reported_first(resting_on_a
     m = result.metrics()
     assert list(m)[:4] == ["tip_strikes", "tip_strike_time", "tip_strike_share", "tip_strike_deepest"]
     assert m["tip_strikes"] >= 1 and m["tip_strike_time"] > 20.0
-    # the boom swings down onto the soil as the machine rolls onto the slope: the strike's dynamic depth
-    # is bounded by the contact's stiffness, not by the geometry's 0.8 m
-    assert m["tip_strike_deepest"] < 0.05
-    assert m["tip_strike_deepest"] == pytest.approx(-float(np.min(result.series["tip_height_left"][
-        result.series["t"] >= 2.0])), rel=1e-12)
+    # the ground under the left tip rises into it as the machine rolls onto the slope (a cosine ramp of
+    # 0.15 rad in 1 s: at most 0.15 pi / 2 rad/s at 12 m); a contact of frequency w = sqrt(k / m_tip)
+    # stops such an approach within v / w, far less than the geometry's 0.8 m
+    pend = RotaryPendulum(mass=600.0, inertia=33000.0, rod_length=0.5, half_width=12.0)
+    m_tip = (pend.inertia + pend.m * pend.r ** 2) / 12.0 ** 2
+    bound = 0.15 * math.pi / 2 * 12.0 / math.sqrt(TIP_CONTACT.stiffness / m_tip)
+    assert 0.0 < m["tip_strike_deepest"] < bound < 0.8
+    lowest = min(float(np.min(result.series["tip_height_left"])), float(np.min(result.series["tip_height_right"])))
+    assert m["tip_strike_deepest"] == pytest.approx(-lowest, rel=1e-12)
 
 
 def test_hill_drive_passive_on_paper_pendulum_keeps_its_tips_out_of_the_soil():

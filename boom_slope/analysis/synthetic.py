@@ -271,7 +271,11 @@ def messages(spec: SyntheticRun) -> list[tuple[float, str, str, object]]:
             height_left=spec.sensor_height + spec.sensor_y * tan[k],
             height_right=spec.sensor_height - spec.sensor_y * tan[k],
             tip_height_left=spec.tip_height + spec.half_width * tan[k],
-            tip_height_right=spec.tip_height - spec.half_width * tan[k]))
+            tip_height_right=spec.tip_height - spec.half_width * tan[k],
+            tip_contact_left=bool(spec.tip_height + spec.half_width * tan[k] <= 0.0),
+            tip_contact_right=bool(spec.tip_height - spec.half_width * tan[k] <= 0.0),
+            tip_contact_force_left=0.0, tip_contact_force_right=0.0,
+            cable_tension_left=math.nan, cable_tension_right=math.nan))
 
     def truth_roll(t):  # roll to ground at any time (noise response interpolated from the grid)
         t = np.asarray(t, dtype=float)

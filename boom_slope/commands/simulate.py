@@ -65,6 +65,8 @@ def report(results) -> str:
         ("tip strikes", lambda m: f"{m['tip_strikes']:.0f}"),
         ("tip in the ground for", lambda m: f"{m['tip_strike_time']:.1f} s ({m['tip_strike_share'] * 100:.1f} %)"),
         ("deepest tip strike", lambda m: _fmt(m["tip_strike_deepest"], "m")),
+        ("cable slack", lambda m: "no cables" if not math.isfinite(m["cable_slack_time"]) else
+         f"{m['cable_slack_events']:.0f}x, {m['cable_slack_time']:.2f} s (min {m['cable_tension_min']:.0f} N)"),
         ("roll to ground RMS", lambda m: _fmt(m["roll_to_ground_rms"], "°", deg)),
         ("roll to ground max", lambda m: _fmt(m["roll_to_ground_max"], "°", deg)),
         ("final roll to ground", lambda m: _fmt(m["final_roll_to_ground"], "°", deg)),

@@ -34,3 +34,22 @@ def slack_half(tensions: tuple[float, float], weight: float) -> int | None:
     """0 (left) or 1 (right) for the half with the lower tension when it is slack, else None."""
     i = 0 if tensions[0] <= tensions[1] else 1
     return i if tensions[i] <= MIN_TENSION_SHARE * weight else None
+
+
+def tensions_in_motion(susp, state, inputs, external: complex = 0j, external_moment: float = 0.0
+                       ) -> tuple[float, float]:
+    """(left, right) tension (N) in motion: the force the cables apply to the boom (Newton for the
+    centre of gravity, `FastModel.link_force`: m (a - g) less the dampers' and the `external` force,
+    frame coordinates) split along the two free cables. Leaves the cable kernel's warm start as it was,
+    so a simulation that looks at its tensions computes the same bits as one that does not."""
+    kernel = susp.kernel
+    saved = kernel.warm_start()
+    try:
+        force, th_r, c = susp.fast.link_force(state, inputs, external, external_moment)
+        d1, d2 = kernel.free_cables(th_r, inputs[0], c)
+    finally:
+        kernel.set_warm_start(saved)
+    det = d1.real * d2.imag - d1.imag * d2.real
+    t1 = (force.real * d2.imag - force.imag * d2.real) / det
+    t2 = (d1.real * force.imag - d1.imag * force.real) / det
+    return t1, t2

@@ -370,11 +370,33 @@ class CableKernel:
 
     def peek_closure(self, th_r: float, u: float) -> complex:
         """`closure` leaving the warm start as it was (a look that changes no later solve's bits)."""
-        saved = (self._c, self._th, self._u)
+        saved = self.warm_start()
         try:
             return self.closure(th_r, u)
         finally:
-            self._c, self._th, self._u = saved
+            self.set_warm_start(saved)
+
+    def warm_start(self) -> tuple:
+        """Everything the next solve starts from (for `set_warm_start`)."""
+        return (self._c, self._th, self._u, self._c_th, self._c_u, self._c_vv, self._vel)
+
+    def set_warm_start(self, saved: tuple) -> None:
+        self._c, self._th, self._u, self._c_th, self._c_u, self._c_vv, self._vel = saved
+
+    def free_cables(self, th_r: float, u: float, c: complex) -> tuple[complex, complex]:
+        """Unit vectors (frame coordinates) along each free cable half, from its attachment on the boom
+        (centre of gravity at c, relative roll θr) towards where it leaves the pulley: the direction a
+        taut half pulls the boom."""
+        r = complex(math.cos(th_r), math.sin(th_r))
+        out = []
+        for a, sense, *_ in self.halves:
+            attachment = c + r * a
+            v = attachment - self.q
+            leave = cmath.phase(v) - sense * math.acos(self.R / abs(v))  # the pulley's turn u moves the clamp only
+            tangent = self.q + self.R * complex(math.cos(leave), math.sin(leave))
+            d = tangent - attachment
+            out.append(d / abs(d))
+        return out[0], out[1]
 
     def kin(self, th_r: float, u: float, thd: float, ud: float):
         r = complex(math.cos(th_r), math.sin(th_r))
@@ -474,6 +496,40 @@ class FastModel:
     def derivatives(self, t, state, inputs):
         """(θ', θ'') for an ODE integrator; `inputs` an `Inputs` (or a tuple in its order)."""
         return state[1], self.evaluate(state, inputs)[0]
+
+    def link_force(self, state, inputs, external: complex = 0j, external_moment: float = 0.0):
+        """(F, θr, c): the force (frame coordinates, y + i z, N) the suspension's links apply to the
+        boom's centre of gravity at this state (the dampers' and `external`, e.g. the ground's on a
+        tip, left out: it is m (a - g) minus those), the relative roll and the centre of gravity. The
+        same arithmetic as `evaluate`; `external_moment` is the external force's generalized force
+        on θ, so that θ'' is the one the simulator integrates."""
+        theta, theta_dot = state
+        u, ud, udd, phi, phid, phidd, ay, az = inputs
+        th_r = theta - phi
+        thd = theta_dot - phid
+        c, c_th, c_u, acc = self.kernel.kin(th_r, u, thd, ud)
+        cphi, sphi = math.cos(phi), math.sin(phi)
+        gz = az + self.g
+        w = (complex(cphi * ay + sphi * gz, cphi * gz - sphi * ay) + complex(-phid * phid, phidd) * c
+             + 2j * phid * (c_th * thd + c_u * ud) + acc + c_u * udd - c_th * phidd)
+        m = self.m
+        r = complex(math.cos(th_r), math.sin(th_r))
+        q_th = -self.c_joint * thd
+        damper_force = 0j
+        for f, d, k in self.dampers:
+            rd = r * d
+            D = c + rd - f
+            length = abs(D)
+            n = D / length
+            dl_th = c_th + 1j * rd
+            l_th = n.real * dl_th.real + n.imag * dl_th.imag
+            l_u = n.real * c_u.real + n.imag * c_u.imag
+            force = -k * (l_th * thd + l_u * ud)
+            q_th += force * l_th
+            damper_force += force * n
+        cr, ci = c_th.real, c_th.imag
+        thdd = (q_th + external_moment - m * (cr * w.real + ci * w.imag)) / (self.inertia + m * (cr * cr + ci * ci))
+        return m * (w + c_th * thdd) - damper_force - external, th_r, c
 
     def energy(self, state, u: float, u_dot: float = 0.0, roll: float = 0.0, roll_rate: float = 0.0,
                origin: complex = 0j, frame_velocity: complex = 0j) -> float:

@@ -447,6 +447,15 @@ class Suspension:
                         break
                     check(theta, u, roll, f"at u = {u:.4g} {self.actuator_unit}{where_roll}")
 
+    def cable_tensions(self, state, inputs, external: complex = 0j, external_moment: float = 0.0):
+        """(left, right) tension of a cable suspension's halves in motion (N; negative: the half would
+        have to push, i.e. it is slack); None for the other suspensions (`models.cables`)."""
+        if self.kind != "cable":
+            return None
+        from .cables import tensions_in_motion
+
+        return tensions_in_motion(self, state, inputs, external, external_moment)
+
     def _static_stiffness(self, theta: float, u: float, roll: float = 0.0) -> float:
         h = 1e-6
         a = self.fast.evaluate((theta + h, 0.0), Inputs(u, roll=roll))[0]

@@ -199,6 +199,7 @@ class SuspensionSimNode(Node):
         for side in ("left", "right"):
             setattr(msg, f"tip_contact_{side}", bool(v[f"tip_contact_{side}"]))
             setattr(msg, f"tip_contact_force_{side}", float(v[f"tip_contact_force_{side}"]))
+            setattr(msg, f"cable_tension_{side}", float(v[f"cable_tension_{side}"]))
         return msg
 
     def _diagnose(self):

@@ -31,6 +31,7 @@ TRUTH_FIELDS = (
     "roll_to_field", "roll_to_ground", "actuator_position", "actuator_velocity", "actuator_force",
     "actuator_power", "motor_power", "drive", "height_left", "height_right", "tip_height_left",
     "tip_height_right", "tip_contact_left", "tip_contact_right", "tip_contact_force_left", "tip_contact_force_right",
+    "cable_tension_left", "cable_tension_right",
 )
 
 
@@ -99,6 +100,8 @@ class Physics:
         self.contact = contact
         self.contact_force = [0.0, 0.0]   # N, at the left and right tip over the last step
         self.contact_steps = 0            # plant steps with a tip in contact
+        self._contact_q = 0.0             # the contact's generalized force on θ over the last step
+        self._cable_tensions = getattr(plant, "cable_tensions", None)
         self.plant, self.actuator, self.pot, self.sensors, self.ol = plant, actuator, potentiometer, sensors, ol
         plant.reset()  # the plant's warm starts from before (e.g. a settled start's search) must not count
         self.h = ol.h
@@ -174,6 +177,7 @@ class Physics:
         self._penetration = list(pen)
         if pen[0] <= 0.0 and pen[1] <= 0.0:
             self.contact_force[0] = self.contact_force[1] = 0.0
+            self._contact_q = 0.0
             return 0.0
         c = self.contact
         k, j, h = self.k, 2 * self.k, self.h
@@ -198,6 +202,7 @@ class Physics:
             self.contact_force[i] = force
             q += force * lever
         self.contact_steps += 1
+        self._contact_q = q
         return q / inertia
 
     def _pose_points(self, theta, u, roll, origin_y, origin_z):
@@ -351,6 +356,23 @@ class Physics:
         return s.to_dict() | {"error_control": self.error_control}
 
     # -- ground truth -------------------------------------------------------------------------------
+    def cable_tensions(self) -> tuple[float, float]:
+        """The cable halves' tensions now (N; negative: that half would have to push, it is slack;
+        NaN without cables), the ground's force on a tip in contact included."""
+        if self._cable_tensions is None:
+            return math.nan, math.nan
+        k, j, act = self.k, 2 * self.k, self.act
+        inputs = (act.position, act.velocity, act.acceleration, self.roll[j], self.roll_r[j], self.roll_a[j],
+                  self.acc_y[j], self.acc_z[j])
+        external = 0j
+        for i in (0, 1):
+            if self.contact_force[i]:
+                # the ground's force: vertical part F, along the ground's normal; in frame coordinates
+                slope = math.tan(self.lines[2 + i][2][k])
+                external += self.contact_force[i] * complex(-slope, 1.0)
+        external *= complex(math.cos(self.roll[j]), -math.sin(self.roll[j]))
+        return self._cable_tensions((self.theta, self.omega), inputs, external, self._contact_q)
+
     def truth(self) -> tuple[float, ...]:
         """Values of TRUTH_FIELDS now."""
         k, j = self.k, 2 * self.k
@@ -362,4 +384,5 @@ class Physics:
         return (self.t, st["distance"][k], st["speed"][k], fs, self.roll[j], self.roll_r[j], theta, self.omega,
                 theta - fs, math.atan2(heights[0] - heights[1], self.baseline), act.position, act.velocity,
                 self.force, self.force * act.velocity, act.motor_power, act.drive, *heights,
-                1.0 if heights[2] <= 0.0 else 0.0, 1.0 if heights[3] <= 0.0 else 0.0, *self.contact_force)
+                1.0 if heights[2] <= 0.0 else 0.0, 1.0 if heights[3] <= 0.0 else 0.0, *self.contact_force,
+                *self.cable_tensions())

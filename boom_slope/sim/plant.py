@@ -130,6 +130,10 @@ class SimPlant:
         # (the same arithmetic as Suspension.boom_pose, without building the pose)
         kernel = getattr(model, "kernel", None)
         self._closure = kernel.closure if callable(getattr(kernel, "closure", None)) else None
+        # a cable suspension's tensions in motion (boom_slope.models.cables), None for the others
+        tensions = getattr(model, "cable_tensions", None)
+        self.has_cables = getattr(model, "kind", None) == "cable" and callable(tensions)
+        self.cable_tensions = tensions if self.has_cables else None
         # a look at the pose that leaves a warm-started kernel as it was (tip contact's every-step check)
         self._peek = getattr(kernel, "peek_closure", None) or self._closure
         self._points = tuple(complex(float(points[k][0]), float(points[k][1])) for k in POINT_ORDER)

@@ -73,6 +73,8 @@ def write_bag(result, path: str | Path, *, namespace: str = DEFAULT_NAMESPACE, s
                 else bool(values[f"tip_height_{side}"] <= 0.0)
             values[f"tip_contact_force_{side}"] = float(s[f"tip_contact_force_{side}"][k]) \
                 if f"tip_contact_force_{side}" in s else 0.0
+            values[f"cable_tension_{side}"] = float(s[f"cable_tension_{side}"][k]) \
+                if f"cable_tension_{side}" in s else math.nan
         items.append((float(t), _topic(SIM_STATE, namespace), state_type,
                       T[state_type](header=header(float(t), FRAME_BASE), scenario=result.scenario, **values)))
     measured = getattr(result, "measured", None) or {}

@@ -60,13 +60,16 @@ class SimResult:
         tail = t >= t[-1] - min(5.0, 0.25 * t[-1])
         from boom_slope.analysis.metrics import tip_strikes
 
-        strikes = tip_strikes(t[keep], s["tip_height_left"][keep], s["tip_height_right"][keep])
+        # safety events over the whole run (the estimator's warm-up does not excuse a tip in the soil)
+        strikes = tip_strikes(t, s["tip_height_left"], s["tip_height_right"])
         out = {
             # first: a tip in the soil is the failure that matters most (the contact holds it there)
             "tip_strikes": float(strikes.count),
             "tip_strike_time": strikes.time,
             "tip_strike_share": strikes.share,
             "tip_strike_deepest": strikes.deepest,
+            # a cable that would have to push has gone slack: the model (both halves taut) no longer holds
+            **_cable_slack(t, s.get("cable_tension_left"), s.get("cable_tension_right")),
             "roll_to_ground_rms": _rms(rtg),
             "roll_to_ground_max": float(np.max(np.abs(rtg))),
             "roll_to_field_rms": _rms(rtf),
@@ -101,6 +104,20 @@ class SimResult:
         if series:
             out["series"] = {k: v.tolist() for k, v in self.series.items()}
         return _finite(out)
+
+
+def _cable_slack(t, left, right) -> dict[str, float]:
+    """Time with a cable half slack (tension <= 0), how often one went slack, the lowest tension; NaN
+    without cables."""
+    if left is None or right is None or not np.any(np.isfinite(left)):
+        return {"cable_slack_time": math.nan, "cable_slack_events": math.nan, "cable_tension_min": math.nan}
+    from boom_slope.analysis.metrics import sample_weights
+
+    low = np.minimum(left, right)
+    slack = low <= 0.0
+    events = int(slack[0]) + int(np.sum(slack[1:] & ~slack[:-1]))
+    return {"cable_slack_time": float(np.sum(sample_weights(t)[slack])), "cable_slack_events": float(events),
+            "cable_tension_min": float(np.min(low))}
 
 
 def _rms(x: np.ndarray) -> float:

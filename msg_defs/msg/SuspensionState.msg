@@ -24,3 +24,7 @@ bool tip_contact_left         # the left tip is at or below the ground under it 
 bool tip_contact_right        # the right tip is at or below the ground under it
 float64 tip_contact_force_left   # N, the ground's vertical force on the left tip
 float64 tip_contact_force_right  # N, the ground's vertical force on the right tip
+# Cable suspensions: the tension in each cable half (models/cables.py); a cable cannot push, so a
+# tension at or below 0 is that half gone slack. NaN for the other suspensions.
+float64 cable_tension_left    # N
+float64 cable_tension_right   # N
