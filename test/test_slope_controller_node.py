@@ -3,12 +3,14 @@ estimates it gets (echoing their stamps), holds on a stale or invalid estimate, 
 refuses a parameter change that would make the loop unstable while taking a good one live."""
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
 import pytest
 from boom_slope_msgs.msg import ActuatorCommand, BoomRoll, ControllerStatus
 from boom_slope_msgs.srv import SetMode
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
@@ -44,6 +46,7 @@ class Machine:
     def __init__(self, probe, roll=0.02, position=0.0):
         n = probe.node
         self.roll, self.valid, self.running = roll, True, True
+        self.tips = (math.nan, math.nan)  # tip heights the estimate carries (NaN: unknown)
         self.position = position
         self.stamps: set[tuple[int, int]] = set()
         self.lock = threading.Lock()
@@ -73,6 +76,8 @@ class Machine:
         msg.header.frame_id = "boom_link"
         msg.valid = self.valid
         msg.roll_to_ground = float(self.roll)
+        msg.sources = BoomRoll.SOURCE_RANGES
+        msg.tip_height_left, msg.tip_height_right = (float(h) for h in self.tips)
         with self.lock:
             self.stamps.add((stamp.sec, stamp.nanosec))
         self._est.publish(msg)
@@ -277,3 +282,34 @@ def test_limits_come_from_the_design_file_in_the_drivers_positions(probe, start_
     position = [c.position for c in list(machine.commands) if c.mode == ActuatorCommand.MODE_POSITION]
     assert min(position) >= 0.7 - 1e-9 and max(position) <= 0.8 + 1e-12
     assert all(c.max_velocity == pytest.approx(0.05) for c in list(machine.commands))
+
+
+def test_a_low_tip_is_lifted_first_and_said_in_status_and_diagnostics(probe, start_node, design_file):
+    start_node("slope_controller", "--ros-args", "--params-file", str(design_file), "-p", "mode_on_start:=AUTO",
+               "-p", "min_tip_height:=0.3")
+    probe.wait_for_node(NODE, timeout=20.0)
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+    machine = Machine(probe, roll=0.02)
+    machine.tips = (0.1, 1.0)
+    wait_until(lambda: (s := latest(machine.status)) is not None and s.tip_guard == ControllerStatus.TIP_GUARD_LIFT_LEFT,
+               20.0, "the guard lifting the left tip")
+    s = latest(machine.status)
+    assert s.min_tip_height == pytest.approx(0.3) and s.tip_height_left == pytest.approx(0.1)
+    assert "left" in s.tip_guard_reason
+    # lifting the left tip is raising the roll: the actuator goes positive, against the slope loop
+    # (roll 0.02 > 0 alone drives it negative, see the first test)
+    wait_until(lambda: (c := latest(machine.commands, lambda m: m.mode == ActuatorCommand.MODE_POSITION)) is not None
+               and c.position > 0.05, 20.0, "the actuator moving to lift the left tip")
+
+    def warned():
+        for array in list(diagnostics):
+            for st in array.status:
+                if st.name.startswith(NODE) and st.level == DiagnosticStatus.WARN and "tip protection" in st.message:
+                    return True
+        return False
+
+    wait_until(warned, 20.0, "a /diagnostics WARN about the tip")
+    machine.tips = (1.0, 1.0)
+    wait_until(lambda: latest(machine.status).tip_guard == ControllerStatus.TIP_GUARD_NONE, 20.0, "the guard released")
+    assert set_param(probe, "min_tip_height", -0.5).successful is False
+    assert set_param(probe, "min_tip_height", 0.5).successful is True

@@ -30,6 +30,7 @@ from boom_slope.control.runtime import (
     RollEstimate,
     SlopeController,
 )
+from boom_slope.control.tip_guard import GUARD_NONE
 from boom_slope.nodes.runtime import (
     ERROR,
     OK,
@@ -76,6 +77,7 @@ class SlopeControllerNode(Node):
         self._last_status = None
         self._saturations = 0
         self._steps = 0
+        self._tip_guard_steps = 0
         self._cmd_pub = self.create_publisher(ActuatorCommand, ACTUATOR_COMMAND, RELIABLE_QOS)
         self._status_pub = self.create_publisher(ControllerStatus, CONTROLLER_STATUS, RELIABLE_QOS)
         self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
@@ -87,7 +89,12 @@ class SlopeControllerNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------
     def _on_estimate(self, msg: BoomRoll) -> None:
-        self._estimate = RollEstimate(stamp_to_seconds(msg.header.stamp), float(msg.roll_to_ground), bool(msg.valid))
+        # tip heights only from an estimate that names its sources: an estimator from before the sensing
+        # contract leaves both fields at the message's default 0.0, which is not a measurement
+        known = msg.sources != 0
+        self._estimate = RollEstimate(stamp_to_seconds(msg.header.stamp), float(msg.roll_to_ground), bool(msg.valid),
+                                      tip_height_left=float(msg.tip_height_left) if known else math.nan,
+                                      tip_height_right=float(msg.tip_height_right) if known else math.nan)
         self._estimate_stamp = msg.header.stamp
         if self.params["command_on_estimate"]:
             command = self.core.preview(now_seconds(self), self._estimate, self._actuator)
@@ -136,10 +143,15 @@ class SlopeControllerNode(Node):
         msg.reason = status.reason
         msg.design = status.design
         for name in ("setpoint", "roll_to_ground", "error", "command_position", "command_velocity",
-                     "actuator_position", "sensitivity", "loop_period", "estimate_age"):
+                     "actuator_position", "sensitivity", "loop_period", "estimate_age", "min_tip_height",
+                     "tip_height_left", "tip_height_right", "tip_predicted_left", "tip_predicted_right"):
             setattr(msg, name, float(getattr(status, name)))
         msg.saturated_position = status.saturated_position
         msg.saturated_velocity = status.saturated_velocity
+        msg.tip_guard = status.tip_guard
+        msg.tip_guard_reason = status.tip_guard_reason
+        if status.tip_guard != GUARD_NONE:
+            self._tip_guard_steps += 1
         self._status_pub.publish(msg)
         self._last_status = status
 
@@ -162,7 +174,11 @@ class SlopeControllerNode(Node):
             return WARN, "not stepped yet", {}
         values = {"mode": MODE_NAMES[s.mode], "requested": MODE_NAMES[s.requested_mode], "design": s.design or "none",
                   "sensitivity": s.sensitivity, "estimate_age": f"{s.estimate_age:.3f}",
-                  "loop_period": f"{s.loop_period:.4f}", "saturated_steps": self._saturations, "steps": self._steps}
+                  "loop_period": f"{s.loop_period:.4f}", "saturated_steps": self._saturations, "steps": self._steps,
+                  "min_tip_height": f"{s.min_tip_height:.3f}", "tip_height_left": f"{s.tip_height_left:.3f}",
+                  "tip_height_right": f"{s.tip_height_right:.3f}", "tip_guard_steps": self._tip_guard_steps}
+        if s.tip_guard != GUARD_NONE:
+            return WARN, f"tip protection: {s.tip_guard_reason}", values
         if s.reason:
             return WARN, f"{MODE_NAMES[s.requested_mode]} requested, holding: {s.reason}", values
         if s.mode == MODE_OFF:

@@ -21,3 +21,16 @@ bool saturated_velocity       # the command was clipped at the speed limit
 float64 sensitivity           # operator sensitivity, 1 (gentle) to 10 (sharp)
 float64 loop_period           # s, measured time since the previous step
 float64 estimate_age          # s, age of the roll estimate used
+
+# Tip protection (slope_controller's min_tip_height): a tip predicted to come below it is lifted first.
+uint8 TIP_GUARD_NONE = 0        # no tip low (or heights unknown)
+uint8 TIP_GUARD_LIFT_LEFT = 1   # the left tip is low: the boom is rolled to lift it
+uint8 TIP_GUARD_LIFT_RIGHT = 2  # the right tip is low: the boom is rolled to lift it
+uint8 TIP_GUARD_BOTH_LOW = 3    # both tips low: rolling cannot help, the boom as a whole is too low
+uint8 tip_guard                 # one of TIP_GUARD_*
+string tip_guard_reason         # what the guard saw, or ""
+float64 min_tip_height          # m, the parameter in effect
+float64 tip_height_left         # m, left tip above the ground as the estimate gave it (NaN unknown)
+float64 tip_height_right        # m
+float64 tip_predicted_left      # m, left tip predicted tip_horizon ahead from its falling rate (NaN unknown)
+float64 tip_predicted_right     # m
