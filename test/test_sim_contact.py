@@ -100,3 +100,23 @@ def test_hill_drive_passive_on_paper_pendulum_keeps_its_tips_out_of_the_soil():
     contact = result.series["tip_contact_left"] + result.series["tip_contact_right"]
     force = result.series["tip_contact_force_left"] + result.series["tip_contact_force_right"]
     assert np.all(force[contact == 0] == 0.0) and np.all(force >= 0.0)
+
+
+def test_analyze_reports_the_recorded_tip_strikes_first(tmp_path):
+    """A recorded simulation's bag: analyze finds the same strikes as the simulator, and its summary
+    starts with them."""
+    from boom_slope.analysis.report import analyze, render_text
+    from boom_slope.sim.record import write_bag
+
+    machine = load_machine("paper_pendulum")
+    result = run_variant(load_scenario("hill_drive").with_(duration=60.0), machine, "passive")
+    bag = write_bag(result, tmp_path / "bag")
+    a = analyze(bag, preset="paper_pendulum", warmup=0.0)
+    strikes = a.metrics["tip_strikes"]
+    m = result.metrics()
+    assert strikes["count"] == m["tip_strikes"] >= 1
+    assert strikes["deepest"] == pytest.approx(m["tip_strike_deepest"], rel=1e-9)
+    assert strikes["time"] == pytest.approx(m["tip_strike_time"], abs=0.1)
+    text = render_text([a]).splitlines()
+    first_group = next(line for line in text if line.startswith("-- "))
+    assert first_group == "-- Tip strikes"

@@ -344,7 +344,9 @@ def messages(spec: SyntheticRun) -> list[tuple[float, str, str, object]]:
             header=b.header(off + t, ""), mode=mode, requested_mode=requested, reason=reason, design="synthetic",
             setpoint=0.0, roll_to_ground=roll, error=-roll, command_position=float(target), command_velocity=0.0,
             actuator_position=float(spec.actuator(t)[0]), saturated_position=False,
-            saturated_velocity=bool(s0 <= t < s1), sensitivity=sens, loop_period=loop, estimate_age=0.01))
+            saturated_velocity=bool(s0 <= t < s1), sensitivity=sens, loop_period=loop, estimate_age=0.01,
+            tip_guard=0, tip_guard_reason="", min_tip_height=0.2, tip_height_left=math.nan,
+            tip_height_right=math.nan, tip_predicted_left=math.nan, tip_predicted_right=math.nan))
 
     # parameter events: declarations at start, one change
     node = f"{spec.namespace.rstrip('/')}/slope_controller"
