@@ -59,8 +59,8 @@
       max_force: 20000.0
       position_resolution: 0.0005   # m; ASSUMED
     sensors:
-      left_y: 10.0                  # m; ASSUMED, as paper_pendulum
-      right_y: -10.0
+      left_y: 1.2                   # m; ASSUMED, as paper_pendulum (0.7 m high: 18.4 deg of roll to ground measured)
+      right_y: -1.2
       mount_z: -0.1
       field_of_view: 0.35
       min_range: 0.3

@@ -40,8 +40,11 @@
       potentiometer_range: 5.236    # rad (300 deg); ASSUMED
       potentiometer_bits: 10        # ASSUMED
     sensors:
-      left_y: 6.5                   # m from the centre of gravity; ASSUMED: 1 m in from the tips
-      right_y: -6.5
+      # m from the centre of gravity; ASSUMED: a roll-sensing pair on the centre section, 0.75 m above the
+      # ground with a 0.3 m minimum range: it measures atan(0.45 / 1.35) = 18.4 deg of roll to ground, the
+      # scenarios' slopes with margin (1 m in from the tips, at 6.5 m, it measured 4.0 deg)
+      left_y: 1.35
+      right_y: -1.35
       mount_z: -0.1                 # m; ASSUMED: brackets under the boom
       field_of_view: 0.35           # rad, full cone; ASSUMED, typical
       min_range: 0.3                # m; ASSUMED, typical

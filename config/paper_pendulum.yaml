@@ -33,8 +33,11 @@
       max_force: 20000.0            # N; ASSUMED: a 40 mm bore at 160 bar
       position_resolution: 0.0005   # m; ASSUMED: a linear potentiometer read with a 10-bit converter over 0.5 m
     sensors:
-      left_y: 10.0                  # m from the centre of gravity; ASSUMED: near the tips of a 24 m boom
-      right_y: -10.0                # m; ASSUMED, mirrored
+      # m from the centre of gravity; ASSUMED: a roll-sensing pair on the centre section. Two sensors 0.7 m
+      # above the ground with a 0.3 m minimum range measure a roll to ground up to atan(0.4 / y): 18.4 deg at
+      # 1.2 m, the scenarios' slopes with margin (16 deg on turn_on_slope); near the tips (10 m) it was 2.3 deg
+      left_y: 1.2
+      right_y: -1.2                 # m; ASSUMED, mirrored
       mount_z: -0.1                 # m below the centre of gravity; ASSUMED: brackets under the boom
       field_of_view: 0.35           # rad, full cone; ASSUMED: typical of a weather-proof ultrasonic range finder
       min_range: 0.3                # m; ASSUMED, typical of such sensors

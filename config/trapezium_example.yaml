@@ -37,8 +37,10 @@
       max_force: 20000.0            # N; ASSUMED
       position_resolution: 0.0005   # m; ASSUMED
     sensors:
-      left_y: 10.0                  # m; ASSUMED, as paper_pendulum
-      right_y: -10.0
+      # m; ASSUMED: a roll-sensing pair on the centre section, as paper_pendulum: 0.6 m above the ground with a
+      # 0.3 m minimum range it measures atan(0.3 / 0.9) = 18.4 deg of roll to ground (1.7 deg at 10 m)
+      left_y: 0.9
+      right_y: -0.9
       mount_z: -0.1
       field_of_view: 0.35
       min_range: 0.3
