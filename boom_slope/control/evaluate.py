@@ -125,7 +125,9 @@ def split_improper(tf: Rational) -> tuple[np.ndarray, Rational | None]:
     poly = np.zeros(3)
     q = np.atleast_1d(quotient)[-3:]
     poly[3 - len(q):] = q
-    remainder = np.atleast_1d(remainder)
+    # the remainder's degree is below the denominator's: np.polydiv can leave rounding residue in the
+    # leading places (e.g. -3e-8 against a 1.7e8 numerator), which would make R look improper
+    remainder = np.atleast_1d(remainder)[-(len(tf.den) - 1):] if len(tf.den) > 1 else np.zeros(1)
     if np.all(np.abs(remainder) <= 1e-12 * max(1.0, float(np.max(np.abs(tf.num))))):
         return poly, None
     return poly, Rational(tuple(remainder), tf.den)
