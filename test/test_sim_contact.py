@@ -79,11 +79,15 @@ def test_a_tip_strike_in_motion_stays_shallow_and_is_reported_first(resting_on_a
     m = result.metrics()
     assert list(m)[:4] == ["tip_strikes", "tip_strike_time", "tip_strike_share", "tip_strike_deepest"]
     assert m["tip_strikes"] >= 1 and m["tip_strike_time"] > 20.0
-    # the boom swings down onto the soil as the machine rolls onto the slope: the strike's dynamic depth
-    # is bounded by the contact's stiffness, not by the geometry's 0.8 m
-    assert m["tip_strike_deepest"] < 0.05
-    assert m["tip_strike_deepest"] == pytest.approx(-float(np.min(result.series["tip_height_left"][
-        result.series["t"] >= 2.0])), rel=1e-12)
+    # the ground under the left tip rises into it as the machine rolls onto the slope (a cosine ramp of
+    # 0.15 rad in 1 s: at most 0.15 pi / 2 rad/s at 12 m); a contact of frequency w = sqrt(k / m_tip)
+    # stops such an approach within v / w, far less than the geometry's 0.8 m
+    pend = RotaryPendulum(mass=600.0, inertia=33000.0, rod_length=0.5, half_width=12.0)
+    m_tip = (pend.inertia + pend.m * pend.r ** 2) / 12.0 ** 2
+    bound = 0.15 * math.pi / 2 * 12.0 / math.sqrt(TIP_CONTACT.stiffness / m_tip)
+    assert 0.0 < m["tip_strike_deepest"] < bound < 0.8
+    lowest = min(float(np.min(result.series["tip_height_left"])), float(np.min(result.series["tip_height_right"])))
+    assert m["tip_strike_deepest"] == pytest.approx(-lowest, rel=1e-12)
 
 
 def test_hill_drive_passive_on_paper_pendulum_keeps_its_tips_out_of_the_soil():
@@ -96,3 +100,23 @@ def test_hill_drive_passive_on_paper_pendulum_keeps_its_tips_out_of_the_soil():
     contact = result.series["tip_contact_left"] + result.series["tip_contact_right"]
     force = result.series["tip_contact_force_left"] + result.series["tip_contact_force_right"]
     assert np.all(force[contact == 0] == 0.0) and np.all(force >= 0.0)
+
+
+def test_analyze_reports_the_recorded_tip_strikes_first(tmp_path):
+    """A recorded simulation's bag: analyze finds the same strikes as the simulator, and its summary
+    starts with them."""
+    from boom_slope.analysis.report import analyze, render_text
+    from boom_slope.sim.record import write_bag
+
+    machine = load_machine("paper_pendulum")
+    result = run_variant(load_scenario("hill_drive").with_(duration=60.0), machine, "passive")
+    bag = write_bag(result, tmp_path / "bag")
+    a = analyze(bag, preset="paper_pendulum", warmup=0.0)
+    strikes = a.metrics["tip_strikes"]
+    m = result.metrics()
+    assert strikes["count"] == m["tip_strikes"] >= 1
+    assert strikes["deepest"] == pytest.approx(m["tip_strike_deepest"], rel=1e-9)
+    assert strikes["time"] == pytest.approx(m["tip_strike_time"], abs=0.1)
+    text = render_text([a]).splitlines()
+    first_group = next(line for line in text if line.startswith("-- "))
+    assert first_group == "-- Tip strikes"

@@ -271,7 +271,11 @@ def messages(spec: SyntheticRun) -> list[tuple[float, str, str, object]]:
             height_left=spec.sensor_height + spec.sensor_y * tan[k],
             height_right=spec.sensor_height - spec.sensor_y * tan[k],
             tip_height_left=spec.tip_height + spec.half_width * tan[k],
-            tip_height_right=spec.tip_height - spec.half_width * tan[k]))
+            tip_height_right=spec.tip_height - spec.half_width * tan[k],
+            tip_contact_left=bool(spec.tip_height + spec.half_width * tan[k] <= 0.0),
+            tip_contact_right=bool(spec.tip_height - spec.half_width * tan[k] <= 0.0),
+            tip_contact_force_left=0.0, tip_contact_force_right=0.0,
+            cable_tension_left=math.nan, cable_tension_right=math.nan))
 
     def truth_roll(t):  # roll to ground at any time (noise response interpolated from the grid)
         t = np.asarray(t, dtype=float)
@@ -345,7 +349,9 @@ def messages(spec: SyntheticRun) -> list[tuple[float, str, str, object]]:
             header=b.header(off + t, ""), mode=mode, requested_mode=requested, reason=reason, design="synthetic",
             setpoint=0.0, roll_to_ground=roll, error=-roll, command_position=float(target), command_velocity=0.0,
             actuator_position=float(spec.actuator(t)[0]), saturated_position=False,
-            saturated_velocity=bool(s0 <= t < s1), sensitivity=sens, loop_period=loop, estimate_age=0.01))
+            saturated_velocity=bool(s0 <= t < s1), sensitivity=sens, loop_period=loop, estimate_age=0.01,
+            tip_guard=0, tip_guard_reason="", min_tip_height=0.2, tip_height_left=math.nan,
+            tip_height_right=math.nan, tip_predicted_left=math.nan, tip_predicted_right=math.nan))
 
     # parameter events: declarations at start, one change
     node = f"{spec.namespace.rstrip('/')}/slope_controller"
