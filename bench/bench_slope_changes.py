@@ -16,10 +16,11 @@ Then each preset's robustness table (the chosen design's worst gain margin, phas
 over the plant set: resonance +-15 % and +-30 %, damping x0.5 and x2, delay +50 %), its supported
 sensitivity range, and how long the design took (goal <= 30 s; the machine's load disturbs this).
 
-The frame roll. Until the in-process loop carries a simulated frame IMU (the `sensing` work), the
-roll estimate has no frame roll and the feedforward does nothing. `--frame-imu ideal` (default when
-the estimate has none) gives the controller the simulated frame's true roll, `--imu-delay` late, no
-noise: the feedforward's effect with a good frame IMU, said in the output (`frame_roll_source`).
+The frame roll comes from the simulated frame IMU the preset fits (its `imu:` section: noise, bias,
+latency, through the roll estimator), as the node graph would have it. `--frame-imu ideal` gives the
+controller the simulated frame's true roll instead, `--imu-delay` late, no noise (what a perfect
+frame IMU would give; also the default for a preset without one), said in the output
+(`frame_roll_source`).
 
     python bench/bench_slope_changes.py [--presets lab_cable inuma_sprayer] [--scenarios hill_drive]
 """
@@ -83,16 +84,48 @@ def estimator_for(evaluator, scenario, design, seed, mode: str, delay: float):
 
 
 def estimate_has_frame_roll(evaluator, scenario) -> bool:
-    """Does the composed estimator fill frame_roll in this run's loop (the simulated frame IMU)?"""
-    result = evaluator.run(scenario.with_(duration=2.0), None, None, variant="passive")
-    series = result.series
-    return "estimate_frame_roll" in series and bool(np.any(np.isfinite(series["estimate_frame_roll"])))
+    """Does this run's loop carry a simulated frame IMU (the preset's `imu: frame`, the scenario's
+    overrides), whose roll the estimator hands the controller?"""
+    from boom_slope.sim.compose import imu_spec
+
+    return bool(imu_spec(evaluator.machine, scenario).frame)
 
 
 def ramp_rms(result, window: float) -> float:
     s = result.series
     keep = s["t"] <= window
     return float(np.sqrt(np.mean(np.square(s["roll_to_ground"][keep]))))
+
+
+def plot_runs(path: str, preset: str, scenario: str, runs: dict, metrics: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    s = runs["passive"].series
+    a1.plot(s["t"], np.degrees(s["field_slope"]), "k", lw=1, label="field slope")
+    a1.plot(s["t"], np.degrees(s["frame_roll"]), color="0.6", lw=0.6, label="frame roll")
+    a1.set_ylabel("°")
+    a1.legend(loc="upper right", fontsize=8)
+    labels = {"passive": "passive", "feedback": "feedback only (today's design)", "new": "feedback + frame-roll feedforward"}
+    for variant, r in runs.items():
+        m = metrics[variant]
+        a2.plot(r.series["t"], np.degrees(r.series["roll_to_ground"]), lw=0.8,
+                label=f"{labels[variant]}: peak {math.degrees(m['roll_to_ground_max']):.1f}°, "
+                      f"RMS {math.degrees(m['roll_to_ground_rms']):.2f}°")
+        if variant != "passive":
+            a3.plot(r.series["t"], r.series["actuator_position"], lw=0.8, label=labels[variant])
+    a2.set_ylabel("roll to ground, °")
+    a2.legend(loc="upper right", fontsize=8)
+    a3.set_ylabel("actuator")
+    a3.set_xlabel("t, s")
+    a3.legend(loc="upper right", fontsize=8)
+    a1.set_title(f"{preset}, {scenario}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    print(f"figure: {path}")
 
 
 def main(argv=None) -> int:
@@ -111,24 +144,30 @@ def main(argv=None) -> int:
     parser.add_argument("--frame-imu", choices=("auto", "ideal", "estimator"), default="auto",
                         help="where the frame roll comes from (auto: the estimator's when it has one, else ideal)")
     parser.add_argument("--imu-delay", type=float, default=0.01, help="ideal frame IMU's delay, s")
+    parser.add_argument("--plot", help="the first preset's first scenario as a figure (PNG): slope, roll to "
+                        "ground of each variant, actuator")
     args = parser.parse_args(argv)
+    plotted = False
     presets = args.presets or list_presets()
     goals = {"peak": [], "rms": [], "qp": []}
     for preset in presets:
         machine = load_machine(preset)
         plant = design_plant(machine)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             ds = design_machine(machine, plant, DesignOptions())
         except (DesignError, ArithmeticError, ValueError) as exc:
             print(f"{preset}.design: refused: {exc}")
             continue
         design_time = time.perf_counter() - t0
+        design_cpu = time.process_time() - c0
         chosen = ds.design()
         fb = chosen.increment_filter()
         ff = chosen.feedforward.increment_filter(chosen.name) if chosen.feedforward is not None else None
         print(f"{preset}.design_time_s: {design_time:.1f}")
-        print(f"{preset}.design_time_goal_30s: {'met' if design_time <= 30.0 else 'missed'}")
+        print(f"{preset}.design_cpu_s: {design_cpu:.1f}")
+        print(f"{preset}.design_time_goal_30s: {'met' if design_time <= 30.0 else 'missed'} (wall; the cpu time "
+              "is what a quiet machine would take)")
         print(f"{preset}.design: {chosen.kind} '{chosen.name}'" + (f", feedforward {chosen.feedforward.bandwidth / (2 * math.pi):.3f} Hz"
                                                                    if ff is not None else ", no feedforward"))
         rob = ds.results[chosen.kind].robustness
@@ -150,6 +189,9 @@ def main(argv=None) -> int:
                 "new": evaluator.run(sc, plant, fb, feedforward=ff, estimator=estimator),
             }
             m = {k: r.metrics() for k, r in runs.items()}
+            if args.plot and not plotted:
+                plot_runs(args.plot, preset, name, runs, m)
+                plotted = True
             p_peak, p_rms = m["passive"]["roll_to_ground_max"], m["passive"]["roll_to_ground_rms"]
             print(f"{preset}.{name}.frame_roll_source: {source}")
             for variant in ("passive", "feedback", "new"):
