@@ -22,7 +22,8 @@ def test_design_writes_the_parameter_file_report_and_figures(tmp_path):
     r = boom_slope("design", "reference:lab_cable", "-o", str(out), "--json", "--plots", str(plots))
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
-    assert set(rep["designs"]) == {"paper_lead", "lqg"}
+    # a design that does nothing useful is refused with the reason (issue 14), not reported as a success
+    assert set(rep["designs"]) | set(rep["failures"]) == {"paper_lead", "lqg"} and rep["designs"]
     assert rep["chosen"] == rep["default"]
     for kind in rep["designs"]:
         a = rep["designs"][kind]["analysis"]
@@ -34,8 +35,8 @@ def test_design_writes_the_parameter_file_report_and_figures(tmp_path):
     assert validate_values(values) is None
     assert values["design.kind"] == rep["chosen"]
     names = sorted(p.name for p in plots.iterdir())
-    assert names == ["bode.png", "root_locus_lqg.png", "root_locus_paper_lead.png", "slanted_step.png",
-                     "transmissibility.png"]
+    assert names == sorted(["bode.png", *(f"root_locus_{k}.png" for k in rep["designs"]), "slanted_step.png",
+                            "transmissibility.png"])
     assert all((plots / n).stat().st_size > 10_000 for n in names)
 
 

@@ -87,9 +87,16 @@ def _resonance_peak(design, plant):
     return float(np.max(transmissibility(design, plant, w)))
 
 
-def test_paper_style_design_meets_its_requirements(lab, lab_set):
+@pytest.fixture(scope="module")
+def lab_lead(lab, lab_set):
+    """The paper-style design for the lab plant (design_all may refuse it as doing nothing useful:
+    its requirements are still its own)."""
+    return lab_set.results.get("paper_lead") or design_paper_lead(lab, lab_set.options)
+
+
+def test_paper_style_design_meets_its_requirements(lab, lab_set, lab_lead):
     analyzer = Analyzer(lab, lab_set.options)
-    result = lab_set.results["paper_lead"]
+    result = lab_lead
     _check_requirements(analyzer, result)
     a = result.analysis
     assert a.speed_ratio <= 1.0 and a.stroke_ratio <= 1.0
@@ -118,7 +125,7 @@ def test_lqg_design_meets_its_requirements(lab, lab_set):
     assert _resonance_peak(result.design, lab) < 0.3 * _resonance_peak(None, lab)
 
 
-def test_noise_bounds_the_gain_and_the_bound_is_named(lab, lab_set):
+def test_noise_bounds_the_gain_and_the_bound_is_named(lab, lab_set, lab_lead):
     """Each design says which requirement it uses most and why a loop 1.5 dB stronger is refused; the
     noise budget is what holds the paper-style design back: loosened, it is used beyond the default."""
     from dataclasses import replace
@@ -126,7 +133,7 @@ def test_noise_bounds_the_gain_and_the_bound_is_named(lab, lab_set):
     from boom_slope.control.design import bounds
 
     analyzer = Analyzer(lab, lab_set.options)
-    for result in lab_set.results.values():
+    for result in [*lab_set.results.values(), lab_lead]:
         b = bounds(analyzer, result)
         assert set(b["used"]) >= {"sensor_noise_travel", "above_resonance_tilt_follow", "gain_margin"}
         assert b["used"][b["binding"]] == max(b["used"].values())
@@ -134,7 +141,7 @@ def test_noise_bounds_the_gain_and_the_bound_is_named(lab, lab_set):
     loose = replace(lab_set.options, noise_travel_per_minute=4.0)
     relaxed = design_paper_lead(lab, loose)
     assert relaxed.analysis.noise_travel_ratio > lab_set.options.noise_travel_per_minute
-    assert relaxed.analysis.dominant_damping >= lab_set.results["paper_lead"].analysis.dominant_damping
+    assert relaxed.analysis.dominant_damping >= lab_lead.analysis.dominant_damping
 
 
 def test_a_design_that_cannot_be_met_says_which_requirement_bound(lab):
@@ -165,16 +172,20 @@ def test_default_is_the_better_design_measured(lab_set):
     from boom_slope.control.design import score
 
     ds = lab_set
-    assert set(ds.results) == {"paper_lead", "lqg"} and not ds.failures
+    # both designs are made; one that does nothing useful (slower than the passive resonance decays)
+    # or holds no floor over the plant set is refused with the reason, not a success
+    assert set(ds.results) | set(ds.failures) == {"paper_lead", "lqg"} and ds.results
+    for why in ds.failures.values():
+        assert "does nothing useful" in why or "plant set" in why or "not robust" in why, why
     scores = {k: score(r, ds.measured[k], ds.step.tolerance) for k, r in ds.results.items()}
-    other = "paper_lead" if ds.default == "lqg" else "lqg"
-    assert scores[ds.default].key() <= scores[other].key()
-    assert ds.default in ds.choice and other in ds.choice
+    for other in ds.results:
+        assert scores[ds.default].key() <= scores[other].key()
+        assert other in ds.choice
     assert math.isinf(ds.measured["passive"].metrics.settling_time)  # the passive boom stays level
 
 
-def test_closed_loop_transmissibility_matches_python_control(lab_set, lab):
-    design = lab_set.results["paper_lead"].design
+def test_closed_loop_transmissibility_matches_python_control(lab_set, lab, lab_lead):
+    design = lab_lead.design
     T = lab.period
     G = control.sample_system(control.tf(list(lab.actuated().num), list(lab.actuated().den)), T, "zoh")
     delay = control.tf([1.0], [1.0] + [0.0] * lab.delay_samples, T)

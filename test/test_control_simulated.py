@@ -43,7 +43,9 @@ def lab_designs(lab):
 
 def test_the_default_is_chosen_by_measuring_both_designs_in_the_simulator(lab, lab_designs):
     ds = lab_designs
-    assert "simulator" in ds.evaluator and set(ds.results) == {"paper_lead", "lqg"}
+    # a design that does nothing useful on this machine is refused with the reason (issue 14)
+    assert "simulator" in ds.evaluator and set(ds.results) | set(ds.failures) == {"paper_lead", "lqg"}
+    assert all("does nothing useful" in why or "plant set" in why for why in ds.failures.values())
     for kind in ds.results:
         result = ds.measured[kind].extra["result"]
         assert result.parts["plant"] == "Suspension" and "RollEstimator" in result.parts["estimator"]

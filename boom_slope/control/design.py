@@ -580,17 +580,17 @@ BACKOFF_DB = (0.5, 1.0, 1.5, 2.0, 3.0, 4.5, 6.0)  # gain reductions tried to mak
 
 
 def robust_backoff(analyzer: Analyzer, design: ControllerDesign, analysis: LoopAnalysis,
-                   envelope_amplitude: float | None):
+                   envelope_amplitude: float | None, min_dominant_damping: float = 0.0):
     """(design, analysis, None) when the design holds the floors over the plant set's gated variants;
     else the design with its gain backed off by the least of BACKOFF_DB that makes it hold them and
-    still meets every requirement; else (design, analysis, why not)."""
+    still meets every requirement (and `min_dominant_damping`); else (design, analysis, why not)."""
     reason = robust_refusal(analyzer, design)
     if reason is None:
         return design, analysis, None
     for db in BACKOFF_DB:
         softer = design.scaled(10 ** (-db / 20.0))
         a = analyzer.analyse(softer)
-        if analyzer.refusal(a, envelope_amplitude) is not None:
+        if analyzer.refusal(a, envelope_amplitude) is not None or a.dominant_damping < min_dominant_damping:
             continue
         if robust_refusal(analyzer, softer) is None:
             return replace(softer, parameters={**softer.parameters, "robust_backoff_db": db}), a, None
@@ -857,7 +857,8 @@ def design_lqg(plant: Plant, options: DesignOptions | None = None, analyzer: Ana
         full = analyzer.with_margins(design, cheap)
         reason = analyzer.refusal(full, options.small_signal_amplitude)
         if reason is None:
-            design, full, reason = robust_backoff(analyzer, design, full, options.small_signal_amplitude)
+            design, full, reason = robust_backoff(analyzer, design, full, options.small_signal_amplitude,
+                                                  options.target_damping)
         if reason is not None:
             _tally(refused, reason)
             continue
