@@ -215,11 +215,15 @@ def test_sim_backend_without_a_simulator_says_what_is_missing(probe, start_node)
 
 def test_a_silent_sensor_is_said_on_the_console_with_back_off(sonar, probe, start_node):
     ranges = probe.subscribe(Range, TOPIC, qos_profile_sensor_data)
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
     proc = start_node("ultrasonic_driver", "--ros-args", "-p", f"device:={sonar.path}", "-p", "frame_timeout:=0.2")
     wait_until(lambda: len(ranges) >= 2, TIMEOUT, "ranges")
     sonar.silent = True
-    wait_until(lambda: "no valid frame for 0.20 s" in proc.stderr(), TIMEOUT, "the silence on the console")
-    wait_until(lambda: "retrying in 1.0 s" in proc.stderr(), TIMEOUT, "the reopen backing off")
+    wait_until(lambda: "no valid frame for 0.20 s (no data: check the sensor's power" in proc.stderr(), TIMEOUT,
+               "the silence on the console")
+    wait_for_status(diagnostics, NODE,
+                    lambda s: float({kv.key: kv.value for kv in s.values}.get("retry_delay", 0)) >= 1.0,
+                    "the reopen backing off (an opened port is not a sensor that talks)", timeout=30.0)
     sonar.silent = False
     count = len(ranges)
     wait_until(lambda: len(ranges) > count + 2, 30.0, "ranges once it talks again")
