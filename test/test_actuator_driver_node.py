@@ -335,3 +335,41 @@ def test_help_prints_and_exits(start_node):
     assert proc.stop() == 0
     out = proc.stdout()
     assert "usage: actuator_driver" in out and "require_serial_timeout" in out and "watchdog" in out
+
+
+def test_corrupted_answers_on_the_line_never_become_a_published_position(jrk, probe, start_node):
+    """Bytes of the emulator's answers dropped, added or flipped on their way: every published position
+    is one the device really reported."""
+    import random
+
+    rng = random.Random(15)
+    reported = set()
+
+    def faults(answer):
+        reported.add(jrk.device.scaled_feedback)
+        if rng.random() < 0.25:
+            i = rng.randrange(len(answer))
+            kind = rng.choice(("drop", "extra", "flip"))
+            if kind == "drop":
+                return answer[:i] + answer[i + 1:]
+            if kind == "extra":
+                return answer[:i] + bytes([rng.randrange(256)]) + answer[i:]
+            return answer[:i] + bytes([answer[i] ^ (1 << rng.randrange(8))]) + answer[i + 1:]
+        return answer
+
+    with jrk.lock:
+        jrk.answer_faults = faults
+    states = probe.subscribe(JointState, "/boom/actuator/state")
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+    start_node("actuator_driver", "--ros-args", "-p", f"device:={jrk.path}")
+    cmd = Commander(probe)
+    cmd.position(0.1, max_velocity=0.2)
+    wait_until(lambda: len(states) >= 40, 60.0, "40 joint states through the noise")
+    status = wait_for_status(diagnostics, "device",
+                             lambda s: int({kv.key: kv.value for kv in s.values}.get("rejected", 0)) > 0,
+                             "refused answers counted")
+    assert status.values
+    with jrk.lock:
+        seen = set(reported)
+    published = {round(CAL.counts_for(s.position[0])) for s in list(states)}
+    assert published <= seen, f"published counts the device never reported: {sorted(published - seen)[:5]}"

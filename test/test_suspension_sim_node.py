@@ -22,13 +22,23 @@ def _start(start_node, *params: str):
     return start_node("suspension_sim", *args)
 
 
+def _with_crc(packet: bytes) -> bytes:
+    # the simulated Jrk has "Enable CRC", as the actuator driver's default: CRC-7 (0x91, LSB first) appended
+    crc = 0
+    for byte in packet:
+        crc ^= byte
+        for _ in range(8):
+            crc = (crc ^ 0x91) >> 1 if crc & 1 else crc >> 1
+    return packet + bytes([crc])
+
+
 def _jrk_set_target(counts: int) -> bytes:
     # Jrk G2 compact protocol: 0xC0 + the low 5 bits, then the high 7 bits
-    return bytes([0xC0 + (counts & 0x1F), (counts >> 5) & 0x7F])
+    return _with_crc(bytes([0xC0 + (counts & 0x1F), (counts >> 5) & 0x7F]))
 
 
 def _jrk_get_variables(offset: int, length: int) -> bytes:
-    return bytes([0xE5, offset, length])
+    return _with_crc(bytes([0xE5, offset, length]))
 
 
 @pytest.fixture
