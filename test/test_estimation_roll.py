@@ -425,3 +425,75 @@ def test_an_unknown_echo_mode_is_refused():
     from boom_slope.estimation.roll import validate
 
     assert "echo_mode" in validate({"echo_mode": "canopy"})
+
+
+def test_the_ground_fit_drops_a_false_echo_and_keeps_the_line():
+    from boom_slope.estimation.roll import ground_fit
+
+    ys = [6.0, 3.0, 0.0, -3.0, -6.0]
+    points = {f"s{i}": (y, 0.8 + 0.05 * y) for i, y in enumerate(ys)}
+    points["s1"] = (3.0, 0.8 + 0.05 * 3.0 - 0.35)  # a false echo from a weed, 0.35 m short
+    slope, used, residual = ground_fit(points, 0.03)
+    assert used == {"s0": True, "s1": False, "s2": True, "s3": True, "s4": True}
+    assert slope == pytest.approx(0.05, abs=1e-12) and residual == pytest.approx(0.0, abs=1e-12)
+    noisy = {k: (y, h + d) for (k, (y, h)), d in zip(points.items(), [0.004, 0.0, -0.003, 0.002, -0.001])}
+    del noisy["s1"]
+    expected = np.polyfit([p[0] for p in noisy.values()], [p[1] for p in noisy.values()], 1)[0]
+    assert ground_fit(noisy, 0.03)[0] == pytest.approx(expected, abs=1e-12)
+
+
+def _five_sensor_run(dropout_probability, seed=3):
+    from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
+
+    inner = (("mid_left", 3.0), ("centre", 0.0), ("mid_right", -3.0))
+    est = RollEstimator(RollEstimatorConfig(y_left=6.0, y_right=-6.0, half_width=7.5, inner_sensors=inner))
+    ys = {"left": 6.0, "mid_left": 3.0, "centre": 0.0, "mid_right": -3.0, "right": -6.0}
+    rng = np.random.default_rng(seed)
+    rolls = []
+    for k in range(3000):  # 30 s; each sensor at 10 Hz, staggered by 2 ms
+        t = 0.01 * k
+        if k % 10 == 0:
+            for j, (sid, y) in enumerate(ys.items()):
+                value = 0.8 + y * math.tan(0.03) + rng.normal(0.0, 0.003)
+                if sid == "mid_left" and rng.random() < dropout_probability:
+                    value = math.inf  # no echo
+                est.update(sid, value, t + 0.002 * j)
+        e = est.estimate(t + 0.009)
+        if t > 2.0:
+            rolls.append(e.roll_to_ground)
+    return np.array(rolls), est.estimate(30.0)
+
+
+def test_five_sensors_with_dropouts_on_one_make_no_step_larger_than_the_noise():
+    clean, last = _five_sensor_run(0.0)
+    dropping, _ = _five_sensor_run(0.2)
+    assert last.sensor_ids == ("left", "mid_left", "centre", "mid_right", "right")
+    assert all(last.sensor_used) and last.sensor_y == (6.0, 3.0, 0.0, -3.0, -6.0)
+    assert np.median(clean) == pytest.approx(0.03, abs=1e-3)
+    noise = np.std(clean)
+    # the noise's own steps (each new range moves the fit) are the yardstick: a dropout adds none
+    # bigger (the fit loses a point, not its line)
+    assert np.max(np.abs(np.diff(dropping))) <= 1.05 * np.max(np.abs(np.diff(clean)))
+    assert np.max(np.abs(np.diff(dropping))) <= 5.0 * noise
+    assert np.std(dropping) <= 1.3 * noise
+    # more sensors, less noise than the outer two alone
+    from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
+
+    two = RollEstimator(RollEstimatorConfig(y_left=6.0, y_right=-6.0))
+    rng = np.random.default_rng(3)
+    rolls = []
+    for k in range(300):
+        t = 0.1 * k
+        two.update("left", 0.8 + 6.0 * math.tan(0.03) + rng.normal(0, 0.003), t)
+        two.update("right", 0.8 - 6.0 * math.tan(0.03) + rng.normal(0, 0.003), t + 0.008)
+        rolls.append(two.estimate(t + 0.009).roll_to_ground)
+    assert noise < np.std(rolls[20:])
+
+
+def test_height_sensors_must_be_left_to_right_and_at_most_six():
+    from boom_slope.estimation.roll import RollEstimatorConfig
+
+    with pytest.raises(ValueError, match="left to right"):
+        RollEstimatorConfig(y_left=6.0, y_right=-6.0, inner_sensors=(("a", -1.0), ("b", 1.0)))
+    with pytest.raises(ValueError, match="at most 6"):
+        RollEstimatorConfig(y_left=6.0, y_right=-6.0, inner_sensors=tuple((f"s{i}", 4.0 - i) for i in range(5)))

@@ -47,6 +47,7 @@ boom_roll - roll_to_ground (NaN without a fresh IMU sample or without a valid es
 """
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -168,6 +169,8 @@ class RollEstimatorConfig:
     gyro_bias_limit: float = 0.05
     gyro_stuck_count: int = 25
     fallback_tau: float = 0.5
+    # height sensors between the outermost two (2 to 6 in all): (id, lateral position y), left to right
+    inner_sensors: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         reason = check_config(self)
@@ -191,6 +194,14 @@ def check_config(config: RollEstimatorConfig) -> str | None:
                 "REP 103 has y pointing left")
     if config.max_pair_age > config.timeout:
         return f"max_pair_age ({config.max_pair_age} s) must not exceed timeout ({config.timeout} s)"
+    if len(config.inner_sensors) > 4:
+        return f"at most 6 height sensors, got {2 + len(config.inner_sensors)}"
+    ys = [config.y_left, *(y for _, y in config.inner_sensors), config.y_right]
+    if any(not a > b for a, b in itertools.pairwise(ys)):
+        return f"the height sensors must be listed left to right (y decreasing), got y = {ys}"
+    ids = ["left", *(i for i, _ in config.inner_sensors), "right"]
+    if len(set(ids)) != len(ids):
+        return f"the height sensors' ids must be unique, got {ids}"
     if config.echo_mode not in ECHO_MODES:
         return f"echo_mode must be one of {', '.join(ECHO_MODES)}, got {config.echo_mode!r}"
     if config.gate_window < 3:
@@ -212,6 +223,47 @@ def tip_heights(config: RollEstimatorConfig, height_left: float, height_right: f
     rise = -config.mount_z
     w = config.half_width
     return (height_right + slope * (w - config.y_right) + rise, height_right + slope * (-w - config.y_right) + rise)
+
+
+def ground_fit(points: dict[str, tuple[float, float]], min_deviation: float) -> tuple[float, dict, float]:
+    """Robust least-squares line h = a + b y through the sensors' (y, height) points: drop the worst
+    point while it lies further from the line of the others than max(min_deviation, 3 x 1.4826 x their
+    median absolute residual) and more than three points remain (a dropout's stale height or a false echo on one
+    sensor does not move the line). Returns (slope b, {id: used}, RMS residual of the used points)."""
+    used = dict.fromkeys(points, True)
+
+    def fit(ids):
+        ys = [points[i][0] for i in ids]
+        hs = [points[i][1] for i in ids]
+        n = len(ids)
+        my, mh = sum(ys) / n, sum(hs) / n
+        syy = sum((y - my) ** 2 for y in ys)
+        b = sum((y - my) * (h - mh) for y, h in zip(ys, hs)) / syy
+        return b, mh - b * my
+
+    while True:
+        ids = [i for i, u in used.items() if u]
+        if len(ids) <= 3:
+            break
+        # each point against the line of the others (leave one out: an outlier cannot hide by
+        # pulling the line towards itself); the worst goes if it is beyond the others' scatter
+        worst, worst_ratio = None, 0.0
+        for i in ids:
+            others = [j for j in ids if j != i]
+            b, a = fit(others)
+            r = abs(points[i][1] - (a + b * points[i][0]))
+            spread = _median([abs(points[j][1] - (a + b * points[j][0])) for j in others])
+            ratio = r / max(min_deviation, 3.0 * MAD_TO_SIGMA * spread)
+            if worst is None or ratio > worst_ratio:
+                worst, worst_ratio = i, ratio
+        if worst_ratio <= 1.0:
+            break
+        used[worst] = False
+    ids = [i for i, u in used.items() if u]
+    b, a = fit(ids)
+    residuals = {i: points[i][1] - (a + b * points[i][0]) for i in ids}
+    rms = math.sqrt(sum(r * r for r in residuals.values()) / len(residuals))
+    return b, used, rms
 
 
 def validate(values: dict[str, Any]) -> str | None:
@@ -448,6 +500,12 @@ class RollEstimator:
             "left": SideFilter(self.config, self.config.offset_left),
             "right": SideFilter(self.config, self.config.offset_right),
         }
+        # sensors between the two outermost (their heights enter the robust ground fit, `ground_fit`)
+        self.inner = {sensor_id: SideFilter(self.config, 0.0) for sensor_id, _ in self.config.inner_sensors}
+        self.sides.update(self.inner)
+        self.positions = {"left": self.config.y_left, **dict(self.config.inner_sensors), "right": self.config.y_right}
+        self._fit = (math.nan, {}, 0.0)
+        self._fit_version = -1
         self.echo = {side: EchoSelector(self.config) for side in self.sides}
         self._pairs: deque[tuple[float, float, float]] = deque()  # (stamp, roll, mean height)
         self._imu: tuple[float, float] | None = None  # (stamp, boom roll)
@@ -475,7 +533,7 @@ class RollEstimator:
         try:
             filt = self.sides[side]
         except KeyError:
-            raise ValueError(f"side must be 'left' or 'right', got {side!r}") from None
+            raise ValueError(f"side must be one of {', '.join(map(repr, self.sides))}, got {side!r}") from None
         self._version += 1  # even a refused sample changes counters and freshness
         range_m = self.echo[side].select(float(range_m), float(stamp))
         accepted = filt.update(range_m, float(stamp), min_range)
@@ -524,7 +582,28 @@ class RollEstimator:
         left, right = self.sides["left"], self.sides["right"]
         if left.height is None or right.height is None:
             return None
-        return math.atan2(left.height - right.height, self.config.baseline)
+        return self._ground_roll()
+
+    def _ground_roll(self) -> float:
+        """Roll to ground of the ground line: through the two sensors' heights, or with more sensors
+        the robust fit (`ground_fit`) of the fresh ones."""
+        left, right = self.sides["left"], self.sides["right"]
+        if not self.inner:
+            return math.atan2(left.height - right.height, self.config.baseline)
+        if self._fit_version != self._version:
+            self._fit = self._fit_inner()
+            self._fit_version = self._version
+        return self._fit[0]
+
+    def _fit_inner(self) -> tuple[float, dict, float]:
+        cfg = self.config
+        newest = max(f.stamp for f in self.sides.values() if f.stamp is not None)
+        points = {sid: (self.positions[sid], f.height) for sid, f in self.sides.items()
+                  if f.height is not None and newest - f.stamp <= cfg.max_pair_age}
+        if len(points) < 2:  # the outermost two, whatever their age (they exist: checked by the caller)
+            points = {sid: (self.positions[sid], self.sides[sid].height) for sid in ("left", "right")}
+        slope, used, residual = ground_fit(points, cfg.gate_min_deviation)
+        return math.atan(slope), used, residual
 
     def _fusion_update(self) -> None:
         """A new pair of ranges corrects the fused roll (measured at the mean of its two stamps)."""
@@ -532,7 +611,7 @@ class RollEstimator:
         if not fusion.started or fusion.fault is not None:
             return
         left, right = self.sides["left"], self.sides["right"]
-        z = math.atan2(left.height - right.height, self.config.baseline)
+        z = self._ground_roll()
         t_z = 0.5 * (left.stamp + right.stamp)
         recent = self._fusion_innovations
         sigma = self._range_roll_sigma
@@ -563,7 +642,7 @@ class RollEstimator:
         if left.height is None or right.height is None:
             return
         stamp = max(left.stamp, right.stamp)
-        roll = math.atan2(left.height - right.height, self.config.baseline)
+        roll = self._ground_roll()
         mean = 0.5 * (left.height + right.height)
         if self._pairs and self._pairs[-1][0] == stamp:
             self._pairs[-1] = (stamp, roll, mean)  # the other side's sample at the same instant
@@ -619,7 +698,7 @@ class RollEstimator:
         valid = not stale
         if valid:
             inertial["sources"] |= SOURCE_RANGES
-            roll = math.atan2(left.height - right.height, cfg.baseline)
+            roll = self._ground_roll()
             roll_rate, height_rate = self._pair_rates()
             difference = left.height - right.height
             mean = 0.5 * (left.height + right.height)
@@ -643,9 +722,23 @@ class RollEstimator:
             age_right=stamp - right.stamp, rejected_left=rejected[0], rejected_right=rejected[1],
             imu_fused=imu_fresh, boom_roll=boom_roll,
             field_slope=boom_roll - roll if (imu_fresh and valid) else nan,
-            tip_height_left=tip_left, tip_height_right=tip_right, **inertial)
+            tip_height_left=tip_left, tip_height_right=tip_right, **inertial, **self._sensor_fields())
         self._answer_key, self._answer = key, answer
         return answer
+
+    def _sensor_fields(self) -> dict:
+        """BoomRoll's per-sensor arrays, left to right."""
+        ids = tuple(self.positions)
+        heights = tuple(math.nan if self.sides[i].height is None else self.sides[i].height for i in ids)
+        if self.inner:
+            self._ground_roll()
+            used = tuple(self._fit[1].get(i, False) for i in ids)
+            residual = self._fit[2]
+        else:
+            used = tuple(self.sides[i].height is not None for i in ids)
+            residual = 0.0
+        return {"sensor_ids": ids, "sensor_y": tuple(self.positions[i] for i in ids), "sensor_heights": heights,
+                "sensor_used": used, "ground_fit_residual": residual}
 
     def _pair_rates(self) -> tuple[float, float]:
         """Least-squares rates of roll_to_ground and height_mean over the last rate_window of pairs
