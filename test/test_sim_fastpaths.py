@@ -129,6 +129,16 @@ EVENT = st.tuples(st.sampled_from(["left", "right", "imu", "ask", "ask"]), st.fl
                   st.floats(-0.2, 0.2))
 
 
+# the sensing contract's fields (IMUs, tips, the per-sensor fit): the reference estimator predates them
+SENSING_FIELDS = {"sources", "boom_roll_rate", "frame_roll", "frame_roll_rate", "tip_height_left", "tip_height_right",
+                  "sensor_ids", "sensor_y", "sensor_heights", "sensor_used", "ground_fit_residual"}
+
+
+def _ranges_fields(e) -> str:
+    """repr of the fields the reference estimator computes (repr: NaNs compare too)."""
+    return repr(tuple(getattr(e, f) for f in e.__dataclass_fields__ if f not in SENSING_FIELDS))
+
+
 @settings(max_examples=150, deadline=None)
 @given(events=st.lists(EVENT, min_size=1, max_size=120), timeout=st.sampled_from([0.05, 0.5]))
 def test_the_estimator_answers_what_the_reference_estimator_answers(events, timeout):
@@ -145,7 +155,7 @@ def test_the_estimator_answers_what_the_reference_estimator_answers(events, time
             ref.update_imu(roll, t)
         else:
             for probe in (t, t, t + 0.5 * timeout, t + 2.0 * timeout):
-                assert repr(fast.estimate(probe)) == repr(ref.estimate(probe))  # repr: NaNs compare too
+                assert _ranges_fields(fast.estimate(probe)) == _ranges_fields(ref.estimate(probe))
     assert fast.counters() == ref.counters()
 
 
@@ -159,7 +169,7 @@ def test_the_estimator_on_a_long_clean_stream_answers_the_same():
         value += float(rng.normal(0.0, 0.003)) + (0.5 if rng.random() < 0.02 else 0.0)
         assert fast.update(side, value, t) == ref.update(side, value, t)
         for probe in (t + 0.01, t + 0.02, t + 0.021):
-            assert repr(fast.estimate(probe)) == repr(ref.estimate(probe))
+            assert _ranges_fields(fast.estimate(probe)) == _ranges_fields(ref.estimate(probe))
 
 
 # -- the Jrk device -------------------------------------------------------------------------------------

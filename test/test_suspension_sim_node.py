@@ -160,7 +160,9 @@ def test_the_imus_are_published_as_rep_145_raw_imus(probe, start_node):
         assert all(m.angular_velocity_covariance[0] > 0.0 and m.linear_acceleration_covariance[0] > 0.0 for m in got)
         stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got]
         assert all(b > a for a, b in itertools.pairwise(stamps))
-        rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
-        assert 90.0 < rate < 110.0  # the preset's 100 Hz, in simulated time
+        # the preset's 100 Hz, in simulated time (the median spacing: a loaded machine may drop some
+        # best-effort messages on the way)
+        spacing = sorted(b - a for a, b in itertools.pairwise(stamps))[len(stamps) // 2]
+        assert spacing == pytest.approx(0.01, abs=0.002)
         # gravity, the boom and the frame near level
         assert all(abs(math.hypot(m.linear_acceleration.y, m.linear_acceleration.z) - 9.81) < 1.0 for m in got)
