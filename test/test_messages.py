@@ -39,6 +39,12 @@ def fill(msg, seed: list[int]) -> None:
             setattr(msg, field, f"value-{k}-é")
         elif ftype == "sequence<uint8>":
             setattr(msg, field, bytes(range(k % 7, k % 7 + 11)))
+        elif ftype == "sequence<double>":
+            setattr(msg, field, [0.5 * k + i for i in range(k % 3 + 2)])
+        elif ftype == "sequence<boolean>":
+            setattr(msg, field, [(k + i) % 2 == 1 for i in range(k % 3 + 3)])
+        elif ftype == "sequence<string>":
+            setattr(msg, field, [f"s{k}-{'x' * i}" for i in range(k % 3 + 2)])
         elif hasattr(value, "get_fields_and_field_types"):
             fill(value, seed)
         else:
@@ -57,6 +63,12 @@ def to_rosbags(msg, typename: str, store):
             fields[name] = to_rosbags(value, f"{pkg}/msg/{nested.__name__}", store)
         elif _ftype.startswith("sequence<uint8"):
             fields[name] = np.frombuffer(bytes(value), dtype=np.uint8)
+        elif _ftype == "sequence<double>":
+            fields[name] = np.array(value, dtype=np.float64)
+        elif _ftype == "sequence<boolean>":
+            fields[name] = np.array(value, dtype=bool)
+        elif _ftype == "sequence<string>":
+            fields[name] = list(value)
         else:
             fields[name] = value
     return cls(**fields)
@@ -91,9 +103,19 @@ def cdr_padding(store, typename: str, msg) -> set[int]:
                 size = _PRIMITIVE_SIZE[detail[0]]
                 align(size)
                 pos += size
-            elif kind.name == "SEQUENCE" and detail[0][1][0] == "uint8":
+            elif kind.name == "SEQUENCE" and detail[0][1][0] == "string":
                 align(4)
-                pos += 4 + len(field)
+                pos += 4
+                for item in field:
+                    align(4)
+                    pos += 4 + len(item.encode()) + 1
+            elif kind.name == "SEQUENCE":
+                align(4)
+                pos += 4
+                size = _PRIMITIVE_SIZE[detail[0][1][0]]
+                if len(field):
+                    align(size)
+                pos += size * len(field)
             else:
                 raise AssertionError(f"walker does not know {tname}.{name}: {kind} {detail}")
 
