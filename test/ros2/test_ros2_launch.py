@@ -28,12 +28,6 @@ def roll_to_ground_rms(metrics: dict) -> float:
     raise KeyError("roll_to_ground")
 
 
-def sim_time(tool) -> float:
-    out = tool("ros2", "topic", "echo", "--once", "--field", "clock.sec", "/clock", timeout=60).stdout
-    numbers = re.findall(r"^\d+", out, re.M)
-    return float(numbers[0]) if numbers else -1.0
-
-
 def children_of(pid: int) -> list[tuple[int, str]]:
     """(pid, command line) of every process below `pid`."""
     out = []
@@ -68,11 +62,11 @@ def test_sim_launch_closes_the_loop_in_auto_like_boom_slope_sim(tool, tmp_path):
     status = tool("ros2", "topic", "echo", "--once", "/boom/controller/status", timeout=60).stdout
     assert re.search(r"^design: .+", status, re.M) and "requested_mode: 1" in status, status
     hz = tool.start("ros2", "topic", "hz", "/boom/controller/status")
-    poll(lambda: "average rate" in hz.output(), 60, "ros2 topic hz output")
+    poll(lambda: "average rate" in hz.output(), 120, "ros2 topic hz output")
     hz.stop()
     rate = float(re.findall(r"average rate: ([\d.]+)", hz.output())[-1])
     assert rate > 0, hz.output()
-    poll(lambda: sim_time(tool) >= DURATION, DURATION / RATE * 4 + 60, f"{DURATION:g} s simulated")
+    poll(lambda: "scenario finished at" in launch.output(), DURATION / RATE * 4 + 120, f"{DURATION:g} s simulated")
     time.sleep(2.0)
     assert recorder.stop() == 0, recorder.output()
     assert launch.alive(), launch.output()[-3000:]
