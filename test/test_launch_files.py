@@ -93,3 +93,29 @@ def test_machine_launch_starts_the_machine_graph():
         exe, params = launched[n.name]
         assert exe == n.executable and params.get("backend", "serial") == "serial"
         assert "use_sim_time" not in params
+
+
+def _controller_params(path: Path):
+    root = ET.parse(path).getroot()
+    node = next(n for n in root.iter("node") if n.get("exec") == "slope_controller")
+    return root, node, node.findall("param")
+
+
+@pytest.mark.parametrize("path, mode", [(REPO / "launch" / "sim.launch.xml", "AUTO"),
+                                        (REPO / "launch" / "machine.launch.xml", "OFF")])
+def test_the_controller_designs_from_the_preset_unless_controller_gives_a_design(path, mode):
+    """boom-slope sim's controller: the preset's default design, or the design file given, which
+    comes last so that it wins; the mode from the `mode` argument."""
+    root, _, params = _controller_params(path)
+    args = {a.get("name"): a.get("default") for a in root.iter("arg")}
+    assert args["mode"] == mode and args["controller"].endswith("/config/$(var preset).yaml")
+    named = {p.get("name"): p.get("value") for p in params if p.get("name")}
+    assert named["design.from_preset"] == "true" and named["mode_on_start"] == "$(var mode)"
+    assert named["preset"] == "$(var preset)"
+    assert params[-1].get("from") == "$(var controller)"
+    if path.name == "sim.launch.xml":
+        assert named["design.scenario"] == "$(var scenario)"
+        sim = next(n for n in root.iter("node") if n.get("exec") == "suspension_sim")
+        assert sim.get("on_exit") == "shutdown"  # the graph goes down with the simulator
+    assert all(n.get("output") == "screen" for n in root.iter("node"))  # errors on the console
+    assert all(any(p.get("name") == "preset" for p in n.findall("param")) for n in root.iter("node"))
