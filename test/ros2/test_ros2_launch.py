@@ -57,16 +57,19 @@ def test_sim_launch_closes_the_loop_in_auto_like_boom_slope_sim(tool, tmp_path):
          "mode_on_start AUTO")
     poll(lambda: "/boom/sim/state" in tool("ros2", "topic", "list").stdout, 30, "sim/state")
     time.sleep(2.0)  # the recorder's subscriptions matched (it records what it sees from here on)
+    # echo and hz subscribed before the run (they take seconds to start on a loaded machine)
+    echo = tool.start("ros2", "topic", "echo", "--once", "/boom/controller/status")
+    hz = tool.start("ros2", "topic", "hz", "/boom/controller/status")
+    time.sleep(5.0)
     out = tool("ros2", "service", "call", "/boom/suspension_sim/start", "std_srvs/srv/Trigger", check=True).stdout
     assert "success=True" in out, out
-    status = tool("ros2", "topic", "echo", "--once", "/boom/controller/status", timeout=60).stdout
-    assert re.search(r"^design: .+", status, re.M) and "requested_mode: 1" in status, status
-    hz = tool.start("ros2", "topic", "hz", "/boom/controller/status")
-    poll(lambda: "average rate" in hz.output(), 120, "ros2 topic hz output")
-    hz.stop()
-    rate = float(re.findall(r"average rate: ([\d.]+)", hz.output())[-1])
-    assert rate > 0, hz.output()
     poll(lambda: "scenario finished at" in launch.output(), DURATION / RATE * 4 + 120, f"{DURATION:g} s simulated")
+    assert echo.wait(30) == 0, echo.output()
+    status = echo.output()
+    assert re.search(r"^design: .+", status, re.M) and "requested_mode: 1" in status, status
+    hz.stop()
+    rates = [float(r) for r in re.findall(r"average rate: ([\d.]+)", hz.output())]
+    assert rates and max(rates) > 0, hz.output()
     time.sleep(2.0)
     assert recorder.stop() == 0, recorder.output()
     assert launch.alive(), launch.output()[-3000:]
