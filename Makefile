@@ -59,7 +59,7 @@ colcon: $(STAMP_PKG)
 # tools/ros2_install.py exits 3 (with its one line) when there are no upstream archives.
 ros2-check: $(STAMP_PKG)
 	@$(VPY) tools/ros2_install.py $(VENV); code=$$?; \
-	if [ $$code = 3 ]; then echo "ros2-check: 0 passed, 0 failed (skipped)"; exit 0; fi; \
+	if [ $$code = 3 ]; then exit 0; fi; \
 	[ $$code = 0 ] || exit $$code; \
 	BOOM_SLOPE_ROS2_ENV=$(abspath $(VENV))-ros2/env.json $(VPY) -m pytest test/ros2 -p no:cacheprovider -v $(PYTEST_ARGS)
 

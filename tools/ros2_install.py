@@ -155,8 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     upstream = upstream_dir(args.upstream)
     found = archives(upstream) if upstream.is_dir() else []
     if not found:
-        print(f"[ros2 install] skipped: no upstream ROS 2 tool archives in {upstream} (set BOOM_SLOPE_UPSTREAM "
-              "to the folder of ros2cli, launch, launch_ros, ... archives)", flush=True)
+        print(f"ros2-check skipped: no upstream ROS 2 tool archives in {upstream} (set BOOM_SLOPE_UPSTREAM "
+              "to the folder of the ros2cli, launch, launch_ros, ... archives)", flush=True)
         return SKIP
     tools, ws = root / "tools", root / "ws"
     stamp = stamp_of(found)
