@@ -74,8 +74,9 @@ def test_ros2_run_of_every_node_and_a_clean_stop(tool):
     assert param_get(tool, "/boom/suspension_sim", "rate_factor") == "2.0"
     assert param_get(tool, CONTROLLER, "sensitivity") == "7.0"
     assert param_get(tool, CONTROLLER, "mode_on_start") == "OFF"
-    lifecycle = tool("ros2", "lifecycle", "nodes", "--no-daemon", check=True).stdout.split()
-    assert {"/boom/ultrasonic_left", "/boom/ultrasonic_right", "/boom/actuator_driver"} <= set(lifecycle)
+    drivers = {"/boom/ultrasonic_left", "/boom/ultrasonic_right", "/boom/actuator_driver"}
+    poll(lambda: drivers <= set(tool("ros2", "lifecycle", "nodes", "--no-daemon", check=True).stdout.split()),
+         60, f"ros2 lifecycle nodes listing {sorted(drivers)}", interval=1.0)  # discovery takes a moment
     for name, proc in procs.items():
         assert proc.stop() == 0, (name, proc.output())
 
