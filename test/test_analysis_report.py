@@ -145,3 +145,26 @@ def test_a_bag_called_bag_is_labelled_by_its_run(tmp_path):
     assert default_label(tmp_path / "demo" / "bag") == "demo/bag"
     assert default_label(tmp_path / "demo" / "bag" / "bag_0.mcap") == "demo/bag"
     assert default_label(tmp_path / "hill_drive_2026") == "hill_drive_2026"
+
+
+def test_compare_divides_sizes_and_durations_never_instants_nor_signs(tmp_path):
+    """Issue 17: `--compare` divided absolute times, took ratios of signed values and compared
+    seconds in a mode of runs of different length."""
+    from boom_slope.analysis.report import ROWS, comparison
+    from boom_slope.analysis.synthetic import SyntheticRun, write_run
+
+    a = analyze(write_run(tmp_path / "a", SyntheticRun(duration=12.0, hold=(6.0, 6.5))))
+    b = analyze(write_run(tmp_path / "b", SyntheticRun(duration=24.0, hold=(6.0, 7.0))))
+    ratios = comparison(a, b)["ratio"]
+    rows = {row.key: row for row in ROWS}
+    # an instant on each run's own clock: shown, never divided
+    assert rows["roll_to_ground.settled_after"].compare == "instant"
+    assert ratios.get("roll_to_ground.settled_after") is None
+    # time in a mode as a share of each record: 0.5 s of 12 s against 1 s of 24 s are the same share
+    sa, sb = a.metrics["modes"]["share"]["HOLD"], b.metrics["modes"]["share"]["HOLD"]
+    assert ratios["modes.share.HOLD"] == pytest.approx(sb / sa)
+    assert "modes.seconds.HOLD" not in ratios
+    # a signed value compares by its size
+    fa, fb = a.metrics["roll_to_ground"]["final"], b.metrics["roll_to_ground"]["final"]
+    assert ratios["roll_to_ground.final"] == pytest.approx(abs(fb) / abs(fa))
+    assert all(r is None or r >= 0 for r in ratios.values())

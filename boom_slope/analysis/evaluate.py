@@ -28,10 +28,14 @@ import numpy as np
 
 from boom_slope.analysis import metrics as mx
 from boom_slope.analysis.rundata import SIM_TIME_LIMIT, RunData, role_topic
+from boom_slope.control.runtime import MODE_AUTO
+from boom_slope.control.runtime import MODE_NAMES as CONTROL_MODE_NAMES
+from boom_slope.estimation.roll import STATUS_NAMES
 
 DEG = 180.0 / math.pi
-MODE_NAMES = {0: "OFF", 1: "AUTO", 2: "MANUAL", 3: "HOLD"}
-ESTIMATE_STATUS = {0: "OK", 1: "COASTING", 2: "STALE", 3: "NO_DATA"}
+# the cores' own tables (ControllerStatus.mode, BoomRoll.status), not numbers copied here
+MODE_NAMES = dict(CONTROL_MODE_NAMES)
+ESTIMATE_STATUS = {code: name.upper().replace(" ", "_") for code, name in STATUS_NAMES.items()}
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 SETTLE_BAND = math.radians(0.5)  # "parallel to the field", as boom-slope simulate judges it
 SETTLE_HOLD = 1.0  # s the roll must stay in the band before the next slope change to count as settled
@@ -336,7 +340,8 @@ class _Evaluator:
         out["roll_to_ground"] = {
             "rms": _weighted_rms(weights[m], rtg[m]), "max": float(np.max(np.abs(rtg[m]))),
             "mean": float(np.mean(rtg[m])),
-            "final": float(np.mean(rtg[tail])), "settled_after": float(t[0]) + settled, "band": band,
+            "final": float(np.mean(rtg[tail])), "settled_after": float(t[0]) + settled,
+            "settling_duration": settled, "band": band,
             "source": source}
 
     def estimator(self, out: dict) -> None:
@@ -522,7 +527,7 @@ class _Evaluator:
                         "not_as_requested": reasons,
                         "spans": self._capped("mode spans", sorted(
                             ({"mode": MODE_NAMES.get(int(code), str(code)), "start": a, "end": b}
-                             for code in np.unique(mode) if int(code) != 1 for a, b in _spans(t, mode == code)),
+                             for code in np.unique(mode) if int(code) != MODE_AUTO for a, b in _spans(t, mode == code)),
                             key=lambda x: x["start"])),
                         "design": s.labels["design"][-1] if s.labels.get("design") else None}
 

@@ -50,13 +50,19 @@ class Row:
     unit: str
     scale: float = 1.0
     sense: str | None = None  # 'lower', 'higher' or 'zero' is better; None: neither
+    # how two runs compare: 'ratio' of magnitudes (|B|/|A|: durations, sizes, rates, and signed values
+    # by their size), or 'instant': a time on the run's own clock, never divided (runs start apart)
+    compare: str = "ratio"
 
 
 ROWS = (
     Row("roll_to_ground.rms", "Roll to ground, RMS", "°", DEG, "lower"),
     Row("roll_to_ground.max", "Roll to ground, largest", "°", DEG, "lower"),
     Row("roll_to_ground.final", "Roll to ground at the end (mean of the last 5 s)", "°", DEG, "zero"),
-    Row("roll_to_ground.settled_after", "Parallel to the ground (within the band) from", "s", 1.0, "lower"),
+    Row("roll_to_ground.settled_after", "Parallel to the ground (within the band) from", "s", 1.0, None,
+        "instant"),
+    Row("roll_to_ground.settling_duration", "Parallel to the ground within, after the record's start", "s", 1.0,
+        "lower"),
     Row("roll_to_field.rms", "Roll to the field, RMS", "°", DEG, "lower"),
     Row("roll_to_field.max", "Roll to the field, largest", "°", DEG, "lower"),
     Row("estimator.error_rms", "Roll estimate's error, RMS", "°", DEG, "lower"),
@@ -76,10 +82,11 @@ ROWS = (
     Row("actuator.power_mean", "Actuator power, mean |P|", "W", 1.0, "lower"),
     Row("actuator.power_peak", "Actuator power, peak |P|", "W", 1.0, "lower"),
     Row("actuator.time_saturated", "Time saturated (stroke or speed)", "%", 100.0, "lower"),
-    Row("modes.seconds.AUTO", "Time in AUTO", "s", 1.0, None),
-    Row("modes.seconds.HOLD", "Time in HOLD", "s", 1.0, "lower"),
-    Row("modes.seconds.OFF", "Time OFF", "s", 1.0, None),
-    Row("modes.seconds.MANUAL", "Time in MANUAL", "s", 1.0, None),
+    # shares of the record, not seconds: two runs of different length compare
+    Row("modes.share.AUTO", "Time in AUTO", "%", 100.0, None),
+    Row("modes.share.HOLD", "Time in HOLD", "%", 100.0, "lower"),
+    Row("modes.share.OFF", "Time OFF", "%", 100.0, None),
+    Row("modes.share.MANUAL", "Time in MANUAL", "%", 100.0, None),
     Row("controller.loop_period.p50", "Controller loop period, p50", "ms", 1000.0, None),
     Row("controller.loop_period.p99", "Controller loop period, p99", "ms", 1000.0, "lower"),
     Row("sensors.left.dropout_rate", "Left sensor: samples without a distance", "%", 100.0, "lower"),
@@ -162,15 +169,18 @@ def value(a: Analysis, row: Row) -> float | None:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
 
-def ratio(a: float | None, b: float | None) -> float | None:
-    if a is None or b is None or a == 0:
+def ratio(a: float | None, b: float | None, row: Row | None = None) -> float | None:
+    """|B| / |A|: a size against a size (a signed value by its size), None for a time instant."""
+    if a is None or b is None or a == 0 or (row is not None and row.compare == "instant"):
         return None
-    return b / a
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return None
+    return abs(b) / abs(a)
 
 
 def comparison(a: Analysis, b: Analysis) -> dict:
-    """Both runs' metrics and, per summary row, B/A."""
-    ratios = {row.key: ratio(value(a, row), value(b, row)) for row in ROWS
+    """Both runs' metrics and, per summary row, |B|/|A| (none for a time instant: see `Row.compare`)."""
+    ratios = {row.key: ratio(value(a, row), value(b, row), row) for row in ROWS
               if value(a, row) is not None or value(b, row) is not None}
     return {"runs": [a.metrics, b.metrics], "ratio": ratios}
 
@@ -232,7 +242,7 @@ def table_rows(analyses: list[Analysis]) -> list[dict]:
             shown = entry["values"]
             # both zero at the display's resolution: a ratio of rounding noise would mean nothing
             negligible = all(x != "—" and x.strip("-0.") == "" for x in shown)
-            r = None if negligible else ratio(*values)
+            r = None if negligible else ratio(*values, row)
             entry["ratio"] = "—" if r is None else f"{r:.3g}"
             entry["better"] = 0 if negligible or shown[0] == shown[1] else _better(row, *values)
         out.append(entry)
