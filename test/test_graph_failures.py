@@ -42,7 +42,8 @@ def test_a_dead_controller_is_reported_and_the_actuator_is_held(tmp_path, probe)
                             "--record", str(bag), "--grace", "3"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True, cwd=tmp_path)
     try:
-        wait_until(lambda: bool(states) and stamp_to_seconds(states[-1].header.stamp) > KILL_AT, 120.0,
+        # lockstep: the simulation goes at the loop's pace, on a loaded machine below real time
+        wait_until(lambda: bool(states) and stamp_to_seconds(states[-1].header.stamp) > KILL_AT, 400.0,
                    f"the simulation past {KILL_AT} s")
         pid = child_pid(sim.pid, "slope_controller")
         assert pid is not None

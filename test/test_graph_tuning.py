@@ -27,12 +27,13 @@ def test_sensitivity_changed_live_changes_the_loop_and_is_recorded(tmp_path, pro
                             "--record", str(tmp_path / "bag"), "--report", str(tmp_path / "report"), "--json"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
-        wait_until(lambda: bool(states) and stamp_to_seconds(states[-1].header.stamp) > CHANGE_AT, 120.0,
+        # lockstep: the simulation goes at the loop's pace, on a loaded machine below real time
+        wait_until(lambda: bool(states) and stamp_to_seconds(states[-1].header.stamp) > CHANGE_AT, 300.0,
                    f"the simulation past {CHANGE_AT} s")
         out = subprocess.run([str(BIN / "boom-slope"), "param", "set", "slope_controller", "sensitivity", "1"],
                              capture_output=True, text=True, timeout=60)
         assert out.returncode == 0, out.stderr
-        stdout, stderr = sim.communicate(timeout=180)
+        stdout, stderr = sim.communicate(timeout=270)
     finally:
         if sim.poll() is None:
             sim.kill()

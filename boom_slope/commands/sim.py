@@ -125,8 +125,10 @@ def run(args: argparse.Namespace) -> int:
             failure = probe.start_simulation("/boom/suspension_sim", procs)
         if failure is None:
             t0 = time.monotonic()
-            failure = probe.wait_sim_time("/boom/sim/state", duration, procs,
-                                          timeout=duration / args.rate_factor * 3 + 30)
+            # in lockstep the pace is the loop's, however slow the machine: the run is bounded by
+            # the probe's check that simulated time keeps advancing, the total only loosely
+            budget = duration * 30 + 60 if args.lockstep else duration / args.rate_factor * 3 + 30
+            failure = probe.wait_sim_time("/boom/sim/state", duration, procs, timeout=budget)
             if failure is None:
                 say(f"scenario done: {duration:g} s simulated in {time.monotonic() - t0:.1f} s")
         if failure and procs.dead():
