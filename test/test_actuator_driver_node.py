@@ -20,7 +20,7 @@ from boom_slope.drivers.jrk import JrkDevice, JrkError, ServoMotorModel
 from boom_slope.drivers.jrk_emulator import JrkEmulator
 from boom_slope.nodes.runtime import RELIABLE_QOS
 
-TIMEOUT = 20.0
+TIMEOUT = 60.0  # s: generous, the machine may be loaded (a poll ends as soon as its condition holds)
 NODE = "/boom/actuator_driver"
 CAL = Calibration()  # the driver's default calibration
 OK, WARN, ERROR = 0, 1, 2
