@@ -54,7 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "do not depend on the machine's load)")
     parser.add_argument("--no-analyze", action="store_true", help="record only")
     parser.add_argument("--grace", type=float, default=2.0, metavar="S",
-                        help="when a node dies, wall seconds to keep recording the others before stopping them")
+                        help="when a node dies, seconds of simulated time (at most 20x as many of wall time) to keep "
+                        "recording the others before stopping them")
     parser.add_argument("--json", action="store_true", help="print the run's metrics as JSON")
     parser.add_argument("--connect-timeout", type=float, default=60.0, metavar="S",
                         help="wall seconds to wait for the graph to connect (default 60)")
@@ -137,9 +138,13 @@ def run(args: argparse.Namespace) -> int:
             # simulator would wait for the dead node: release it to the wall clock first.
             print(f"[sim] {failure.splitlines()[0]}; recording {args.grace:g} s more, then stopping the others",
                   file=sys.stderr, flush=True)
-            if args.lockstep and all(p.launch.name != "suspension_sim" for p in procs.dead()):
-                probe.set_bool_parameter("/boom/suspension_sim", "lockstep", False, timeout=5.0)
-            probe.spin_for(args.grace)
+            if all(p.launch.name != "suspension_sim" for p in procs.dead()):
+                if args.lockstep:
+                    probe.set_bool_parameter("/boom/suspension_sim", "lockstep", False, timeout=5.0)
+                # simulated seconds, so that a loaded machine records as much of the reaction
+                probe.spin_sim_for("/boom/sim/state", args.grace, wall_timeout=20 * args.grace + 10, end=duration)
+            else:
+                probe.spin_for(args.grace)
     except KeyboardInterrupt:
         failure = "interrupted (Ctrl-C): the graph was stopped and the bag kept"
     finally:

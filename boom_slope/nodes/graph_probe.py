@@ -119,6 +119,23 @@ class GraphProbe:
             return f"the controller refused {mode}: {future.result().message}"
         return None
 
+    def spin_sim_for(self, state_topic: str, seconds: float, wall_timeout: float, end: float = float("inf")) -> float:
+        """Spin until the simulation has advanced `seconds` of its own time (or reached `end`), at most
+        `wall_timeout` wall seconds; returns the simulated seconds it advanced."""
+        from boom_slope_msgs.msg import SuspensionState
+
+        def on_state(msg):
+            self.sim_time = max(self.sim_time, stamp_to_seconds(msg.header.stamp))
+
+        sub = self.node.create_subscription(SuspensionState, state_topic, on_state, SENSOR_QOS)
+        start, deadline = self.sim_time, time.monotonic() + wall_timeout
+        try:
+            while self.sim_time < min(start + seconds, end - 0.5e-2) and time.monotonic() < deadline:
+                self.spin_for(0.1)
+        finally:
+            self.node.destroy_subscription(sub)
+        return self.sim_time - start
+
     def wait_sim_time(self, state_topic: str, until: float, procs, timeout: float) -> str | None:
         from boom_slope_msgs.msg import SuspensionState
 
