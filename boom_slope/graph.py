@@ -111,6 +111,19 @@ def executable_path(executable: str) -> str:
                             "and in the boom_slope install space)")
 
 
+def _die_with_parent() -> None:
+    """In the child: SIGTERM it when the supervisor dies, however it dies (SIGKILL too), so that no
+    orphaned graph keeps running on the domain (Linux; elsewhere a no-op)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        PR_SET_PDEATHSIG = 1
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        except OSError:
+            pass
+
+
 @dataclass
 class Running:
     launch: NodeLaunch
@@ -141,7 +154,8 @@ class GraphProcesses:
         cmd = argv if argv is not None else [executable_path(launch.executable), *launch.ros_args()]
         out = open(log, "w")
         popen = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=self.env,
-                                 start_new_session=True)  # our Ctrl-C reaches them only through us
+                                 start_new_session=True,  # our Ctrl-C reaches them only through us
+                                 preexec_fn=_die_with_parent)
         out.close()
         proc = Running(launch, popen, log)
         self.running.append(proc)
