@@ -42,6 +42,11 @@ FACTOR = 2.0
 
 
 def hog() -> None:
+    import signal
+
+    # forked from a process with rclpy's signal handlers, which would only flag a shutdown
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     while True:
         pass
 
@@ -107,7 +112,8 @@ def read(bag: Path) -> dict[str, list[tuple[int, float, float]]]:
 
     out: dict[str, list] = {}
     with AnyReader([bag], default_typestore=typestore()) as reader:
-        for conn, t, raw in reader.messages():
+        streams = [c for c in reader.connections if c.topic.startswith("/bench/")]  # not the always-recorded
+        for conn, t, raw in reader.messages(connections=streams):
             msg = reader.deserialize(raw, conn.msgtype)
             out.setdefault(conn.topic.rsplit("/", 1)[-1], []).append(
                 (msg.rejected_left, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, t * 1e-9))
@@ -180,7 +186,8 @@ def main() -> int:
         print(f"recorder_recovered_metadata_agrees: {agrees}")
     finally:
         for h in hogs:
-            h.terminate()
+            h.kill()
+            h.join()
     ok = p99 <= 0.2 and lost == 0 and lost_s <= 1.0 and agrees
     print(f"recorder_goals_met: {ok}")
     pub.node.destroy_node()

@@ -25,6 +25,11 @@ ABSOLUTE = {"settling_time": 0.1, "final_roll_to_ground": math.radians(0.05)}
 
 
 def _hog() -> None:
+    import signal
+
+    # forked from a process with rclpy's signal handlers, which would only flag a shutdown
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     while True:
         pass
 
@@ -49,7 +54,8 @@ def test_a_seed_gives_the_same_metrics_on_a_quiet_and_on_a_loaded_machine(tmp_pa
         loaded = run_graph(tmp_path, "loaded")
     finally:
         for h in hogs:
-            h.terminate()
+            h.kill()
+            h.join()
     for name, tol in RELATIVE.items():
         a, b = quiet[name], loaded[name]
         assert a is not None and b is not None, (name, a, b)

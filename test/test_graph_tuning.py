@@ -23,16 +23,18 @@ def test_sensitivity_changed_live_changes_the_loop_and_is_recorded(tmp_path, pro
     from boom_slope_msgs.msg import SuspensionState
 
     states = probe.subscribe(SuspensionState, "/boom/sim/state", SENSOR_QOS)
-    sim = subprocess.Popen([str(BIN / "boom-slope"), "sim", "--scenario", "slanted_step", "--duration", "30",
+    sim = subprocess.Popen([str(BIN / "boom-slope"), "sim", "--scenario", "slanted_step", "--duration", "40",
                             "--record", str(tmp_path / "bag"), "--report", str(tmp_path / "report"), "--json"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
         # lockstep: the simulation goes at the loop's pace, on a loaded machine below real time
         wait_until(lambda: bool(states) and stamp_to_seconds(states[-1].header.stamp) > CHANGE_AT, 300.0,
                    f"the simulation past {CHANGE_AT} s")
+        asked = stamp_to_seconds(states[-1].header.stamp)
         out = subprocess.run([str(BIN / "boom-slope"), "param", "set", "slope_controller", "sensitivity", "1"],
                              capture_output=True, text=True, timeout=60)
         assert out.returncode == 0, out.stderr
+        answered = stamp_to_seconds(states[-1].header.stamp)
         stdout, stderr = sim.communicate(timeout=270)
     finally:
         if sim.poll() is None:
@@ -42,7 +44,9 @@ def test_sensitivity_changed_live_changes_the_loop_and_is_recorded(tmp_path, pro
 
     (change,) = [c for c in metrics["parameter_changes"] if c["name"] == "sensitivity"]
     assert change["node"] == "/boom/slope_controller" and change["value"] == 1.0
-    assert CHANGE_AT <= change["time"] < CHANGE_AT + 5.0
+    # it lands while the command runs (its start-up and discovery take wall seconds, the simulation
+    # goes on meanwhile): recorded at the simulated time it happened, within a state period or two
+    assert asked <= change["time"] <= answered + 0.1, (asked, change["time"], answered)
     before, after = metrics["segments"]
     assert before["sensitivity"] == 5.0 and after["sensitivity"] == 1.0
     # sensitivity 1 is 6 dB gentler than 5: the actuator works less from that moment on
