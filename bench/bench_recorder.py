@@ -153,8 +153,8 @@ def kill_run(pub: Publisher, bag: Path, seconds: float) -> tuple[float, str, boo
     newest = max(sent for rows in got.values() for _, sent, _ in rows)
     from rosbags.rosbag2 import Reader
 
-    with Reader(bag) as reader:
-        agrees = reader.message_count == sum(len(rows) for rows in got.values())
+    with Reader(bag) as reader:  # metadata.yaml against the file's every message (the always-recorded too)
+        agrees = reader.message_count == sum(1 for _ in reader.messages())
     return kill_time - newest, recovered, agrees
 
 
