@@ -54,7 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "do not depend on the machine's load)")
     parser.add_argument("--no-analyze", action="store_true", help="record only")
     parser.add_argument("--grace", type=float, default=2.0, metavar="S",
-                        help="when a node dies, wall seconds to keep recording the others before stopping them")
+                        help="when a node dies, seconds of simulated time (at most 20x as many of wall time) to keep "
+                        "recording the others before stopping them")
     parser.add_argument("--json", action="store_true", help="print the run's metrics as JSON")
     parser.add_argument("--connect-timeout", type=float, default=60.0, metavar="S",
                         help="wall seconds to wait for the graph to connect (default 60)")
@@ -125,8 +126,10 @@ def run(args: argparse.Namespace) -> int:
             failure = probe.start_simulation("/boom/suspension_sim", procs)
         if failure is None:
             t0 = time.monotonic()
-            failure = probe.wait_sim_time("/boom/sim/state", duration, procs,
-                                          timeout=duration / args.rate_factor * 3 + 30)
+            # in lockstep the pace is the loop's, however slow the machine: the run is bounded by
+            # the probe's check that simulated time keeps advancing, the total only loosely
+            budget = duration * 30 + 60 if args.lockstep else duration / args.rate_factor * 3 + 30
+            failure = probe.wait_sim_time("/boom/sim/state", duration, procs, timeout=budget)
             if failure is None:
                 say(f"scenario done: {duration:g} s simulated in {time.monotonic() - t0:.1f} s")
         if failure and procs.dead():
@@ -135,9 +138,13 @@ def run(args: argparse.Namespace) -> int:
             # simulator would wait for the dead node: release it to the wall clock first.
             print(f"[sim] {failure.splitlines()[0]}; recording {args.grace:g} s more, then stopping the others",
                   file=sys.stderr, flush=True)
-            if args.lockstep and all(p.launch.name != "suspension_sim" for p in procs.dead()):
-                probe.set_bool_parameter("/boom/suspension_sim", "lockstep", False, timeout=5.0)
-            probe.spin_for(args.grace)
+            if all(p.launch.name != "suspension_sim" for p in procs.dead()):
+                if args.lockstep:
+                    probe.set_bool_parameter("/boom/suspension_sim", "lockstep", False, timeout=5.0)
+                # simulated seconds, so that a loaded machine records as much of the reaction
+                probe.spin_sim_for("/boom/sim/state", args.grace, wall_timeout=20 * args.grace + 10, end=duration)
+            else:
+                probe.spin_for(args.grace)
     except KeyboardInterrupt:
         failure = "interrupted (Ctrl-C): the graph was stopped and the bag kept"
     finally:
