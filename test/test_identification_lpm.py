@@ -220,6 +220,6 @@ def test_bad_lpm_input_is_refused_clearly():
         identify_records([Record(np.arange(10.0), np.arange(10.0), np.arange(10.0), np.arange(10.0),
                                  np.arange(10.0), np.arange(10.0))], period=2.0)
     t, u, y0 = record()
-    with pytest.raises(IdentificationError, match="causal|≥ 0"):
+    with pytest.raises(IdentificationError, match=r"causal|≥ 0"):
         fit_rational(local_polynomial_frf([(u, y0 + 1e-6 * np.sin(t))], FS, frequency_range=BAND), (2, 2), delay=-1e-3)
     assert modal_values(DEN) is not None
