@@ -269,3 +269,37 @@ def test_design_excitation_needs_its_arguments(tmp_path, capsys):
 def test_boom_roll_without_an_imu_fails_with_the_field_to_use(roll_bag, tmp_path, capsys):
     _fails(["identify", str(roll_bag), "--period", str(PERIOD), "--output-field", "boom_roll"], capsys, tmp_path,
            "NaN throughout: it is set only when a boom IMU is fused; use --output-field roll_to_ground")
+
+
+def controller_status(store, t: float, mode: int, setpoint: float = 0.0):
+    from test_bagio import _header
+
+    fields = {name: 0.0 for name in ("setpoint", "roll_to_ground", "error", "command_position", "command_velocity",
+                                     "actuator_position", "sensitivity", "loop_period", "estimate_age")}
+    fields["setpoint"] = setpoint
+    return store.types["boom_slope_msgs/msg/ControllerStatus"](
+        header=_header(store, t), mode=mode, requested_mode=mode, reason="", design="test",
+        saturated_position=False, saturated_velocity=False, **fields)
+
+
+def test_a_closed_loop_bag_is_refused_with_the_reason(tmp_path, data, capsys):
+    """Issue 18: the slope controller in AUTO closes the loop; u -> y is then not the plant."""
+    store = typestore()
+    _, t_a, gamma, t_r, theta = data
+    streams = {
+        "/boom/actuator/state": ("sensor_msgs/msg/JointState", [(t, joint_state(store, t, g)) for t, g in zip(t_a, gamma)]),
+        "/boom/roll/estimate": ("boom_slope_msgs/msg/BoomRoll", [(t, boom_roll(store, t, v)) for t, v in zip(t_r, theta)]),
+        "/boom/controller/status": ("boom_slope_msgs/msg/ControllerStatus",
+                                    [(t, controller_status(store, t, 1)) for t in t_r[::10]]),
+    }
+    bag = write_bag(tmp_path / "closed", streams)
+    _fails(["identify", str(bag), "--period", str(PERIOD), "--no-pairing-correction"], capsys, tmp_path,
+           "the loop is closed")
+    # the same bag with the controller OFF is open-loop data
+    streams["/boom/controller/status"] = ("boom_slope_msgs/msg/ControllerStatus",
+                                          [(t, controller_status(store, t, 0)) for t in t_r[::10]])
+    bag = write_bag(tmp_path / "open", streams)
+    out = tmp_path / "open.yaml"
+    rc = main(["identify", str(bag), "--period", str(PERIOD), "--no-pairing-correction", "--orders", "2", "2",
+               "--delay", "0", "-o", str(out), "--no-plot"])
+    assert rc == 0, capsys.readouterr().err
