@@ -84,10 +84,13 @@ def experiment(tmp_path_factory):
     common = ("identify", str(bag), "--excitation", str(ms_file), "--json")
     measured = capsys.run(*common, "--preset", PRESET, "--output-delay", repr(delay), "-o", str(run / "model.yaml"))
     truth = capsys.run(*common, "--sim-truth", "-o", str(run / "truth.yaml"), "--no-plot")
-    raw = capsys.run(*common, "--preset", PRESET, "--no-pairing-correction", "-o", str(run / "raw.yaml"),
-                     "--no-plot")
+    # uncorrected, in the model of old ((2, 2), no delay), and with the delay left to the fit
+    raw = capsys.run(*common, "--preset", PRESET, "--no-pairing-correction", "--orders", "2", "2", "--delay", "0",
+                     "-o", str(run / "raw.yaml"), "--no-plot")
+    raw_delay = capsys.run(*common, "--preset", PRESET, "--no-pairing-correction", "--orders", "2", "2",
+                           "-o", str(run / "raw_delay.yaml"), "--no-plot", "--no-frf-csv")
     return {"dir": run, "design": design, "sim": sim[0], "measured": measured, "truth": truth, "raw": raw,
-            "delay": delay, "excitation": Multisine.read(ms_file)}
+            "raw_delay": raw_delay, "delay": delay, "excitation": Multisine.read(ms_file)}
 
 
 class _Capture:
@@ -165,6 +168,14 @@ def test_without_the_corrections_the_fit_fails_its_checks(experiment):
     raw = experiment["raw"]
     assert raw["cost"] > raw["expected_cost"] + K * raw["cost_std"]
     assert abs(raw["antiresonance_damping"]) > K * raw["antiresonance_damping_std"]
+
+
+def test_without_the_corrections_the_fit_finds_most_of_the_lag_as_a_delay(experiment):
+    """Issue 18: the delay estimated in the ML fit takes up the uncorrected estimates' lag (half a
+    ping period and the latency, tens of ms); the pairing's attenuation is not a delay and remains."""
+    raw, fixed = experiment["raw_delay"], experiment["raw"]
+    assert 0.01 < raw["delay_s"] < 0.1 and raw["delay_std_s"] > 0
+    assert raw["cost"] < fixed["cost"]
 
 
 def test_the_model_file_is_a_plant_for_the_controller_design(experiment, linear):

@@ -96,6 +96,7 @@ class _Problem:
                 self.vy = frf.variance
                 self.cyu = np.zeros(f.size, dtype=complex)
         self.rows = int(f.size)
+        self._ones = np.ones(self.rows, dtype=complex)
         w = 2 * np.pi * f
         positive = w[w > 0]
         self.w_scale = float(np.exp(np.mean(np.log(positive)))) if positive.size else 1.0
@@ -144,7 +145,7 @@ class _Problem:
         return num, den
 
     def _delay_factor(self, tau):
-        return np.exp(-self.omega * tau) if tau != 0.0 else np.ones(self.rows, dtype=complex)
+        return np.exp(-self.omega * tau) if tau != 0.0 else self._ones
 
     def _parts(self, theta):
         num, den = self.polys(theta)
@@ -448,11 +449,11 @@ class RationalFit:
     def den_std(self) -> np.ndarray:
         return np.concatenate([[0.0], self.std[self.num.size:]])
 
-    @property
+    @functools.cached_property
     def poles(self) -> np.ndarray:
         return np.roots(self.den) if self.den.size > 1 else np.zeros(0, complex)
 
-    @property
+    @functools.cached_property
     def zeros(self) -> np.ndarray:
         num = np.trim_zeros(self.num, "f")
         return np.roots(num) if num.size > 1 else np.zeros(0, complex)
@@ -479,7 +480,7 @@ class RationalFit:
                           f"{'zero' if what == 'resonance' else 'pole'} within {100 * CANCELLATION:.0f} % of it")
         return values, None
 
-    @property
+    @functools.cached_property
     def dominant_pole_pair(self) -> ModalValues | None:
         """The least-damped pole pair (or the quadratic denominator), whatever its damping."""
         na, nb = self.orders
@@ -487,7 +488,7 @@ class RationalFit:
         index = [na + 1 + (nb - 1 - j) for j in range(nb)]
         return modal_values(self.den, self.covariance, index)
 
-    @property
+    @functools.cached_property
     def dominant_zero_pair(self) -> ModalValues | None:
         num = np.trim_zeros(self.num, "f")
         lead = self.num.size - num.size  # leading coefficients that are exactly zero
@@ -719,7 +720,7 @@ def fit_rational(frf: FrequencyResponse, orders: tuple[int, int] = (2, 2), *, me
         if not np.all(np.isfinite(th)):
             th = problem.linear_solve(weights, tau)
         th = make_stable(th)
-        candidates.append((_cost(problem, th), th))
+        candidates.append((_cost(problem, th) if taus.size > 1 else 0.0, th))  # one start: nothing to rank
     candidates.sort(key=lambda c: c[0])
     if method != "ml":
         theta = candidates[0][1]
@@ -750,13 +751,13 @@ def fit_rational(frf: FrequencyResponse, orders: tuple[int, int] = (2, 2), *, me
                 runs.append(th)
         # every start a few steps, then the best one to convergence
         best = None
+        preliminary = int(max_iterations) if len(runs) == 1 else min(PRELIMINARY_ITERATIONS, int(max_iterations))
         for th in runs:
-            out = _levenberg_marquardt(problem, th, stable=stable,
-                                       max_iterations=min(PRELIMINARY_ITERATIONS, int(max_iterations)))
+            out = _levenberg_marquardt(problem, th, stable=stable, max_iterations=preliminary)
             iterations += out[4]
             if best is None or out[3] < best[3]:
                 best = out
-        if not best[5]:
+        if not best[5] and preliminary < int(max_iterations):
             out = _levenberg_marquardt(problem, best[0], stable=stable, max_iterations=int(max_iterations))
             iterations += out[4]
             best = out
