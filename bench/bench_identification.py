@@ -346,7 +346,10 @@ def end_to_end(runs: int, graph: bool) -> list[str]:
         common = (str(bag), "--excitation", str(ms_file), "-o", str(ms_dir / f"m{k}.yaml"))
         fits["measured"].append(_identify(*common, "--preset", "lab_cable", "--output-delay", repr(delay)))
         fits["truth"].append(_identify(*common, "--sim-truth"))
-        fits["raw"].append(_identify(*common, "--preset", "lab_cable", "--no-pairing-correction"))
+        # the baseline as it was: uncorrected, in the (2, 2) model without a delay (a delay left to the fit
+        # takes up most of the uncorrected lag: test_identification_e2e)
+        fits["raw"].append(_identify(*common, "--preset", "lab_cable", "--no-pairing-correction", "--orders", "2", "2",
+                                     "--delay", "0"))
     print(f"e2e.sim_cpu_s_per_run: {cpu / runs:.1f}")
     print(f"e2e.realtime_factor: {scenario.duration * runs / cpu:.1f}")
     print(f"e2e.boom_roll_max_deg: {math.degrees(max(roll_max)):.3f}")
