@@ -279,7 +279,9 @@ def controller_status(store, t: float, mode: int, setpoint: float = 0.0):
     fields["setpoint"] = setpoint
     return store.types["boom_slope_msgs/msg/ControllerStatus"](
         header=_header(store, t), mode=mode, requested_mode=mode, reason="", design="test",
-        saturated_position=False, saturated_velocity=False, **fields)
+        saturated_position=False, saturated_velocity=False, tip_guard=0, tip_guard_reason="", min_tip_height=0.2,
+        tip_height_left=math.nan, tip_height_right=math.nan, tip_predicted_left=math.nan,
+        tip_predicted_right=math.nan, **fields)
 
 
 def test_a_closed_loop_bag_is_refused_with_the_reason(tmp_path, data, capsys):

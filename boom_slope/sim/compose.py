@@ -583,7 +583,7 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
         duration=ol.duration, series=out["series"], pings=out["pings"], integrator=out["integrator"],
         wall_time=out["wall_time"], cpu_time=out["cpu_time"], parts=parts,
         machine={"max_power": machine.actuator.max_power, "max_speed": machine.actuator.max_speed,
-                 "stroke": list(machine.plant.actuator_range), "actuator_unit": machine.plant.actuator_unit,
+                 "stroke": list(machine.plant.actuator_range), "sensor_y": [float(y) for y in machine.plant.sensor_y], "actuator_unit": machine.plant.actuator_unit,
                  "sensor_rate": sensors["left"].rate, "dropout_probability": sensors["left"].dropout_probability,
                  "false_echo_probability": sensors["left"].false_echo_probability,
                  "rest_tip_height": _rest_tip_height(machine)},

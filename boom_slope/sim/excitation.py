@@ -297,7 +297,9 @@ class RecordingDriver:
 
 ESTIMATE_FIELDS = ("stamp", "valid", "status", "roll_to_ground", "roll_to_ground_rate", "height_left",
                    "height_right", "height_difference", "height_mean", "height_rate", "age_left", "age_right",
-                   "rejected_left", "rejected_right", "imu_fused", "boom_roll", "field_slope")
+                   "rejected_left", "rejected_right", "imu_fused", "boom_roll", "field_slope", "sources",
+                   "boom_roll_rate", "frame_roll", "frame_roll_rate", "tip_height_left", "tip_height_right",
+                   "ground_fit_residual")
 
 
 class RecordingEstimator:

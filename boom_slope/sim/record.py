@@ -31,7 +31,9 @@ STATE_FIELDS = ("distance", "speed", "field_slope", "frame_roll", "frame_roll_ra
                 "roll_to_field", "roll_to_ground", "actuator_position", "actuator_velocity", "actuator_power",
                 "height_left", "height_right", "tip_height_left", "tip_height_right")
 ESTIMATE_FLOATS = ("roll_to_ground", "roll_to_ground_rate", "height_left", "height_right", "height_difference",
-                   "height_mean", "height_rate", "age_left", "age_right", "boom_roll", "field_slope")
+                   "height_mean", "height_rate", "age_left", "age_right", "boom_roll", "field_slope",
+                   "boom_roll_rate", "frame_roll", "frame_roll_rate", "tip_height_left", "tip_height_right",
+                   "ground_fit_residual")
 JOINT_NAME = "boom_tilt_actuator"  # the actuator driver's default joint_name
 
 
@@ -88,11 +90,16 @@ def write_bag(result, path: str | Path, *, namespace: str = DEFAULT_NAMESPACE, s
     if "roll_estimate" in measured:
         e = measured["roll_estimate"]
         roll = "boom_slope_msgs/msg/BoomRoll"
+        sensor_y = (getattr(result, "machine", None) or {}).get("sensor_y", [math.nan, math.nan])
         for k, t in enumerate(e["t"]):
             items.append((float(t), _topic(ROLL_ESTIMATE, namespace), roll, T[roll](
                 header=header(float(t), FRAME_BOOM), valid=bool(e["valid"][k] > 0.5), status=int(e["status"][k]),
                 rejected_left=int(e["rejected_left"][k]), rejected_right=int(e["rejected_right"][k]),
-                imu_fused=bool(e["imu_fused"][k] > 0.5), **{name: float(e[name][k]) for name in ESTIMATE_FLOATS})))
+                imu_fused=bool(e["imu_fused"][k] > 0.5), sources=int(e["sources"][k]),
+                sensor_ids=["left", "right"], sensor_y=np.array(sensor_y, dtype=float),
+                sensor_heights=np.array([e["height_left"][k], e["height_right"][k]], dtype=float),
+                sensor_used=np.array([e["age_left"][k] == 0.0, e["age_right"][k] == 0.0], dtype=bool),
+                **{name: float(e[name][k]) for name in ESTIMATE_FLOATS})))
     sensor = dict(sensor or {})
     for side in ("left", "right"):
         rows = measured.get(f"range_{side}")
