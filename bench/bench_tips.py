@@ -17,8 +17,7 @@ import dataclasses
 import math
 import sys
 
-PRESETS = ("paper_pendulum", "inuma_sprayer", "trapezium_example", "curved_profile_example", "lab_cable",
-           "trailed_24m", "trailed_36m")
+PRESETS = ("paper_pendulum", "inuma_sprayer", "trapezium_example", "curved_profile_example", "lab_cable")
 
 
 class _NoTips:

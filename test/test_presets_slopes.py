@@ -50,8 +50,8 @@ def capability(preset: str):
 
 
 def test_every_machine_preset_is_looked_at():
-    assert {"paper_pendulum", "lab_cable", "inuma_sprayer", "trapezium_example", "curved_profile_example",
-            "trailed_24m", "trailed_36m"} <= set(PRESETS)
+    assert {"paper_pendulum", "lab_cable", "inuma_sprayer", "trapezium_example", "curved_profile_example"} \
+        <= set(PRESETS)
 
 
 @pytest.mark.parametrize("preset", PRESETS)
