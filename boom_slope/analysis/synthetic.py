@@ -312,7 +312,12 @@ def messages(spec: SyntheticRun) -> list[tuple[float, str, str, object]]:
             rejected_right=0, imu_fused=spec.imu_fused,
             boom_roll=float(spec.field_slope(t) + spec.roll_to_field_settling(t)) if spec.imu_fused else math.nan,
             field_slope=float(spec.field_slope(t) + spec.imu_noise * imu_rng.standard_normal())
-            if spec.imu_fused else math.nan))
+            if spec.imu_fused else math.nan,
+            # the sensing contract's fields (f9e1eaa): ranges (+ boom IMU) fused, the rest unknown
+            sources=1 | (2 if spec.imu_fused else 0), boom_roll_rate=math.nan, frame_roll=math.nan,
+            frame_roll_rate=math.nan, tip_height_left=math.nan, tip_height_right=math.nan,
+            sensor_ids=["left", "right"], sensor_y=np.array([spec.sensor_y, -spec.sensor_y]),
+            sensor_heights=np.array([hl, hr]), sensor_used=np.array([True, True]), ground_fit_residual=0.0))
         delay = spec.slow_latency if k % spec.slow_every == spec.slow_every - 1 else spec.latency
         target, _ = spec.actuator(t + 0.1)
         add(ACTUATOR_COMMAND, off + t + delay, T[TYPES[ACTUATOR_COMMAND]](

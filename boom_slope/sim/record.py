@@ -92,7 +92,12 @@ def write_bag(result, path: str | Path, *, namespace: str = DEFAULT_NAMESPACE, s
             items.append((float(t), _topic(ROLL_ESTIMATE, namespace), roll, T[roll](
                 header=header(float(t), FRAME_BOOM), valid=bool(e["valid"][k] > 0.5), status=int(e["status"][k]),
                 rejected_left=int(e["rejected_left"][k]), rejected_right=int(e["rejected_right"][k]),
-                imu_fused=bool(e["imu_fused"][k] > 0.5), **{name: float(e[name][k]) for name in ESTIMATE_FLOATS})))
+                imu_fused=bool(e["imu_fused"][k] > 0.5), **{name: float(e[name][k]) for name in ESTIMATE_FLOATS},
+                # the sensing contract's fields (f9e1eaa), unknown in this record
+                sources=1, boom_roll_rate=math.nan, frame_roll=math.nan, frame_roll_rate=math.nan,
+                tip_height_left=math.nan, tip_height_right=math.nan, sensor_ids=["left", "right"],
+                sensor_y=np.array([math.nan, math.nan]), sensor_heights=np.array([math.nan, math.nan]),
+                sensor_used=np.array([True, True]), ground_fit_residual=0.0)))
     sensor = dict(sensor or {})
     for side in ("left", "right"):
         rows = measured.get(f"range_{side}")
