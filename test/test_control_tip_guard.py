@@ -1,7 +1,7 @@
 """Tip protection: the guard's prediction is the closed form of its filtered derivative, its hysteresis
-holds, and in the controller a low tip is lifted at the actuator's speed limit (priority over the
-slope loop), both tips low is said and not "fixed" by rolling, unknown heights change nothing, and
-preview still changes nothing."""
+holds, and in the controller the slope loop never lowers a low tip (its increments towards the tip are
+dropped, those that lift it pass), both tips low is said and not "fixed" by rolling, unknown heights
+change nothing, and preview still changes nothing."""
 from __future__ import annotations
 
 import itertools
@@ -92,20 +92,22 @@ def settings(**kw):
     return ControllerSettings(-1.0, 1.0, 0.8, **kw)
 
 
-def test_controller_lifts_a_low_tip_at_the_speed_limit_and_says_so(lead):
+def test_the_slope_loop_never_lowers_a_low_tip_and_says_so(lead):
     assert lead.dc_gain() > 0  # this design: a positive error (more roll, left tip up) raises the actuator
     free, _ = run(SlopeController(lead, settings(), MODE_AUTO), lambda t: (1.0, 1.0))
     # roll 0.02 > 0: the slope loop lowers the left tip (actuator going negative)
     assert free[-1].position < 0.0
     cmds, stats = run(SlopeController(lead, settings(min_tip_height=0.3), MODE_AUTO), lambda t: (0.1, 1.0))
-    # the left tip is low: the guard lifts it, against the slope loop, at max_velocity (0.8) each period
-    steps = [b.position - a.position for a, b in itertools.pairwise(cmds[1:])]
-    assert all(d == pytest.approx(0.8 * T) for d in steps)
+    # the left tip is low: none of the slope loop's lowering increments is applied (the lead filter's
+    # lifting ones are), so the actuator never goes below where it started
+    assert all(b.position >= a.position for a, b in itertools.pairwise(cmds))
+    assert min(c.position for c in cmds) == cmds[0].position == 0.0
     assert all(s.tip_guard == GUARD_LIFT_LEFT and "left" in s.tip_guard_reason for s in stats[1:])
     assert stats[-1].min_tip_height == 0.3 and stats[-1].tip_height_left == 0.1
     cmds, stats = run(SlopeController(lead, settings(min_tip_height=0.3), MODE_AUTO), lambda t: (1.0, 0.1))
-    # the right tip low: lifted by rolling the other way (the slope loop goes that way too, slower)
-    assert all(b.position - a.position == pytest.approx(-0.8 * T) for a, b in itertools.pairwise(cmds[1:]))
+    # the right tip low: the slope loop's increments that lift it (actuator negative) pass, the others not
+    assert all(b.position <= a.position for a, b in itertools.pairwise(cmds))
+    assert cmds[-1].position <= free[-1].position < 0.0
     assert stats[-1].tip_guard == GUARD_LIFT_RIGHT
 
 
@@ -144,7 +146,10 @@ def test_preview_changes_nothing_with_the_guard_active(lead):
         assert a.status == b.status
 
 
-def test_the_guard_stays_inside_the_stroke(lead):
-    cmds, stats = run(SlopeController(lead, settings(min_tip_height=0.3), MODE_AUTO), lambda t: (0.1, 1.0), n=200)
-    assert max(c.position for c in cmds) == pytest.approx(1.0)
-    assert stats[-1].saturated_position and stats[-1].tip_guard == GUARD_LIFT_LEFT
+def test_lifting_increments_pass_while_a_tip_is_low(lead):
+    # roll -0.02: the slope loop raises the actuator, i.e. lifts the left tip: the guard lets it
+    free, _ = run(SlopeController(lead, settings(), MODE_AUTO), lambda t: (1.0, 1.0), roll=-0.02)
+    guarded, stats = run(SlopeController(lead, settings(min_tip_height=0.3), MODE_AUTO), lambda t: (0.1, 1.0),
+                         roll=-0.02)
+    assert all(b.position >= a.position for a, b in itertools.pairwise(guarded))
+    assert guarded[-1].position >= free[-1].position > 0.0 and stats[-1].tip_guard == GUARD_LIFT_LEFT

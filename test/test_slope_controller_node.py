@@ -296,10 +296,11 @@ def test_a_low_tip_is_lifted_first_and_said_in_status_and_diagnostics(probe, sta
     s = latest(machine.status)
     assert s.min_tip_height == pytest.approx(0.3) and s.tip_height_left == pytest.approx(0.1)
     assert "left" in s.tip_guard_reason
-    # lifting the left tip is raising the roll: the actuator goes positive, against the slope loop
-    # (roll 0.02 > 0 alone drives it negative, see the first test)
-    wait_until(lambda: (c := latest(machine.commands, lambda m: m.mode == ActuatorCommand.MODE_POSITION)) is not None
-               and c.position > 0.05, 20.0, "the actuator moving to lift the left tip")
+    # roll 0.02 > 0 alone drives the actuator negative (see the first test), lowering the left tip: with
+    # the left tip low none of that is applied, the actuator stays where it started
+    wait_until(lambda: len([c for c in list(machine.commands) if c.mode == ActuatorCommand.MODE_POSITION]) > 20,
+               20.0, "position commands")
+    assert min(c.position for c in list(machine.commands) if c.mode == ActuatorCommand.MODE_POSITION) >= -1e-12
 
     def warned():
         for array in list(diagnostics):

@@ -410,15 +410,17 @@ class SlopeController:
         return command
 
     def _guard_tips(self, estimate, increment: float, limit: float):
-        """Tip protection's hook (boom_slope.control.tip_guard): the increment, replaced by a lift
-        of the low tip when the slope loop's own increment lifts it less; and the guard's state."""
+        """Tip protection's hook (boom_slope.control.tip_guard): the increment, never lowering a low
+        tip (an increment towards it is dropped; one that lifts it passes), and the guard's state."""
         guard = self._tip_guard.update(estimate.stamp, getattr(estimate, "tip_height_left", math.nan),
                                        getattr(estimate, "tip_height_right", math.nan))
         # the design's sign: a positive error (more roll wanted, left tip up) gives increments of this sign
         sign = math.copysign(1.0, self._design.dc_gain()) if self._design.dc_gain() != 0.0 else 0.0
         direction = guard.lift_direction * sign
-        if direction:
-            lift = direction * limit * self._tip_guard.lift_fraction(guard.deficit)
-            if increment * direction < lift * direction:
-                increment = lift
+        if direction and increment * direction < 0.0:
+            # A push of its own (the actuator at its speed limit towards the lift) was tried and
+            # measured: on lab_cable it rang the lightly damped resonance up to 17 deg RMS and struck
+            # tips 49 times where the slope loop alone struck none. Holding back the slope loop's
+            # lowering never does worse than the passive boom; the lift is the loop's own.
+            increment = 0.0
         return increment, guard

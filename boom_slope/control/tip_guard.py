@@ -8,10 +8,11 @@ counting only a falling rate (a rising tip is not trusted to keep rising). A tip
 height is below `min_tip_height` is *low*; it stays low until its prediction is back above
 `min_tip_height + release` (hysteresis, so the guard does not chatter on sensor noise).
 
-What the controller does with it (`SlopeController.step`): one low tip is lifted by rolling the
-boom towards it, the actuator moving in the lifting direction at `lift_fraction(deficit)` of its speed
-limit (full speed once the predicted deficit reaches `release`), unless the slope-following
-increment already lifts faster. Both tips low means the whole boom is too low: rolling lifts one tip
+What the controller does with it (`SlopeController.step`): while one tip is low, no increment of the
+slope loop that would lower it further is applied (the ones that lift it are). An active lift of its
+own (the actuator at `lift_fraction(deficit)` of its speed limit) was measured in the simulator and
+rang the suspension's resonance (lab_cable: 17 deg RMS), so it is not used; `lift_fraction` stays for
+a lift designed with the loop. Both tips low means the whole boom is too low: rolling lifts one tip
 only by lowering the other, so the guard says so and leaves the roll to the slope loop (the boom's
 height is the sprayer's height control's to fix).
 """
