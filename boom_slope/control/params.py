@@ -41,9 +41,9 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("estimate_timeout", 0.25, "an older roll estimate puts the controller in HOLD", "s", 0.01, 5.0),
     ParamSpec("max_lead_time", 0.5, "the target never leads the actuator by more than max_velocity x this",
               "s", 0.05, 10.0),
-    ParamSpec("min_tip_height", 0.2, "a boom tip whose height above the ground, predicted tip_horizon ahead "
-              "from its falling rate, comes below this is lifted first (priority over following the slope)",
-              "m", 0.0, 3.0),
+    ParamSpec("min_tip_height", 0.2, "while a boom tip's height above the ground, predicted tip_horizon ahead "
+              "from its falling rate, is below this, the slope loop never lowers that tip (priority over "
+              "following the slope)", "m", 0.0, 3.0),
     ParamSpec("tip_horizon", 0.5, "how far ahead a falling tip's height is predicted for min_tip_height "
               "(about the loop's delay plus the boom's response to the actuator)", "s", 0.0, 5.0),
     ParamSpec("limits.position_min", -1.0, "actuator stroke, lower end, in the position the actuator driver "
