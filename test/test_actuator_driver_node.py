@@ -1,6 +1,7 @@
 """The `actuator_driver` executable as a process: serial through the Jrk emulator on a pty, the sim
 backend against a JrkDevice in the test process, the watchdog, refused commands, device errors,
-unplug and replug, no device, and the stop on exit."""
+unplug and replug, no device, and the stop on exit. What must not happen is checked after the
+driver has demonstrably had the chance (device exchanges and commands counted), not after a sleep."""
 from __future__ import annotations
 
 import signal
@@ -16,8 +17,10 @@ from rosgraph_harness import wait_until
 from sensor_msgs.msg import JointState
 
 from boom_slope.drivers.actuator import Calibration
-from boom_slope.drivers.jrk import JrkDevice, JrkError, ServoMotorModel
-from boom_slope.drivers.jrk_emulator import JrkEmulator
+from boom_slope.drivers.jrk import JrkError
+from boom_slope.drivers.jrk_device import JrkDevice, JrkSettings
+from boom_slope.drivers.jrk_emulator import CONFIGURED_SERIAL_TIMEOUT, JrkEmulator
+from boom_slope.drivers.servo_motor import ServoMotorModel
 from boom_slope.nodes.runtime import RELIABLE_QOS
 
 TIMEOUT = 20.0
@@ -51,6 +54,7 @@ class Commander:
     def __init__(self, probe):
         self.pub = probe.node.create_publisher(ActuatorCommand, "/boom/actuator/command", RELIABLE_QOS)
         self.command: ActuatorCommand | None = None
+        self.published = 0
         self.timer = probe.node.create_timer(0.05, self._tick)
 
     def position(self, position, max_velocity=0.5):
@@ -60,16 +64,31 @@ class Commander:
     def _tick(self):
         if self.command is not None:
             self.pub.publish(self.command)
+            self.published += 1
 
 
 @pytest.fixture
 def jrk(tmp_path):
-    device = JrkDevice(feedback=CAL.target(0.0))
+    device = JrkDevice(feedback=CAL.target(0.0), crc=True,  # set up as the README says
+                       settings=JrkSettings(serial_timeout=CONFIGURED_SERIAL_TIMEOUT))
     emulator = JrkEmulator(tmp_path / "jrk", 9600, device,
                            ServoMotorModel(counts=float(CAL.target(0.0)), max_speed=3000.0), period=0.002)
     emulator.start()
     yield emulator
     emulator.stop()
+
+
+def device_exchanges(jrk) -> int:
+    with jrk.lock:
+        return jrk.device.stats.commands
+
+
+def wait_driver_cycles(jrk, cycles: int, what: str, cmd: Commander | None = None, commands: int = 0):
+    """Until the driver has spoken to the device `cycles` more times (and, with `cmd`, `commands` more
+    commands were published to it): the chance for whatever must not happen to have happened."""
+    start, published = device_exchanges(jrk), cmd.published if cmd else 0
+    wait_until(lambda: device_exchanges(jrk) >= start + cycles and (cmd is None or cmd.published >= published + commands),
+               TIMEOUT, what)
 
 
 def near(states, position, tol=0.003):
@@ -103,7 +122,7 @@ def test_lifecycle_without_autostart(jrk, probe, start_node):
 
     assert transition(Transition.TRANSITION_CONFIGURE).success
     wait_until(lambda: jrk.device.stats.commands > 0, TIMEOUT, "the device opened and spoken to")
-    time.sleep(0.3)
+    wait_driver_cycles(jrk, 20, "20 device exchanges while configured")  # its feedback answers came back
     assert states == []  # configured, not active
     assert transition(Transition.TRANSITION_ACTIVATE).success
     wait_until(lambda: len(states) >= 3, TIMEOUT, "joint states once active")
@@ -112,7 +131,7 @@ def test_lifecycle_without_autostart(jrk, probe, start_node):
     wait_until(lambda: near(states, 0.05), TIMEOUT, "the actuator at 0.05 rad")
     assert transition(Transition.TRANSITION_DEACTIVATE).success
     cmd.position(0.15)  # an inactive driver must not follow it
-    time.sleep(0.5)
+    wait_driver_cycles(jrk, 20, "device exchanges and commands after the deactivation", cmd, commands=5)
     with jrk.lock:
         # held where it was (within the 3 mrad the move was judged by), nowhere near 0.15 rad
         assert CAL.target(0.044) <= jrk.device.target <= CAL.target(0.056), "deactivated, but the target moved"
@@ -139,7 +158,7 @@ def test_watchdog_holds_when_commands_stop_and_says_so(jrk, probe, start_node):
     states = probe.subscribe(JointState, "/boom/actuator/state")
     diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
     start_node("actuator_driver", "--ros-args", "-p", f"device:={jrk.path}", "-p", "command_timeout:=0.3",
-               "-p", "max_velocity:=0.05")
+               "-p", "max_velocity:=0.05", "-p", "watchdog:=hold")
     wait_until(lambda: len(states) >= 1, TIMEOUT, "joint states")
     cmd = Commander(probe)
     cmd.position(0.2, max_velocity=0.05)  # slow: still moving when the commands stop
@@ -225,7 +244,7 @@ def test_no_device_configured_stays_up_and_publishes_nothing(probe, start_node):
 def test_sim_backend_talks_to_a_simulated_device(probe, start_node):
     """The test process plays the simulator: the driver's bytes go to a JrkDevice, its answers come
     back as ByteFrames stamped with the device's time."""
-    device = JrkDevice(feedback=CAL.target(0.0))
+    device = JrkDevice(feedback=CAL.target(0.0), crc=True)  # the simulator's Jrk has "Enable CRC", as the driver
     answers = probe.node.create_publisher(ByteFrame, "/boom/sim/actuator/raw_out", qos_profile_sensor_data)
 
     def on_bytes(msg):
@@ -243,3 +262,92 @@ def test_sim_backend_talks_to_a_simulated_device(probe, start_node):
     Commander(probe).position(-0.1, max_velocity=1.0)
     wait_until(lambda: near(states, -0.1, tol=0.001), TIMEOUT, "the simulated actuator at -0.1")
     assert device.target == CAL.target(-0.1)
+
+
+def test_watchdog_stops_the_motor_by_default(jrk, probe, start_node):
+    states = probe.subscribe(JointState, "/boom/actuator/state")
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+    start_node("actuator_driver", "--ros-args", "-p", f"device:={jrk.path}", "-p", "command_timeout:=0.3")
+    cmd = Commander(probe)
+    cmd.position(0.05)
+    wait_until(lambda: near(states, 0.05), TIMEOUT, "the actuator at 0.05 rad")
+    cmd.command = None
+    status = wait_for_status(diagnostics, "actuator", lambda s: "watchdog" in s.message, "the watchdog report")
+    assert level(status) == WARN and "motor stopped" in status.message
+    wait_until(lambda: not jrk.device.motor_enabled, TIMEOUT, "Stop motor")
+    with jrk.lock:
+        assert jrk.device.error_flags_halting & (1 << JrkError.AWAITING_COMMAND)
+
+
+def test_a_killed_driver_is_stopped_by_the_device_s_own_serial_timeout(jrk, probe, start_node):
+    states = probe.subscribe(JointState, "/boom/actuator/state")
+    proc = start_node("actuator_driver", "--ros-args", "-p", f"device:={jrk.path}")
+    cmd = Commander(probe)
+    cmd.position(0.08)
+    wait_until(lambda: near(states, 0.08), TIMEOUT, "the actuator at 0.08 rad")
+    with jrk.lock:
+        assert jrk.device.motor_enabled
+    assert proc.stop(signal.SIGKILL) == -signal.SIGKILL  # no chance to send anything
+    killed = time.monotonic()
+    wait_until(lambda: not jrk.device.motor_enabled, TIMEOUT, "the device's serial timeout")
+    stopped_after = time.monotonic() - killed
+    with jrk.lock:
+        assert jrk.device.error_flags_halting & (1 << JrkError.SERIAL_TIMEOUT), "stopped by something else"
+        assert not jrk.device.error_flags_halting & (1 << JrkError.AWAITING_COMMAND), "the driver sent Stop motor"
+    print(f"killed driver: motor stopped by the device {stopped_after:.3f} s after SIGKILL")
+
+
+def test_a_device_without_serial_timeout_is_refused_and_said_on_the_console(tmp_path, probe, start_node):
+    device = JrkDevice(feedback=CAL.target(0.0), crc=True)  # serial timeout 0: as from the factory
+    emulator = JrkEmulator(tmp_path / "jrk0", 9600, device, ServoMotorModel(counts=float(CAL.target(0.0))))
+    emulator.start()
+    try:
+        diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+        proc = start_node("actuator_driver", "--ros-args", "-p", f"device:={emulator.path}")
+        Commander(probe).position(0.1)
+        status = wait_for_status(diagnostics, "device", lambda s: "refusing" in s.message, "the refusal")
+        assert level(status) == ERROR and "serial timeout is off" in status.message
+        wait_until(lambda: "refusing to drive the motor" in proc.stderr(), TIMEOUT, "the refusal on the console")
+        with emulator.lock:
+            assert not device.motor_enabled and device.target != CAL.target(0.1)
+    finally:
+        emulator.stop()
+
+
+def test_a_mute_controller_is_an_error_at_once_backs_off_and_is_stopped_when_it_answers(jrk, probe, start_node):
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+    states = probe.subscribe(JointState, "/boom/actuator/state")
+    proc = start_node("actuator_driver", "--ros-args", "-p", f"device:={jrk.path}")
+    cmd = Commander(probe)
+    cmd.position(0.05)
+    wait_until(lambda: near(states, 0.05), TIMEOUT, "the actuator at 0.05 rad")
+    with jrk.lock:
+        jrk.responding = False
+    status = wait_for_status(diagnostics, "device", lambda s: level(s) == ERROR, "the loss reported")
+    assert "motor stopped" in status.message or "lost" in status.message or "retrying" in status.message
+    wait_until(lambda: "Stop motor sent" in proc.stderr(), TIMEOUT, "the fault on the console")
+    wait_for_status(diagnostics, "device",
+                    lambda s: float({kv.key: kv.value for kv in s.values}.get("retry_delay", 0)) >= 1.0,
+                    "the reconnects backing off (a port that opens is not a device that answers)", timeout=30.0)
+    with jrk.lock:
+        jrk.responding = True
+    wait_until(lambda: jrk.device.stats.commands > 0 and not jrk.device.motor_enabled, TIMEOUT,
+               "Stop motor when the line comes back")
+    count = len(states)
+    wait_until(lambda: len(states) > count + 2, TIMEOUT, "feedback again")
+    wait_until(lambda: near(states, 0.05), TIMEOUT, "commands followed again")
+
+
+def test_a_missing_device_is_said_on_the_console(tmp_path, start_node):
+    proc = start_node("actuator_driver", "--ros-args", "-p", f"device:={tmp_path / 'nothing'}",
+                      "-p", "reconnect_max_delay:=0.5")
+    wait_until(lambda: "does not exist" in proc.stderr(), TIMEOUT, "the missing device on the console")
+    assert proc.alive()
+
+
+def test_help_prints_and_exits(start_node):
+    proc = start_node("actuator_driver", "--help")
+    wait_until(lambda: not proc.alive(), TIMEOUT, "the exit")
+    assert proc.stop() == 0
+    out = proc.stdout()
+    assert "usage: actuator_driver" in out and "require_serial_timeout" in out and "watchdog" in out

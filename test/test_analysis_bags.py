@@ -202,3 +202,78 @@ def test_a_node_that_stops_reporting_is_named(tmp_path):
     assert silent["name"] == "/boom/roll_estimator: estimator" and silent["start"] == pytest.approx(5.5)
     assert "stopped" in silent["message"] and diag["worst"]["/boom/roll_estimator: estimator"] == "SILENT"
     assert diag["worst"]["/boom/suspension_sim: simulation"] == "OK"
+
+
+def test_a_late_recorder_is_not_taken_for_another_clock(tmp_path):
+    """A recorder that falls behind (issue 17: seconds of backlog on a busy machine) on one topic's
+    queue: the median receive − stamp of that topic is seconds off the reference's, but its quickest
+    receptions still show the one clock, so nothing is placed by receive time and the estimator's
+    error is that of the stamps."""
+    from boom_slope.analysis.bag_writer import BagWriter
+    from boom_slope.analysis.synthetic import messages
+    from boom_slope.msgdefs import typestore
+
+    spec = SHORT
+    clean = analyze(write_run(tmp_path / "clean", spec))
+    store = typestore()
+    with BagWriter(tmp_path / "late", store) as writer:
+        for rel in spec.topics:
+            writer.add_topic(spec.topic(rel), TYPES[rel])
+        items = messages(spec)
+        for recv, topic, msgtype, msg in items:
+            # the estimates wait 0 to 3 s in the recorder's queue (median 1.5 s), the rest come through
+            backlog = 3.0 * ((recv * 7.3) % 1.0) if topic == spec.topic(ROLL_ESTIMATE) else 0.0
+            writer.write(topic, round((recv + backlog) * 1e9), store.serialize_cdr(msg, msgtype))
+    late = analyze(tmp_path / "late")
+    assert not any("another clock" in n for n in late.notes), late.notes
+    for path in (("estimator", "error_rms"), ("roll_to_ground", "rms"), ("modes", "seconds", "HOLD")):
+        a, b = clean.metrics, late.metrics
+        for key in path:
+            a, b = a[key], b[key]
+        assert b == pytest.approx(a, rel=1e-9, abs=1e-12), path
+
+
+def test_an_invalid_estimate_span_is_a_gap_in_the_metrics(tmp_path):
+    """Without the simulator's truth the roll comes from the valid estimates; a 3 s invalid span is a
+    gap (issue 17: it was filled with the last valid value). Checked against the bag read directly:
+    each valid sample weighs its own step of the estimate's time axis."""
+    from rosbags.highlevel import AnyReader
+
+    from boom_slope.analysis.bag_writer import BagWriter
+    from boom_slope.analysis.synthetic import messages
+    from boom_slope.msgdefs import typestore
+
+    spec = SHORT.with_(topics=tuple(t for t in ALL_TOPICS if t != SIM_STATE))
+    store = typestore()
+    gap = (5.0, 8.0)
+    with BagWriter(tmp_path / "bag", store) as writer:
+        for rel in spec.topics:
+            writer.add_topic(spec.topic(rel), TYPES[rel])
+        for recv, topic, msgtype, msg in messages(spec):
+            if topic == spec.topic(ROLL_ESTIMATE):
+                t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+                if gap[0] <= t < gap[1]:
+                    msg.valid = False
+                    msg.roll_to_ground = 0.2  # what an invalid estimate may hold: must not count
+            writer.write(topic, round(recv * 1e9), store.serialize_cdr(msg, msgtype))
+    a = analyze(tmp_path / "bag")
+    w0, w1 = a.metrics["window"]["start"], a.metrics["window"]["end"]
+    rows = []
+    with AnyReader([tmp_path / "bag"], default_typestore=store) as reader:
+        for conn, _t, raw in reader.messages():
+            if conn.topic == spec.topic(ROLL_ESTIMATE):
+                m = reader.deserialize(raw, conn.msgtype)
+                rows.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.roll_to_ground, m.valid))
+    rows.sort()
+    t = np.array([r[0] for r in rows])
+    y = np.array([r[1] for r in rows])
+    ok = np.array([r[2] for r in rows])
+    step = np.append(np.diff(t), np.median(np.diff(t)))
+    sel = ok & (t >= w0) & (t <= w1)
+    expected = math.sqrt(np.sum(step[sel] * y[sel] ** 2) / np.sum(step[sel]))
+    filled = np.append(np.diff(t[ok]), np.median(np.diff(t[ok])))  # the old way: the gap on one sample
+    sel_ok = (t[ok] >= w0) & (t[ok] <= w1)
+    old = math.sqrt(np.sum(filled[sel_ok] * y[ok][sel_ok] ** 2) / np.sum(filled[sel_ok]))
+    assert a.metrics["roll_to_ground"]["rms"] == pytest.approx(expected, rel=1e-9)
+    assert abs(old - expected) > 1e-3 * expected  # the check can tell the two apart
+    assert "estimate" in a.metrics["roll_to_ground"]["source"]

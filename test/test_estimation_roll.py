@@ -375,3 +375,53 @@ def test_bad_configuration_is_refused_with_the_reason():
     assert "REP 103" in validate({**values, "sensors.left_y": -2.0})
     with pytest.raises(ValueError, match="side"):
         RollEstimator().update("middle", 0.8, 0.0)
+
+
+def test_tip_heights_are_the_ground_line_at_the_tips_plus_their_height_over_the_sensors():
+    from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
+
+    cfg = RollEstimatorConfig(y_left=1.5, y_right=-1.7, half_width=2.5, mount_z=-0.08)
+    est = RollEstimator(cfg)
+    for k in range(6):
+        t = 0.1 * k
+        est.update("left", 0.62, t)
+        est.update("right", 0.94, t + 0.01)
+    e = est.estimate(0.6)
+    # independent: the line through (1.5, 0.62) and (-1.7, 0.94), evaluated at +-2.5, tips 0.08 m up
+    line = np.polyfit([1.5, -1.7], [0.62, 0.94], 1)
+    assert e.tip_height_left == pytest.approx(np.polyval(line, 2.5) + 0.08, abs=1e-12)
+    assert e.tip_height_right == pytest.approx(np.polyval(line, -2.5) + 0.08, abs=1e-12)
+    assert e.tip_height_left < e.height_left < e.height_right < e.tip_height_right
+
+
+@pytest.mark.parametrize("mode", ["crop", "soil", "hybrid"])
+def test_echo_modes_follow_the_canopy_the_soil_or_a_blend(mode):
+    """A first-echo sensor over a sparse crop: 60 % of the pings return from the canopy top (0.25 m
+    above the ground, 2 cm rough), the rest from the ground. CROP follows the canopy, SOIL the ground,
+    HYBRID half-way; the roll to ground is the ground's in every mode."""
+    from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
+
+    rng = np.random.default_rng(11)
+    est = RollEstimator(RollEstimatorConfig(echo_mode=mode, soil_share=0.5))
+    ground = {"left": 0.9, "right": 0.7}
+    heights = []
+    for k in range(600):  # 30 s at 20 Hz per side
+        t = 0.05 * k
+        for side in ("left", "right"):
+            canopy = rng.random() < 0.6
+            value = ground[side] - (0.25 + rng.normal(0.0, 0.02) if canopy else 0.0) + rng.normal(0.0, 0.003)
+            est.update(side, value, t + (0.01 if side == "right" else 0.0))
+        e = est.estimate(t + 0.01)
+        if t > 5.0:
+            heights.append((e.height_left, e.height_right, e.roll_to_ground))
+    h = np.array(heights)
+    expected = {"crop": 0.25, "soil": 0.0, "hybrid": 0.125}[mode]  # how far above the ground it follows
+    assert np.median(ground["left"] - h[:, 0]) == pytest.approx(expected, abs=0.04)
+    assert np.median(ground["right"] - h[:, 1]) == pytest.approx(expected, abs=0.04)
+    assert np.median(h[:, 2]) == pytest.approx(math.atan2(0.2, 3.6), abs=0.01)
+
+
+def test_an_unknown_echo_mode_is_refused():
+    from boom_slope.estimation.roll import validate
+
+    assert "echo_mode" in validate({"echo_mode": "canopy"})

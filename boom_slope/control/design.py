@@ -103,6 +103,7 @@ class DesignOptions:
     target_damping: float = 0.42              # dominant damping the LQG design must reach
     finalists: int = 4                        # LQG candidates measured on the design step with limits
     horizon: float | None = None              # s; None: default_horizon(plant)
+    feedforward: bool = True                  # design the frame-roll feedforward (needs theta_phi)
 
     def bandwidth(self, plant: Plant) -> float:
         if self.noise_bandwidth is not None:
@@ -155,6 +156,17 @@ def passive_swing(plant: Plant, step: SlantedStep) -> float:
     return max(1.0, float(np.max(np.abs(theta - phi))))
 
 
+def passive_settling_time(plant: Plant, step: SlantedStep) -> float:
+    """The time the passive suspension's resonance takes to decay from the design step to its
+    tolerance, ln(|amplitude| / tolerance) / (ζ ω) of θ/u's slowest oscillatory pole pair (inf when it is
+    undamped): a controller that brings the boom to the ground slower than that does nothing useful."""
+    wp, zp = plant.resonance()
+    ratio = abs(step.amplitude) / step.tolerance
+    if ratio <= 1.0:
+        return 0.0
+    return math.log(ratio) / (zp * wp) if zp * wp > 0 else math.inf
+
+
 def step_actuator_change(plant: Plant, amplitude: float) -> float:
     """The actuator change (deviation from rest) that puts the boom parallel to a slope of `amplitude`
     on which the frame stands: θ/u(0) u = (1 - θ/φ(0)) amplitude."""
@@ -175,6 +187,7 @@ class ControllerDesign:
     continuous: Rational | None = None         # C(s), the integrator included (paper_lead)
     prewarp: float | None = None
     parameters: dict[str, Any] = field(default_factory=dict, compare=False)
+    feedforward: Any = field(default=None, compare=False)  # FeedforwardDesign (frame roll), None: feedback only
 
     @property
     def loop_rate(self) -> float:
@@ -548,6 +561,49 @@ class DesignResult:
     analysis: LoopAnalysis
     considered: int
     refused: dict[str, int]
+    robustness: Any = None      # boom_slope.control.robustness.Robustness of the design
+
+
+def robust_refusal(analyzer: Analyzer, design: ControllerDesign) -> str | None:
+    """Why the design's loop fails a floor on one of the plant set's gated variants (None: it holds
+    them; boom_slope.control.robustness)."""
+    from boom_slope.control.robustness import check
+
+    o = analyzer.options
+    floor = (lambda q: o.damping_floor(q)) if o.min_damping_all is None else (lambda q: float(o.min_damping_all))
+    rob = check(design.controller(), analyzer.plant, o.min_gain_margin_db, o.min_phase_margin_deg, floor,
+                stop_at_refusal=True)
+    return None if rob.refusal is None else f"not robust: {rob.refusal}"
+
+
+BACKOFF_DB = (0.5, 1.0, 1.5, 2.0, 3.0, 4.5, 6.0)  # gain reductions tried to make a design robust
+
+
+def robust_backoff(analyzer: Analyzer, design: ControllerDesign, analysis: LoopAnalysis,
+                   envelope_amplitude: float | None, min_dominant_damping: float = 0.0):
+    """(design, analysis, None) when the design holds the floors over the plant set's gated variants;
+    else the design with its gain backed off by the least of BACKOFF_DB that makes it hold them and
+    still meets every requirement (and `min_dominant_damping`); else (design, analysis, why not)."""
+    reason = robust_refusal(analyzer, design)
+    if reason is None:
+        return design, analysis, None
+    for db in BACKOFF_DB:
+        softer = design.scaled(10 ** (-db / 20.0))
+        a = analyzer.analyse(softer)
+        if analyzer.refusal(a, envelope_amplitude) is not None or a.dominant_damping < min_dominant_damping:
+            continue
+        if robust_refusal(analyzer, softer) is None:
+            return replace(softer, parameters={**softer.parameters, "robust_backoff_db": db}), a, None
+    return design, analysis, reason
+
+
+def robustness(analyzer: Analyzer, design: ControllerDesign):
+    """The design's loop over the whole plant set (boom_slope.control.robustness.Robustness)."""
+    from boom_slope.control.robustness import check
+
+    o = analyzer.options
+    floor = (lambda q: o.damping_floor(q)) if o.min_damping_all is None else (lambda q: float(o.min_damping_all))
+    return check(design.controller(), analyzer.plant, o.min_gain_margin_db, o.min_phase_margin_deg, floor)
 
 
 def _tally(refused: dict[str, int], reason: str) -> None:
@@ -631,6 +687,8 @@ def design_paper_lead(plant: Plant, options: DesignOptions | None = None,
         if reason is None:
             analysis = analyzer.with_margins(design, analysis)
             reason = analyzer.refusal(analysis, env)
+        if reason is None:
+            design, analysis, reason = robust_backoff(analyzer, design, analysis, env)
         if reason is not None:
             _tally(refused, reason)
             continue
@@ -639,7 +697,7 @@ def design_paper_lead(plant: Plant, options: DesignOptions | None = None,
         raise DesignError(f"paper-style design for '{plant.name}': no placement meets the requirements "
                           f"({len(loci)} admissible root-locus points; refused: {refused})")
     best = min(accepted, key=lambda x: (x[1], -x[0]))
-    return DesignResult(best[2], best[3], len(loci), refused)
+    return DesignResult(best[2], best[3], len(loci), refused, robustness(analyzer, best[2]))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -798,6 +856,9 @@ def design_lqg(plant: Plant, options: DesignOptions | None = None, analyzer: Ana
             break
         full = analyzer.with_margins(design, cheap)
         reason = analyzer.refusal(full, options.small_signal_amplitude)
+        if reason is None:
+            design, full, reason = robust_backoff(analyzer, design, full, options.small_signal_amplitude,
+                                                  options.target_damping)
         if reason is not None:
             _tally(refused, reason)
             continue
@@ -808,7 +869,7 @@ def design_lqg(plant: Plant, options: DesignOptions | None = None, analyzer: Ana
         raise DesignError(f"LQG design for '{plant.name}': no weights meet the requirements "
                           f"(considered {considered}; refused: {refused})")
     best = min(finalists, key=lambda x: (x[0], x[1]))
-    return DesignResult(best[2], best[3], considered, refused)
+    return DesignResult(best[2], best[3], considered, refused, robustness(analyzer, best[2]))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -894,6 +955,7 @@ class DesignSet:
     step: SlantedStep | None = None    # the design step as measured
     step_bound: str = ""               # why it is smaller than asked ("" when it is not)
     choice: str = ""                   # why the default is the default
+    feedforward_note: str = ""         # why there is no feedforward ("" when there is, or none was asked)
 
     def design(self, kind: str | None = None) -> ControllerDesign:
         kind = kind or self.default
@@ -985,6 +1047,10 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
             failures[kind] = str(exc)
     if not results:
         raise DesignError("; ".join(failures.values()))
+    ff_note = ""
+    if options.feedforward:
+        ff, ff_note = _feedforward(plant)
+        results = {k: replace(r, design=replace(r.design, feedforward=ff)) for k, r in results.items()}
     step = analyzer.step
     name = getattr(evaluator, "name", type(evaluator).__name__)
     try:
@@ -998,8 +1064,66 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
         evaluator = LinearPlantEvaluator()
         name = evaluator.name
         measured = _measure(plant, results, evaluator, step, analyzer.horizon, measure_passive)
+    # a design that does nothing useful is a refusal: settling the design step slower than the passive
+    # suspension's own resonance decays
+    passive_settling = passive_settling_time(plant, step)
+    for kind in list(results):
+        settling = measured[kind].metrics.settling_time
+        if math.isfinite(passive_settling) and not settling <= passive_settling:
+            failures[kind] = (f"{kind} design for '{plant.name}' does nothing useful: it settles the design step in "
+                              f"{settling:.1f} s, slower than the passive suspension's resonance decays ({passive_settling:.1f} s)")
+            del results[kind]
+    if not results:
+        raise DesignError("; ".join(failures.values()))
     scores = {kind: score(r, measured[kind], step.tolerance) for kind, r in results.items()}
     default = min(results, key=lambda kind: scores[kind].key())
     choice = "; ".join(f"{kind}: {scores[kind].describe()}" for kind in results) + note
     return DesignSet(plant, options, analyzer.horizon, results, failures, measured, default, evaluator=name,
-                     step=step, step_bound=analyzer.step_bound, choice=f"measured by the {name}: {choice}")
+                     step=step, step_bound=analyzer.step_bound, choice=f"measured by the {name}: {choice}",
+                     feedforward_note=ff_note)
+
+
+# ---------------------------------------------------------------------------------------------
+# Frame-roll feedforward (boom_slope.control.feedforward_design), added to every design
+
+def _feedforward(plant: Plant):
+    from boom_slope.control.feedforward_design import FeedforwardError, design_feedforward
+
+    if plant.theta_phi is None:
+        return None, "the plant has no frame-roll model (theta_phi): feedback only"
+    try:
+        return design_feedforward(plant), ""
+    except (FeedforwardError, np.linalg.LinAlgError) as exc:
+        return None, f"no feedforward: {exc}"
+
+
+def feedforward_effect(analyzer: Analyzer, design: ControllerDesign) -> dict[str, Any]:
+    """What the design's feedforward does, in the linear model: the design step's roll to ground with
+    the feedback alone, the feedforward alone (its target clipped to the actuator's speed and stroke),
+    and both (the feedback acting on what the clipped feedforward leaves); the flat-field
+    transmissibility of the tractor's roll at 1 and 2 Hz without and with it; its peak speed."""
+    from boom_slope.control.feedforward_design import flat_field_transmissibility, slope_response
+
+    ff = design.feedforward
+    plant = analyzer.plant
+    sc = analyzer.scenario
+    if ff is None:
+        return {}
+    loop = closed_loop(design.controller(), analyzer.sampled)
+    fb = loop.simulate(sc.disturbance)[:, LOOP_ROLL]
+    alone, target = slope_response(plant, ff, sc.t, sc.slope)
+    both = loop.simulate(alone)[:, LOOP_ROLL]
+    passive = sc.disturbance
+
+    def figures(r):
+        return {"peak_deg": math.degrees(float(np.max(np.abs(r)))),
+                "rms_deg": math.degrees(float(np.sqrt(np.mean(np.square(r)))))}
+
+    w = 2 * math.pi * np.array([1.0, 2.0])
+    return {**ff.as_dict(),
+            "design_step": {"passive": figures(passive), "feedback": figures(fb), "feedforward_alone": figures(alone),
+                            "feedback_and_feedforward": figures(both)},
+            "flat_field_transmissibility_1hz_2hz": {
+                "without": flat_field_transmissibility(plant, None, w).tolist(),
+                "with": flat_field_transmissibility(plant, ff, w).tolist()},
+            "peak_speed_over_max": float(np.max(np.abs(np.diff(target)))) / (plant.period * plant.actuator.max_velocity)}

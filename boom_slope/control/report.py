@@ -6,7 +6,14 @@ from typing import Any
 
 import numpy as np
 
-from boom_slope.control.design import Analyzer, DesignSet, bounds, integral_gain, transmissibility
+from boom_slope.control.design import (
+    Analyzer,
+    DesignSet,
+    bounds,
+    feedforward_effect,
+    integral_gain,
+    transmissibility,
+)
 
 
 def _finite(x: float) -> float | str:
@@ -76,6 +83,7 @@ def report(ds: DesignSet) -> dict[str, Any]:
         "choice": ds.choice,
         "designs": {},
         "failures": ds.failures,
+        "feedforward_note": ds.feedforward_note,
         "measured": {k: v.metrics.as_dict() | _travel(v) for k, v in ds.measured.items()},
     }
     if plant.theta_phi is not None:
@@ -88,6 +96,11 @@ def report(ds: DesignSet) -> dict[str, Any]:
             "increment_sections": len(d.sections()), "analysis": result.analysis.as_dict(),
             "bounds": bounds(analyzer, result), "considered": result.considered, "refused": result.refused,
         }
+        if d.feedforward is not None:
+            entry["feedforward"] = feedforward_effect(analyzer, d)
+        if result.robustness is not None:
+            entry["robustness"] = result.robustness.as_dict()
+        entry["supported_sensitivity"] = supported_range(d)
         if d.continuous is not None:
             entry["continuous"] = d.continuous.as_dict()
             entry["prewarp_rad_s"] = d.prewarp
@@ -96,6 +109,17 @@ def report(ds: DesignSet) -> dict[str, Any]:
             out["transmissibility"][kind] = _transmissibility_summary(ds, d)
             out["shaker_transmissibility"][kind] = _transmissibility_summary(ds, d, ground_follows_frame=True)
     return _clean(out)
+
+
+def supported_range(design) -> dict[str, Any]:
+    """The operator sensitivities (1..10) the node accepts with this design at its default floors."""
+    from boom_slope.control.params import SPECS
+    from boom_slope.control.robustness import supported_sensitivity
+
+    floors = {s.name: s.default for s in SPECS if s.name in ("min_gain_margin_db", "min_phase_margin_deg")}
+    lo, hi, refused = supported_sensitivity(design.increment_filter(), design.plant, floors["min_gain_margin_db"],
+                                            floors["min_phase_margin_deg"])
+    return {"min": lo, "max": hi, "refused": {f"{k:g}": v for k, v in refused.items()}}
 
 
 def _travel(response) -> dict[str, float]:
@@ -131,6 +155,30 @@ def summary(ds: DesignSet) -> str:
         more = next(v for k, v in b.items() if k.startswith("refused_at"))
         lines.append(f"  {kind} bound by {b['binding']} ({b['used'][b['binding']]:.2f} of its limit)"
                      + (f"; more gain refused: {more}" if more else ""))
+    for kind, entry in rep["designs"].items():
+        ff = entry.get("feedforward")
+        if ff:
+            st = ff["design_step"]
+            lines.append(f"  {kind} + frame-roll feedforward ({ff['bandwidth_hz']:.2f} Hz): design step peak roll to "
+                         f"ground {st['passive']['peak_deg']:.2f}° passive, {st['feedback']['peak_deg']:.2f}° feedback, "
+                         f"{st['feedback_and_feedforward']['peak_deg']:.2f}° with the feedforward (linear model); "
+                         "tractor roll at 1 Hz " + "{:.2f} -> {:.2f}".format(
+                             ff["flat_field_transmissibility_1hz_2hz"]["without"][0],
+                             ff["flat_field_transmissibility_1hz_2hz"]["with"][0]))
+    for kind, entry in rep["designs"].items():
+        rob = entry.get("robustness")
+        if rob:
+            w = rob["worst"]
+            of = rob["worst_of"]
+            lines.append(f"  {kind} over the plant set (resonance ±15/30 %, damping x0.5/x2, delay +50 %): worst "
+                         f"GM {_fmt(w['gain_margin_db'], '.1f', ' dB')} ({of['gain_margin_db']}), PM "
+                         f"{_fmt(w['phase_margin_deg'], '.0f', '°')} ({of['phase_margin_deg']}), damping "
+                         f"{_fmt(w['min_damping'], '.3f')} ({of['min_damping']})")
+        sens = entry.get("supported_sensitivity")
+        if sens:
+            lines.append(f"  {kind} supported sensitivity {sens['min']:g}..{sens['max']:g}")
+    if rep.get("feedforward_note"):
+        lines.append(f"  feedforward: {rep['feedforward_note']}")
     trans = rep.get("transmissibility", {})
     if trans:
         lines.append("  tractor-roll transmissibility peak: " + ", ".join(

@@ -49,3 +49,83 @@ class ComplementaryRollFilter:
         self.roll = alpha * (self.roll + gyro_x * dt) + (1.0 - alpha) * measured
         self.stamp = stamp
         return self.roll
+
+
+SOURCE_RANGES = 1     # boom_slope_msgs/BoomRoll.SOURCE_RANGES
+SOURCE_BOOM_IMU = 2   # BoomRoll.SOURCE_BOOM_IMU
+SOURCE_FRAME_IMU = 4  # BoomRoll.SOURCE_FRAME_IMU
+IMU_SOURCES = {"boom": SOURCE_BOOM_IMU, "frame": SOURCE_FRAME_IMU}
+
+
+class InertialChannel:
+    """One IMU's raw samples (gyro x, accelerometer y and z) as the estimator keeps them: the latest
+    roll rate and its stamp, the absolute roll from `ComplementaryRollFilter`, and what was refused.
+
+    A sample is refused (counted, nothing changes) when a value is not finite or its stamp is older
+    than the latest accepted one."""
+
+    def __init__(self, tau: float = 1.0):
+        self.filter = ComplementaryRollFilter(tau)
+        self.rate: float | None = None
+        self.roll: float | None = None
+        self.stamp: float | None = None
+        self.accepted = 0
+        self.invalid = 0
+        self.out_of_order = 0
+
+    def update(self, gyro_x: float, accel_y: float, accel_z: float, stamp: float) -> bool:
+        if not all(math.isfinite(v) for v in (gyro_x, accel_y, accel_z, stamp)):
+            self.invalid += 1
+            return False
+        if self.stamp is not None and stamp <= self.stamp:
+            self.out_of_order += 1
+            return False
+        if accel_y == 0.0 and accel_z == 0.0:
+            self.invalid += 1  # no gravity at all: not an accelerometer reading
+            return False
+        self.roll = self.filter.update(gyro_x, accel_y, accel_z, stamp)
+        self.rate = gyro_x
+        self.stamp = stamp
+        self.accepted += 1
+        return True
+
+    def fresh(self, t: float, timeout: float) -> bool:
+        return self.stamp is not None and abs(t - self.stamp) <= timeout
+
+    def counters(self) -> dict[str, int]:
+        return {"accepted": self.accepted, "invalid": self.invalid, "out_of_order": self.out_of_order}
+
+
+class ImuInputGate:
+    """What the roll estimator node checks of a sensor_msgs/Imu before it reaches the estimator: every
+    refusal counted by its reason (`refused`) and the latest reason kept (`last_reason`), nothing else
+    changes. `expected_frame_id` empty accepts any frame."""
+
+    REASONS = ("not_finite", "wrong_frame_id", "from_the_future", "too_old")
+
+    def __init__(self, expected_frame_id: str = "", max_future: float = 0.1, max_age: float = 1.0):
+        self.expected_frame_id = expected_frame_id
+        self.max_future = max_future
+        self.max_age = max_age
+        self.refused = {reason: 0 for reason in self.REASONS}
+        self.accepted = 0
+        self.last_reason = ""
+
+    def check(self, frame_id: str, stamp: float, now: float, values) -> str | None:
+        """The reason to drop the sample, or None (then it is counted as accepted)."""
+        reason = None
+        if self.expected_frame_id and frame_id != self.expected_frame_id:
+            reason = "wrong_frame_id"
+            text = f"frame_id {frame_id!r}, expected {self.expected_frame_id!r}"
+        elif not all(math.isfinite(v) for v in values) or not math.isfinite(stamp):
+            reason, text = "not_finite", "a value is NaN or infinite"
+        elif stamp > now + self.max_future:
+            reason, text = "from_the_future", f"stamped {stamp - now:.3f} s in the future"
+        elif stamp < now - self.max_age:
+            reason, text = "too_old", f"stamped {now - stamp:.3f} s in the past"
+        if reason is None:
+            self.accepted += 1
+            return None
+        self.refused[reason] += 1
+        self.last_reason = text
+        return text

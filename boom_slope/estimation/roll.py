@@ -52,6 +52,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
+from boom_slope.estimation.fusion import Handover, RollFusion
+from boom_slope.estimation.imu import IMU_SOURCES, SOURCE_BOOM_IMU, SOURCE_RANGES, InertialChannel
 from boom_slope.params import ParamSpec
 
 STATUS_OK = 0
@@ -60,6 +62,7 @@ STATUS_STALE = 2
 STATUS_NO_DATA = 3
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_COASTING: "coasting", STATUS_STALE: "stale", STATUS_NO_DATA: "no data"}
 
+ECHO_MODES = ("crop", "soil", "hybrid")
 MAD_TO_SIGMA = 1.4826  # MAD of a normal distribution times this = its standard deviation
 
 # Lab set-up (Deprez et al. 2003): a 4 m beam with a sensor left and right of the centre. Assumed
@@ -70,6 +73,13 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("sensors.left_y", 1.8, "lateral position of the left sensor in boom_link (REP 103: y left)",
               unit="m"),
     ParamSpec("sensors.right_y", -1.8, "lateral position of the right sensor in boom_link", unit="m"),
+    # where the tips are, for their heights over the ground line: the shared `machine:` and `sensors:`
+    # entries the suspension models read (tips on the boom's reference line z = 0, sensor faces at
+    # mount_z), so that the tips the estimator protects are the model's
+    ParamSpec("machine.boom_half_width", 2.0, "lateral distance from the boom's centre to each tip", unit="m",
+              minimum=0.01, maximum=30.0),
+    ParamSpec("sensors.mount_z", -0.05, "height of the sensors' faces above the boom's reference line, on which "
+              "the tips are", unit="m", minimum=-5.0, maximum=5.0),
     ParamSpec("offset_left", 0.0, "added to the left range: mounting height of the sensor face above the "
               "boom's reference line", unit="m", minimum=-2.0, maximum=2.0),
     ParamSpec("offset_right", 0.0, "added to the right range", unit="m", minimum=-2.0, maximum=2.0),
@@ -95,15 +105,44 @@ PARAMS: tuple[ParamSpec, ...] = (
               maximum=10.0),
     ParamSpec("imu_timeout", 0.2, "an IMU sample older than this is not fused", unit="s", minimum=0.001,
               maximum=10.0),
+    ParamSpec("echo_mode", "crop", "what a first-echo sensor over a crop follows: 'crop' the canopy top (every "
+              "echo as it comes), 'soil' the ground seen through the gaps (a high percentile of the side's "
+              "ranges over echo_window), 'hybrid' a blend of the two (soil_share of soil)",
+              choices=("crop", "soil", "hybrid")),
+    ParamSpec("echo_window", 2.0, "time span of the ranges the soil percentile is taken over", unit="s",
+              minimum=0.1, maximum=60.0),
+    ParamSpec("soil_percentile", 90.0, "percentile of the recent ranges taken as the soil (the longest ranges "
+              "are the echoes through the gaps)", unit="%", minimum=50.0, maximum=100.0),
+    ParamSpec("soil_share", 0.5, "hybrid: the soil's share of the blend", minimum=0.0, maximum=1.0),
+    ParamSpec("fuse_gyro", True, "fuse a raw boom IMU's gyro into roll_to_ground (Kalman filter, "
+              "boom_slope.estimation.fusion); false: roll_to_ground from the ranges alone"),
+    ParamSpec("slope_rate_noise", 0.05, "how fast the ground line's slope under the boom changes unseen by "
+              "the gyro (process noise density of roll to ground): larger trusts the ranges more",
+              unit="rad/s/sqrt(Hz)", minimum=1e-4, maximum=10.0),
+    ParamSpec("gyro_noise", 1e-3, "boom gyro's white noise density as the filter assumes it",
+              unit="rad/s/sqrt(Hz)", minimum=1e-6, maximum=1.0),
+    ParamSpec("gyro_bias_walk", 1e-4, "random walk of the boom gyro's bias", unit="rad/s/sqrt(s)",
+              minimum=1e-7, maximum=1.0),
+    ParamSpec("gyro_bias_limit", 0.05, "a boom gyro whose bias, estimated against the ranges, exceeds this is "
+              "faulty (not fused again until the estimator restarts)", unit="rad/s", minimum=1e-3, maximum=10.0),
+    ParamSpec("gyro_stuck_count", 25, "this many identical boom gyro samples in a row: the gyro is stuck (faulty)",
+              minimum=3, maximum=100000),
+    ParamSpec("fallback_tau", 0.5, "when the gyro leaves the estimate, the difference to the ranges' roll "
+              "fades with this time constant (no jump)", unit="s", minimum=0.01, maximum=60.0),
+    ParamSpec("imu_gravity_tau", 1.0, "time constant pulling a raw IMU's integrated roll rate towards its "
+              "accelerometer's gravity direction (complementary filter)", unit="s", minimum=0.01, maximum=100.0),
 )
 # parameter name -> RollEstimatorConfig field, where they differ
-PARAM_FIELDS = {"sensors.left_y": "y_left", "sensors.right_y": "y_right"}
+PARAM_FIELDS = {"sensors.left_y": "y_left", "sensors.right_y": "y_right", "machine.boom_half_width": "half_width",
+                "sensors.mount_z": "mount_z"}
 
 
 @dataclass(frozen=True)
 class RollEstimatorConfig:
     y_left: float = 1.8
     y_right: float = -1.8
+    half_width: float = 2.0
+    mount_z: float = -0.05
     offset_left: float = 0.0
     offset_right: float = 0.0
     max_pair_age: float = 0.15
@@ -117,6 +156,18 @@ class RollEstimatorConfig:
     relock_count: int = 3
     rate_window: float = 0.3
     imu_timeout: float = 0.2
+    imu_gravity_tau: float = 1.0
+    echo_mode: str = "crop"
+    echo_window: float = 2.0
+    soil_percentile: float = 90.0
+    soil_share: float = 0.5
+    fuse_gyro: bool = True
+    slope_rate_noise: float = 0.05
+    gyro_noise: float = 1e-3
+    gyro_bias_walk: float = 1e-4
+    gyro_bias_limit: float = 0.05
+    gyro_stuck_count: int = 25
+    fallback_tau: float = 0.5
 
     def __post_init__(self):
         reason = check_config(self)
@@ -140,15 +191,27 @@ def check_config(config: RollEstimatorConfig) -> str | None:
                 "REP 103 has y pointing left")
     if config.max_pair_age > config.timeout:
         return f"max_pair_age ({config.max_pair_age} s) must not exceed timeout ({config.timeout} s)"
+    if config.echo_mode not in ECHO_MODES:
+        return f"echo_mode must be one of {', '.join(ECHO_MODES)}, got {config.echo_mode!r}"
     if config.gate_window < 3:
         return f"gate_window must be at least 3 samples, got {config.gate_window}"
     if config.relock_count < 2:
         return f"relock_count must be at least 2 samples, got {config.relock_count}"
     for name in ("max_pair_age", "timeout", "max_step", "rate_window", "imu_timeout", "range_noise",
-                 "height_acceleration"):
+                 "height_acceleration", "imu_gravity_tau"):
         if not getattr(config, name) > 0:
             return f"{name} must be > 0, got {getattr(config, name)!r}"
     return None
+
+
+def tip_heights(config: RollEstimatorConfig, height_left: float, height_right: float) -> tuple[float, float]:
+    """Heights of the left and right tip over the ground line through the two sensors' heights (boom
+    frame, small roll to ground): the line's height at y = +-half_width, plus the tips' height above the
+    sensor faces (-mount_z)."""
+    slope = (height_left - height_right) / config.baseline
+    rise = -config.mount_z
+    w = config.half_width
+    return (height_right + slope * (w - config.y_right) + rise, height_right + slope * (-w - config.y_right) + rise)
 
 
 def validate(values: dict[str, Any]) -> str | None:
@@ -343,6 +406,38 @@ def _slope(points: list[tuple[float, float]]) -> float:
     return sum([x * (p[1] - mean_v) for x, p in zip(dt, points)]) / stt
 
 
+class EchoSelector:
+    """One side's echo mode (RollEstimatorConfig.echo_mode): the range the side's filter gets.
+
+    'crop' passes every range (a first-echo sensor over a crop sees mostly the canopy top); 'soil'
+    gives the `soil_percentile` of the finite ranges of the last `echo_window` seconds (the longest
+    ranges are the pings that went through the gaps to the ground: it lags by up to the window);
+    'hybrid' blends the two, `soil_share` of soil. REP 117 codes pass unchanged."""
+
+    def __init__(self, config: RollEstimatorConfig):
+        self.mode = config.echo_mode
+        self.window = config.echo_window
+        self.fraction = config.soil_percentile / 100.0
+        self.share = config.soil_share
+        self.recent: deque[tuple[float, float]] = deque()
+
+    def select(self, range_m: float, stamp: float) -> float:
+        if self.mode == "crop" or not math.isfinite(range_m):
+            return range_m
+        recent = self.recent
+        recent.append((stamp, range_m))
+        while recent[0][0] < stamp - self.window:
+            recent.popleft()
+        values = sorted(v for _, v in recent)
+        # the percentile, linear between order statistics
+        x = self.fraction * (len(values) - 1)
+        i = int(x)
+        soil = values[i] if i + 1 >= len(values) else values[i] + (x - i) * (values[i + 1] - values[i])
+        if self.mode == "soil":
+            return soil
+        return self.share * soil + (1.0 - self.share) * range_m
+
+
 class RollEstimator:
     """`update(side, range_m, stamp)` per range sample, `update_imu(roll, stamp)` per IMU sample,
     `estimate(t)` whenever an answer is needed. Pure and deterministic: time is an argument."""
@@ -353,8 +448,18 @@ class RollEstimator:
             "left": SideFilter(self.config, self.config.offset_left),
             "right": SideFilter(self.config, self.config.offset_right),
         }
+        self.echo = {side: EchoSelector(self.config) for side in self.sides}
         self._pairs: deque[tuple[float, float, float]] = deque()  # (stamp, roll, mean height)
         self._imu: tuple[float, float] | None = None  # (stamp, boom roll)
+        # raw IMUs (gyro + accelerometer): the boom's and the frame's
+        self.inertial = {name: InertialChannel(self.config.imu_gravity_tau) for name in IMU_SOURCES}
+        cfg = self.config
+        self.fusion = RollFusion(cfg.slope_rate_noise, cfg.gyro_noise, cfg.gyro_bias_walk, bias_limit=cfg.gyro_bias_limit,
+                                 stuck_count=cfg.gyro_stuck_count)
+        self.handover = Handover(cfg.fallback_tau)
+        self._fusing = False  # was the last estimate fused?
+        self._fusion_innovations: deque[float] = deque(maxlen=15)
+        self._range_roll_sigma = math.sqrt(2.0) * cfg.range_noise / cfg.baseline
         # What estimate(t) returns depends on t only through staleness and the IMU's freshness: the
         # answer is kept for the inputs seen so far (`_version` counts them) and those two flags.
         self._version = 0
@@ -372,9 +477,11 @@ class RollEstimator:
         except KeyError:
             raise ValueError(f"side must be 'left' or 'right', got {side!r}") from None
         self._version += 1  # even a refused sample changes counters and freshness
-        accepted = filt.update(float(range_m), float(stamp), min_range)
+        range_m = self.echo[side].select(float(range_m), float(stamp))
+        accepted = filt.update(range_m, float(stamp), min_range)
         if accepted:
             self._add_pair()
+            self._fusion_update()
         return accepted
 
     def update_imu(self, boom_roll: float, stamp: float) -> None:
@@ -382,6 +489,74 @@ class RollEstimator:
         if math.isfinite(boom_roll) and (self._imu is None or stamp >= self._imu[0]):
             self._imu = (float(stamp), float(boom_roll))
             self._version += 1
+
+    def update_inertial(self, which: str, gyro_x: float, accel_y: float, accel_z: float, stamp: float) -> bool:
+        """A raw IMU sample of the 'boom' or the 'frame' IMU at `stamp`: roll rate about x [rad/s] and
+        the accelerometer's y and z [m/s^2] (REP 103/145 body axes). Returns True when accepted."""
+        try:
+            channel = self.inertial[which]
+        except KeyError:
+            raise ValueError(f"IMU must be one of {', '.join(IMU_SOURCES)}, got {which!r}") from None
+        self._version += 1
+        accepted = channel.update(float(gyro_x), float(accel_y), float(accel_z), float(stamp))
+        if accepted and which == "boom" and self.config.fuse_gyro:
+            self._fuse_gyro(float(gyro_x), float(stamp))
+        return accepted
+
+    def _fuse_gyro(self, gyro: float, stamp: float) -> None:
+        fusion = self.fusion
+        fusion.check_stuck(gyro)
+        if fusion.fault is not None:
+            return
+        if fusion.started and stamp - fusion.stamp > self.config.imu_timeout:
+            fusion.reset()  # a gap in the gyro: start again from the present estimate
+        if not fusion.started:
+            raw = self._raw_roll()
+            if raw is None:
+                return
+            # from the value the estimate has now (the ranges' plus what is left of a handover): no jump
+            fusion.start(raw + self.handover.value(stamp), stamp, self._range_roll_sigma)
+            self._fusion_innovations.clear()
+            return
+        fusion.predict(gyro, stamp)
+
+    def _raw_roll(self) -> float | None:
+        left, right = self.sides["left"], self.sides["right"]
+        if left.height is None or right.height is None:
+            return None
+        return math.atan2(left.height - right.height, self.config.baseline)
+
+    def _fusion_update(self) -> None:
+        """A new pair of ranges corrects the fused roll (measured at the mean of its two stamps)."""
+        fusion = self.fusion
+        if not fusion.started or fusion.fault is not None:
+            return
+        left, right = self.sides["left"], self.sides["right"]
+        z = math.atan2(left.height - right.height, self.config.baseline)
+        t_z = 0.5 * (left.stamp + right.stamp)
+        recent = self._fusion_innovations
+        sigma = self._range_roll_sigma
+        if len(recent) >= 5:  # the ground's and the crop's own roughness: what the ranges really scatter by
+            # (capped: a faulty gyro's growing innovations must not buy it the ranges' silence)
+            sigma = min(max(sigma, MAD_TO_SIGMA * _median([abs(x) for x in recent])), 5.0 * self._range_roll_sigma)
+        recent.append(fusion.update(z, t_z, sigma))
+
+    def _inertial_fields(self, t: float) -> dict:
+        """The IMU fields of the estimate at `t` and the sources bits of the fresh IMUs."""
+        nan = math.nan
+        timeout = self.config.imu_timeout
+        boom, frame = self.inertial["boom"], self.inertial["frame"]
+        out = {"sources": 0, "boom_roll_rate": nan, "frame_roll": nan, "frame_roll_rate": nan,
+               "inertial_boom_roll": nan}
+        if boom.fresh(t, timeout):
+            out["sources"] |= IMU_SOURCES["boom"]
+            out["boom_roll_rate"] = boom.rate
+            out["inertial_boom_roll"] = boom.roll
+        if frame.fresh(t, timeout):
+            out["sources"] |= IMU_SOURCES["frame"]
+            out["frame_roll"] = frame.roll
+            out["frame_roll_rate"] = frame.rate
+        return out
 
     def _add_pair(self) -> None:
         left, right = self.sides["left"], self.sides["right"]
@@ -404,6 +579,10 @@ class RollEstimator:
         nan = math.nan
         imu_fresh = self._imu is not None and abs(t - self._imu[0]) <= cfg.imu_timeout
         boom_roll = self._imu[1] if imu_fresh else nan
+        inertial = self._inertial_fields(t)
+        raw_boom_roll = inertial.pop("inertial_boom_roll")
+        if not imu_fresh and raw_boom_roll == raw_boom_roll:  # a raw boom IMU's roll when no fused one
+            imu_fresh, boom_roll = True, raw_boom_roll
         rejected = (left.counters.rejected, right.counters.rejected)
         if left.height is None or right.height is None or len(self._pairs) < 2:
             stamp = max((s.stamp for s in (left, right) if s.stamp is not None), default=t)
@@ -416,10 +595,18 @@ class RollEstimator:
                 age_left=nan if left.stamp is None else stamp - left.stamp,
                 age_right=nan if right.stamp is None else stamp - right.stamp,
                 rejected_left=rejected[0], rejected_right=rejected[1],
-                imu_fused=imu_fresh, boom_roll=boom_roll, field_slope=nan)
+                imu_fused=imu_fresh, boom_roll=boom_roll, field_slope=nan, **inertial)
         stamp = max(left.stamp, right.stamp)
         stale = t - left.stamp > cfg.timeout or t - right.stamp > cfg.timeout
-        key = (self._version, stale, imu_fresh)
+        fused = (not stale and cfg.fuse_gyro and bool(inertial["sources"] & SOURCE_BOOM_IMU)
+                 and self.fusion.started and self.fusion.fault is None)
+        if self._fusing and not fused and not stale:  # the gyro left: fade from its last value
+            raw = self._raw_roll()
+            self.handover.begin(self.fusion.roll - raw, t)
+            self._version += 1
+        self._fusing = fused
+        handing_over = not fused and self.handover.t0 is not None and t - self.handover.t0 < 10 * cfg.fallback_tau
+        key = (self._version, stale, imu_fresh, inertial["sources"], t if handing_over else None)
         if key == self._answer_key:
             return self._answer
         if stale:
@@ -431,19 +618,32 @@ class RollEstimator:
             status = STATUS_OK
         valid = not stale
         if valid:
+            inertial["sources"] |= SOURCE_RANGES
             roll = math.atan2(left.height - right.height, cfg.baseline)
             roll_rate, height_rate = self._pair_rates()
             difference = left.height - right.height
             mean = 0.5 * (left.height + right.height)
+            tip_left, tip_right = tip_heights(cfg, left.height, right.height)
+            if fused:
+                # the gyro's fast roll about the ranges' slow ground line: the tips turn with the boom
+                turn = math.tan(self.fusion.roll) - math.tan(roll)
+                tip_left, tip_right = tip_left + cfg.half_width * turn, tip_right - cfg.half_width * turn
+                roll, roll_rate = self.fusion.roll, self.fusion.rate
+                stamp = max(stamp, self.fusion.stamp)
+            elif handing_over:
+                roll += self.handover.value(t)
+            if not fused:
+                inertial["sources"] &= ~SOURCE_BOOM_IMU
         else:
-            roll = roll_rate = height_rate = difference = mean = nan
+            roll = roll_rate = height_rate = difference = mean = tip_left = tip_right = nan
         answer = RollEstimate(
             stamp=stamp, valid=valid, status=status, roll_to_ground=roll, roll_to_ground_rate=roll_rate,
             height_left=left.height, height_right=right.height, height_difference=difference,
             height_mean=mean, height_rate=height_rate, age_left=stamp - left.stamp,
             age_right=stamp - right.stamp, rejected_left=rejected[0], rejected_right=rejected[1],
             imu_fused=imu_fresh, boom_roll=boom_roll,
-            field_slope=boom_roll - roll if (imu_fresh and valid) else nan)
+            field_slope=boom_roll - roll if (imu_fresh and valid) else nan,
+            tip_height_left=tip_left, tip_height_right=tip_right, **inertial)
         self._answer_key, self._answer = key, answer
         return answer
 

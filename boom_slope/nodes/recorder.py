@@ -2,6 +2,10 @@
 named ones, written to rosbag2 with rosbags (MCAP by default, sqlite3 on request), flushed every
 `flush_period` so that a killed recorder still leaves a bag that reads up to its last flush.
 
+The callbacks only stamp and queue: a `BackgroundWriter` thread writes, flushes and rewrites
+metadata.yaml (every `metadata_period`), so the executor never waits on the disk and messages are
+taken off the middleware as they come, on a busy machine too.
+
 Like `ros2 bag record`, each topic is subscribed with QoS adapted to its publishers (best effort if
 any publisher is; transient local only if all are) and the offered profiles are kept in the bag.
 """
@@ -15,10 +19,24 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from boom_slope.analysis.bag_writer import BagWriter
+from boom_slope.analysis.bag_writer import BackgroundWriter
 from boom_slope.msgdefs import typestore
 
 ALWAYS = ("/parameter_events", "/diagnostics")
+PRIORITY_BOOST = 10  # nice steps above the process's own: the recorder before the nodes it records
+QUEUE_DEPTH = 1000   # per topic on the recorder's side: seconds of backlog at the graph's rates
+
+
+def raise_priority(steps: int = PRIORITY_BOOST) -> str:
+    """Lower this process's nice value by `steps` if allowed; says what it got."""
+    import os
+
+    before = os.nice(0)
+    try:
+        os.nice(-steps)
+    except (PermissionError, OSError) as exc:
+        return f"priority unchanged (nice {before}): {exc}"
+    return f"priority raised: nice {before} -> {os.nice(0)}"
 
 
 def message_class(msgtype: str):
@@ -54,23 +72,24 @@ def _rosbags_qos(profile):
 
 class RecorderNode(Node):
     def __init__(self, output: str | Path, topics: list[str] | None = None, storage: str = "mcap",
-                 flush_period: float = 1.0, use_sim_time: bool = False):
+                 flush_period: float = 0.5, use_sim_time: bool = False, metadata_period: float = 5.0):
         super().__init__("boom_slope_recorder", namespace="/", enable_rosout=False,
                          start_parameter_services=False)
         if use_sim_time:
             from rclpy.parameter import Parameter
 
             self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        self.priority = raise_priority()
         self.wanted = None if topics is None else set(topics) | set(ALWAYS)
-        self.writer = BagWriter(output, typestore(), storage)
+        self.writer = BackgroundWriter(output, typestore(), storage, flush_period, metadata_period)
         self._recorded: dict[str, object] = {}
         self.unknown_types: set[str] = set()
-        # Wall-clock timers: under use_sim_time a simulator holding its clock (waiting to start)
-        # must not stop discovery or flushing.
+        # Wall-clock timer: under use_sim_time a simulator holding its clock (waiting to start)
+        # must not stop discovery (the writer flushes on its own thread, on the wall clock).
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.2, self._discover, clock=steady)
-        self.create_timer(flush_period, self.writer.flush, clock=steady)
         self._discover()
+        self.get_logger().info(f"recording to {output} ({storage}); {self.priority}")
 
     def _qos_for(self, topic: str) -> tuple[QoSProfile, list]:
         infos = self.get_publishers_info_by_topic(topic)
@@ -78,7 +97,7 @@ class RecorderNode(Node):
         best_effort = any(p.reliability == ReliabilityPolicy.BEST_EFFORT for p in profiles)
         latched = bool(profiles) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
         qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=200,
+            history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
             reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )

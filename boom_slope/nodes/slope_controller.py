@@ -18,7 +18,15 @@ from boom_slope_msgs.srv import SetMode
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from boom_slope.control.params import SPECS, filter_from_values, settings_from_values, validate_values
+from boom_slope.config import ConfigError
+from boom_slope.control.params import (
+    SPEC_NAMES,
+    SPECS,
+    feedforward_from_values,
+    filter_from_values,
+    settings_from_values,
+    validate_values,
+)
 from boom_slope.control.runtime import (
     COMMAND_HOLD,
     MODE_AUTO,
@@ -44,6 +52,7 @@ from boom_slope.nodes.runtime import (
     seconds_to_stamp,
     stamp_to_seconds,
 )
+from boom_slope.params import ParameterError
 from boom_slope.topics import (
     ACTUATOR_COMMAND,
     ACTUATOR_STATE,
@@ -56,6 +65,23 @@ from boom_slope.topics import (
 )
 
 
+def _complete(values) -> dict:
+    """The default design for the preset, when asked for (design.from_preset) and none is given."""
+    if not values["design.from_preset"] or filter_from_values(values) is not None:
+        return {}
+    if not values.get("preset"):
+        raise ConfigError("parameter 'design.from_preset' is true but no 'preset' is given to design for")
+    from boom_slope.sim.default_design import default_design_values
+    from boom_slope.sim.scenario import ScenarioError
+
+    try:
+        return {k: v for k, v in default_design_values(values["preset"], values["design.scenario"]).items()
+                if k in SPEC_NAMES}
+    except (ConfigError, ScenarioError, ParameterError, ValueError) as exc:
+        raise ConfigError(f"parameter 'design.from_preset': preset '{values['preset']}', scenario "
+                          f"'{values['design.scenario']}': {exc}") from exc
+
+
 def _validate(values) -> str | None:
     reason = validate_values(values)
     if reason is None and values["mode_on_start"] in ("AUTO", "MANUAL") and filter_from_values(values) is None:
@@ -63,14 +89,34 @@ def _validate(values) -> str | None:
     return reason
 
 
+def estimate_from_msg(msg: BoomRoll) -> RollEstimate:
+    """What the controller reads of a BoomRoll: roll to ground and its validity, the frame's roll and
+    rate (NaN without a frame IMU) and the tips' heights over the ground line (NaN when unknown).
+    Only what the message's `sources` vouch for: an estimator from before the sensing contract leaves
+    those fields at the message's default 0.0, which is not a measurement."""
+    known = msg.sources != 0
+    frame = bool(msg.sources & BoomRoll.SOURCE_FRAME_IMU)
+    nan = math.nan
+    return RollEstimate(stamp_to_seconds(msg.header.stamp), float(msg.roll_to_ground), bool(msg.valid),
+                        frame_roll=float(msg.frame_roll) if frame else nan,
+                        frame_roll_rate=float(msg.frame_roll_rate) if frame else nan,
+                        tip_height_left=float(msg.tip_height_left) if known else nan,
+                        tip_height_right=float(msg.tip_height_right) if known else nan)
+
+
 class SlopeControllerNode(Node):
     def __init__(self):
         super().__init__(NODE_SLOPE_CONTROLLER, namespace=DEFAULT_NAMESPACE)
-        self.params = ValidatedParameters(self, SPECS, validate=_validate, apply=self._apply)
+        self.params = ValidatedParameters(self, SPECS, validate=_validate, apply=self._apply, complete=_complete)
         values = self.params.values()
+        if values["design.from_preset"] and values["design.name"]:
+            self.get_logger().info(f"design '{values['design.name']}' ({values['design.kind']}) for preset "
+                                   f"{self.get_parameter('preset').value} (design.from_preset)")
         self._design_key = (list(values["design.increment_sos"]), values["design.name"])
+        self._feedforward_key = list(values["design.feedforward_sos"])
         self.core = SlopeController(filter_from_values(values), settings_from_values(values),
-                                    mode=MODES_BY_NAME[values["mode_on_start"]])
+                                    mode=MODES_BY_NAME[values["mode_on_start"]],
+                                    feedforward=feedforward_from_values(values))
         self._estimate: RollEstimate | None = None
         self._estimate_stamp = None           # the message's own stamp, echoed on the command
         self._actuator: float | None = None
@@ -89,12 +135,7 @@ class SlopeControllerNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------
     def _on_estimate(self, msg: BoomRoll) -> None:
-        # tip heights only from an estimate that names its sources: an estimator from before the sensing
-        # contract leaves both fields at the message's default 0.0, which is not a measurement
-        known = msg.sources != 0
-        self._estimate = RollEstimate(stamp_to_seconds(msg.header.stamp), float(msg.roll_to_ground), bool(msg.valid),
-                                      tip_height_left=float(msg.tip_height_left) if known else math.nan,
-                                      tip_height_right=float(msg.tip_height_right) if known else math.nan)
+        self._estimate = estimate_from_msg(msg)
         self._estimate_stamp = msg.header.stamp
         if self.params["command_on_estimate"]:
             command = self.core.preview(now_seconds(self), self._estimate, self._actuator)
@@ -111,6 +152,9 @@ class SlopeControllerNode(Node):
         if design != self._design_key:
             self._design_key = design
             self.core.update_design(filter_from_values(values))
+        if list(values["design.feedforward_sos"]) != self._feedforward_key:
+            self._feedforward_key = list(values["design.feedforward_sos"])
+            self.core.update_feedforward(feedforward_from_values(values))
 
     def _on_set_mode(self, request, response):
         ok, message = self.core.request_mode(int(request.mode))

@@ -211,6 +211,11 @@ def estimator_values(machine: Machine) -> dict[str, Any]:
     values, given = node_values(machine, "roll_estimator", PARAMS)
     if not {"sensors.left_y", "sensors.right_y"} & given:  # a machine given as a dict: no file
         values.update({"sensors.left_y": y_left, "sensors.right_y": y_right})
+    # the tips and the sensors' mounting height of the machine's own geometry (tips at z = 0)
+    if "machine.boom_half_width" not in given:
+        values["machine.boom_half_width"] = 0.5 * (machine.plant.tip_y[0] - machine.plant.tip_y[1])
+    if "sensors.mount_z" not in given:
+        values["sensors.mount_z"] = 0.5 * sum(machine.plant.sensor_z)
     return values
 
 
@@ -281,21 +286,36 @@ def make_driver(machine: Machine, initial_u: float | None = None):
 def make_jrk(machine: Machine, counts: int):
     """A Jrk G2 device core with its PID tuned for the machine's actuator and load
     (`actuator.servo_gains`; boom_slope.drivers.jrk), and its full-scale duty cycle."""
-    from boom_slope.drivers.jrk import DUTY_MAX, JrkDevice, JrkSettings
+    from boom_slope.drivers.jrk import DUTY_MAX
+    from boom_slope.drivers.jrk_device import JrkDevice, JrkSettings
 
     kp, kd = servo_gains(machine.actuator, machine.plant.load_inertia, machine.potentiometer.counts_per_unit)
     settings = JrkSettings(proportional=jrk_coefficient(kp * DUTY_MAX),
                            derivative=jrk_coefficient(kd * DUTY_MAX / JrkSettings.pid_period))
-    return JrkDevice(feedback=counts, settings=settings), DUTY_MAX
+    crc = bool(actuator_driver_values(machine)["crc"])  # the simulated Jrk's "Enable CRC" matches the driver
+    return JrkDevice(feedback=counts, settings=settings, crc=crc), DUTY_MAX
 
 
 def make_device(machine: Machine, initial_u: float | None = None):
     u = machine.plant.rest_u if initial_u is None else initial_u
     counts = machine.potentiometer.counts(u)
     device, duty_max = make_jrk(machine, counts)
-    from boom_slope.drivers.jrk import JrkHost
+    from boom_slope.drivers.jrk_host import JrkHost
 
-    return JrkDeviceCore(device, JrkHost(), duty_max)
+    return JrkDeviceCore(device, JrkHost(crc=device.crc), duty_max)
+
+
+def imu_spec(machine: Machine, scenario: Scenario | None = None):
+    """The IMUs of a run (boom_slope.sim.imu.ImuSpec): the preset's `imu:` section, then the
+    scenario's `imu:` overrides (e.g. `imu: {boom: false}`). A preset without one fits none."""
+    from boom_slope.sim.imu import ImuSpec
+
+    values = dict((machine.shared or {}).get("imu") or {})
+    path = f"{machine.source or machine.name}: imu"
+    if scenario is not None and scenario.raw.get("imu"):
+        values.update(scenario.raw["imu"])
+        path = f"{scenario.name}: imu"
+    return ImuSpec.from_mapping(values, path)
 
 
 def loop_timing(machine: Machine, scenario: Scenario) -> LoopTiming:
@@ -389,14 +409,20 @@ class NamedController:
 def controller_from_values(values: dict[str, Any], name: str) -> NamedController:
     """The SlopeController the slope_controller node runs for these parameter values (its filter, its
     settings and limits, in AUTO): one reading of a design, for the node, a file and the simulator."""
-    from boom_slope.control.params import complete_values, filter_from_values, settings_from_values
+    from boom_slope.control.params import (
+        complete_values,
+        feedforward_from_values,
+        filter_from_values,
+        settings_from_values,
+    )
     from boom_slope.control.runtime import MODE_AUTO, SlopeController
 
     values = complete_values(values)
     design = filter_from_values(values)
     if design is None:
         raise ParameterError("controller", f"{name} holds no controller design (design.increment_sos)")
-    return NamedController(SlopeController(design, settings_from_values(values), mode=MODE_AUTO), name)
+    return NamedController(SlopeController(design, settings_from_values(values), mode=MODE_AUTO,
+                                           feedforward=feedforward_from_values(values)), name)
 
 
 def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
@@ -505,9 +531,10 @@ def open_loop(scenario: Scenario, machine: Machine, sensors: dict[str, Ultrasoni
 def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller", seed: int | None = None,
                 controller_file: str | Path | None = None, timing: LoopTiming | None = None,
                 tolerance: Tolerance | None = None, error_control: bool = True, controller=None,
-                estimator=None, contact: TipContact | None = TIP_CONTACT) -> SimResult:
-    """One run. `controller` / `estimator` objects replace the composed ones (plug-in parts);
-    `contact` a sim.physics.TipContact, or None for tips that pass through the soil (comparisons)."""
+                estimator=None, imus=None, contact: TipContact | None = TIP_CONTACT) -> SimResult:
+    """One run. `controller` / `estimator` objects replace the composed ones (plug-in parts); `imus`
+    (an ImuSpec, or a mapping of its fields) replaces the preset's and scenario's IMUs; `contact` a
+    sim.physics.TipContact, or None for tips that pass through the soil (comparisons)."""
     seed = scenario.seed if seed is None else int(seed)
     timing = timing or loop_timing(machine, scenario)
     machine.reset()
@@ -539,12 +566,18 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
         experiment = ExcitationParts(scenario.excitation, machine, timing.h)
         device, driver, estimator = experiment.wrap(device, driver, estimator)
     range_drivers = make_range_drivers(machine, sensors)
+    from boom_slope.sim.imu import ImuSpec, make_imus
+
+    spec = imus if isinstance(imus, ImuSpec) else (
+        imu_spec(machine, scenario) if imus is None else ImuSpec.from_mapping(dict(imus), "imus"))
+    units = make_imus(spec, ol.n_steps, timing.h, streams)
     loop = ClosedLoop(machine.plant, machine.actuator, machine.potentiometer, sensors, estimator, controller,
-                      driver, device, timing, tolerance, error_control, range_drivers, contact)
+                      driver, device, timing, tolerance, error_control, range_drivers, units, contact)
     out = loop.run(ol, streams["potentiometer"], initial_u)
     parts = {"ranges": _name(range_drivers["left"]), "estimator": _name(estimator),
              "controller": _name(controller), "driver": _name(driver), "device": _name(device),
-             "plant": type(machine.plant.model).__name__}
+             "plant": type(machine.plant.model).__name__,
+             "imus": ", ".join(f"{name} IMU" for name in units) or "none"}
     result = SimResult(
         scenario=scenario.name, variant=variant, preset=machine.name, seed=seed, h=timing.h,
         duration=ol.duration, series=out["series"], pings=out["pings"], integrator=out["integrator"],

@@ -206,7 +206,7 @@ class MotorControllerInput:
         self._table = None
         if per > 0 and abs(per * self.h - self.multisine.period_s) <= 1e-9 * self.multisine.period_s:
             self._table = [self.counts(u) for u in self.multisine.position(np.arange(per) * self.h)]
-        from boom_slope.drivers.jrk import JrkHost
+        from boom_slope.drivers.jrk_host import JrkHost
 
         self._host = JrkHost()
         self.ignored_targets = 0  # the driver's "set target" commands, which the input mode ignores
@@ -227,6 +227,8 @@ class MotorControllerInput:
 
     def drive(self, jrk, k: int, t: float) -> None:
         """Set the Jrk device's target for plant step k (before its PID runs at time t)."""
+        if self._host.framing.crc != jrk.crc:  # speak the device's framing (its "Enable CRC")
+            self._host = type(self._host)(crc=jrk.crc)
         jrk.receive(self._host.set_target(self.target(k)), t)
 
 
@@ -314,6 +316,10 @@ class RecordingEstimator:
         e = self.estimator.estimate(stamp)
         self.estimates.append(tuple(float(getattr(e, name)) for name in ESTIMATE_FIELDS))
         return accepted
+
+    def update_inertial(self, which: str, gyro_x: float, accel_y: float, accel_z: float, stamp: float):
+        update = getattr(self.estimator, "update_inertial", None)  # an estimator without IMU inputs ignores them
+        return False if update is None else update(which, gyro_x, accel_y, accel_z, stamp)
 
     def estimate(self, t: float):
         return self.estimator.estimate(t)
