@@ -89,9 +89,11 @@ def _resonance_peak(design, plant):
 
 @pytest.fixture(scope="module")
 def lab_lead(lab, lab_set):
-    """The paper-style design for the lab plant (design_all may refuse it as doing nothing useful:
-    its requirements are still its own)."""
-    return lab_set.results.get("paper_lead") or design_paper_lead(lab, lab_set.options)
+    """The paper-style design for the lab plant, made to its own requirements: design_all refuses it
+    on this plant (on the resonance +15 % plant it damps the resonance less than the passive boom)."""
+    from dataclasses import replace
+
+    return lab_set.results.get("paper_lead") or design_paper_lead(lab, replace(lab_set.options, robust=False))
 
 
 def test_paper_style_design_meets_its_requirements(lab, lab_set, lab_lead):
@@ -138,7 +140,7 @@ def test_noise_bounds_the_gain_and_the_bound_is_named(lab, lab_set, lab_lead):
         assert set(b["used"]) >= {"sensor_noise_travel", "above_resonance_tilt_follow", "gain_margin"}
         assert b["used"][b["binding"]] == max(b["used"].values())
         assert 0.0 < b["used"]["sensor_noise_travel"] <= 1.0
-    loose = replace(lab_set.options, noise_travel_per_minute=4.0)
+    loose = replace(lab_set.options, noise_travel_per_minute=4.0, robust=False)
     relaxed = design_paper_lead(lab, loose)
     assert relaxed.analysis.noise_travel_ratio > lab_set.options.noise_travel_per_minute
     assert relaxed.analysis.dominant_damping >= lab_lead.analysis.dominant_damping

@@ -104,6 +104,13 @@ class DesignOptions:
     finalists: int = 4                        # LQG candidates measured on the design step with limits
     horizon: float | None = None              # s; None: default_horizon(plant)
     feedforward: bool = True                  # design the frame-roll feedforward (needs theta_phi)
+    # floors every gated variant of the plant set (resonance +-15 %, damping x0.5/x2, delay +50 %) must
+    # hold: by default the node's own refusal floors (min_gain_margin_db, min_phase_margin_deg), so a
+    # running node never refuses its design on a plant 15 % off; the nominal plant holds the ones above.
+    # 6 dB over +-15 % costs the LQG its target damping (the lab plant's candidates keep 4.9-5.8 dB at -15 %)
+    robust: bool = True                       # refuse (or back off) what fails a gated variant's floors
+    robust_gain_margin_db: float = 3.0
+    robust_phase_margin_deg: float = 20.0
 
     def bandwidth(self, plant: Plant) -> float:
         if self.noise_bandwidth is not None:
@@ -570,8 +577,10 @@ def robust_refusal(analyzer: Analyzer, design: ControllerDesign) -> str | None:
     from boom_slope.control.robustness import check
 
     o = analyzer.options
+    if not o.robust:
+        return None
     floor = (lambda q: o.damping_floor(q)) if o.min_damping_all is None else (lambda q: float(o.min_damping_all))
-    rob = check(design.controller(), analyzer.plant, o.min_gain_margin_db, o.min_phase_margin_deg, floor,
+    rob = check(design.controller(), analyzer.plant, o.robust_gain_margin_db, o.robust_phase_margin_deg, floor,
                 stop_at_refusal=True)
     return None if rob.refusal is None else f"not robust: {rob.refusal}"
 
@@ -603,7 +612,7 @@ def robustness(analyzer: Analyzer, design: ControllerDesign):
 
     o = analyzer.options
     floor = (lambda q: o.damping_floor(q)) if o.min_damping_all is None else (lambda q: float(o.min_damping_all))
-    return check(design.controller(), analyzer.plant, o.min_gain_margin_db, o.min_phase_margin_deg, floor)
+    return check(design.controller(), analyzer.plant, o.robust_gain_margin_db, o.robust_phase_margin_deg, floor)
 
 
 def _tally(refused: dict[str, int], reason: str) -> None:
