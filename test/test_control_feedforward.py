@@ -45,7 +45,7 @@ def plant(request):
 
 @pytest.fixture(scope="module")
 def ff(plant):
-    return design_feedforward(plant, slope_change=None)
+    return design_feedforward(plant, slope_change=None, peak_gain=None)
 
 
 def test_standstill_gain_is_the_actuator_change_that_levels_the_boom(plant, ff):
@@ -118,7 +118,7 @@ def _run(controller, frame_rolls, rolls=None, actuator=0.0):
 @pytest.fixture(scope="module")
 def lab_ff():
     plant = lab_cable_plant()
-    ff = design_feedforward(plant, slope_change=None)
+    ff = design_feedforward(plant, slope_change=None, peak_gain=None)
     return plant, ff, IncrementFilter("ff", plant.loop_rate, tuple(map(tuple, ff.sos)))
 
 
@@ -187,3 +187,14 @@ def test_preview_changes_nothing_with_the_feedforward(lab_ff):
             if early is not None:
                 assert early.position == b.preview(k * T, est, 0.0).position
         assert a.step(k * T, est, 0.0).position == b.step(k * T, est, 0.0).position
+
+
+def test_the_feedforward_amplifies_the_frame_roll_at_most_peak_gain_over_its_static_gain():
+    plant = paper_pendulum_plant()  # stiff pendulum: 1/θ/u is large near the resonance
+    free = design_feedforward(plant, slope_change=None, peak_gain=None)
+    bounded = design_feedforward(plant, slope_change=None, peak_gain=3.0)
+    w = np.geomspace(1e-3 * plant.resonance()[0], math.pi * plant.loop_rate, 800)
+    assert np.max(np.abs(free.target_response(w))) > 3.0 * abs(free.dc_gain())
+    assert np.max(np.abs(bounded.target_response(w))) <= 3.0 * abs(bounded.dc_gain()) * (1 + 1e-6)
+    assert bounded.bandwidth < free.bandwidth and "amplify" in bounded.notes[-1]
+    assert bounded.dc_gain() == pytest.approx(free.dc_gain(), rel=1e-9)

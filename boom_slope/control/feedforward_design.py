@@ -34,6 +34,7 @@ TRACTOR_ROLL_FREQUENCY = 2 * math.pi * 1.0  # rad/s: a tractor's roll on its tyr
 ZERO_DAMPING = 0.7                            # θ/u zeros damped less than this are inverted damped this
 TRACTOR_ROLL_LEAK = 0.05                     # at most this share of that roll goes through the feedforward
 SLOPE_CHANGE = (math.radians(8.0), 3.0)      # the slope change the feedforward is sized for (issue 14)
+PEAK_GAIN = 3.0                              # |F L / servo| at most this x its static gain at any frequency
 CUTOFF_GRID = 7                              # cut-offs tried between a quarter of the leak's and it
 
 
@@ -105,10 +106,13 @@ def lowpass_cutoff(order: int, frequency: float = TRACTOR_ROLL_FREQUENCY, leak: 
 
 def design_feedforward(plant: Plant, frequency: float = TRACTOR_ROLL_FREQUENCY, leak: float = TRACTOR_ROLL_LEAK,
                        bandwidth: float | None = None, ramp_matched: bool = True,
-                       slope_change: tuple[float, float] | None = SLOPE_CHANGE) -> FeedforwardDesign:
+                       slope_change: tuple[float, float] | None = SLOPE_CHANGE,
+                       peak_gain: float | None = PEAK_GAIN) -> FeedforwardDesign:
     """The frame-roll feedforward for a plant (see the module docstring); `bandwidth` (rad/s) fixes the
     cut-off instead of `frequency` and `leak`. With `slope_change` (amplitude rad, ramp time s) the
-    cut-off is lowered where the actuator's limits make a slower feedforward better on that ramp."""
+    cut-off is lowered where the actuator's limits make a slower feedforward better on that ramp; with
+    `peak_gain` it is lowered until the feedforward amplifies the frame's roll at most that much over
+    its static gain at any frequency."""
     if plant.theta_phi is None:
         raise FeedforwardError(f"plant '{plant.name}' has no frame-roll model (theta_phi): no feedforward")
     if not 0.0 < leak < 1.0:
@@ -174,6 +178,23 @@ def design_feedforward(plant: Plant, frequency: float = TRACTOR_ROLL_FREQUENCY, 
                          f"change in {slope_change[1]:g} s less there (peak roll to ground {math.degrees(min(peaks)):.2f}° "
                          f"against {math.degrees(peaks[-1]):.2f}°)")
             wc = best
+    # a rough field rolls the frame near the resonance too, where 1/θ/u is large: the feedforward may
+    # amplify the frame's roll into the actuator by at most `peak_gain` x what it asks at standstill
+    def peak_ratio(cutoff: float) -> float:
+        trial = _assemble(plant, zeros, poles, gain, _lowpass(order, cutoff, ramp_matched), cutoff, order, ())
+        w = np.geomspace(1e-3 * plant.resonance()[0], math.pi * plant.loop_rate, 800)
+        return float(np.max(np.abs(trial.target_response(w)))) / abs(trial.dc_gain())
+
+    if peak_gain is not None and peak_ratio(wc) > peak_gain:
+        before = peak_ratio(wc)
+        lo, hi = 1e-3 * wc, wc
+        for _ in range(40):
+            mid = math.sqrt(lo * hi)
+            lo, hi = (mid, hi) if peak_ratio(mid) <= peak_gain else (lo, mid)
+        notes.append(f"cut-off lowered from {wc / (2 * math.pi):.3f} Hz to {lo / (2 * math.pi):.3f} Hz: above it the "
+                     f"feedforward would amplify the frame's roll more than {peak_gain:g}x its static gain "
+                     f"(the inverted resonance: {before:.1f}x)")
+        wc = lo
     return _assemble(plant, zeros, poles, gain, _lowpass(order, wc, ramp_matched), wc, order, tuple(notes))
 
 
