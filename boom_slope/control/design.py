@@ -1059,7 +1059,22 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
     ff_note = ""
     if options.feedforward:
         ff, ff_note = _feedforward(plant)
-        results = {k: replace(r, design=replace(r.design, feedforward=ff)) for k, r in results.items()}
+        if ff is not None:
+            # the feedforward goes with a design only where, in the linear model, it makes that design's
+            # design step better (peak and RMS roll to ground) than the feedback alone
+            kept = {}
+            for k, r in results.items():
+                with_ff = replace(r.design, feedforward=ff)
+                effect = feedforward_effect(analyzer, with_ff)["design_step"]
+                fb, both = effect["feedback"], effect["feedback_and_feedforward"]
+                if both["peak_deg"] < fb["peak_deg"] and both["rms_deg"] < fb["rms_deg"]:
+                    kept[k] = replace(r, design=with_ff)
+                else:
+                    kept[k] = r
+                    ff_note += (f"{'; ' if ff_note else ''}no feedforward with the {k} design: on the design step it "
+                                f"gives {both['peak_deg']:.2f}° peak, {both['rms_deg']:.2f}° RMS against the feedback's "
+                                f"{fb['peak_deg']:.2f}°, {fb['rms_deg']:.2f}° alone (linear model)")
+            results = kept
     step = analyzer.step
     name = getattr(evaluator, "name", type(evaluator).__name__)
     try:
