@@ -4,6 +4,7 @@ figure, and clear exit-2 failures that write nothing."""
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
