@@ -4,6 +4,7 @@ bit for bit where the plant has no warm start (closed-form kernels, the referenc
 stated tolerance for the cable (its Newton's warm start sees a different call history)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 
@@ -47,6 +48,8 @@ def composed_run(machine, scenario, variant: str, reference: bool) -> dict:
     if reference:
         estimator.__class__ = ReferenceRollEstimator
         device.device.__class__ = ReferenceJrkDevice
+    else:
+        estimator = WithoutTipHeights(estimator)
     if variant == "passive":
         device = MotorOff(device)
     loop_class = ReferenceClosedLoop if reference else ClosedLoop
@@ -54,6 +57,22 @@ def composed_run(machine, scenario, variant: str, reference: bool) -> dict:
     loop = loop_class(machine.plant, machine.actuator, machine.potentiometer, sensors, estimator, controller,
                       driver, device, timing, None, True, compose.make_range_drivers(machine, sensors), contact=None)
     return loop.run(ol, streams["potentiometer"], initial_u)
+
+
+class WithoutTipHeights:
+    """The reference estimator predates the tip heights (the controller reads NaN from it, so its tip
+    guard idles): the fast estimator's are hidden in the same way, so both loops run the same
+    controller. The guard has tests of its own (test_control_tip_guard, test_sim_contact)."""
+
+    def __init__(self, estimator):
+        self._estimator = estimator
+
+    def __getattr__(self, name):
+        return getattr(self._estimator, name)
+
+    def estimate(self, t):
+        return dataclasses.replace(self._estimator.estimate(t), tip_height_left=math.nan,
+                                   tip_height_right=math.nan)
 
 
 def _machines():
@@ -77,7 +96,7 @@ def test_the_fast_loop_computes_what_the_reference_loop_computed(name, variant, 
     assert fast["integrator"] == ref["integrator"] or "cable" in name or "inuma" in name
     exact = not ("cable" in name or "inuma" in name)
     for key in ref["series"]:
-        if key.startswith("tip_contact"):
+        if key.startswith(("tip_contact", "cable_tension")):
             continue  # not in the reference's truth
         a, b = fast["series"][key], ref["series"][key]
         if exact and BIT_FOR_BIT:
