@@ -176,12 +176,15 @@ def test_the_linear_evaluator_agrees_with_the_simulator(lab, lab_designs):
 
 @pytest.mark.parametrize("preset", ["trapezium_example", "curved_profile_example"])
 def test_the_other_suspensions_get_a_design_that_runs(preset):
-    """Trapezium and curved profile: hydraulic cylinders, a stroke (curved) or sensors (trapezium) that
-    bound the design step, designed on the linear evaluator and run briefly in the simulator."""
+    """Trapezium and curved profile: hydraulic cylinders, designed on the linear evaluator and run
+    briefly in the simulator. Their sensors sit on the centre section (they measure the scenarios'
+    slopes), so the design step is the full 5° unless the stroke bounds it, and then less."""
     machine = load_machine(preset)
     plant = design_plant(machine)
     ds = design_all(plant, DesignOptions(), measure_passive=False)
-    assert ds.step_bound and abs(ds.step.amplitude) < math.radians(5.0)
+    assert abs(ds.step.amplitude) <= math.radians(5.0) + 1e-12
+    if ds.step_bound:  # what bounds it says so and takes it below 5°
+        assert abs(ds.step.amplitude) < math.radians(5.0)
     design = ds.design()
     assert design.plant.rest_position == machine.plant.rest_u
     duration = 2.0 * ds.measured[ds.default].metrics.settling_time + 5.0

@@ -28,7 +28,8 @@ def test_accelerometer_at_rest_gives_the_roll(roll):
     # The accelerometer measures the reaction to gravity, (0, 0, +g) in the world, in body axes.
     a = Rotation.from_euler("x", roll).inv().apply([0.0, 0.0, 9.81])
     assert accelerometer_roll(a[1], a[2]) == pytest.approx(roll, abs=1e-12)
-    assert a[1] > 0 if roll > 0 else a[1] <= 1e-12  # REP 103: positive roll lifts the left (+y) side
+    # REP 103: positive roll lifts the left (+y) side (a roll of a few 1e-324 rad underflows to a_y = 0)
+    assert a[1] > 0 if roll > 1e-300 else a[1] <= 1e-12
 
 
 def test_complementary_filter_trusts_the_gyro_for_fast_motion_and_gravity_for_the_mean():
