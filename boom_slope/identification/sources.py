@@ -35,6 +35,7 @@ def resolve(name: str) -> str:
     return f"{DEFAULT_NAMESPACE}/{name}"
 
 
+BOOM_IMU_SOURCE = 2  # boom_slope_msgs/BoomRoll.SOURCE_BOOM_IMU
 BOOM_ROLL_TYPE = "boom_slope_msgs/msg/BoomRoll"
 CONTROLLER_STATUS_TYPE = "boom_slope_msgs/msg/ControllerStatus"
 BAG_SUFFIXES = (".mcap", ".db3")
@@ -307,7 +308,7 @@ def read_bag(path: str | Path, selection: BagSelection = BagSelection()) -> Meas
         if drop_invalid:
             requests[out_topic].append("valid")
         if pairs:
-            requests[out_topic] += ["age_left", "age_right"]
+            requests[out_topic] += ["age_left", "age_right", "sources"]
         check_loop = types.get(status_topic) == CONTROLLER_STATUS_TYPE and not sel.sim_truth
         if check_loop:
             requests.setdefault(status_topic, [])
@@ -353,6 +354,10 @@ def read_bag(path: str | Path, selection: BagSelection = BagSelection()) -> Meas
     if drop_invalid:
         notes["invalid_dropped"] = dropped
     composition = None
+    if pairs and np.any(np.asarray(sy["sources"])[index_y].astype(int) & BOOM_IMU_SOURCE):
+        # the boom gyro gives the estimate's fast part at its stamp: no left/right ages to undo
+        pairs = False
+        notes["pairing"] = "none: the estimate fuses the boom gyro, whose sample is at the estimate's stamp"
     if pairs:
         w_left, w_right, how = sensor_weights(sel.preset)
         ages = np.column_stack([sy["age_left"][index_y], sy["age_right"][index_y]])

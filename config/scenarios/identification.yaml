@@ -50,6 +50,13 @@ seed: 6
 variants: [excitation]
 slant:
   slope: 0.0                     # rad: level, still ground
+# The paper's lab set-up: the two ultrasonic sensors alone, no IMU, so identify undoes the
+# estimator's pairing of left and right samples of different ages and takes the sensors' latency as
+# --output-delay. A machine with a boom IMU identifies from its gyro-fused estimate instead (identify
+# sees it in BoomRoll.sources and takes each estimate at its stamp, with no pairing correction).
+imu:
+  boom: false
+  frame: false
 timing:
   record_rate: 50.0              # Hz: the ground truth (sim/state) at the graph simulator's state_rate
 excitation:
