@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from boom_slope.drivers.transport import DeviceLink, TransportError
+from boom_slope.drivers.transport import DeviceLink, SerialTransport, TransportError
 
 OK, WARN, ERROR = 0, 1, 2  # diagnostic levels (diagnostic_msgs/DiagnosticStatus values)
 INFO = -1  # a console line only, never a diagnostic level
@@ -169,3 +169,18 @@ class DeviceSession:
         link = self.link
         return {"connects": link.connects, "losses": link.losses, "open_attempts_failed": link.attempts,
                 "retry_delay": f"{link.retry_delay:.2f}"}
+
+
+def serial_session(description: str, values: dict[str, Any], t: float,
+                   on_open: Callable[[float], Any] | None = None) -> DeviceSession:
+    """A session on the serial device a driver's parameters name (`device`, `baudrate`,
+    `reconnect_min_delay`, `reconnect_max_delay`). One whose port cannot even be made (no path given,
+    no pyserial) is `unavailable` (said, as ERROR) and has no transport."""
+    try:
+        transport = SerialTransport(values["device"], values["baudrate"])
+    except TransportError as exc:
+        session = DeviceSession(description, None, values["reconnect_min_delay"], values["reconnect_max_delay"])
+        session.unavailable(t, str(exc))
+        return session
+    return DeviceSession(description, transport, values["reconnect_min_delay"], values["reconnect_max_delay"],
+                         on_open=on_open)

@@ -27,9 +27,8 @@ from boom_slope.drivers.actuator import (
 )
 from boom_slope.drivers.jrk_host import JrkHost
 from boom_slope.drivers.session import ERROR as CORE_ERROR
-from boom_slope.drivers.session import INFO, DeviceSession
+from boom_slope.drivers.session import INFO, DeviceSession, serial_session
 from boom_slope.drivers.session import WARN as CORE_WARN
-from boom_slope.drivers.transport import SerialTransport, TransportError
 from boom_slope.nodes.runtime import (
     RELIABLE_QOS,
     SENSOR_QOS,
@@ -130,16 +129,10 @@ class ActuatorDriverNode(LifecycleNode):
             self.session.start(t)
         else:
             description = f"motor controller on '{values['device']}'" if values["device"] else "motor controller"
-            try:
-                transport = SerialTransport(values["device"], values["baudrate"])
-            except TransportError as exc:
-                self.session = DeviceSession(description, None, values["reconnect_min_delay"],
-                                             values["reconnect_max_delay"])
-                self.session.unavailable(t, str(exc))
+            self.session = serial_session(description, values, t, on_open=self.driver.start)
+            if self.session.transport is None:
                 self._log_notices()
                 return
-            self.session = DeviceSession(description, transport, values["reconnect_min_delay"],
-                                         values["reconnect_max_delay"], on_open=self.driver.start)
             self._entities.append(self.create_timer(1.0 / values["poll_rate"], self._poll_serial))
             self.session.start(t)
             self._log_notices()

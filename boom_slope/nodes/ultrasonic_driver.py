@@ -15,8 +15,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import Range
 
 from boom_slope.drivers.session import ERROR as CORE_ERROR
-from boom_slope.drivers.session import DeviceSession
-from boom_slope.drivers.transport import SerialTransport, TransportError
+from boom_slope.drivers.session import DeviceSession, serial_session
 from boom_slope.drivers.ultrasonic import PARAMS, UltrasonicConfig, UltrasonicCore, diagnose_sensor, validate
 from boom_slope.nodes.runtime import (
     SENSOR_QOS,
@@ -106,16 +105,10 @@ class UltrasonicDriverNode(LifecycleNode):
             self._timer = self.create_timer(0.1, self._watch_sim)
             return
         description = f"sensor on '{values['device']}'" if values["device"] else "sensor"
-        try:
-            transport = SerialTransport(values["device"], values["baudrate"])
-        except TransportError as exc:
-            self.session = DeviceSession(description, None, values["reconnect_min_delay"],
-                                         values["reconnect_max_delay"])
-            self.session.unavailable(t, str(exc))
+        self.session = serial_session(description, values, t, on_open=lambda _t: self.core.reopened())
+        if self.session.transport is None:
             self._log_notices()
             return
-        self.session = DeviceSession(description, transport, values["reconnect_min_delay"],
-                                     values["reconnect_max_delay"], on_open=lambda _t: self.core.reopened())
         self._timer = self.create_timer(1.0 / values["poll_rate"], self._poll_serial)
         self._poll_serial()
 

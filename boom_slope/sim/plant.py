@@ -141,20 +141,14 @@ class SimPlant:
     def world_points(self, theta: float, u: float, roll: float, origin_y: float, origin_z: float):
         """World positions y + i z of the left and right sensors and the left and right tips for boom
         roll θ, actuator u, frame roll φ and the frame's reference point; equal to `boom_pose`'s."""
-        closure = self._closure
-        if closure is None:
-            pose = self.boom_pose(theta, u, roll, (origin_y, origin_z))
-            return tuple(complex(*getattr(pose, k)) for k in POINT_ORDER)
-        c = closure(theta - roll, u)
-        cg = complex(float(origin_y), float(origin_z)) + complex(math.cos(roll), math.sin(roll)) * c
-        boom = complex(math.cos(theta), math.sin(theta))
-        sl, sr, tl, tr = self._points
-        return cg + boom * sl, cg + boom * sr, cg + boom * tl, cg + boom * tr
+        return self._points_through(self._closure, theta, u, roll, origin_y, origin_z)
 
     def peek_points(self, theta: float, u: float, roll: float, origin_y: float, origin_z: float):
         """`world_points` without touching the model's warm start: the later solves' bits stay as
         they would have been without this look."""
-        closure = self._peek
+        return self._points_through(self._peek, theta, u, roll, origin_y, origin_z)
+
+    def _points_through(self, closure, theta: float, u: float, roll: float, origin_y: float, origin_z: float):
         if closure is None:
             pose = self.boom_pose(theta, u, roll, (origin_y, origin_z))
             return tuple(complex(*getattr(pose, k)) for k in POINT_ORDER)
