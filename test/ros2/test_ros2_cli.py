@@ -27,8 +27,17 @@ def said(result) -> str:
     return result.stdout + result.stderr
 
 
-def param_get(tool, node: str, name: str) -> str:
-    out = tool("ros2", "param", "get", node, name, check=True).stdout.rstrip("\n")
+def param_get(tool, node: str, name: str, timeout: float = 60.0) -> str:
+    """`ros2 param get` discovers the graph anew on every call: on a loaded machine it can miss a node
+    that answered a moment before ('Node not found'), so a miss is asked again; any other failure fails."""
+    def ask():
+        result = tool("ros2", "param", "get", node, name)
+        if result.returncode != 0 and "Node not found" in said(result):
+            return None
+        if result.returncode != 0:
+            raise AssertionError(f"ros2 param get {node} {name} exited {result.returncode}:\n{said(result)}")
+        return result.stdout.rstrip("\n")
+    out = poll(ask, timeout, f"ros2 param get {node} {name}", interval=1.0)
     assert " value is:" in out, out
     return out.split(" value is:", 1)[1].strip()
 
@@ -171,5 +180,6 @@ def test_service_call_set_mode_without_a_design_is_refused_with_the_reason(tool)
     out = tool("ros2", "service", "call", "/boom/controller/set_mode", "boom_slope_msgs/srv/SetMode",
                "{mode: 1}", check=True).stdout
     assert "success=False" in out and "design" in out, out
-    out = tool("ros2", "service", "list", "--no-daemon", "-t", check=True).stdout
-    assert "/boom/controller/set_mode [boom_slope_msgs/srv/SetMode]" in out, out
+    # `service list` discovers anew too: listed once discovery has seen the node's services
+    poll(lambda: "/boom/controller/set_mode [boom_slope_msgs/srv/SetMode]" in tool(
+        "ros2", "service", "list", "--no-daemon", "-t", check=True).stdout, 60, "set_mode in ros2 service list")
