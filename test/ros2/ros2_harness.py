@@ -87,6 +87,7 @@ def wait_for_nodes(tool: Tool, names: list[str], timeout: float = 90.0, watch: B
     def listed():
         if watch is not None and not watch.alive():
             raise AssertionError(f"{' '.join(watch.args)} ended ({watch.popen.returncode}):\n{watch.output()[-3000:]}")
-        out = tool("ros2", "node", "list", "--no-daemon", "--spin-time", "2", timeout=60).stdout.split()  # no stale cache
+        # no daemon: no stale cache; 2 s of discovery (0.5 s misses nodes on a loaded machine)
+        out = tool("ros2", "node", "list", "--no-daemon", "--spin-time", "2", timeout=60).stdout.split()
         return set(names) <= set(out) and out
     return poll(listed, timeout, f"nodes {names}", interval=1.0)

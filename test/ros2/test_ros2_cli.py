@@ -87,7 +87,8 @@ def test_ros2_run_of_every_node_and_a_clean_stop(tool):
     # Without a daemon the verb discovers the graph in --spin-time (0.5 s by default): too short on a
     # loaded machine for six nodes' services (CI listed none of the drivers in 60 s), so it gets 5 s.
     def lifecycle_nodes():
-        listed = set(tool("ros2", "lifecycle", "nodes", "--no-daemon", "--spin-time", "5", check=True).stdout.split())
+        listed = set(tool("ros2", "lifecycle", "nodes", "--no-daemon", "--spin-time", "5",
+                          check=True).stdout.split())
         return listed if drivers <= listed else None
     poll(lifecycle_nodes, 90, f"ros2 lifecycle nodes listing {sorted(drivers)}", interval=1.0)
     for name, proc in procs.items():
@@ -186,4 +187,5 @@ def test_service_call_set_mode_without_a_design_is_refused_with_the_reason(tool)
     assert "success=False" in out and "design" in out, out
     # `service list` discovers anew too: listed once discovery has seen the node's services
     poll(lambda: "/boom/controller/set_mode [boom_slope_msgs/srv/SetMode]" in tool(
-        "ros2", "service", "list", "--no-daemon", "--spin-time", "3", "-t", check=True).stdout, 60, "set_mode in ros2 service list")
+        "ros2", "service", "list", "--no-daemon", "--spin-time", "3", "-t", check=True).stdout,
+         60, "set_mode in ros2 service list")
