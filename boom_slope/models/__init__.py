@@ -83,6 +83,17 @@ the pivot is the frame's reference point); on the cable suspension the pulley is
 frame, so frame roll adds to the pulley's angle (θ/φ = θ/γ at DC when the pulley's centre is the
 reference point). Joint damping acts on the boom's roll relative to the frame.
 
+A centring element (``machine.centring_stiffness`` N m/rad and ``machine.centring_damping`` N m s/rad,
+both 0 by default: the existing presets are unchanged to the bit) is a torsion spring and damper
+between the frame and the boom's centre section, on the boom's roll relative to the frame, relaxed
+with the boom as drawn: Q_θ = -k_c (θ - φ) - c_c (θ' - φ'). Trailed sprayers' booms carry one
+(springs and shock absorbers between the centre frame and the pendulum): it sets the roll resonance
+(the pendulum's ω² = (m g r1 + k_c) / (I + m r1²)) and makes the boom follow slow frame roll, so the
+stroke a slope needs is unchanged (k_c adds to the stiffness and to θ/φ's alike) while the rest angle's
+curve over the stroke stays steep. It enters the statics (``equilibrium``), the linear model (k_c adds
+to the denominator's and θ/φ's constant terms), the fast path the simulator integrates, the generic
+mechanism and the energy (½ k_c (θ - φ)²).
+
 The paper check (Deprez, Anthonis & Ramon 2003, section 2.2)
 ------------------------------------------------------------
 Derived here and checked in ``test/test_models_paper.py`` (closed forms in ``paper.py``):

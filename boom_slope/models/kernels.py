@@ -436,11 +436,15 @@ class FastModel:
     """The boom's equation of motion on top of a kernel. State (θ, θ'), θ the absolute boom roll."""
 
     def __init__(self, kernel, mass: float, inertia: float, joint_damping: float = 0.0,
-                 dampers=(), gravity: float = GRAVITY):
+                 dampers=(), gravity: float = GRAVITY, centring_stiffness: float = 0.0):
         self.kernel = kernel
         self.m = float(mass)
         self.inertia = float(inertia)
         self.c_joint = float(joint_damping)
+        # a torsional centring spring between frame and boom: Q_θ = -k θr (relaxed at θr = 0, the
+        # boom as drawn on its frame); it does not depend on u, so it loads the actuator only through
+        # the boom's motion. 0: none, and then no arithmetic is added (the same bits as without it)
+        self.k_centring = float(centring_stiffness)
         # dampers: (frame point f, boom point d (boom coordinates), coefficient)
         self.dampers = [(complex(f), complex(d), float(k)) for f, d, k in dampers]
         self.g = float(gravity)
@@ -488,6 +492,8 @@ class FastModel:
             q_th, q_u = self._damping(c, complex(math.cos(th_r), math.sin(th_r)), c_th, c_u, thd, ud)
         else:
             q_th, q_u = -self.c_joint * thd, 0.0
+        if self.k_centring:
+            q_th -= self.k_centring * th_r
         cr, ci = c_th.real, c_th.imag
         thdd = (q_th - m * (cr * w.real + ci * w.imag)) / (self.inertia + m * (cr * cr + ci * ci))
         force = m * (c_u.real * (w.real + cr * thdd) + c_u.imag * (w.imag + ci * thdd)) - q_u
@@ -515,6 +521,8 @@ class FastModel:
         m = self.m
         r = complex(math.cos(th_r), math.sin(th_r))
         q_th = -self.c_joint * thd
+        if self.k_centring:
+            q_th -= self.k_centring * th_r  # a pure moment: it changes θ'', not the force balance's terms
         damper_force = 0j
         for f, d, k in self.dampers:
             rd = r * d
@@ -541,4 +549,7 @@ class FastModel:
         rot = complex(math.cos(roll), math.sin(roll))
         vel = frame_velocity + rot * (1j * roll_rate * c + c_th * thd + c_u * u_dot)
         z = (origin + rot * c).imag
-        return 0.5 * self.m * abs(vel) ** 2 + 0.5 * self.inertia * theta_dot ** 2 + self.m * self.g * z
+        energy = 0.5 * self.m * abs(vel) ** 2 + 0.5 * self.inertia * theta_dot ** 2 + self.m * self.g * z
+        if self.k_centring:
+            energy += 0.5 * self.k_centring * th_r * th_r  # the centring spring's potential
+        return energy

@@ -4,12 +4,13 @@ Built from the exact second-order kinematics of the boom's centre of gravity p(�
 coordinates) that the generic mechanism computes. With p_θ = ∂p/∂θr etc. at rest, where the
 equilibrium makes p_θ,z = 0, the linearised equation of motion is
 
-    (I + m|p_θ|²) θ'' + C θ' + m g p_θθ,z θ
+    (I + m|p_θ|²) θ'' + C θ' + (m g p_θθ,z + k_c) θ
         = -(m p_θ·p_u s² + C_u s + m g p_θu,z) u
-          + (m(|p_θ|² - p_θ·J p) s² + C s + m g (p_θθ,z - p_θ,y)) φ  -  m p_θ,y a_y
+          + (m(|p_θ|² - p_θ·J p) s² + C s + m g (p_θθ,z - p_θ,y) + k_c) φ  -  m p_θ,y a_y
 
 (Laplace variable s, deviations from rest, J the rotation by +90°, C and C_u the damping of the
-joints and dampers), and the generalized force the actuator delivers (the analogue of the paper's
+joints, the centring element and the dampers, k_c the centring spring's torsional stiffness on the
+boom's roll relative to the frame, θ - φ), and the generalized force the actuator delivers (the analogue of the paper's
 eq. (9)) is
 
     F - F0 = (m p_u·p_θ s² + C_u s + m g p_θu,z) θ + (m|p_u|² s² + C_uu s + m g p_uu,z) u
@@ -233,7 +234,8 @@ def _clean(x: float, scale: float) -> float:
 
 def linear_model_from_kinematics(kin: dict[str, np.ndarray], *, mass: float, inertia: float, gravity: float,
                                  joint_damping: float, dampers, actuator: str, actuator_unit: str,
-                                 force_unit: str, rest_u: float, rest_theta: float) -> LinearModel:
+                                 force_unit: str, rest_u: float, rest_theta: float,
+                                 centring_stiffness: float = 0.0) -> LinearModel:
     """Assemble the linear model from the boom's kinematics at rest (see the module docstring).
     `dampers`: (frame point, boom point in boom coordinates, coefficient), points as (y, z)."""
     m, g = mass, gravity
@@ -259,6 +261,10 @@ def linear_model_from_kinematics(kin: dict[str, np.ndarray], *, mass: float, ine
     # cancellations (a pivot at the reference point) leave rounding noise: make it an exact zero
     num_phi = tuple(_clean(x, sc) for x, sc in
                     zip((m * (float(pt @ pt) - float(pt @ Jp)), c_th, m * g * (float(ptt[1]) - float(pt[0]))), scale))
+    if centring_stiffness:
+        # a torsion spring k on θr = θ - φ: k θ on the left, k φ on the right (no u: it is not in F)
+        K += centring_stiffness
+        num_phi = (num_phi[0], num_phi[1], num_phi[2] + centring_stiffness)
     return LinearModel(
         actuator=actuator, actuator_unit=actuator_unit, force_unit=force_unit,
         rest_u=rest_u, rest_theta=rest_theta, static_force=m * g * float(pu[1]),

@@ -125,12 +125,14 @@ class Mechanism:
     exactly one degree of freedom, parametrised by the boom's absolute roll θ."""
 
     def __init__(self, bodies: Sequence[Body], constraints: Sequence, boom: int = 0,
-                 dampers: Sequence[Damper] = (), joint_damping: float = 0.0, gravity: float = GRAVITY):
+                 dampers: Sequence[Damper] = (), joint_damping: float = 0.0, gravity: float = GRAVITY,
+                 centring_stiffness: float = 0.0):
         self.bodies = list(bodies)
         self.constraints = list(constraints)
         self.boom = boom
         self.dampers = list(dampers)
         self.joint_damping = float(joint_damping)
+        self.centring_stiffness = float(centring_stiffness)  # torsion spring on the boom's relative roll
         self.gravity = float(gravity)
         self.n = 3 * len(self.bodies)
         m = sum(c.size for c in self.constraints)
@@ -243,12 +245,15 @@ class Mechanism:
 
     # ---- dynamics ----------------------------------------------------------------------------
     def generalized_forces(self, q, qdot, frame_jets) -> np.ndarray:
-        """Gravity, joint damping of the boom relative to the frame, and the dampers."""
+        """Gravity, joint damping and the centring spring of the boom relative to the frame, and the
+        dampers."""
         g = self.gravity
         Q = np.zeros(self.n)
         for k, b in enumerate(self.bodies):
             Q[3 * k + 1] -= b.mass * g
         Q[3 * self.boom + 2] -= self.joint_damping * (qdot[3 * self.boom + 2] - frame_jets[2].d1)
+        if self.centring_stiffness:
+            Q[3 * self.boom + 2] -= self.centring_stiffness * (q[3 * self.boom + 2] - frame_jets[2].v)
         frame_v = (Jet(frame_jets[0].v, frame_jets[0].d1), Jet(frame_jets[1].v, frame_jets[1].d1),
                    Jet(frame_jets[2].v, frame_jets[2].d1))
         for d in self.dampers:
@@ -279,12 +284,15 @@ class Mechanism:
         lam = x[self.n:]
         return x[: self.n], lam, float(cu @ lam)
 
-    def energy(self, q, qdot) -> float:
+    def energy(self, q, qdot, phi: float = 0.0) -> float:
+        """Kinetic plus potential energy (gravity, and the centring spring with the frame rolled by φ)."""
         g = self.gravity
         e = 0.0
         for k, b in enumerate(self.bodies):
             vy, vz, w = qdot[3 * k: 3 * k + 3]
             e += 0.5 * b.mass * (vy * vy + vz * vz) + 0.5 * b.inertia * w * w + b.mass * g * q[3 * k + 1]
+        if self.centring_stiffness:
+            e += 0.5 * self.centring_stiffness * (q[3 * self.boom + 2] - phi) ** 2
         return e
 
 
@@ -317,7 +325,7 @@ class ReferenceModel:
 
     def energy(self, state, u, u_dot=0.0, phi=0.0, phi_dot=0.0, origin=(0.0, 0.0), frame_velocity=(0.0, 0.0)):
         q, qdot = self.configuration(state[0], state[1], u, u_dot, phi, phi_dot, origin, frame_velocity)
-        return self.mech.energy(q, qdot)
+        return self.mech.energy(q, qdot, phi)
 
     def boom_kinematics(self, theta_rel: float, u: float) -> dict[str, np.ndarray]:
         """The boom's centre of gravity p in frame coordinates as a function of its roll relative to

@@ -68,6 +68,11 @@ COMMON_SPECS = (
     _pos("frame_height", 1.5, "height of the frame's reference point above level ground at rest", "m", -100.0),
     _pos("joint_damping", 0.0, "viscous damping of the suspension joints, on the boom's roll relative to "
          "the frame", "N m s/rad"),
+    _pos("centring_stiffness", 0.0, "torsional stiffness of a centring element (springs) between the frame and the "
+         "boom's centre section, on the boom's roll relative to the frame; relaxed with the boom as drawn "
+         "(0: none)", "N m/rad"),
+    _pos("centring_damping", 0.0, "viscous damping of the centring element (its dampers), on the boom's roll "
+         "relative to the frame; acts as joint_damping does (0: none)", "N m s/rad"),
     _pos("damper_coefficient", 0.0, "each of a left/right pair of linear dampers (0: none)", "N s/m"),
     _point("damper_frame_point", [0.5, 0.0], "upper end of the left damper (the right one is mirrored)"),
     _point("damper_boom_point", [1.0, -0.7], "lower end of the left damper, on the boom"),
@@ -259,9 +264,13 @@ class Suspension:
         kernel, bodies, constraints, rest_u = builder(cg, boom_body)
         self.rest_u = rest_u
         self.kernel = kernel
-        self.fast = FastModel(kernel, m, inertia, P["joint_damping"], dampers_fast, self.gravity)
+        # the centring element's damper acts on the same relative roll as the joints' damping
+        relative_damping = P["joint_damping"] + P["centring_damping"] if P["centring_damping"] else P["joint_damping"]
+        self.fast = FastModel(kernel, m, inertia, relative_damping, dampers_fast, self.gravity,
+                              centring_stiffness=P["centring_stiffness"])
         self.mechanism = Mechanism(bodies, constraints, boom=0, dampers=dampers_ref,
-                                   joint_damping=P["joint_damping"], gravity=self.gravity)
+                                   joint_damping=relative_damping, gravity=self.gravity,
+                                   centring_stiffness=P["centring_stiffness"])
         self.reference = ReferenceModel(self.mechanism)
         self._check_rest()
         self.reset()  # the checks above moved the warm starts: a new Suspension starts as a reset one
@@ -536,7 +545,7 @@ class Suspension:
             kin = self.reference.boom_kinematics(self.rest_theta, self.rest_u)
             self._linear = linear_model_from_kinematics(
                 kin, mass=self.params["boom_mass"], inertia=self.params["boom_inertia"], gravity=self.gravity,
-                joint_damping=self.params["joint_damping"],
+                joint_damping=self.fast.c_joint, centring_stiffness=self.fast.k_centring,
                 dampers=[(_t(f), _t(d), k) for f, d, k in self.fast.dampers],
                 actuator=self.actuator_name, actuator_unit=self.actuator_unit, force_unit=self.force_unit,
                 rest_u=self.rest_u, rest_theta=self.rest_theta)
