@@ -13,7 +13,8 @@ from boom_slope.config import list_presets, load_param_file, preset_path
 from boom_slope.models import Inputs, Suspension, load_suspension
 from boom_slope.models.suspension import TYPE_SPECS
 
-PRESETS = ["paper_pendulum", "lab_cable", "inuma_sprayer", "trapezium_example", "curved_profile_example"]
+PRESETS = ["paper_pendulum", "lab_cable", "inuma_sprayer", "trapezium_example", "curved_profile_example", "trailed_24m",
+           "trailed_36m"]
 POINT_KEYS = {kind: [s.name for s in specs if isinstance(s.default, list)] for kind, specs in TYPE_SPECS.items()}
 
 
@@ -201,6 +202,7 @@ def undamped(preset: str) -> Suspension:
     data = sections(preset)
     data["machine"]["joint_damping"] = 0.0
     data["machine"]["damper_coefficient"] = 0.0
+    data["machine"]["centring_damping"] = 0.0
     return Suspension(data["machine"], data["actuator"], data["sensors"])
 
 

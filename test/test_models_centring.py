@@ -207,3 +207,24 @@ def test_a_negative_centring_element_is_refused():
         with pytest.raises(ModelError) as err:
             Suspension(data["machine"], data["actuator"])
         assert err.value.name == f"machine.{key}"
+
+
+@pytest.mark.parametrize("preset", ["trapezium_example", "paper_pendulum", "lab_cable"])
+def test_centring_spring_holds_no_load_at_rest(preset):
+    """Set up relaxed at the suspension's own rest angle: with the centre of gravity off centre the boom
+    rests where it rested without the spring, and the frame's vertical acceleration (which scales
+    gravity, not the spring) does not move it there: the linear model's a_z-free form holds."""
+    data = sections(preset)
+    cg = data["machine"]["boom_cg"]
+    offset = {"boom_cg": [cg[0] + 0.01, cg[1]]}
+    if data["machine"]["suspension"] == "pendulum":
+        offset["boom_joint"] = offset["boom_cg"]
+    data["machine"].update(offset)
+    plain = Suspension(data["machine"], data["actuator"], data["sensors"])
+    sprung = with_centring(preset, 3.0 * plain.linearize().stiffness, **offset)
+    assert abs(plain.rest_theta) > 1e-4  # the offset does tilt the boom
+    assert sprung.rest_theta == pytest.approx(plain.rest_theta, abs=1e-12)
+    h = 1e-3
+    up = sprung.evaluate(sprung.rest_state, Inputs(sprung.rest_u, accel_z=h))[0]
+    down = sprung.evaluate(sprung.rest_state, Inputs(sprung.rest_u, accel_z=-h))[0]
+    assert abs(up) <= 1e-9 and abs(down) <= 1e-9

@@ -86,13 +86,14 @@ reference point). Joint damping acts on the boom's roll relative to the frame.
 A centring element (``machine.centring_stiffness`` N m/rad and ``machine.centring_damping`` N m s/rad,
 both 0 by default: the existing presets are unchanged to the bit) is a torsion spring and damper
 between the frame and the boom's centre section, on the boom's roll relative to the frame, relaxed
-with the boom as drawn: Q_θ = -k_c (θ - φ) - c_c (θ' - φ'). Trailed sprayers' booms carry one
+at the rest angle θ0 the suspension takes without it (set up to hold no load at rest, so the rest
+angle is the suspension's own): Q_θ = -k_c (θ - φ - θ0) - c_c (θ' - φ'). Trailed sprayers' booms carry one
 (springs and shock absorbers between the centre frame and the pendulum): it sets the roll resonance
 (the pendulum's ω² = (m g r1 + k_c) / (I + m r1²)) and makes the boom follow slow frame roll, so the
 stroke a slope needs is unchanged (k_c adds to the stiffness and to θ/φ's alike) while the rest angle's
 curve over the stroke stays steep. It enters the statics (``equilibrium``), the linear model (k_c adds
 to the denominator's and θ/φ's constant terms), the fast path the simulator integrates, the generic
-mechanism and the energy (½ k_c (θ - φ)²).
+mechanism and the energy (½ k_c (θ - φ - θ0)²).
 
 The paper check (Deprez, Anthonis & Ramon 2003, section 2.2)
 ------------------------------------------------------------

@@ -441,10 +441,12 @@ class FastModel:
         self.m = float(mass)
         self.inertia = float(inertia)
         self.c_joint = float(joint_damping)
-        # a torsional centring spring between frame and boom: Q_θ = -k θr (relaxed at θr = 0, the
-        # boom as drawn on its frame); it does not depend on u, so it loads the actuator only through
-        # the boom's motion. 0: none, and then no arithmetic is added (the same bits as without it)
+        # a torsional centring spring between frame and boom: Q_θ = -k (θr - θr_free), relaxed at
+        # `centring_free_angle` (the Suspension sets it to the rest angle without the spring: it holds
+        # no load at rest); it does not depend on u, so it loads the actuator only through the boom's
+        # motion. 0: none, and then no arithmetic is added (the same bits as without it)
         self.k_centring = float(centring_stiffness)
+        self.centring_free_angle = 0.0
         # dampers: (frame point f, boom point d (boom coordinates), coefficient)
         self.dampers = [(complex(f), complex(d), float(k)) for f, d, k in dampers]
         self.g = float(gravity)
@@ -493,7 +495,7 @@ class FastModel:
         else:
             q_th, q_u = -self.c_joint * thd, 0.0
         if self.k_centring:
-            q_th -= self.k_centring * th_r
+            q_th -= self.k_centring * (th_r - self.centring_free_angle)
         cr, ci = c_th.real, c_th.imag
         thdd = (q_th - m * (cr * w.real + ci * w.imag)) / (self.inertia + m * (cr * cr + ci * ci))
         force = m * (c_u.real * (w.real + cr * thdd) + c_u.imag * (w.imag + ci * thdd)) - q_u
@@ -522,7 +524,7 @@ class FastModel:
         r = complex(math.cos(th_r), math.sin(th_r))
         q_th = -self.c_joint * thd
         if self.k_centring:
-            q_th -= self.k_centring * th_r  # a pure moment: it changes θ'', not the force balance's terms
+            q_th -= self.k_centring * (th_r - self.centring_free_angle)  # a pure moment: it changes θ'', not the force balance's terms
         damper_force = 0j
         for f, d, k in self.dampers:
             rd = r * d
@@ -551,5 +553,6 @@ class FastModel:
         z = (origin + rot * c).imag
         energy = 0.5 * self.m * abs(vel) ** 2 + 0.5 * self.inertia * theta_dot ** 2 + self.m * self.g * z
         if self.k_centring:
-            energy += 0.5 * self.k_centring * th_r * th_r  # the centring spring's potential
+            stretch = th_r - self.centring_free_angle
+            energy += 0.5 * self.k_centring * stretch * stretch  # the centring spring's potential
         return energy

@@ -133,6 +133,7 @@ class Mechanism:
         self.dampers = list(dampers)
         self.joint_damping = float(joint_damping)
         self.centring_stiffness = float(centring_stiffness)  # torsion spring on the boom's relative roll
+        self.centring_free_angle = 0.0                       # the relative roll at which it is relaxed
         self.gravity = float(gravity)
         self.n = 3 * len(self.bodies)
         m = sum(c.size for c in self.constraints)
@@ -253,7 +254,8 @@ class Mechanism:
             Q[3 * k + 1] -= b.mass * g
         Q[3 * self.boom + 2] -= self.joint_damping * (qdot[3 * self.boom + 2] - frame_jets[2].d1)
         if self.centring_stiffness:
-            Q[3 * self.boom + 2] -= self.centring_stiffness * (q[3 * self.boom + 2] - frame_jets[2].v)
+            Q[3 * self.boom + 2] -= self.centring_stiffness * (q[3 * self.boom + 2] - frame_jets[2].v
+                                                               - self.centring_free_angle)
         frame_v = (Jet(frame_jets[0].v, frame_jets[0].d1), Jet(frame_jets[1].v, frame_jets[1].d1),
                    Jet(frame_jets[2].v, frame_jets[2].d1))
         for d in self.dampers:
@@ -292,7 +294,7 @@ class Mechanism:
             vy, vz, w = qdot[3 * k: 3 * k + 3]
             e += 0.5 * b.mass * (vy * vy + vz * vz) + 0.5 * b.inertia * w * w + b.mass * g * q[3 * k + 1]
         if self.centring_stiffness:
-            e += 0.5 * self.centring_stiffness * (q[3 * self.boom + 2] - phi) ** 2
+            e += 0.5 * self.centring_stiffness * (q[3 * self.boom + 2] - phi - self.centring_free_angle) ** 2
         return e
 
 

@@ -69,8 +69,8 @@ COMMON_SPECS = (
     _pos("joint_damping", 0.0, "viscous damping of the suspension joints, on the boom's roll relative to "
          "the frame", "N m s/rad"),
     _pos("centring_stiffness", 0.0, "torsional stiffness of a centring element (springs) between the frame and the "
-         "boom's centre section, on the boom's roll relative to the frame; relaxed with the boom as drawn "
-         "(0: none)", "N m/rad"),
+         "boom's centre section, on the boom's roll relative to the frame; relaxed at the rest angle the "
+         "suspension takes without it (0: none)", "N m/rad"),
     _pos("centring_damping", 0.0, "viscous damping of the centring element (its dampers), on the boom's roll "
          "relative to the frame; acts as joint_damping does (0: none)", "N m s/rad"),
     _pos("damper_coefficient", 0.0, "each of a left/right pair of linear dampers (0: none)", "N s/m"),
@@ -272,8 +272,25 @@ class Suspension:
                                    joint_damping=relative_damping, gravity=self.gravity,
                                    centring_stiffness=P["centring_stiffness"])
         self.reference = ReferenceModel(self.mechanism)
+        if P["centring_stiffness"]:
+            self._relax_centring_spring()
         self._check_rest()
         self.reset()  # the checks above moved the warm starts: a new Suspension starts as a reset one
+
+    def _relax_centring_spring(self) -> None:
+        """The centring spring is relaxed at the boom's rest angle without it (frame level, actuator at
+        rest; the drawn level boom when gravity alone has none): it is set up to hold no load at rest,
+        so the rest angle is the suspension's own and the linear model needs no preload term (a loaded
+        spring would make θ'' depend on the frame's vertical acceleration)."""
+        k = self.fast.k_centring
+        self.fast.k_centring = 0.0
+        try:
+            free = rest_newton(lambda theta: self.fast.evaluate((theta, 0.0), Inputs(self.rest_u))[0], 0.0)
+        except ClosureError:
+            free = None
+        finally:
+            self.fast.k_centring = k
+        self.fast.centring_free_angle = self.mechanism.centring_free_angle = 0.0 if free is None else free
 
     def _length(self, key_a: str, key_b: str, a: complex, b: complex) -> float:
         length = abs(b - a)
