@@ -111,3 +111,23 @@ def test_cylinder_holds_the_boom_on_the_slopes_with_force_to_spare(preset):
         point = slope_point(susp, math.radians(deg))
         assert point.u is not None and point.monotonic
         assert abs(point.load) <= 0.25 * susp.actuator["max_force"]
+
+
+def test_simulator_carries_the_centring_spring():
+    """The in-process simulator integrates the sprung model: on the slanted step (frame rolled 5° in 1 s)
+    the passive boom settles at the nonlinear rest angle of the rolled frame, the spring's share of the
+    frame roll (θ/φ = 0.80 at DC against 0.48 for the same trapezium without it)."""
+    from boom_slope.sim.compose import simulate
+
+    susp = load_suspension("trailed_24m")
+    result = simulate("slanted_step", "trailed_24m", variants=["passive"])[0]
+    t, roll, boom = (result.series[k] for k in ("t", "frame_roll", "boom_roll"))
+    late = t >= t[-1] - 5.0
+    slope = float(np.mean(roll[late]))
+    assert slope == pytest.approx(math.radians(5.0), rel=0.02)
+    expected = susp.equilibrium(susp.rest_u, susp.rest_theta + slope, roll=slope)
+    assert float(np.mean(boom[late])) == pytest.approx(expected, abs=0.01 * slope)
+    plain = load_suspension({"machine": dict(susp.params, centring_stiffness=0.0), "actuator": susp.actuator,
+                             "sensors": susp.sensors})
+    without = plain.equilibrium(plain.rest_u, plain.rest_theta + slope, roll=slope)
+    assert abs(expected - without) > 0.2 * slope  # the spring is what the simulator showed
