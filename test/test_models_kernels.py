@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 from boom_slope.models import ClosureError, Inputs, load_suspension
 from boom_slope.models.kernels import CableKernel
 
-PRESETS = ["paper_pendulum", "lab_cable", "inuma_sprayer", "trapezium_example", "curved_profile_example"]
+PRESETS = ["paper_pendulum", "lab_cable", "inuma_sprayer", "trapezium_example", "curved_profile_example", "trailed_24m",
+           "trailed_36m"]
 SUSPENSIONS = {name: load_suspension(name) for name in PRESETS}
 ROLL_BAND = 0.25  # rad of boom roll relative to the frame, either side of rest
 
