@@ -19,7 +19,7 @@
       boom_cg: [0.0, -0.9]          # ASSUMED: 0.3 m below the arms' lower pivots
       boom_half_width: 12.0         # m, a 24 m boom
       frame_height: 1.6             # m; ASSUMED: boom about 0.7 m above the crop's base
-      joint_damping: 3000.0         # N m s/rad; ASSUMED: the arms' bushes, as trapezium_example's scaled by the mass
+      joint_damping: 3000.0         # N m s/rad; ASSUMED: the arms' bushes, about trapezium_example's scaled by the mass
       # N m/rad; ASSUMED: a pair of coil springs of about 49 kN/m each, 0.6 m either side of the centre
       # (2 k r^2 = 35 kN m/rad; truck-size springs for a 800 kg boom): roll resonance 0.21 Hz, in the
       # 0.15-0.4 Hz of real trailed booms; the stiffness is 2.5 times gravity's own
