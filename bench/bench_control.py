@@ -23,8 +23,9 @@ import sys
 import time
 
 from boom_slope.control.design import DAMPING_GOAL
-from boom_slope.control.simulated import SCENARIOS, design_machine, scorecard
-from boom_slope.sim.compose import damper_coefficient_for, design_plant, load_machine
+from boom_slope.sim.compose import damper_coefficient_for, load_machine
+from boom_slope.tuning.plant import design_plant
+from boom_slope.tuning.simulated import SCENARIOS, design_machine, scorecard
 
 
 def machine_named(name: str, pendulum_power: float):

@@ -26,9 +26,10 @@ def main(argv=None) -> int:
     from boom_slope.control.design import Analyzer, DesignOptions
     from boom_slope.control.evaluate import SlantedStep
     from boom_slope.control.lti import LOOP_ROLL, closed_loop, margins
-    from boom_slope.control.simulated import SimulatorEvaluator, design_machine
-    from boom_slope.sim.compose import design_plant, load_machine
+    from boom_slope.sim.compose import load_machine
     from boom_slope.sim.scenario import load_scenario
+    from boom_slope.tuning.plant import design_plant
+    from boom_slope.tuning.simulated import SimulatorEvaluator, design_machine
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", default="lab_cable")

@@ -94,6 +94,7 @@ def node_core_cost(scenario, machine, variant: str, repeats: int = 1) -> dict[st
 
 def _node_core_cost(scenario, machine, variant: str) -> dict[str, float]:
     from boom_slope.sim import compose
+    from boom_slope.tuning.controllers import run_variant
 
     clock = time.perf_counter_ns
     spent: dict[str, list[int]] = {}  # node -> [calls, ns]
@@ -122,7 +123,7 @@ def _node_core_cost(scenario, machine, variant: str) -> dict[str, float]:
     original = compose.ClosedLoop
     compose.ClosedLoop = TimedLoop
     try:
-        result = compose.run_variant(scenario, machine, variant)
+        result = run_variant(scenario, machine, variant)
     finally:
         compose.ClosedLoop = original
     # the wrapper's own cost inside its timed interval, on a no-op with the same call shape
@@ -145,9 +146,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from boom_slope.params import ParameterError
-    from boom_slope.sim.compose import load_machine, machine_from_plant, run_variant
+    from boom_slope.sim.compose import load_machine, machine_from_plant
     from boom_slope.sim.plant import RotaryPendulum
     from boom_slope.sim.scenario import load_scenario
+    from boom_slope.tuning.controllers import run_variant
 
     scenario = load_scenario("hill_drive").with_(duration=args.duration)
     h = scenario.timing.h

@@ -56,8 +56,9 @@ class _ExtrapolatedTips(_NoTips):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from boom_slope.sim.compose import load_machine, make_estimator, make_sensors, run_variant
+    from boom_slope.sim.compose import load_machine, make_estimator, make_sensors
     from boom_slope.sim.scenario import load_scenario
+    from boom_slope.tuning.controllers import run_variant
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("presets", nargs="*", default=list(PRESETS))

@@ -108,7 +108,7 @@ def test_paper_style_design_meets_its_requirements(lab, lab_set, lab_lead):
 def test_paper_style_design_adds_damping_on_the_lab_preset():
     """The lab cable preset (the frame rolling about the ground, the sensors' noise held between their
     pings): the lead brings the resonance's transmissibility peak down, within the noise budget."""
-    from boom_slope.control.plant import plant_from_preset
+    from boom_slope.tuning.plant import plant_from_preset
 
     plant = plant_from_preset("lab_cable")
     options = DesignOptions()

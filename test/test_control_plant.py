@@ -14,8 +14,6 @@ from boom_slope.control.plant import (
     PlantError,
     Rational,
     frame_roll_paths,
-    plant_from_model_file,
-    plant_from_preset,
 )
 from boom_slope.control.reference import (
     LAB_CABLE,
@@ -25,6 +23,7 @@ from boom_slope.control.reference import (
     paper_pendulum_plant,
 )
 from boom_slope.models import load_suspension
+from boom_slope.tuning.plant import plant_from_model_file, plant_from_preset
 
 G = 9.81
 ACT = ActuatorLimits(-1.0, 1.0, 0.5, max_power=70.0)

@@ -14,17 +14,11 @@ import pytest
 from boom_slope.control.design import DesignOptions, design_all
 from boom_slope.control.evaluate import LinearPlantEvaluator
 from boom_slope.control.params import design_parameters, write_param_file
-from boom_slope.control.simulated import SimulatorEvaluator, design_machine, scenario_metrics
-from boom_slope.sim.compose import (
-    controller_from_file,
-    design_plant,
-    designed_controller,
-    load_machine,
-    loop_timing,
-    make_sensors,
-    run_variant,
-)
+from boom_slope.sim.compose import load_machine, loop_timing, make_sensors
 from boom_slope.sim.scenario import load_scenario, scenario_from_mapping
+from boom_slope.tuning.controllers import controller_from_file, designed_controller, run_variant
+from boom_slope.tuning.plant import design_plant
+from boom_slope.tuning.simulated import SimulatorEvaluator, design_machine, scenario_metrics
 
 HALF_DEGREE = math.radians(0.5)
 

@@ -16,7 +16,7 @@ from rosgraph_harness import BIN
 
 from boom_slope.analysis.report import simulator_metrics
 from boom_slope.msgdefs import typestore
-from boom_slope.sim.compose import simulate
+from boom_slope.tuning.controllers import simulate
 
 pytestmark = pytest.mark.slow  # whole graphs or long runs: deselected on CI's second Python
 

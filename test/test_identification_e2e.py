@@ -179,7 +179,7 @@ def test_without_the_corrections_the_fit_finds_most_of_the_lag_as_a_delay(experi
 
 
 def test_the_model_file_is_a_plant_for_the_controller_design(experiment, linear):
-    from boom_slope.control.plant import plant_from_model_file
+    from boom_slope.tuning.plant import plant_from_model_file
 
     path = experiment["dir"] / "model.yaml"
     model = read_model_file(path)

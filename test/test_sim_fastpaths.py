@@ -24,6 +24,7 @@ from boom_slope.sim.loop import ClosedLoop
 from boom_slope.sim.parts import MotorOff
 from boom_slope.sim.plant import POINT_ORDER, RotaryPendulum, SimPlant
 from boom_slope.sim.scenario import load_scenario
+from boom_slope.tuning import controllers
 
 CABLE_TOLERANCE = 1e-9  # rad, m, N m: the cable runs' largest difference over 20 s
 # Bit for bit where it was established (Python 3.11, numpy 2.x). CI's Python 3.12 with numpy 1.26
@@ -42,7 +43,7 @@ def composed_run(machine, scenario, variant: str, reference: bool) -> dict:
     streams = sig.random_streams(scenario.seed)
     ol = compose.open_loop(scenario, machine, sensors, timing.h, streams)
     estimator = compose.make_estimator(machine, sensors)
-    controller = compose.make_controller(machine, variant, timing, None, sensors)
+    controller = controllers.make_controller(machine, variant, timing, None, sensors)
     initial_u = compose.settled_actuator(machine.plant, ol) if scenario.start == "settled" else None
     driver, device = compose.make_driver(machine, initial_u), compose.make_device(machine, initial_u)
     if reference:

@@ -10,12 +10,13 @@ import pytest
 
 from boom_slope.params import ParameterError
 from boom_slope.sim.actuator import DcMotorActuator
-from boom_slope.sim.compose import load_machine, loop_timing, machine_from_plant, make_sensors, run_variant
+from boom_slope.sim.compose import load_machine, loop_timing, machine_from_plant, make_sensors
 from boom_slope.sim.machine import MachineSimulator
 from boom_slope.sim.parts import COMMAND_POSITION, Command
 from boom_slope.sim.physics import TRUTH_FIELDS
 from boom_slope.sim.plant import RotaryPendulum
 from boom_slope.sim.scenario import load_scenario, scenario_from_mapping
+from boom_slope.tuning.controllers import run_variant
 
 
 @pytest.fixture(scope="module")
@@ -175,7 +176,7 @@ def test_every_command_takes_at_least_a_step_to_reach_the_driver(lab, monkeypatc
             return super().run(*args)
 
     monkeypatch.setattr(compose, "ClosedLoop", Spied)
-    r = compose.run_variant(load_scenario("hill_drive").with_(duration=10.0), lab, "controller")
+    r = run_variant(load_scenario("hill_drive").with_(duration=10.0), lab, "controller")
     delays = {name: [] for name in ("step", "preview")}
     for position, t in delivered:
         if position in sent:

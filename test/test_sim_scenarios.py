@@ -115,7 +115,8 @@ def test_shaker_sweep_is_the_papers_fig_10():
     ground under the sensors is the table), and as section 4 of the paper says, the controlled boom
     follows the slow motion better than the passive one, while above the resonance the slow loop
     leaves it to the passive suspension."""
-    from boom_slope.sim.compose import load_machine, run_variant
+    from boom_slope.sim.compose import load_machine
+    from boom_slope.tuning.controllers import run_variant
 
     machine = load_machine("lab_cable")
     sc = load_scenario("shaker_sweep")

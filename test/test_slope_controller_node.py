@@ -359,7 +359,7 @@ def test_an_unknown_preset_is_refused_at_start(start_node):
 
 
 def test_design_from_preset_designs_the_default_at_start_and_runs_auto(probe, start_node):
-    from boom_slope.sim.default_design import default_design_values
+    from boom_slope.tuning.default_design import default_design_values
 
     expected = default_design_values("lab_cable", "slanted_step")
     start_node("slope_controller", "--ros-args", "-p", "preset:=lab_cable", "-p", "design.from_preset:=true",

@@ -51,9 +51,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def load_plant(model: str, args: argparse.Namespace | None = None):
     """MODEL -> (Plant, the simulator's Machine to measure it in or None); see the module docstring."""
-    from boom_slope.control.plant import ActuatorLimits, PlantError, plant_from_model_file
+    from boom_slope.control.plant import ActuatorLimits, PlantError
     from boom_slope.control.reference import REFERENCE_PLANTS, reference_plant
     from boom_slope.params import ParameterError
+    from boom_slope.tuning.plant import plant_from_model_file
 
     try:
         if model.startswith("reference:"):
@@ -61,7 +62,8 @@ def load_plant(model: str, args: argparse.Namespace | None = None):
             if name not in REFERENCE_PLANTS:
                 raise CommandError(f"unknown reference plant '{name}'; known: {', '.join(REFERENCE_PLANTS)}")
             return reference_plant(name), None
-        from boom_slope.sim.compose import design_plant, load_machine
+        from boom_slope.sim.compose import load_machine
+        from boom_slope.tuning.plant import design_plant
 
         path = Path(model)
         if path.suffix in (".yaml", ".yml") and path.is_file() and _is_model_file(path):
@@ -119,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from boom_slope.control.plant import PlantError
     from boom_slope.control.report import report, summary
-    from boom_slope.control.simulated import design_machine
+    from boom_slope.tuning.simulated import design_machine
 
     if args.output is None and not args.json and args.plots is None:
         raise CommandError("nothing to do: give -o FILE.yaml, --json or --plots DIR")

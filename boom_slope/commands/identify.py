@@ -21,7 +21,7 @@ the machine needs):
     resolution to the input's noise
       boom-slope identify runs/ident/bag --excitation ms.yaml --preset lab_cable --output-delay 0.01375
           -o lab_model.yaml
- 4. design the controller from the model file (boom_slope.control.plant.plant_from_model_file reads
+ 4. design the controller from the model file (boom_slope.tuning.plant.plant_from_model_file reads
     it, with the actuator of the preset the file names):
       boom-slope design lab_model.yaml -o controller.yaml
  5. simulate with it:

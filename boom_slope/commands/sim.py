@@ -179,7 +179,7 @@ def default_controller_file(preset: Path, scenario, path: Path) -> Path:
     """Write the controller design the in-process simulator uses for this machine and this loop
     (boom_slope.control's default, for the loop's rate and delay) as the slope_controller's file."""
     from boom_slope.control.params import design_parameters, write_param_file
-    from boom_slope.sim.default_design import DefaultDesignError, default_design
+    from boom_slope.tuning.default_design import DefaultDesignError, default_design
 
     try:
         design, machine = default_design(preset, scenario)

@@ -173,8 +173,9 @@ def _write_outputs(results, record: Path | None, plot_path: Path | None, sensor)
 
 def run(args: argparse.Namespace) -> int:
     from boom_slope.params import ParameterError
-    from boom_slope.sim.compose import load_machine, run_variant
+    from boom_slope.sim.compose import load_machine
     from boom_slope.sim.scenario import VARIANTS, load_scenario
+    from boom_slope.tuning.controllers import run_variant
 
     if args.list:
         from boom_slope.sim.scenario import list_scenarios

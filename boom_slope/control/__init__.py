@@ -1,20 +1,17 @@
-"""Controller design (root locus, margins, discretisation) and the runtime filter.
+"""Controller design (root locus, margins, discretisation) and the runtime filter. No simulator: designs
+judged in boom_slope.sim (`SimulatorEvaluator`, `design_machine`) are `boom_slope.tuning`'s.
 
 Modules (import what you need; nothing heavy is imported here):
 
 - `plant`:     `Plant` (θ/u, θ/φ of the frame rolling about the ground, actuator-force models,
                `ActuatorLimits`, loop rate, delay, sensor noise and ping rate, rest position, sensor range);
-               `Plant.from_coefficients`, `plant_from_model_file` (identified model YAML),
-               `plant_from_suspension` (boom_slope.models), `plant_from_preset` (the preset in the
-               simulator's loop: `boom_slope.sim.compose.design_plant`)
+               `Plant.from_coefficients`, `plant_from_suspension` (boom_slope.models); a preset's plant
+               in the simulator's loop and an identified model file's are `boom_slope.tuning.plant`'s
 - `reference`: plants of known structure: `paper_pendulum_plant()`, `lab_cable_plant()`,
                `EquivalentPendulum` (the Lagrangian model behind them)
 - `design`:    `design_paper_lead`, `design_lqg`, `design_all` -> `DesignSet` (both designs, analysed,
                measured, and the default); `DesignOptions` (the requirements), `Analyzer`, `LoopAnalysis`,
                `bounds` (what bound a design), `transmissibility`
-- `simulated`: `SimulatorEvaluator` (designs measured in boom_slope.sim), `design_machine` (the default
-               design of a preset: what `boom-slope design` writes and `boom-slope simulate` runs),
-               `scorecard` (a design and the passive machine on the named scenarios)
 - `runtime`:   `SlopeController.step(t, RollEstimate, actuator_position) -> ActuatorCommand` (+ `.status`),
                `IncrementFilter` (second-order sections), `ControllerSettings`, mode constants
 - `evaluate`:  `LinearPlantEvaluator.slanted_step(...)` (the runtime against the linear plant with stroke,

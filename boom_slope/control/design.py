@@ -1037,7 +1037,7 @@ def _measure(plant: Plant, results: dict[str, DesignResult], evaluator, step: Sl
 def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=None,
                kinds: tuple[str, ...] = DESIGN_KINDS, measure_passive: bool = True) -> DesignSet:
     """Both designs for a plant, each measured on the design step by `evaluator` (default
-    LinearPlantEvaluator; `boom_slope.control.simulated.SimulatorEvaluator` for a simulated machine),
+    LinearPlantEvaluator; `boom_slope.tuning.simulated.SimulatorEvaluator` for a simulated machine),
     and the better one, measured (`score`), as the default; the passive suspension (and with dampers)
     measured beside them unless `measure_passive` is false."""
     from boom_slope.control.evaluate import LinearPlantEvaluator

@@ -7,16 +7,16 @@ will run in (rate, measurement delay, measurement noise). Transfer functions are
 pairs (`Rational`), so that a plant is data: it goes into the controller's parameter file and the
 node can check a parameter change against it without python-control.
 
-Constructors: `Plant.from_coefficients`, `plant_from_model_file` (an identified model, issue 5) and
-`plant_from_preset` (the suspension models, issue 3). Reference plants of known structure live in
-`boom_slope.control.reference`.
+Constructors: `Plant.from_coefficients` and `plant_from_suspension` (the suspension models, issue 3).
+A preset's plant in the simulator's loop (`plant_from_preset`) and an identified model file's
+(`plant_from_model_file`, issue 5) are `boom_slope.tuning.plant`'s: they compose the simulator's
+machine. Reference plants of known structure live in `boom_slope.control.reference`.
 """
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -307,69 +307,6 @@ def _check_stable(tf: Rational, what: str) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# From an identified model file (issue 5)
-
-def plant_from_model_file(path: str | Path, actuator: ActuatorLimits | None = None, **kwargs) -> Plant:
-    """An identified model YAML (`model: {kind: transfer_function, num, den, input_unit, ...}`).
-
-    The actuator limits come from `actuator` if given, else from the file's `preset:` (its shared
-    `actuator:` section; with the suspension models installed, the preset's force model too)."""
-    import yaml
-
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise PlantError(f"cannot read model file '{path}': {exc}") from exc
-    if not isinstance(data, dict) or not isinstance(data.get("model"), dict):
-        raise PlantError(f"model file '{path}': expected a 'model:' mapping at the top")
-    model = data["model"]
-    if model.get("kind") != "transfer_function":
-        raise PlantError(f"model file '{path}': model.kind must be 'transfer_function', got {model.get('kind')!r}")
-    for key in ("num", "den"):
-        if key not in model:
-            raise PlantError(f"model file '{path}': model.{key} is missing")
-    if model.get("input", "actuator_position") != "actuator_position" or \
-            model.get("output", "boom_roll") != "boom_roll":
-        raise PlantError(f"model file '{path}': expected input actuator_position and output boom_roll, got "
-                         f"{model.get('input')!r} -> {model.get('output')!r}")
-    unit = str(model.get("input_unit", "rad"))
-    preset = data.get("preset")
-    force_u = force_phi = theta_phi = None
-    notes = [f"identified model {path.name}"]
-    if actuator is None and not preset:
-        raise PlantError(f"model file '{path}' names no preset: give the actuator limits "
-                         "(stroke, max velocity, max power) explicitly")
-    loop: dict[str, Any] = {}
-    if preset:
-        # The preset's machine gives the actuator's limits (about its rest, like the identified
-        # deviations), the frame-roll path and the force model that identification does not measure,
-        # and the loop it runs in (rate, delays, sensor noise, servo) as the simulator composes it.
-        from boom_slope.config import ConfigError
-        from boom_slope.params import ParameterError
-
-        try:
-            machine = plant_from_preset(preset)
-        except (ConfigError, ParameterError, PlantError) as exc:
-            raise PlantError(f"model file '{path}': preset {preset!r}: {exc}") from exc
-        if machine.actuator.unit != unit:
-            raise PlantError(f"model file '{path}': its input is in {unit} but preset {preset!r}'s actuator "
-                             f"moves in {machine.actuator.unit}")
-        actuator = actuator or machine.actuator
-        theta_phi, force_u, force_phi = machine.theta_phi, machine.force_u, machine.force_phi
-        loop = {"loop_rate": machine.loop_rate, "delay": machine.delay, "noise_std": machine.noise_std,
-                "measurement_rate": machine.measurement_rate, "rest_position": machine.rest_position,
-                "roll_range": machine.roll_range}
-        notes.append(f"actuator limits, θ/φ, force model and loop from preset {preset!r}")
-    loop.update(kwargs)
-    kwargs = loop
-    name = str(kwargs.pop("name", None) or preset or path.stem)
-    return Plant(name=name, theta_u=Rational(tuple(model["num"]), tuple(model["den"])), actuator=actuator,
-                 theta_phi=theta_phi, force_u=force_u, force_phi=force_phi, source=str(path),
-                 notes=tuple(notes), **kwargs)
-
-
-# ---------------------------------------------------------------------------------------------
 # From a preset through the suspension models: `boom_slope.models.Suspension`'s linearisation and
 # its actuator capability, in the actuator's deviation from rest (the linear model's coordinate).
 
@@ -439,22 +376,3 @@ def plant_from_suspension(suspension, roll_axis_depth: float | None = None, **kw
     kwargs.setdefault("rest_position", float(suspension.rest_u))
     return Plant(theta_u=Rational.from_tf(linear.theta_u), actuator=actuator, theta_phi=theta_phi,
                  force_u=_rational_or_none(linear.force_u), force_phi=force_phi, **kwargs)
-
-
-def plant_from_preset(preset: str | Path, **kwargs) -> Plant:
-    """A machine preset (`lab_cable`, `paper_pendulum`, or a parameter file's path) in the loop the
-    simulator composes for it (`boom_slope.sim.compose.design_plant`: the controller's rate, the
-    sensors' noise and rate, the transport delays, the motor controller's servo), so that `boom-slope
-    design PRESET` designs for what `boom-slope simulate` runs. Plant fields as keywords override."""
-    from boom_slope.config import ConfigError
-    from boom_slope.params import ParameterError
-
-    try:
-        from boom_slope.sim.compose import design_plant, load_machine
-
-        machine = load_machine(preset)
-        kwargs.setdefault("name", Path(str(preset)).stem)
-        kwargs.setdefault("source", f"preset {preset}")
-        return design_plant(machine, **kwargs)
-    except (ConfigError, ParameterError) as exc:
-        raise PlantError(f"preset {str(preset)!r}: {exc}") from exc

@@ -71,8 +71,8 @@ def _complete(values) -> dict:
         return {}
     if not values.get("preset"):
         raise ConfigError("parameter 'design.from_preset' is true but no 'preset' is given to design for")
-    from boom_slope.sim.default_design import default_design_values
     from boom_slope.sim.scenario import ScenarioError
+    from boom_slope.tuning.default_design import default_design_values
 
     try:
         return {k: v for k, v in default_design_values(values["preset"], values["design.scenario"]).items()

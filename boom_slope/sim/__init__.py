@@ -3,10 +3,11 @@ closed loop; the machine the `suspension_sim` node runs. Pure and seeded: no rcl
 
 Public API
 ----------
-Run a scenario (what `boom-slope simulate` does)::
+Run a scenario with a controller of one's own (the simulator takes a controller and designs none:
+`boom_slope.tuning.controllers.simulate` / `run_variant` run it with the machine's default design,
+what `boom-slope simulate` does)::
 
-    from boom_slope.sim import simulate, load_scenario, load_machine, run_variant
-    results = simulate("slanted_step", "lab_cable")            # one SimResult per variant
+    from boom_slope.sim import load_scenario, load_machine, run_variant
     r = run_variant(load_scenario("hill_drive").with_(duration=600), load_machine("inuma_sprayer"),
                     "controller", seed=3, controller=my_controller)  # plug in any controller object
     r.metrics(); r.series["roll_to_ground"]; r.pings["left"]; r.to_dict(); plot([r], "out.png")
@@ -41,9 +42,9 @@ which `boom-slope identify` reads::
     r = run_variant(load_scenario("identification"), load_machine("lab_cable"), "excitation")
     r.measured["roll_estimate"]; r.multisine; write_bag(r, "runs/ident/bag")
 """
-from boom_slope.sim.compose import Machine, load_machine, machine_from_plant, run_variant, simulate
+from boom_slope.sim.compose import Machine, load_machine, machine_from_plant, run_variant
 from boom_slope.sim.result import SimResult, plot
 from boom_slope.sim.scenario import Scenario, list_scenarios, load_scenario
 
 __all__ = ["Machine", "Scenario", "SimResult", "list_scenarios", "load_machine", "load_scenario",
-           "machine_from_plant", "plot", "run_variant", "simulate"]
+           "machine_from_plant", "plot", "run_variant"]

@@ -3,8 +3,9 @@ actuator physics and potentiometer, the two sensors, the estimator, the controll
 driver and the motor controller, and the open-loop signals; run it; return a `SimResult`.
 
 The parts are the project's own cores, as the nodes run them: the ultrasonic driver's
-`UltrasonicCore`, `boom_slope.estimation.RollEstimator`, `boom_slope.control`'s SlopeController with
-its default design for the machine (or a `boom-slope design` file), the actuator driver's
+`UltrasonicCore`, `boom_slope.estimation.RollEstimator`, the controller a run is given (the
+simulator designs none: `boom_slope.tuning` composes boom_slope.control's SlopeController with the
+default design for the machine, or a `boom-slope design` file, and runs it here), the actuator driver's
 `ActuatorCore` and the Jrk G2 `JrkDevice` (its PID tuned for the actuator), each configured from
 the node's parameter defaults and the preset's section for that node. Each result names its parts.
 """
@@ -14,8 +15,6 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from boom_slope.params import ParameterError
 from boom_slope.sim import signals as sig
@@ -41,7 +40,7 @@ from boom_slope.sim.parts import (
 from boom_slope.sim.physics import TIP_CONTACT, TipContact
 from boom_slope.sim.plant import SimPlant
 from boom_slope.sim.result import SimResult
-from boom_slope.sim.scenario import Scenario, load_scenario
+from boom_slope.sim.scenario import Scenario
 from boom_slope.sim.ultrasonic import UltrasonicSensor
 
 
@@ -328,157 +327,6 @@ def loop_timing(machine: Machine, scenario: Scenario) -> LoopTiming:
     return LoopTiming.from_mapping(values, f"{scenario.name}: timing")
 
 
-def loop_delay(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming) -> float:
-    """The loop's delay from the ground to the actuator as the controller design sees it: the sensor's
-    latency, the range's transport, half a ping period (a sampled measurement's mean age) and the
-    command's transport."""
-    sensor = sensors["left"]
-    return sensor.latency + timing.range_delay + 0.5 * sensor.period + timing.command_delay
-
-
-def servo_model(machine: Machine) -> tuple[float, float]:
-    """(natural frequency rad/s, damping ratio) of the motor controller's position loop for small
-    errors, as `make_jrk` tunes it: a DC motor's PID with its back-EMF damping, or a cylinder's
-    proportional loop through its valve's lag (u'' τ + u' = v_max kp c e)."""
-    act = machine.actuator
-    pot = machine.potentiometer
-    kp, kd = servo_gains(act, machine.plant.load_inertia, pot.counts_per_unit)
-    c = pot.counts_per_unit
-    if isinstance(act, HydraulicCylinder):
-        gain = act.max_speed * kp * c
-        w = math.sqrt(gain / act.time_constant)
-        return w, 1.0 / (2.0 * act.time_constant * w)
-    inertia = act.rotor_inertia + machine.plant.load_inertia
-    w = math.sqrt(act.stall_torque * kp * c / inertia)
-    return w, act.stall_torque * (1.0 / act.no_load_speed + kd * c) / (2.0 * w * inertia)
-
-
-def roll_noise(machine: Machine, sensor: UltrasonicSensor) -> float:
-    """Standard deviation of one roll-to-ground estimate from the two sensors' range noise
-    (independent, σ each): √2 σ over their baseline."""
-    y_left, y_right = machine.plant.sensor_y
-    return math.sqrt(2.0) * max(sensor.noise_std, 1e-4) / abs(y_left - y_right)
-
-
-def control_plant(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, **kwargs):
-    """boom_slope.control's Plant of this machine (`plant_from_suspension`, in the actuator's deviation
-    from rest, the frame rolling about the ground) in this loop: the controller's rate, the loop's
-    delay (`loop_delay`), the sensors' noise and ping rate, the motor controller's servo. Plant fields
-    as keywords override."""
-    from boom_slope.control.plant import plant_from_suspension
-
-    sensor = sensors["left"]
-    bandwidth, damping = servo_model(machine)
-    # the lower sensor reaches its minimum range at this roll to ground (flat ground, boom at rest)
-    clearance = machine.plant.sensor_rest_height - sensor.min_range
-    roll_range = math.atan2(clearance, max(abs(y) for y in machine.plant.sensor_y)) if clearance > 0 else None
-    values = {"name": machine.name, "source": f"boom_slope.sim machine {machine.name}",
-              "loop_rate": timing.controller_rate, "delay": loop_delay(machine, sensors, timing),
-              "noise_std": roll_noise(machine, sensor), "measurement_rate": min(sensor.rate, timing.controller_rate),
-              "servo_bandwidth": bandwidth, "servo_damping": min(damping, 4.9), "roll_range": roll_range}
-    values.update(kwargs)
-    return plant_from_suspension(machine.plant.model, roll_axis_depth=machine.plant.frame_height, **values)
-
-
-def design_plant(machine: Machine, scenario: Scenario | None = None, **kwargs):
-    """The Plant `boom-slope design` designs for: this machine in the loop of `scenario` (its sensor
-    and timing overrides), or of none (the sensors and the loop as the preset and the nodes' defaults
-    give them): what `designed_controller` designs for in a run without overrides."""
-    if scenario is None:
-        sensor = UltrasonicSensor.from_mapping(dict(machine.sensor), "sensor")
-        sensors = {"left": sensor, "right": sensor}
-        from boom_slope.drivers.actuator import PARAMS as DRIVER_PARAMS
-
-        rate = float(node_values(machine, "actuator_driver", DRIVER_PARAMS)[0]["rate"])
-        timing = LoopTiming.from_mapping({"driver_rate": rate}, "timing")
-    else:
-        sensors, timing = make_sensors(machine, scenario), loop_timing(machine, scenario)
-    return control_plant(machine, sensors, timing, **kwargs)
-
-
-class NamedController:
-    """A SlopeController under the name the run's `parts` reports."""
-
-    def __init__(self, controller, name: str):
-        self.controller = controller
-        self.name = name
-        self.step = controller.step
-        self.preview = controller.preview  # the node's command_on_estimate (its default)
-
-
-def controller_from_values(values: dict[str, Any], name: str) -> NamedController:
-    """The SlopeController the slope_controller node runs for these parameter values (its filter, its
-    settings and limits, in AUTO): one reading of a design, for the node, a file and the simulator."""
-    from boom_slope.control.params import (
-        complete_values,
-        feedforward_from_values,
-        filter_from_values,
-        settings_from_values,
-    )
-    from boom_slope.control.runtime import MODE_AUTO, SlopeController
-
-    values = complete_values(values)
-    design = filter_from_values(values)
-    if design is None:
-        raise ParameterError("controller", f"{name} holds no controller design (design.increment_sos)")
-    return NamedController(SlopeController(design, settings_from_values(values), mode=MODE_AUTO,
-                                           feedforward=feedforward_from_values(values)), name)
-
-
-def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
-    """boom_slope.control's default design for this machine in this loop: `design_machine` (the
-    paper-style lead and the stronger design, both measured in this simulator, the better one the
-    default), designed once per machine and loop timing. `boom-slope design PRESET` makes the same."""
-    key = (timing.controller_rate, round(loop_delay(machine, sensors, timing), 9),
-           round(roll_noise(machine, sensors["left"]), 12), sensors["left"].rate)
-    cache = machine.designs
-    if key not in cache:
-        from boom_slope.control.design import DesignError
-        from boom_slope.control.plant import PlantError
-        from boom_slope.control.simulated import design_machine
-
-        try:
-            cache[key] = design_machine(machine, control_plant(machine, sensors, timing)).design()
-        except (DesignError, PlantError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
-            raise ParameterError("controller", f"boom_slope.control could not design a controller for "
-                                 f"{machine.name} ({type(exc).__name__}: {exc}); give one with --controller, "
-                                 "or run the passive variant") from exc
-    return cache[key]
-
-
-def designed_controller(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
-    """The default design (`default_design`) as the slope_controller node would run it from the file
-    `boom-slope design` writes (`controller_from_values` of its parameters)."""
-    from boom_slope.control.params import design_parameters
-
-    design = default_design(machine, sensors, timing)
-    return controller_from_values(design_parameters(design),
-                                  f"boom_slope.control {design.kind} design '{design.name}'")
-
-
-def controller_from_file(path: str | Path, machine: Machine) -> tuple[Any, float]:
-    """The SlopeController a `boom-slope design` parameter file describes, and its loop rate."""
-    from boom_slope.control.params import read_param_file
-
-    values = read_param_file(path)
-    controller = controller_from_values(values, f"'{path}'")
-    controller.name = f"boom_slope.control '{controller.controller.design.name}' from {path}"
-    return controller, float(controller.controller.design.loop_rate)
-
-
-def make_controller(machine: Machine, variant: str, timing: LoopTiming, controller_file: str | Path | None = None,
-                    sensors: dict[str, UltrasonicSensor] | None = None):
-    if variant in ("passive", "dampers", "excitation"):  # excitation: the controller off, see sim.excitation
-        return PassiveController()
-    if controller_file is not None:
-        return controller_from_file(controller_file, machine)[0]
-    if machine.linear is not None:
-        return designed_controller(machine, sensors, timing)
-    w_n = natural_frequency(machine)
-    return IntegralSlopeController(gain=0.04 * w_n, dc_gain=dc_gain(machine), stroke=machine.plant.actuator_range,
-                                   max_velocity=machine.actuator.max_speed, rate=timing.controller_rate)
-
-
 def settled_actuator(plant, ol: sig.OpenLoop) -> float:
     """The actuator position whose equilibrium puts the boom parallel to the field under it at t = 0
     (bisection over the stroke; the nearer end stop when the stroke cannot reach it)."""
@@ -528,13 +376,29 @@ def open_loop(scenario: Scenario, machine: Machine, sensors: dict[str, Ultrasoni
     return sig.slant(scenario.setup, g, sensors, scenario.duration, h, streams)
 
 
+def stand_in_controller(machine: Machine, variant: str, timing: LoopTiming):
+    """The controller the simulator composes by itself for a variant: none for the passive ones, the
+    integral stand-in for a machine without a linear model; None where a run needs a designed one
+    (the `controller` variant of a machine with a linear model: boom_slope.tuning designs it)."""
+    if variant in ("passive", "dampers", "excitation"):  # excitation: the controller off, see sim.excitation
+        return PassiveController()
+    if machine.linear is not None:
+        return None
+    w_n = natural_frequency(machine)
+    return IntegralSlopeController(gain=0.04 * w_n, dc_gain=dc_gain(machine), stroke=machine.plant.actuator_range,
+                                   max_velocity=machine.actuator.max_speed, rate=timing.controller_rate)
+
+
 def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller", seed: int | None = None,
-                controller_file: str | Path | None = None, timing: LoopTiming | None = None,
-                tolerance: Tolerance | None = None, error_control: bool = True, controller=None,
-                estimator=None, imus=None, contact: TipContact | None = TIP_CONTACT) -> SimResult:
-    """One run. `controller` / `estimator` objects replace the composed ones (plug-in parts); `imus`
-    (an ImuSpec, or a mapping of its fields) replaces the preset's and scenario's IMUs; `contact` a
-    sim.physics.TipContact, or None for tips that pass through the soil (comparisons)."""
+                timing: LoopTiming | None = None, tolerance: Tolerance | None = None, error_control: bool = True,
+                controller=None, estimator=None, imus=None, contact: TipContact | None = TIP_CONTACT,
+                controller_for=None) -> SimResult:
+    """One run. `controller` / `estimator` objects replace the composed ones (plug-in parts); without a
+    controller, `stand_in_controller`'s, or where the variant needs a designed one `controller_for(machine,
+    sensors, timing)` (the simulator designs none: `boom_slope.tuning.run_variant` plugs its default
+    design in here); `imus` (an ImuSpec, or a mapping of its fields) replaces the preset's and
+    scenario's IMUs; `contact` a sim.physics.TipContact, or None for tips that pass through the soil
+    (comparisons)."""
     seed = scenario.seed if seed is None else int(seed)
     timing = timing or loop_timing(machine, scenario)
     machine.reset()
@@ -547,11 +411,13 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
     streams = sig.random_streams(seed)
     ol = open_loop(scenario, machine, sensors, timing.h, streams)
     estimator = estimator or make_estimator(machine, sensors)
-    if controller_file is not None and variant == "controller" and controller is None:
-        controller, rate = controller_from_file(controller_file, machine)
-        timing = LoopTiming.from_mapping({**{f: getattr(timing, f) for f in LoopTiming.__dataclass_fields__},
-                                          "controller_rate": rate}, "timing")
-    controller = controller or make_controller(machine, variant, timing, controller_file, sensors)
+    if controller is None:
+        controller = stand_in_controller(machine, variant, timing)
+    if controller is None:
+        if controller_for is None:
+            raise ParameterError("controller", f"the '{variant}' variant of {machine.name} needs a designed "
+                                 "controller: give one (controller=...), or run boom_slope.tuning.run_variant")
+        controller = controller_for(machine, sensors, timing)
     initial_u = settled_actuator(machine.plant, ol) if scenario.start == "settled" else None
     driver, device = make_driver(machine, initial_u), make_device(machine, initial_u)
     if variant in ("passive", "dampers"):
@@ -603,16 +469,5 @@ def _name(part) -> str:
     return getattr(part, "name", None) if isinstance(getattr(part, "name", None), str) else type(part).__name__
 
 
-def simulate(scenario: str | Path | Scenario, preset: str | Path | dict, variants=None, seed: int | None = None,
-             duration: float | None = None, controller_file=None, error_control: bool = True) -> list[SimResult]:
-    """Every variant of a scenario on a machine (the scenario's own list unless `variants` is given)."""
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    if duration is not None or seed is not None:
-        sc = sc.with_(duration=duration, seed=seed)
-    machine = load_machine(preset)
-    chosen = tuple(variants) if variants else sc.variants
-    return [run_variant(sc, machine, v, controller_file=controller_file, error_control=error_control) for v in chosen]
-
-
-__all__ = ["Machine", "control_plant", "dc_gain", "load_machine", "loop_timing", "machine_from_plant",
-           "make_sensors", "open_loop", "run_variant", "simulate"]
+__all__ = ["Machine", "dc_gain", "load_machine", "loop_timing", "machine_from_plant", "make_sensors",
+           "open_loop", "run_variant", "stand_in_controller"]

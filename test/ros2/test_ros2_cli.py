@@ -46,7 +46,7 @@ def design_file(tmp_path, reverse: bool = False):
     """The default design for lab_cable as `boom-slope design` writes it; `reverse`: the design
     before the plant it is for (each group's parameters in reverse order too)."""
     from boom_slope.control.params import write_param_file
-    from boom_slope.sim.default_design import default_design_values
+    from boom_slope.tuning.default_design import default_design_values
 
     values = default_design_values("lab_cable")
     if reverse:

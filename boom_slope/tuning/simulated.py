@@ -6,7 +6,7 @@ driver, transport delays: the same cores the node graph runs.
 - `SimulatorEvaluator(machine)` stands in for `evaluate.LinearPlantEvaluator` wherever an `Evaluator`
   is taken: its `slanted_step` runs the `slanted_step` scenario (frame and field roll together) with
   the given step, so `design_all` measures its candidates where they will run.
-- `design_machine(machine)`: `design_all` for the machine's plant (`sim.compose.control_plant`),
+- `design_machine(machine)`: `design_all` for the machine's plant (`tuning.plant.control_plant`),
   measured in the simulator: the default design of `boom-slope design PRESET` and of the simulator's
   controller variant.
 - `scorecard(machine, design)`: the design and the passive machine on the named scenarios, with the
@@ -85,7 +85,8 @@ class SimulatorEvaluator:
             estimator=None):
         """One run of a scenario: the design (and its feedforward) as the node would run it (None:
         passive, or `variant`); `estimator` replaces the composed one."""
-        from boom_slope.sim.compose import controller_from_values, run_variant
+        from boom_slope.sim.compose import run_variant
+        from boom_slope.tuning.controllers import controller_from_values
 
         seed = self.seed if seed is None else seed
         if design is None:
@@ -131,13 +132,13 @@ _DESIGNS: dict = {}  # design_machine's answers in this process: a design is det
 
 
 def design_machine(machine, plant=None, options=None, seed: int | None = None, measure_passive: bool = False):
-    """`design_all` for a simulator machine (its plant from `sim.compose.design_plant` unless given),
+    """`design_all` for a simulator machine (its plant from `tuning.plant.design_plant` unless given),
     every measurement in the simulator (the passive machine too with `measure_passive`). The answer
     is kept for the process: the same plant, options and machine give the same design."""
     import json
 
     from boom_slope.control.design import DesignOptions, design_all
-    from boom_slope.sim.compose import design_plant
+    from boom_slope.tuning.plant import design_plant
 
     plant = plant if plant is not None else design_plant(machine)
     options = options or DesignOptions()

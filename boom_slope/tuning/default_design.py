@@ -19,12 +19,13 @@ def default_design(preset: str | Path, scenario: Any = None):
     from boom_slope.control.plant import PlantError
     from boom_slope.sim import compose
     from boom_slope.sim.scenario import load_scenario
+    from boom_slope.tuning.plant import design_plant
 
     machine = compose.load_machine(preset)
     if isinstance(scenario, (str, Path)):
         scenario = load_scenario(scenario) if str(scenario) else None
     try:
-        design = design_all(compose.design_plant(machine, scenario)).design()
+        design = design_all(design_plant(machine, scenario)).design()
     except (DesignError, PlantError, ArithmeticError, ValueError) as exc:
         raise DefaultDesignError(f"no controller could be designed for {machine.name} ({exc})") from exc
     return design, machine
