@@ -50,10 +50,13 @@ def test_a_machine_epoch_is_counted_from_the_first_sample(tmp_path):
     assert a.metrics["parameter_changes"][0]["time"] == pytest.approx(8.0, abs=1e-6)
 
 
-def test_a_recorder_on_another_clock_leaves_the_metrics_but_not_the_latency(tmp_path):
+def test_a_recorder_on_another_clock_leaves_the_metrics_and_the_latency_but_not_its_lag(tmp_path):
     a = analyze(write_run(tmp_path / "bag", SHORT.with_(recorder_clock_offset=1_765_000_000.0)))
-    assert "latency" not in a.metrics
-    assert "different clocks" in a.not_computed["latency.end_to_end"]
+    same = analyze(write_run(tmp_path / "same", SHORT))
+    assert "recorder_lag" not in a.metrics
+    assert "different clocks" in a.not_computed["recorder_lag.command"]
+    # the latencies are the messages' own stamps and ages: where the recorder's clock was is no matter
+    assert a.metrics["latency"] == same.metrics["latency"] and "end_to_end" in a.metrics["latency"]
     assert a.metrics["modes"]["seconds"]["HOLD"] == pytest.approx(0.5)  # stamps carry the times
 
 
@@ -67,7 +70,9 @@ def test_a_topic_stamped_on_another_clock_is_placed_by_its_receive_times(tmp_pat
     truth = np.sort(np.concatenate([np.arange(240) / 20.0, 0.025 + np.arange(239) / 20.0]))
     np.testing.assert_allclose(est.time, truth + spec.estimate_delay - spec.state_delay, atol=1e-6)
     a = analyze(tmp_path / "bag")
-    assert "latency.estimate" in a.not_computed and "latency" in a.metrics  # the other hops still are
+    assert "recorder_lag.estimate" in a.not_computed and "range_left" in a.metrics["recorder_lag"]
+    # the steps' estimates (status stamp − estimate_age) are not among the shifted stamps: said, not guessed
+    assert "latency.oldest_sample_to_command" in a.not_computed and "end_to_end" in a.metrics["latency"]
 
 
 def test_stamps_never_set_fall_back_to_receive_times(tmp_path):
@@ -75,7 +80,10 @@ def test_stamps_never_set_fall_back_to_receive_times(tmp_path):
     run = load_run(write_run(tmp_path / "bag", spec))
     assert run.series("command").placed_by_receive
     assert any("/boom/actuator/command: stamps never set" in n for n in run.notes)
-    assert "latency.end_to_end" in analyze(tmp_path / "bag").not_computed
+    a = analyze(tmp_path / "bag")
+    assert "recorder_lag.command" in a.not_computed
+    assert "not the range samples' stamps" in a.not_computed["latency.commands_traced_to_a_range_sample"]
+    assert "end_to_end" in a.metrics["latency"]  # from the controller's status, not the commands
 
 
 def test_a_bag_whose_recorder_was_killed_reads_up_to_its_last_flush(tmp_path):
@@ -100,7 +108,7 @@ def test_a_bag_lacking_topics_is_analysed_as_far_as_it_goes(tmp_path):
     expected_missing = sorted(spec.topic(t) for t in ALL_TOPICS if t not in spec.topics)
     assert m["bag"]["missing_topics"] == expected_missing
     assert "roll_to_ground" in m and "tip_height" in m and m["sensors"]["left"]["count"] == 240
-    for key, topic in (("modes", "/boom/controller/status"), ("latency.end_to_end", "/boom/actuator/command"),
+    for key, topic in (("modes", "/boom/controller/status"), ("latency.end_to_end", "/boom/controller/status"),
                        ("sensors.right", "/boom/ultrasonic/right/range")):
         assert topic in a.not_computed[key]
     assert any("topics missing from the bag" in n and "/boom/roll/estimate" in n for n in a.notes)

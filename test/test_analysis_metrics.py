@@ -14,7 +14,7 @@ from boom_slope.analysis.evaluate import Options, evaluate
 from boom_slope.analysis.report import analyze
 from boom_slope.analysis.rundata import load_run
 from boom_slope.analysis.synthetic import ALL_TOPICS, SyntheticRun, write_run
-from boom_slope.topics import SIM_STATE
+from boom_slope.topics import SIM_STATE, range_topic
 
 A = math.radians(8.0)  # roll-to-ground amplitude of the steady runs
 W, Y, H_TIP, H_SENSOR = 2.0, 1.8, 0.95, 0.90  # lab_cable: tips and sensors at ±W, ±Y; rest heights
@@ -101,6 +101,69 @@ def test_a_machine_bag_is_judged_on_its_own_measurements(machine_bag):
     assert "transmissibility" not in m and "roll_to_field" not in m
     assert m["actuator"]["source"].startswith("/boom/actuator/state")
     assert m["bag"]["missing_topics"] == []  # sim/state is not expected of a machine
+
+
+RANGES = (range_topic("left"), range_topic("right"))
+
+
+@pytest.fixture(scope="module")
+def ranges_bag(tmp_path_factory):
+    """The steady run with nothing but the two sensors' ranges (100 Hz each, the right 5 ms after)."""
+    spec = SyntheticRun(duration=42.0, slope_changes=(), roll_amplitude=A, roll_frequency=0.5, range_rate=100.0,
+                        topics=RANGES)
+    return write_run(tmp_path_factory.mktemp("ranges") / "bag", spec), spec
+
+
+def test_a_bag_of_ranges_only_gets_roll_and_tip_heights_from_the_preset(ranges_bag):
+    path, _ = ranges_bag
+    a = analyze(path, preset="lab_cable")
+    m = a.metrics
+    roll = m["roll_to_ground"]
+    # pairing each side's latest distance: the sides 5 ms apart attenuate a 0.5 Hz roll by cos(π f τ)
+    assert roll["rms"] == pytest.approx(A / math.sqrt(2), rel=2e-3)
+    assert roll["max"] == pytest.approx(A, rel=2e-3)
+    assert "paired as the estimator pairs them" in roll["source"] and "lab_cable" in roll["source"]
+    tip = m["tip_height"]  # over the ground line through the two sensors, as the estimator extrapolates
+    assert tip["at"] == "tip" and tip["target"] == pytest.approx(H_TIP, abs=1e-9)
+    assert tip["f10"] == pytest.approx(share_within(0.10, W), abs=0.006)
+    assert tip["f25"] == pytest.approx(share_within(0.25, W), abs=0.006)
+    assert tip["rmsd"] == pytest.approx(tip_rmsd(W), rel=2e-3)
+    assert tip["hockley"] == pytest.approx(hockley(W, H_TIP), abs=0.6)
+    assert "roll_to_field" in a.not_computed and "estimator" in a.not_computed
+
+
+def test_a_bag_of_ranges_only_without_a_preset_says_what_it_needs(ranges_bag):
+    a = analyze(ranges_bag[0])
+    assert "roll_to_ground" not in a.metrics and "tip_height" not in a.metrics
+    assert "--preset" in a.not_computed["roll_to_ground"]
+    assert any("give --preset for the sensors' positions" in n for n in a.notes)
+
+
+def test_a_sensor_silent_for_a_while_is_a_gap_in_the_ranges_roll(tmp_path):
+    """The right sensor silent from 10 to 14 s (two periods of the roll): the span is left out, not
+    filled with its last distance (which would hold the roll at its value at 10 s, sin(10π) = 0)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from boom_slope.analysis.synthetic import messages
+    from boom_slope.msgdefs import typestore
+
+    spec = SyntheticRun(duration=42.0, slope_changes=(), roll_amplitude=A, roll_frequency=0.5, range_rate=100.0,
+                        topics=RANGES)
+    store = typestore()
+    right = spec.topic(range_topic("right"))
+    with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {}
+        for recv, topic, msgtype, msg in messages(spec):
+            t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            if topic == right and 10.0 <= t < 14.0:
+                continue
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            writer.write(conns[topic], round(recv * 1e9), store.serialize_cdr(msg, msgtype))
+    m = analyze(tmp_path / "bag", preset="lab_cable").metrics
+    assert m["roll_to_ground"]["rms"] == pytest.approx(A / math.sqrt(2), rel=3e-3)
+    # the tip heights likewise: 36 of the 40 s judged
+    assert m["tip_height"]["rmsd"] == pytest.approx(tip_rmsd(W), rel=3e-3)
 
 
 def test_without_preset_or_target_the_sensor_heights_are_judged_against_their_median(machine_bag):
@@ -213,14 +276,23 @@ def test_actuator_modes_sensors_latency_and_events(default_bag):
     assert sensors["left"]["rate_hz"] == pytest.approx(spec.range_rate)
     coasting = (n_left // 10 + dropped_right) / (n_left + n_right)
     assert m["estimator"]["status_share"]["COASTING"] == pytest.approx(coasting)
-    # latency: range stamp -> command received, 10 ms, every 20th 30 ms
+    # latency from the stamps and ages: each step (on a left sample's time) has the right sample's
+    # estimate of half a range period before (it arrived estimate_delay after its stamp)
     lat = m["latency"]
-    assert lat["end_to_end"]["p50"] == pytest.approx(spec.latency, abs=1e-6)
-    assert lat["end_to_end"]["p99"] == pytest.approx(spec.slow_latency, abs=1e-6)
-    assert lat["end_to_end"]["count"] == n_left + n_right
-    assert lat["end_to_end"]["traced_to_a_range_sample"] == 1.0
-    assert lat["estimate"]["p50"] == pytest.approx(spec.estimate_delay, abs=1e-6)
-    assert lat["range_left"]["max"] == pytest.approx(spec.range_delay, abs=1e-6)
+    half = 0.5 / spec.range_rate
+    auto_steps = round((spec.duration - spec.off_until - (h1 - h0)) * spec.controller_rate)
+    for key in ("end_to_end", "first_command"):
+        assert lat[key]["p50"] == pytest.approx(half, abs=1e-9) and lat[key]["max"] == pytest.approx(half, abs=1e-9)
+        assert lat[key]["count"] == auto_steps
+    # the older side's sample: half a period old, one and a half after the other side's dropout
+    assert lat["range_to_estimate"]["p50"] == pytest.approx(half, abs=1e-9)
+    assert lat["range_to_estimate"]["max"] == pytest.approx(3 * half, abs=1e-9)
+    assert lat["range_to_estimate"]["count"] == n_left + n_right - 1  # the first has no right sample yet
+    assert lat["commands_traced_to_a_range_sample"] == 1.0
+    # the recorder's lag: the receive delays the synthetic recorder had
+    assert m["recorder_lag"]["estimate"]["p50"] == pytest.approx(spec.estimate_delay, abs=1e-6)
+    assert m["recorder_lag"]["range_left"]["max"] == pytest.approx(spec.range_delay, abs=1e-6)
+    assert m["recorder_lag"]["command"]["p99"] == pytest.approx(spec.slow_latency, abs=1e-6)
     loop = m["controller"]["loop_period"]
     assert loop["p50"] == pytest.approx(1 / spec.controller_rate) and loop["p99"] == pytest.approx(2 / spec.controller_rate)
     assert m["controller"]["sensitivity"] == {"first": 5.0, "last": 8.0, "min": 5.0, "max": 8.0}

@@ -57,7 +57,7 @@ def test_messages_serialized_by_rclpy(tmp_path):
         r.header.stamp = stamp(t)
         writer.write("/boom/ultrasonic/left/range", rec, serialize_message(r))
         e = BoomRoll(valid=True, roll_to_ground=roll, height_left=0.9, height_right=0.9, boom_roll=math.nan,
-                     field_slope=math.nan)
+                     field_slope=math.nan, age_left=0.0, age_right=0.005)
         e.header.stamp = stamp(t)
         writer.write("/boom/roll/estimate", rec + 2_000_000, serialize_message(e))
         c = ActuatorCommand(mode=ActuatorCommand.MODE_POSITION, position=0.1, max_velocity=1.0)
@@ -68,7 +68,7 @@ def test_messages_serialized_by_rclpy(tmp_path):
         writer.write("/boom/actuator/state", rec, serialize_message(j))
         cs = ControllerStatus(mode=3 if 200 <= k < 250 else 1, requested_mode=1,
                               reason="stale estimate" if 200 <= k < 250 else "", design="lead", sensitivity=5.0,
-                              loop_period=0.02, saturated_velocity=k < 100)
+                              loop_period=0.02, saturated_velocity=k < 100, estimate_age=0.010)
         cs.header.stamp = stamp(t)
         writer.write("/boom/controller/status", rec, serialize_message(cs))
         if k % 50 == 25:
@@ -91,8 +91,9 @@ def test_messages_serialized_by_rclpy(tmp_path):
     assert m["modes"]["seconds"]["HOLD"] == pytest.approx(1.0) and m["modes"]["not_as_requested"] == {
         "stale estimate": pytest.approx(1.0)}
     assert m["sensors"]["left"]["dropout_rate"] == pytest.approx(0.2)
-    assert m["latency"]["end_to_end"]["p50"] == pytest.approx(0.010, abs=1e-6)
-    assert m["latency"]["estimate"]["p99"] == pytest.approx(0.005, abs=1e-6)
+    assert m["latency"]["end_to_end"]["p50"] == pytest.approx(0.010, abs=1e-9)  # the controller's estimate_age
+    assert m["latency"]["range_to_estimate"]["p99"] == pytest.approx(0.005, abs=1e-9)  # age_right
+    assert m["recorder_lag"]["estimate"]["p99"] == pytest.approx(0.005, abs=1e-6)  # received 5 ms after the stamp
     assert m["parameter_changes"] == [{"time": pytest.approx(5.0), "node": "/boom/slope_controller",
                                        "name": "sensitivity", "value": 7.5, "kind": "changed"}]
     (episode,) = m["diagnostics"]["episodes"]

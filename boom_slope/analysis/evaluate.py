@@ -15,7 +15,15 @@ is None, and `metrics["not_computed"]` says why). Two kinds of window:
 
 A bag with the simulator's ground truth (sim/state) is judged on the truth; a bag from the machine
 on what the machine measured: roll to ground from the estimate, tip heights extrapolated from the
-two sensor heights (with the preset's geometry). What cannot be computed from a bag is said.
+two sensor heights (with the preset's geometry); a bag of ranges only on the two distances paired
+as the estimator pairs them, with the preset's geometry and its roll_estimator offsets. An invalid
+span (an invalid estimate, an unpaired range) is a gap, never the last value held over it.
+
+Latency (`latency`) is from the messages' own stamps and ages, on the nodes' clock: the older side's
+sample age in each estimate (age_left/age_right), the controller's estimate_age at each step in
+AUTO/MANUAL (range sample -> command), and at the first step on each estimate. How far behind the
+recorder received each topic is `recorder_lag`, the recorder's and not the loop's.
+What cannot be computed from a bag is said.
 """
 from __future__ import annotations
 
@@ -28,7 +36,7 @@ import numpy as np
 
 from boom_slope.analysis import metrics as mx
 from boom_slope.analysis.rundata import SIM_TIME_LIMIT, RunData, role_topic
-from boom_slope.control.runtime import MODE_AUTO
+from boom_slope.control.runtime import MODE_AUTO, MODE_MANUAL
 from boom_slope.control.runtime import MODE_NAMES as CONTROL_MODE_NAMES
 from boom_slope.estimation.roll import STATUS_NAMES
 
@@ -45,6 +53,8 @@ TRANSMISSIBILITY_FMAX = 5.0  # Hz: above this the boom's roll is the structure's
 DIAGNOSTIC_SILENCE = 3.5  # s without a status from a task (published at 1 Hz) before the end: it stopped
 MAX_LISTED = 200  # spans and episodes listed in the metrics; the rest counted
 CLOCK_LATENCY_MAX = 5.0  # s: a stamp-to-receive delay above this is a recorder on another clock
+RUNNING_MODES = (MODE_AUTO, MODE_MANUAL)  # the loop commands on the estimate
+STAMP_MATCH = 1e-4  # s: two stamps this close are the same sample's (float seconds of an epoch: ~0.2 µs apart)
 
 
 class AnalysisError(ValueError):
@@ -99,6 +109,7 @@ class Machine:
     frame_height: float
     natural_frequency_hz: float | None
     damping_ratio: float | None
+    source: Path | None = None  # the preset's parameter file (its roll_estimator entry: offsets, pairing)
 
     def theta_phi(self, frequency_hz) -> np.ndarray:
         """θ/φ: the frame rolling about its own reference point (the suspension's pivot)."""
@@ -114,13 +125,14 @@ class Machine:
 
 
 def load_machine(preset: str | Path) -> Machine:
-    from boom_slope.config import ConfigError
+    from boom_slope.config import ConfigError, preset_path
     from boom_slope.models import load_suspension
     from boom_slope.params import ParameterError
 
     try:
         s = load_suspension(preset)
         lm = s.linearize()
+        source = preset_path(preset)
     except (ConfigError, ParameterError) as exc:
         raise AnalysisError(f"preset '{preset}': {exc}") from exc
     pose = s.boom_pose(s.rest_theta, s.rest_u, 0.0, (0.0, s.params["frame_height"]))
@@ -134,7 +146,7 @@ def load_machine(preset: str | Path) -> Machine:
         num_phi=np.asarray(lm.num_phi, dtype=float), num_ay=float(lm.num_ay), den=np.asarray(lm.den, dtype=float),
         frame_height=float(s.params["frame_height"]),
         natural_frequency_hz=None if wn is None or not math.isfinite(wn) else wn / (2 * math.pi),
-        damping_ratio=lm.damping_ratio)
+        damping_ratio=lm.damping_ratio, source=source)
 
 
 @dataclass
@@ -150,6 +162,7 @@ class Analysis:
     slope_events: list[dict] = field(default_factory=list)
     frf: object = None  # identification.frf.FrequencyResponse
     tip_series: tuple | None = None  # (t, heights n×2, 'tip' or 'sensor') the height metrics judged
+    latency_series: dict = field(default_factory=dict)  # latency name -> the values its statistics are of (s)
     notes: list[str] = field(default_factory=list)
     not_computed: dict[str, str] = field(default_factory=dict)
 
@@ -214,6 +227,28 @@ def _smooth(t: np.ndarray, x: np.ndarray, span: float) -> np.ndarray:
     return np.convolve(padded, kernel, mode="valid")
 
 
+def pair_ranges(left: tuple[np.ndarray, np.ndarray], right: tuple[np.ndarray, np.ndarray], max_pair_age: float):
+    """Both sides' distances at every sample of either, as the estimator pairs them: each side's latest
+    distance (+Inf, no echo, and NaN are none; a −Inf, too close, is only a bound, left out too: there is
+    no outlier gate here to catch a bound far from the ground). `left`, `right`: (time, range) arrays.
+    Returns (t, range_left, range_right, paired): paired where both sides have a distance and the two
+    are no more than `max_pair_age` apart (else a gap)."""
+    t = np.union1d(left[0], right[0])
+    out = []
+    for ts, r in (left, right):
+        ok = np.isfinite(r)
+        ts, r = ts[ok], r[ok]
+        i = np.searchsorted(ts, t, side="right") - 1
+        have = i >= 0
+        k = np.clip(i, 0, None)
+        out.append((np.where(have, r[k] if r.size else math.nan, math.nan),
+                    np.where(have, ts[k] if ts.size else math.nan, math.nan)))
+    (rl, tl), (rr, tr) = out
+    with np.errstate(invalid="ignore"):
+        paired = np.isfinite(rl) & np.isfinite(rr) & (np.abs(tl - tr) <= max_pair_age)
+    return t, rl, rr, paired
+
+
 # ---- the evaluation --------------------------------------------------------------------------
 class _Evaluator:
     def __init__(self, run: RunData, options: Options, machine: Machine | None, label: str):
@@ -225,8 +260,10 @@ class _Evaluator:
         self.tip_series = None
         self.roll_series = None
         self.actuator_series = None
+        self.latency_series: dict[str, np.ndarray] = {}
         self.sim = run.series_by_role.get("sim_state") if run.has("sim_state") else None
         self.est = run.series_by_role.get("estimate") if run.has("estimate") else None
+        self.ranges = self._ranges() if self.sim is None and self.est is None else None
         first, last = run.span
         self.record = (first, last)
         if options.start is not None:
@@ -252,6 +289,41 @@ class _Evaluator:
 
     def topic(self, role: str) -> str:
         return role_topic(role, self.run.namespace)
+
+    def _ranges(self):
+        """A bag of ranges only: (t, height_left, height_right, paired, estimator config, source), the
+        heights the estimator would take (range + the preset's offset), or None with the reason said."""
+        needed = f"{self.topic('sim_state')} or {self.topic('estimate')}"
+        sides = [r for r in ("range_left", "range_right") if self.run.has(r)]
+        if len(sides) < 2:
+            if sides:
+                self.notes.append(f"roll and tip heights need both sensors' ranges (or {needed}); only "
+                                  f"{self.topic(sides[0])} is in the bag")
+            return None
+        if self.machine is None or self.machine.source is None:
+            self.notes.append(f"a bag of ranges only: give --preset for the sensors' positions (roll to ground "
+                              f"and tip heights from the ranges), or record {needed}")
+            return None
+        from boom_slope.config import ConfigError, node_parameters
+        from boom_slope.estimation.roll import RollEstimatorConfig
+
+        node = f"{self.run.namespace.rstrip('/')}/roll_estimator"
+        try:
+            config = RollEstimatorConfig.from_params(node_parameters(self.machine.source, node))
+        except (ConfigError, ValueError, TypeError) as exc:
+            self.notes.append(f"preset {self.machine.name}: its {node} parameters do not make an estimator ({exc}): "
+                              "no roll or tip heights from the ranges")
+            return None
+        series = [self.run.series(r) for r in sides]
+        t, rl, rr, paired = pair_ranges(*((s.time, s["range"]) for s in series), config.max_pair_age)
+        if not paired.any():
+            self.notes.append(f"the two sensors never gave distances within {config.max_pair_age:g} s of each other "
+                              "(max_pair_age): no roll or tip heights from the ranges")
+            return None
+        source = (f"{series[0].topic} and {series[1].topic} paired as the estimator pairs them (each side's latest "
+                  f"distance, at most max_pair_age = {config.max_pair_age:g} s apart, else a gap; no outlier gate) "
+                  f"with preset {self.machine.name}'s geometry")
+        return t, rl + config.offset_left, rr + config.offset_right, paired, config, source
 
     def skip(self, key: str, reason: str) -> None:
         self.not_computed[key] = reason
@@ -322,8 +394,17 @@ class _Evaluator:
             if not t.size:
                 self.skip("roll_to_ground", f"every sample of {self.est.topic} is invalid")
                 return
+        elif self.ranges is not None:
+            tr, hl, hr, paired, config, source = self.ranges
+            # a span without a pair is a gap, as an invalid estimate's (see above)
+            weights = mx.sample_weights(tr)[paired]
+            t = tr[paired]
+            rtg = np.arctan2(hl[paired] - hr[paired], config.y_left - config.y_right)
+            self.skip("roll_to_field", f"needs the field's slope: {self.topic('sim_state')} (simulation) is not "
+                                       "in the bag, and ranges alone see only the ground under the boom")
         else:
-            self.skip("roll_to_ground", f"needs {self.topic('sim_state')} or {self.topic('estimate')}")
+            self.skip("roll_to_ground", f"needs {self.topic('sim_state')} or {self.topic('estimate')} (or both "
+                                        "sensors' ranges and --preset)")
             self.skip("roll_to_field", f"needs {self.topic('sim_state')}")
             return
         if weights is None:
@@ -373,8 +454,17 @@ class _Evaluator:
         if self.sim is not None:
             h = np.column_stack([self.sim["tip_height_left"], self.sim["tip_height_right"]])
             return self.sim.time, h, f"true tip heights ({self.sim.topic})", "tip"
+        if self.est is None and self.ranges is not None:
+            tr, hl, hr, paired, config, source = self.ranges
+            from boom_slope.estimation.roll import tip_heights
+
+            left, right = tip_heights(config, hl, hr)  # the estimator's own extrapolation
+            # the full time axis, NaN where unpaired: a gap, not the last pair held over it
+            tips = np.where(paired[:, None], np.column_stack([left, right]), math.nan)
+            return tr, tips, "tip heights over the ground line through " + source, "tip"
         if self.est is None:
-            self.skip("tip_height", f"needs {self.topic('sim_state')} or {self.topic('estimate')}")
+            self.skip("tip_height", f"needs {self.topic('sim_state')} or {self.topic('estimate')} (or both sensors' "
+                                    "ranges and --preset)")
             return None
         e = self.est
         hl, hr = e["height_left"], e["height_right"]
@@ -382,7 +472,8 @@ class _Evaluator:
         if not ok.any():
             self.skip("tip_height", f"no valid heights in {e.topic}")
             return None
-        t, hl, hr = e.time[ok], hl[ok], hr[ok]
+        # the full time axis, NaN where invalid: an invalid span is a gap, not the last valid height held
+        t, hl, hr = e.time, np.where(ok, hl, math.nan), np.where(ok, hr, math.nan)
         if self.machine is None:
             self.notes.append("no preset: the boom height is judged at the two sensors, not at the tips")
             return t, np.column_stack([hl, hr]), f"sensor heights from {e.topic} (no preset: tips unknown)", "sensor"
@@ -405,6 +496,9 @@ class _Evaluator:
             self.skip("tip_height", "no sample in the metrics window")
             return
         t, h = t[m], h[m]
+        if not np.isfinite(h).any():
+            self.skip("tip_height", "no valid height in the metrics window")
+            return
         if self.o.target_height is not None:
             target, target_source = float(self.o.target_height), "given"
         elif self.machine is not None:
@@ -567,12 +661,94 @@ class _Evaluator:
             out["sensors"] = section
 
     def latency(self, out: dict) -> None:
+        """Range sample → estimate → command from the messages' own stamps and ages, on the nodes'
+        clock. The estimate carries its newest range sample's stamp and each side's age at it; the
+        controller's status, the age of the estimate it stepped on. The recorder's receive times
+        never enter (how far the recorder lagged is `recorder_lag`)."""
         section: dict = {}
-        hops = (("end_to_end", "command"), ("estimate", "estimate"), ("range_left", "range_left"),
-                ("range_right", "range_right"))
-        for key, role in hops:
+        older = None  # per estimate: the older side's sample age at the estimate's stamp
+        if self.est is not None:
+            e = self.est
+            ages = np.column_stack([e["age_left"], e["age_right"]])
+            ok = (e["valid"] > 0.5) & np.all(np.isfinite(ages), axis=1)
+            if ok.any():
+                older = np.where(ok, np.max(ages, axis=1), math.nan)
+                section["range_to_estimate"] = _stats(older[ok])
+                self.latency_series["range_to_estimate"] = older[ok]
+            else:
+                self.skip("latency.range_to_estimate", f"no valid estimate on {e.topic} with finite age_left/age_right")
+        else:
+            self.skip("latency.range_to_estimate", f"needs {self.topic('estimate')}")
+        if not self.run.has("status"):
+            self.skip("latency.end_to_end", f"needs {self.topic('status')}: a command carries its estimate's stamp, "
+                                            "not the time it was sent; the controller's status has the estimate's age "
+                                            "(estimate_age) at each step")
+        else:
+            s = self.run.series("status")
+            age_all = s["estimate_age"]
+            running = np.isin(s["mode"].astype(int), RUNNING_MODES) & np.isfinite(age_all)
+            if not running.any():
+                self.skip("latency.end_to_end", f"the loop never ran (AUTO or MANUAL in {s.topic}): no command "
+                                                "answered an estimate")
+            else:
+                age = age_all[running]
+                used = s.stamp[running] - age  # the stamp of the estimate each step used
+                # the first step on each estimate (steps in time order; a new stamp starts a new estimate)
+                first = np.concatenate([[True], np.abs(np.diff(used)) > STAMP_MATCH])
+                section["end_to_end"] = _stats(age)
+                section["first_command"] = _stats(age[first])
+                self.latency_series["end_to_end"] = age
+                self.latency_series["first_command"] = age[first]
+                if older is not None:
+                    order = np.argsort(self.est.stamp, kind="stable")
+                    stamps, older_sorted = self.est.stamp[order], older[order]
+                    i = np.clip(np.searchsorted(stamps, used), 1, max(stamps.size - 1, 1)) if stamps.size > 1 \
+                        else np.zeros(used.size, dtype=int)
+                    j = np.where(np.abs(stamps[i] - used) <= np.abs(stamps[i - 1] - used), i, i - 1)
+                    matched = np.abs(stamps[j] - used) <= STAMP_MATCH
+                    oldest = age + np.where(matched, older_sorted[j], math.nan)
+                    if np.isfinite(oldest).any():
+                        section["oldest_sample_to_command"] = _stats(oldest)
+                        section["oldest_sample_to_command"]["matched_share"] = float(np.mean(np.isfinite(oldest)))
+                    else:
+                        self.skip("latency.oldest_sample_to_command",
+                                  f"no step's estimate (status stamp − estimate_age) is among {self.est.topic}'s stamps")
+        if self.run.has("command") and any(self.run.has(r) for r in ("range_left", "range_right")):
+            ranges = np.sort(np.concatenate([self.run.series(r).stamp for r in ("range_left", "range_right")
+                                             if self.run.has(r)]))
+            command = self.run.series("command")
+            cmd = command.stamp
+            if command.placed_by_receive:
+                self.skip("latency.commands_traced_to_a_range_sample",
+                          f"{command.topic}'s stamps are unset or on another clock: not the range samples' stamps")
+            elif ranges.size > 1:
+                i = np.clip(np.searchsorted(ranges, cmd), 1, ranges.size - 1)
+                near = np.minimum(np.abs(ranges[i] - cmd), np.abs(ranges[i - 1] - cmd))
+            else:
+                near = np.abs(ranges[0] - cmd)
+            matched_share = None if command.placed_by_receive else float(np.mean(near <= STAMP_MATCH))
+            if matched_share is not None:
+                section["commands_traced_to_a_range_sample"] = matched_share
+            if matched_share is not None and matched_share < 0.9:
+                self.notes.append(f"only {100 * matched_share:.0f} % of the commands carry the stamp of a range sample: "
+                                  "they cannot be traced to the sample they answer")
+        if section:
+            section["clock"] = ("the nodes' own: range_to_estimate is the older side's sample age at the estimate's "
+                                "stamp (age_left/age_right; the newer sample's is 0), end_to_end the controller's "
+                                "estimate_age at each step in AUTO/MANUAL (from the newest range sample to the step's "
+                                "command), first_command the same at the first step on each estimate, "
+                                "oldest_sample_to_command the two added; with command_on_estimate the command left "
+                                "on the estimate's arrival, before the step reported it: these are upper bounds. "
+                                "Never the recorder's receive times")
+            out["latency"] = section
+        self.recorder_lag(out)
+
+    def recorder_lag(self, out: dict) -> None:
+        """How far behind the stamps the recorder received each topic: the recorder's lag (its
+        backlog on a busy machine), not the loop's latency."""
+        section: dict = {}
+        for role in ("range_left", "range_right", "estimate", "command", "status", "sim_state"):
             if not self.run.has(role):
-                self.skip(f"latency.{key}", f"needs {self.topic(role)}")
                 continue
             s = self.run.series(role)
             delay = s.receive - s.stamp
@@ -584,25 +760,13 @@ class _Evaluator:
                           if sim_stamps and not sim_receive else
                           "both are on simulated time: the recorder fell that far behind, or the stamps are not "
                           "the nodes' own" if sim_stamps else "record on the machine's clock")
-                self.skip(f"latency.{key}", f"{s.topic}: its stamps and the recorder's receive times are on different "
-                                            f"clocks (median receive − stamp {med:.6g} s); {advice}")
+                self.skip(f"recorder_lag.{role}", f"{s.topic}: its stamps and the recorder's receive times are on "
+                                                  f"different clocks (median receive − stamp {med:.6g} s); {advice}")
                 continue
-            section[key] = _stats(delay)
-        if "end_to_end" in section:
-            stamps = [self.run.series(r).stamp for r in ("range_left", "range_right") if self.run.has(r)]
-            if stamps:
-                ranges = np.sort(np.concatenate(stamps))
-                cmd = self.run.series("command").stamp
-                i = np.clip(np.searchsorted(ranges, cmd), 1, ranges.size - 1)
-                near = np.minimum(np.abs(ranges[i] - cmd), np.abs(ranges[i - 1] - cmd))
-                matched = float(np.mean(near < 1e-6))
-                section["end_to_end"]["traced_to_a_range_sample"] = matched
-                if matched < 0.9:
-                    self.notes.append(f"only {100 * matched:.0f} % of the commands carry the stamp of a range sample: "
-                                      "the end-to-end latency starts from whatever they are stamped with")
-            section["clock"] = "the recorder's receive time minus the range sample's stamp carried by each message"
+            section[role] = _stats(delay)
         if section:
-            out["latency"] = section
+            section["clock"] = "the recorder's receive time minus each message's stamp: the recorder's lag, not the loop's"
+            out["recorder_lag"] = section
 
     def controller(self, out: dict) -> None:
         if not self.run.has("status"):
@@ -845,7 +1009,8 @@ def evaluate(run: RunData, options: Options | None = None, label: str | None = N
     out["notes"] = ev.notes
     out["not_computed"] = ev.not_computed
     return Analysis(label=ev.label, run=run, options=options, machine=machine, window=ev.window,
-                    metrics=clean(out), slope_events=ev.slope_events, frf=ev.frf, tip_series=ev.tip_series, notes=ev.notes,
+                    metrics=clean(out), slope_events=ev.slope_events, frf=ev.frf, tip_series=ev.tip_series,
+                    latency_series=ev.latency_series, notes=ev.notes,
                     not_computed=ev.not_computed)
 
 

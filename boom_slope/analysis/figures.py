@@ -6,7 +6,8 @@
   suspension's θ/φ of the preset;
 * `tip_height`: the tips' heights against the target, and the share of time within any error;
 * `settling`: the roll to the field after each slope change (the paper's Fig. 11 view);
-* `timing`: latency from a range sample to each message it caused, and the controller's loop period.
+* `timing`: latency from a range sample to the estimate and the command it caused (the messages' own
+  stamps and ages), and the controller's loop period.
 
 Each function draws to `path` and returns it, or returns None when the runs hold nothing to draw.
 """
@@ -359,33 +360,33 @@ def settling(path: str | Path, analyses: list[Analysis]) -> Path | None:
 
 
 def timing(path: str | Path, analyses: list[Analysis]) -> Path | None:
-    have_lat = [a for a in analyses if "end_to_end" in a.metrics.get("latency", {})]
+    have_lat = [a for a in analyses if a.latency_series]
     have_loop = [a for a in analyses if a.run.has("status")]
     if not have_lat and not have_loop:
         return None
     plt = _plt()
     many = len(analyses) > 1
     fig, (ax_l, ax_p) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
-    hops = (("range_left", "range (left) received"), ("estimate", "estimate received"),
-            ("command", "command received (end to end)"))
+    # the messages' own stamps and ages (evaluate's latency section), never the recorder's receive times
+    hops = (("range_to_estimate", "older range sample's age in the estimate"),
+            ("first_command", "range sample → first command on its estimate"),
+            ("end_to_end", "estimate age at each step (controller)"))
     delays = {}
     for n, a in enumerate(analyses):
-        lat = a.metrics.get("latency", {})
-        for role, _ in hops:
-            if ("end_to_end" if role == "command" else role) in lat:
-                s = a.run.series(role)
-                d = (s.receive - s.stamp) * 1000
-                delays[n, role] = d[np.isfinite(d)]
+        for key, _ in hops:
+            d = np.asarray(a.latency_series.get(key, []), dtype=float) * 1000
+            if d.size and np.isfinite(d).any():
+                delays[n, key] = d[np.isfinite(d)]
     top = max((float(np.percentile(d, 99.9)) for d in delays.values() if d.size), default=1.0)
     bins = np.linspace(0.0, max(top * 1.25, 1e-3), 90)  # one set of bins: hops comparable at a glance
     for n, a in enumerate(analyses):
         lat = a.metrics.get("latency", {})
-        for j, (role, name) in enumerate(hops):
-            if (n, role) not in delays:
+        for j, (key, name) in enumerate(hops):
+            if (n, key) not in delays:
                 continue
             colour = RUN_COLOURS[n] if many else ("0.5", "tab:green", "tab:blue")[j]
-            ax_l.hist(delays[n, role], bins=bins, histtype="step", color=colour,
-                      lw=1.3 if role == "command" else 0.9, ls="-" if role == "command" else ":",
+            ax_l.hist(delays[n, key], bins=bins, histtype="step", color=colour,
+                      lw=1.3 if key == "end_to_end" else 0.9, ls="-" if key == "end_to_end" else ":",
                       label=f"{name}{_label(a, many)}")
         if "end_to_end" in lat:
             e2e = lat["end_to_end"]
@@ -399,7 +400,7 @@ def timing(path: str | Path, analyses: list[Analysis]) -> Path | None:
             p = p[np.isfinite(p) & (p > 0)]
             if p.size:
                 ax_p.hist(p, bins=80, histtype="step", color=RUN_COLOURS[n], lw=1.2, label=f"loop period{_label(a, many)}")
-    ax_l.set_xlabel("from the range sample's stamp [ms]")
+    ax_l.set_xlabel("from the range sample's stamp, on the nodes' clock [ms]")
     ax_l.set_ylabel("messages")
     ax_l.set_yscale("log")
     ax_l.set_title("latency from a range sample to what it caused", fontsize=10)
@@ -407,7 +408,7 @@ def timing(path: str | Path, analyses: list[Analysis]) -> Path | None:
     if ax_l.get_legend_handles_labels()[0]:
         ax_l.legend(loc="upper right", fontsize=8, bbox_to_anchor=(1.0, 0.85))
     else:
-        ax_l.text(0.5, 0.5, "no latency: stamps and receive times on different clocks",
+        ax_l.text(0.5, 0.5, "no latency: needs the estimate's ages or the controller's status",
                   transform=ax_l.transAxes, ha="center", fontsize=9, color="0.4")
     ax_p.set_xlabel("controller loop period [ms]")
     ax_p.set_ylabel("steps")

@@ -94,8 +94,11 @@ ROWS = (
     Row("controller.loop_period.p99", "Controller loop period, p99", "ms", 1000.0, "lower"),
     Row("sensors.left.dropout_rate", "Left sensor: samples without a distance", "%", 100.0, "lower"),
     Row("sensors.right.dropout_rate", "Right sensor: samples without a distance", "%", 100.0, "lower"),
+    # from the messages' own stamps and ages (the controller's estimate_age at each step), never receive times
     Row("latency.end_to_end.p50", "Latency range sample → command, p50", "ms", 1000.0, "lower"),
     Row("latency.end_to_end.p99", "Latency range sample → command, p99", "ms", 1000.0, "lower"),
+    Row("latency.first_command.p50", "Latency range sample → first command on it, p50", "ms", 1000.0, "lower"),
+    Row("latency.range_to_estimate.p99", "Older range sample's age in the estimate, p99", "ms", 1000.0, "lower"),
     Row("transmissibility.peak_gain", "Transmissibility frame → boom roll, peak", "", 1.0, "lower"),
     Row("transmissibility.peak_frequency_hz", "Transmissibility peak at", "Hz", 1.0, None),
     Row("transmissibility.above_resonance_vs_model_db", "Transmissibility above 2 f_n against the passive model",

@@ -64,7 +64,7 @@ SIM_FIELDS = ("distance", "speed", "field_slope", "frame_roll", "frame_roll_rate
               "roll_to_field", "roll_to_ground", "actuator_position", "actuator_velocity", "actuator_power",
               "height_left", "height_right", "tip_height_left", "tip_height_right")
 ESTIMATE_FIELDS = ("valid", "status", "roll_to_ground", "roll_to_ground_rate", "height_left", "height_right",
-                   "height_mean", "imu_fused", "boom_roll", "field_slope")
+                   "height_mean", "imu_fused", "boom_roll", "field_slope", "age_left", "age_right")
 RANGE_FIELDS = ("range", "min_range", "max_range")
 COMMAND_FIELDS = ("mode", "position", "velocity", "max_velocity")
 STATUS_FIELDS = ("mode", "requested_mode", "setpoint", "roll_to_ground", "error", "command_position",

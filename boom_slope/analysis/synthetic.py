@@ -19,13 +19,15 @@ The signals (time t in seconds from the first sample, all angles in rad):
   `power_amplitude` · sin(2π `actuator_frequency` t);
 * ranges at `range_rate` per side (the right one half a period later), every `left_dropout_every`-th
   left sample +Inf (no echo), every `right_dropout_every`-th right one NaN and −Inf by turns;
-* the estimate at every range sample, stamped with it (with `imu_fused`, also the boom's roll and
-  the field's slope, plus `imu_noise`); the command answering each estimate,
+* the estimate at every range sample, stamped with it, each side's age the time since that side's
+  last distance (with `imu_fused`, also the boom's roll and the field's slope, plus `imu_noise`);
+  the command answering each estimate,
   stamped with the estimate's stamp and received `latency` later (`slow_latency` for every
   `slow_every`-th one);
 * controller status at `controller_rate`: OFF before `off_until`, HOLD in `hold` (reason given),
   else AUTO; velocity saturated in `saturated`; loop period 1/rate, every `slow_loop_every`-th
-  twice that; sensitivity changed by a parameter event at `parameter_change` time;
+  twice that; estimate age: the step's time less the stamp of the newest estimate stamped
+  `estimate_delay` or more before it; sensitivity changed by a parameter event at `parameter_change` time;
 * diagnostics at 1 Hz, WARN from the roll estimator in `diagnostic_warn`, none from it after
   `estimator_silent_after` (a node that died).
 
@@ -299,6 +301,13 @@ def messages(spec: SyntheticRun) -> list[tuple[float, str, str, object]]:
                 max_range=5.0, range=value, variance=0.0))
             samples.append((t, side, value))
     samples.sort()
+    # each side's latest distance at or before each estimate: the age the estimate reports for it
+    finite = {side: np.array([t for t, sd, v in samples if sd == side and math.isfinite(v)]) for side in ("left", "right")}
+
+    def side_age(side: str, t: float) -> float:
+        got = finite[side][finite[side] <= t + 1e-12]
+        return float(t - got[-1]) if got.size else math.nan
+
     imu_rng = np.random.default_rng(spec.seed + 1)
     for k, (t, _, value) in enumerate(samples):
         dropped = not math.isfinite(value)
@@ -308,7 +317,8 @@ def messages(spec: SyntheticRun) -> list[tuple[float, str, str, object]]:
         add(ROLL_ESTIMATE, off + t + spec.estimate_delay, T[TYPES[ROLL_ESTIMATE]](
             header=b.header(off + t, "boom_link"), valid=True, status=1 if dropped else 0, roll_to_ground=roll,
             roll_to_ground_rate=0.0, height_left=hl, height_right=hr, height_difference=hl - hr,
-            height_mean=0.5 * (hl + hr), height_rate=0.0, age_left=0.0, age_right=0.0, rejected_left=0,
+            height_mean=0.5 * (hl + hr), height_rate=0.0, age_left=side_age("left", t),
+            age_right=side_age("right", t), rejected_left=0,
             rejected_right=0, imu_fused=spec.imu_fused,
             boom_roll=float(spec.field_slope(t) + spec.roll_to_field_settling(t)) if spec.imu_fused else math.nan,
             field_slope=float(spec.field_slope(t) + spec.imu_noise * imu_rng.standard_normal())
@@ -333,6 +343,8 @@ def messages(spec: SyntheticRun) -> list[tuple[float, str, str, object]]:
 
     # controller status
     tc = _times(spec.duration, spec.controller_rate)
+    # the estimate each step has: the newest one that had reached the controller (`estimate_delay`)
+    estimate_stamps = np.array([t for t, _, _ in samples])
     h0, h1 = spec.hold
     s0, s1 = spec.saturated
     for k, t in enumerate(tc):
@@ -345,11 +357,13 @@ def messages(spec: SyntheticRun) -> list[tuple[float, str, str, object]]:
         sens = spec.sensitivity[0] if t < spec.parameter_change else spec.sensitivity[1]
         roll = float(truth_roll(t))
         target, _ = spec.actuator(t + 0.1)
+        arrived = estimate_stamps[estimate_stamps + spec.estimate_delay <= t + 1e-12]
+        age = float(t - arrived[-1]) if arrived.size else math.nan
         add(CONTROLLER_STATUS, off + t + spec.state_delay, T[TYPES[CONTROLLER_STATUS]](
             header=b.header(off + t, ""), mode=mode, requested_mode=requested, reason=reason, design="synthetic",
             setpoint=0.0, roll_to_ground=roll, error=-roll, command_position=float(target), command_velocity=0.0,
             actuator_position=float(spec.actuator(t)[0]), saturated_position=False,
-            saturated_velocity=bool(s0 <= t < s1), sensitivity=sens, loop_period=loop, estimate_age=0.01,
+            saturated_velocity=bool(s0 <= t < s1), sensitivity=sens, loop_period=loop, estimate_age=age,
             tip_guard=0, tip_guard_reason="", min_tip_height=0.2, tip_height_left=math.nan,
             tip_height_right=math.nan, tip_predicted_left=math.nan, tip_predicted_right=math.nan))
 

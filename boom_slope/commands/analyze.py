@@ -1,12 +1,15 @@
 """Analyse a run from its rosbag2 bag (MCAP or sqlite3; from `boom-slope record`, `boom-slope sim` or
 `ros2 bag record`): roll to ground, boom-tip height error (RMSD, time within 10 and 25 cm, Hockley
 index), settling after slope changes, actuator travel, power and saturation, time per controller
-mode, sensor dropouts, end-to-end latency, loop timing, transmissibility, parameter changes and
-diagnostics. Prints a summary (or JSON), and with --report writes an HTML report with figures.
+mode, sensor dropouts, latency range sample -> estimate -> command (from the messages' own stamps
+and ages, never the recorder's receive times; the recorder's lag apart), loop timing,
+transmissibility, parameter changes and diagnostics. Prints a summary (or JSON), and with --report
+writes an HTML report with figures.
 
 A bag from the simulator is judged on its ground truth (sim/state); a bag from the machine on what
-it measured. A bag whose recorder was killed is read up to its last flush. Bags on another
-namespace: --namespace.
+it measured; a bag of ranges only (with --preset) on the two sensors' distances paired as the
+estimator pairs them. A bag whose recorder was killed is read up to its last flush. Bags on
+another namespace: --namespace.
 
 examples:
   boom-slope analyze runs/demo/bag
