@@ -341,6 +341,23 @@ def test_transmissibility_against_the_passive_model(tmp_path):
     assert tr["model_natural_frequency_hz"] == pytest.approx(fn)
     assert tr["peak_frequency_hz"] == pytest.approx(fn, abs=2 * tr["resolution_hz"])
     assert tr["segment"] == pytest.approx(100.0, rel=1e-3)
+    support = tr["support"]  # noise across the band, 6 segments (5.7 averages), coherent
+    assert support["averages"] == pytest.approx(5.73, abs=0.01)
+    assert support["excited_share"] == 1.0 and support["coherent_share"] > 0.9
+
+
+@pytest.mark.parametrize("duration, segment, why", [
+    (60.0, None, "a ramp or a step, not an excitation across the band"),
+    (12.0, 5.0, "Welch averages"),
+])
+def test_a_single_frame_ramp_does_not_support_a_transmissibility(tmp_path, duration, segment, why):
+    """One 1 s ramp of the frame (a slope change), the boom following the field: no curve, and why."""
+    spec = SyntheticRun(duration=duration, slope_changes=((duration / 2, duration / 2 + 1.0, math.radians(5.0)),),
+                        topics=(SIM_STATE,))
+    a = analyze(write_run(tmp_path / "bag", spec), preset="lab_cable", segment=segment)
+    reason = a.not_computed["transmissibility"]
+    assert reason.startswith("not supported by the frame's excitation") and why in reason
+    assert "transmissibility" not in a.metrics and a.frf is None
 
 
 def test_transmissibility_needs_the_frame_to_roll(steady_bag):

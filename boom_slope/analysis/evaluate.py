@@ -50,6 +50,14 @@ SETTLE_HOLD = 1.0  # s the roll must stay in the band before the next slope chan
 MIN_SLOPE_STEP = math.radians(1.0)
 IMU_SLOPE_RATE = math.radians(0.1)  # rad/s: a measured slope that moves slower than this is holding
 TRANSMISSIBILITY_FMAX = 5.0  # Hz: above this the boom's roll is the structure's, not the suspension's
+# When a transmissibility is supported by the frame's excitation (else it is "not supported: why"):
+# unrelated signals reach coherence c on a line with probability (1 − c)^(n − 1) for n averages (one
+# average gives exactly 1, whatever the signals): 6 % at c = 0.6 with 4
+TRANSMISSIBILITY_MIN_AVERAGES = 4.0  # Welch's equivalent averages (Hann, 50 % overlap: 5 segments give 4.8)
+TRANSMISSIBILITY_COHERENCE = 0.6  # a line is coherent from this on
+TRANSMISSIBILITY_COHERENT_SHARE = 0.5  # of the band's lines coherent, at least
+TRANSMISSIBILITY_EXCITED_DB = 30.0  # a line is excited when the frame roll's spectrum is within this of its peak
+TRANSMISSIBILITY_EXCITED_SHARE = 0.5  # of the band's lines excited, at least (a ramp's spectrum falls off fast)
 DIAGNOSTIC_SILENCE = 3.5  # s without a status from a task (published at 1 Hz) before the end: it stopped
 MAX_LISTED = 200  # spans and episodes listed in the metrics; the rest counted
 CLOCK_LATENCY_MAX = 5.0  # s: a stamp-to-receive delay above this is a recorder on another clock
@@ -788,6 +796,8 @@ class _Evaluator:
                              "estimate_age": _stats(s["estimate_age"])}
 
     def transmissibility(self, out: dict) -> None:
+        from scipy import signal
+
         from boom_slope.identification import IdentificationError
         from boom_slope.identification.frf import welch_frf
         from boom_slope.identification.signals import common_grid, resample
@@ -803,7 +813,8 @@ class _Evaluator:
             self.skip("transmissibility", "the frame did not roll in the metrics window: nothing to transmit")
             return
         span = float(t[-1] - t[0])
-        segment = self.o.segment or float(np.clip(span / 4.0, 10.0, 120.0))
+        # by default segments long enough for 0.1 Hz lines, yet at least 5 of them (4.8 averages)
+        segment = self.o.segment or min(float(np.clip(span / 4.0, 10.0, 120.0)), span / 3.2)
         segment = min(segment, span / 2.0)
         try:
             grid = common_grid([("frame_roll", t), ("boom_roll", t)])
@@ -811,25 +822,52 @@ class _Evaluator:
             y = resample("boom_roll", t, theta, grid)
             nseg = round(float(segment * grid.sample_rate))
             fmax = min(TRANSMISSIBILITY_FMAX, 0.45 * grid.sample_rate)
+            band = (0.99 / segment, fmax)
             frf = welch_frf(u.values, y.values, grid.sample_rate, nseg, estimator="H1",
-                            frequency_range=(0.99 / segment, fmax), input_name="frame roll",
-                            output_name="boom roll")
+                            frequency_range=band, input_name="frame roll", output_name="boom roll")
         except IdentificationError as exc:
             self.skip("transmissibility", str(exc))
             return
-        self.frf = frf
         g = np.abs(frf.response)
-        coherent = frf.coherence >= 0.6
+        coherent = frf.coherence >= TRANSMISSIBILITY_COHERENCE
+        # the frame roll's own spectrum on the same lines (Welch's, as welch_frf takes it)
+        f_all, puu = signal.welch(u.values, fs=grid.sample_rate, window="hann", nperseg=nseg,
+                                  noverlap=round(0.5 * nseg), detrend="constant")
+        puu = np.interp(frf.frequency_hz, f_all, puu)
+        excited = puu >= puu.max() * 10 ** (-TRANSMISSIBILITY_EXCITED_DB / 10)
+        support = {"averages": float(frf.averages), "excited_share": float(np.mean(excited)),
+                   "coherent_share": float(np.mean(coherent)), "band_hz": [float(frf.frequency_hz[0]),
+                                                                            float(frf.frequency_hz[-1])]}
+        why = []
+        if frf.averages < TRANSMISSIBILITY_MIN_AVERAGES:
+            why.append(f"only {frf.averages:.2g} Welch averages ({nseg / grid.sample_rate:.3g} s segments in "
+                       f"{span:.3g} s), fewer than {TRANSMISSIBILITY_MIN_AVERAGES:g}: with few averages the coherence "
+                       "is near 1 whatever the signals; record longer or give a shorter --segment")
+        if support["excited_share"] < TRANSMISSIBILITY_EXCITED_SHARE:
+            why.append(f"the frame roll's spectrum is within {TRANSMISSIBILITY_EXCITED_DB:g} dB of its peak on only "
+                       f"{100 * support['excited_share']:.0f} % of the lines of {band[0]:.3g}..{fmax:.3g} Hz: a ramp "
+                       "or a step, not an excitation across the band (drive over rough ground, or roll the frame "
+                       "with noise or a multisine)")
+        if support["coherent_share"] < TRANSMISSIBILITY_COHERENT_SHARE:
+            why.append(f"the coherence is ≥ {TRANSMISSIBILITY_COHERENCE:g} on only "
+                       f"{100 * support['coherent_share']:.0f} % of the band's lines (median "
+                       f"{float(np.median(frf.coherence)):.2g}): the boom's roll is not the frame's through the "
+                       "suspension there")
+        if why:
+            self.skip("transmissibility", "not supported by the frame's excitation: " + "; ".join(why))
+            return
+        self.frf = frf
+        coherent &= excited
         section = {"estimator": "Welch H1, Hann, 50 % overlap", "segment": nseg / grid.sample_rate,
                    "resolution_hz": frf.resolution_hz, "lines": frf.lines,
                    "coherence_median": float(np.median(frf.coherence)),
-                   "coherent_share": float(np.mean(coherent)),
+                   "coherent_share": float(np.mean(coherent)), "support": support,
                    "warnings": list(frf.warnings)}
         if coherent.any():
             k = int(np.argmax(np.where(coherent, g, -np.inf)))
             section.update(peak_gain=float(g[k]), peak_frequency_hz=float(frf.frequency_hz[k]))
         else:
-            self.skip("transmissibility.peak_gain", "no line with coherence ≥ 0.6")
+            self.skip("transmissibility.peak_gain", f"no excited line with coherence ≥ {TRANSMISSIBILITY_COHERENCE:g}")
         mc = self.machine
         if mc is not None:
             dense = np.geomspace(frf.frequency_hz[0], frf.frequency_hz[-1], 2000)
