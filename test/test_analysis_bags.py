@@ -285,3 +285,36 @@ def test_an_invalid_estimate_span_is_a_gap_in_the_metrics(tmp_path):
     assert a.metrics["roll_to_ground"]["rms"] == pytest.approx(expected, rel=1e-9)
     assert abs(old - expected) > 1e-3 * expected  # the check can tell the two apart
     assert "estimate" in a.metrics["roll_to_ground"]["source"]
+
+
+def test_repeated_times_compare_without_a_warning(tmp_path):
+    """Every message recorded twice (the same stamp, 1 ns apart on receipt) against the run once:
+    `--compare` and its report run without a RuntimeWarning, the rates are the messages' own."""
+    import warnings
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from boom_slope.analysis.report import analyze_bag
+    from boom_slope.analysis.synthetic import messages
+    from boom_slope.msgdefs import typestore
+
+    spec = SHORT.with_(frame_roll_std=math.radians(0.3), imu_fused=True)
+    store = typestore()
+    with Writer(tmp_path / "twice", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {}
+        for recv, topic, msgtype, msg in messages(spec):
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            for k in range(2):
+                writer.write(conns[topic], round(recv * 1e9) + k, store.serialize_cdr(msg, msgtype))
+    write_run(tmp_path / "once", spec)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = analyze_bag(tmp_path / "twice", compare=tmp_path / "once", report_dir=tmp_path / "report")
+    twice, once = result["runs"]
+    left = spec.topic(range_topic("left"))
+    assert twice["bag"]["topics"][left]["rate_hz"] == pytest.approx(spec.range_rate)
+    assert twice["bag"]["topics"][left]["repeated_times"] == once["bag"]["topics"][left]["count"]
+    assert twice["sensors"]["left"]["rate_hz"] == pytest.approx(spec.range_rate)
+    assert once["bag"]["topics"][left]["repeated_times"] == 0
+    assert (tmp_path / "report" / "index.html").is_file()

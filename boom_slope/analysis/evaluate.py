@@ -208,6 +208,14 @@ def _stats(values) -> dict:
     return {"count": int(v.size), "p50": p["p50"], "p99": p["p99"], "max": float(v.max()), "mean": float(v.mean())}
 
 
+def _rate(t: np.ndarray) -> float | None:
+    """Messages per second: 1 / the median step between distinct times (a repeated stamp, as a
+    recorder that got a message twice or a clock that stood still gives, is no step of zero)."""
+    dt = np.diff(np.asarray(t, dtype=float))
+    dt = dt[dt > 0]
+    return _f(1.0 / np.median(dt)) if dt.size else None
+
+
 def _weighted_rms(weights: np.ndarray, values: np.ndarray) -> float:
     return math.sqrt(float(np.sum(weights * values * values) / np.sum(weights))) if values.size else math.nan
 
@@ -224,9 +232,11 @@ def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
 
 def _smooth(t: np.ndarray, x: np.ndarray, span: float) -> np.ndarray:
     """Centred moving average over `span` seconds (for a measured, noisy slope)."""
-    if t.size < 3:
+    steps = np.diff(t)
+    steps = steps[steps > 0]  # a repeated time is no step
+    if t.size < 3 or not steps.size:
         return x
-    dt = float(np.median(np.diff(t)))
+    dt = float(np.median(steps))
     n = max(1, round(span / dt))  # dt is a Python float: round gives an int
     if n < 2:
         return x
@@ -356,7 +366,7 @@ class _Evaluator:
             gap_i = int(np.argmax(dt)) if dt.size else 0
             topics[series.topic] = {
                 "role": role, "type": series.msgtype, "count": len(series),
-                "rate_hz": _f(1.0 / np.median(dt)) if dt.size and np.median(dt) > 0 else None,
+                "rate_hz": _rate(t), "repeated_times": int(np.count_nonzero(dt == 0)),
                 "first": _f(t[0]), "last": _f(t[-1]),
                 "longest_gap": _f(dt[gap_i]) if dt.size else None,
                 "longest_gap_at": _f(t[gap_i]) if dt.size else None,
@@ -658,8 +668,7 @@ class _Evaluator:
             x = r["range"]
             finite = np.isfinite(x)
             outside = finite & ((x < r["min_range"]) | (x > r["max_range"]))
-            dt = np.diff(r.time)
-            section[side] = {"count": len(r), "rate_hz": _f(1.0 / np.median(dt)) if dt.size else None,
+            section[side] = {"count": len(r), "rate_hz": _rate(r.time),
                              "dropout_rate": mx.dropout_rate(x),
                              "no_echo": float(np.mean(np.isposinf(x))), "too_close": float(np.mean(np.isneginf(x))),
                              "invalid": float(np.mean(np.isnan(x))), "outside_limits": float(np.mean(outside))}
@@ -809,6 +818,8 @@ class _Evaluator:
         t = self.sim.time
         m = self.in_window(t)
         t, phi, theta = t[m], self.sim["frame_roll"][m], self.sim["boom_roll"][m]
+        last = np.append(np.diff(t) > 0, True)  # a repeated time: its last message (the grid needs steps)
+        t, phi, theta = t[last], phi[last], theta[last]
         if t.size < 64 or np.ptp(phi) == 0:
             self.skip("transmissibility", "the frame did not roll in the metrics window: nothing to transmit")
             return
