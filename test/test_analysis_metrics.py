@@ -318,7 +318,7 @@ def test_transmissibility_against_the_passive_model(tmp_path):
     scipy's lsim): the Welch estimate must find that model wherever the coherence is high."""
     import control
 
-    from boom_slope.analysis.evaluate import load_machine
+    from boom_slope.analysis.evaluate import load_preset, natural_frequency_hz, theta_phi, transmissibility
     from boom_slope.models import load_suspension
 
     susp = load_suspension("lab_cable")
@@ -329,11 +329,13 @@ def test_transmissibility_against_the_passive_model(tmp_path):
                         transmissibility=tf, topics=(SIM_STATE,), seed=3)
     a = analyze(write_run(tmp_path / "bag", spec), preset="lab_cable", segment=100.0)
     tr = a.metrics["transmissibility"]
-    frf, machine = a.frf, load_machine("lab_cable")
-    model = machine.transmissibility(frf.frequency_hz)
-    above = frf.frequency_hz > 2 * machine.natural_frequency_hz
-    assert np.all(np.abs(model[above]) > 3 * np.abs(machine.theta_phi(frf.frequency_hz[above])))  # not θ/φ alone
-    fn = machine.natural_frequency_hz
+    frf, machine = a.frf, load_preset("lab_cable")
+    assert a.machine.name == "lab_cable" and type(a.machine) is type(machine)  # the simulator's Machine
+    model = transmissibility(machine, frf.frequency_hz)
+    fn = natural_frequency_hz(machine)
+    assert fn == pytest.approx(lm.natural_frequency / (2 * math.pi))
+    above = frf.frequency_hz > 2 * fn
+    assert np.all(np.abs(model[above]) > 3 * np.abs(theta_phi(machine, frf.frequency_hz[above])))  # not θ/φ alone
     away = (frf.coherence > 0.9) & ((frf.frequency_hz < 0.6 * fn) | (frf.frequency_hz > 2.0 * fn))
     assert away.sum() > 50
     np.testing.assert_allclose(np.abs(frf.response[away]), np.abs(model[away]), rtol=0.1)

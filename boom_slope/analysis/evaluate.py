@@ -31,6 +31,7 @@ import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -39,6 +40,9 @@ from boom_slope.analysis.rundata import SIM_TIME_LIMIT, RunData, role_topic
 from boom_slope.control.runtime import MODE_AUTO, MODE_MANUAL
 from boom_slope.control.runtime import MODE_NAMES as CONTROL_MODE_NAMES
 from boom_slope.estimation.roll import STATUS_NAMES
+
+if TYPE_CHECKING:  # the machine is the simulator's; sim is imported only when a preset is loaded
+    from boom_slope.sim.compose import Machine
 
 DEG = 180.0 / math.pi
 # the cores' own tables (ControllerStatus.mode, BoomRoll.status), not numbers copied here
@@ -99,62 +103,50 @@ class Options:
             raise AnalysisError(f"start ({self.start:g} s) must come before end ({self.end:g} s)")
 
 
-@dataclass
-class Machine:
-    """What the analysis needs of a preset."""
-
-    name: str
-    actuator_unit: str
-    actuator_range: tuple[float, float]
-    sensor_y: tuple[float, float]
-    mount_z: float
-    half_width: float
-    rest_tip_height: float
-    rest_sensor_height: float
-    num_phi: np.ndarray
-    num_ay: float
-    den: np.ndarray
-    frame_height: float
-    natural_frequency_hz: float | None
-    damping_ratio: float | None
-    source: Path | None = None  # the preset's parameter file (its roll_estimator entry: offsets, pairing)
-
-    def theta_phi(self, frequency_hz) -> np.ndarray:
-        """θ/φ: the frame rolling about its own reference point (the suspension's pivot)."""
-        s = 2j * np.pi * np.asarray(frequency_hz, dtype=float)
-        return np.polyval(self.num_phi, s) / np.polyval(self.den, s)
-
-    def transmissibility(self, frequency_hz) -> np.ndarray:
-        """Boom roll per frame roll for a tractor rolling about the ground: its reference point,
-        `frame_height` up, then moves sideways, a_y = −h φ'' (REP 103: positive roll = left up), so
-        θ/φ − h s² θ/a_y. This is what a field (or a simulated one) puts into the suspension."""
-        s = 2j * np.pi * np.asarray(frequency_hz, dtype=float)
-        return (np.polyval(self.num_phi, s) - self.frame_height * s * s * self.num_ay) / np.polyval(self.den, s)
-
-
-def load_machine(preset: str | Path) -> Machine:
-    from boom_slope.config import ConfigError, preset_path
-    from boom_slope.models import load_suspension
+# ---- the preset's machine: the simulator's (boom_slope.sim.compose.Machine), read here ----------
+def load_preset(preset: str | Path) -> Machine:
+    """The machine of a preset (name or parameter file): `sim.compose.load_machine`'s, the one the
+    simulator runs; a bad preset is an AnalysisError naming it."""
+    from boom_slope.config import ConfigError
     from boom_slope.params import ParameterError
+    from boom_slope.sim.compose import load_machine
 
     try:
-        s = load_suspension(preset)
-        lm = s.linearize()
-        source = preset_path(preset)
+        return load_machine(preset)
     except (ConfigError, ParameterError) as exc:
         raise AnalysisError(f"preset '{preset}': {exc}") from exc
-    pose = s.boom_pose(s.rest_theta, s.rest_u, 0.0, (0.0, s.params["frame_height"]))
-    wn = lm.natural_frequency
-    return Machine(
-        name=s.name, actuator_unit=s.actuator_unit, actuator_range=tuple(float(x) for x in s.actuator_range),
-        sensor_y=(float(s.sensors["left_y"]), float(s.sensors["right_y"])), mount_z=float(s.sensors["mount_z"]),
-        half_width=float(s.params["boom_half_width"]),
-        rest_tip_height=0.5 * (pose.tip_left[1] + pose.tip_right[1]),
-        rest_sensor_height=0.5 * (pose.sensor_left[1] + pose.sensor_right[1]),
-        num_phi=np.asarray(lm.num_phi, dtype=float), num_ay=float(lm.num_ay), den=np.asarray(lm.den, dtype=float),
-        frame_height=float(s.params["frame_height"]),
-        natural_frequency_hz=None if wn is None or not math.isfinite(wn) else wn / (2 * math.pi),
-        damping_ratio=lm.damping_ratio, source=source)
+
+
+def theta_phi(machine: Machine, frequency_hz) -> np.ndarray:
+    """θ/φ of the passive suspension: the frame rolling about its own reference point (the pivot)."""
+    lm = machine.linear
+    s = 2j * np.pi * np.asarray(frequency_hz, dtype=float)
+    return np.polyval(lm.num_phi, s) / np.polyval(lm.den, s)
+
+
+def transmissibility(machine: Machine, frequency_hz) -> np.ndarray:
+    """Boom roll per frame roll of the passive suspension for a tractor rolling about the ground: its
+    reference point, `frame_height` up, then moves sideways, a_y = −h φ'' (REP 103: positive roll =
+    left up), so θ/φ − h s² θ/a_y. This is what a field (or a simulated one) puts into the suspension."""
+    lm, h = machine.linear, machine.plant.frame_height
+    s = 2j * np.pi * np.asarray(frequency_hz, dtype=float)
+    return (np.polyval(lm.num_phi, s) - h * s * s * lm.num_ay) / np.polyval(lm.den, s)
+
+
+def natural_frequency_hz(machine: Machine) -> float | None:
+    wn = machine.linear.natural_frequency if machine.linear is not None else None
+    return None if wn is None or not math.isfinite(wn) else wn / (2 * math.pi)
+
+
+def damping_ratio(machine: Machine) -> float | None:
+    return machine.linear.damping_ratio if machine.linear is not None else None
+
+
+def rest_heights(machine: Machine) -> tuple[float, float]:
+    """(tips, sensors): their mean height over level ground with the machine at rest."""
+    p = machine.plant
+    pose = p.boom_pose(p.rest_state[0], p.rest_u, 0.0, (0.0, p.frame_height))
+    return 0.5 * (pose.tip_left[1] + pose.tip_right[1]), p.sensor_rest_height
 
 
 @dataclass
@@ -279,6 +271,7 @@ class _Evaluator:
         self.roll_series = None
         self.actuator_series = None
         self.latency_series: dict[str, np.ndarray] = {}
+        self._estimator = None  # RollEstimatorConfig of the preset, when needed
         self.sim = run.series_by_role.get("sim_state") if run.has("sim_state") else None
         self.est = run.series_by_role.get("estimate") if run.has("estimate") else None
         self.ranges = self._ranges() if self.sim is None and self.est is None else None
@@ -308,6 +301,24 @@ class _Evaluator:
     def topic(self, role: str) -> str:
         return role_topic(role, self.run.namespace)
 
+    def _estimator_config(self):
+        """The roll estimator's configuration in the preset (sensor positions and mounting, tips,
+        offsets, pairing), as the graph's estimator gets it; None with a note when it makes none."""
+        if self._estimator is not None or self.machine is None:
+            return self._estimator
+        from boom_slope.config import ConfigError, node_parameters
+        from boom_slope.estimation.roll import RollEstimatorConfig
+
+        node = f"{self.run.namespace.rstrip('/')}/roll_estimator"
+        try:
+            if self.machine.source is None:
+                raise ConfigError("it names no parameter file")
+            self._estimator = RollEstimatorConfig.from_params(node_parameters(self.machine.source, node))
+        except (ConfigError, ValueError, TypeError) as exc:
+            self.notes.append(f"preset {self.machine.name}: its {node} parameters do not make an estimator ({exc}): "
+                              "no tip heights from the sensors' heights")
+        return self._estimator
+
     def _ranges(self):
         """A bag of ranges only: (t, height_left, height_right, paired, estimator config, source), the
         heights the estimator would take (range + the preset's offset), or None with the reason said."""
@@ -318,19 +329,12 @@ class _Evaluator:
                 self.notes.append(f"roll and tip heights need both sensors' ranges (or {needed}); only "
                                   f"{self.topic(sides[0])} is in the bag")
             return None
-        if self.machine is None or self.machine.source is None:
+        if self.machine is None:
             self.notes.append(f"a bag of ranges only: give --preset for the sensors' positions (roll to ground "
                               f"and tip heights from the ranges), or record {needed}")
             return None
-        from boom_slope.config import ConfigError, node_parameters
-        from boom_slope.estimation.roll import RollEstimatorConfig
-
-        node = f"{self.run.namespace.rstrip('/')}/roll_estimator"
-        try:
-            config = RollEstimatorConfig.from_params(node_parameters(self.machine.source, node))
-        except (ConfigError, ValueError, TypeError) as exc:
-            self.notes.append(f"preset {self.machine.name}: its {node} parameters do not make an estimator ({exc}): "
-                              "no roll or tip heights from the ranges")
+        config = self._estimator_config()
+        if config is None:
             return None
         series = [self.run.series(r) for r in sides]
         t, rl, rr, paired = pair_ranges(*((s.time, s["range"]) for s in series), config.max_pair_age)
@@ -492,15 +496,15 @@ class _Evaluator:
             return None
         # the full time axis, NaN where invalid: an invalid span is a gap, not the last valid height held
         t, hl, hr = e.time, np.where(ok, hl, math.nan), np.where(ok, hr, math.nan)
-        if self.machine is None:
-            self.notes.append("no preset: the boom height is judged at the two sensors, not at the tips")
+        config = self._estimator_config()
+        if config is None:
+            if self.machine is None:
+                self.notes.append("no preset: the boom height is judged at the two sensors, not at the tips")
             return t, np.column_stack([hl, hr]), f"sensor heights from {e.topic} (no preset: tips unknown)", "sensor"
-        mc = self.machine
-        yl, yr = mc.sensor_y
-        slope = (hl - hr) / (yl - yr)
-        mid = 0.5 * (hl + hr) - 0.5 * (yl + yr) * slope  # height of the sensor line at y = 0
-        tips = np.column_stack([mid + mc.half_width * slope, mid - mc.half_width * slope]) - mc.mount_z
-        return t, tips, (f"tip heights extrapolated from {e.topic}'s sensor heights (ground assumed plane "
+        from boom_slope.estimation.roll import tip_heights
+
+        left, right = tip_heights(config, hl, hr)  # the estimator's own extrapolation
+        return t, np.column_stack([left, right]), (f"tip heights extrapolated from {e.topic}'s sensor heights (ground assumed plane "
                          "between the sensors; a crop's top is the ground the sensors see)"), "tip"
 
     def tip_height(self, out: dict) -> None:
@@ -520,9 +524,9 @@ class _Evaluator:
         if self.o.target_height is not None:
             target, target_source = float(self.o.target_height), "given"
         elif self.machine is not None:
-            mc = self.machine
-            target = mc.rest_tip_height if kind == "tip" else mc.rest_sensor_height
-            target_source = f"preset {mc.name}: rest height above level ground"
+            tips, sensors = rest_heights(self.machine)
+            target = tips if kind == "tip" else sensors
+            target_source = f"preset {self.machine.name}: rest height above level ground"
         else:
             target = float(np.median(h[np.isfinite(h)]))
             target_source = "median of the heights (no preset and no target height given)"
@@ -617,11 +621,11 @@ class _Evaluator:
                 if power is not None:
                     section["power_delivered_max"] = float(np.max(power[m]))
                 if self.machine is not None:
-                    lo, hi = self.machine.actuator_range
+                    lo, hi = self.machine.plant.actuator_range
                     section["end_stop_margin"] = float(min(np.min(pos[m]) - lo, hi - np.max(pos[m])))
                     section["stroke"] = [lo, hi]
         if self.machine is not None:
-            section["unit"] = self.machine.actuator_unit
+            section["unit"] = self.machine.plant.actuator_unit
         if self.run.has("status"):
             s = self.run.series("status")
             m = self.in_window(s.time)
@@ -880,17 +884,18 @@ class _Evaluator:
         else:
             self.skip("transmissibility.peak_gain", f"no excited line with coherence ≥ {TRANSMISSIBILITY_COHERENCE:g}")
         mc = self.machine
-        if mc is not None:
+        if mc is not None and mc.linear is not None:
             dense = np.geomspace(frf.frequency_hz[0], frf.frequency_hz[-1], 2000)
-            model = np.abs(mc.transmissibility(dense))
+            model = np.abs(transmissibility(mc, dense))
+            fn = natural_frequency_hz(mc)
             section.update(model=f"passive suspension of preset {mc.name}, the frame rolling about the ground "
-                                 f"{mc.frame_height:g} m below its reference point: θ/φ − h s² θ/a_y",
-                           model_natural_frequency_hz=mc.natural_frequency_hz, model_damping_ratio=mc.damping_ratio,
+                                 f"{mc.plant.frame_height:g} m below its reference point: θ/φ − h s² θ/a_y",
+                           model_natural_frequency_hz=fn, model_damping_ratio=damping_ratio(mc),
                            model_peak_gain=float(model.max()), model_peak_frequency_hz=float(dense[np.argmax(model)]))
-            if mc.natural_frequency_hz:
-                above = coherent & (frf.frequency_hz >= 2 * mc.natural_frequency_hz)
+            if fn:
+                above = coherent & (frf.frequency_hz >= 2 * fn)
                 if above.any():
-                    ratio = g[above] / np.abs(mc.transmissibility(frf.frequency_hz[above]))
+                    ratio = g[above] / np.abs(transmissibility(mc, frf.frequency_hz[above]))
                     section["above_resonance_vs_model_db"] = float(np.median(20 * np.log10(ratio)))
                 section["warnings"] += _resolution_warning(frf, mc)
         else:
@@ -998,7 +1003,7 @@ def _resolution_warning(frf, machine: Machine) -> list[str]:
     """A warning when the Welch lines are too coarse for the passive resonance's half-power band:
     the measured peak is then flattened (Hann window; Bendat & Piersol's bias −(B_e/B_r)²/3 under 2 %
     needs B_e ≤ 0.245 B_r), so it is a lower bound."""
-    fn, zeta = machine.natural_frequency_hz, machine.damping_ratio
+    fn, zeta = natural_frequency_hz(machine), damping_ratio(machine)
     if not fn or zeta is None or not 0 < zeta < 1:
         return []
     band = 2 * zeta * fn
@@ -1037,12 +1042,12 @@ def evaluate(run: RunData, options: Options | None = None, label: str | None = N
     notes: list[str] = []
     machine = None
     if options.preset is not None:
-        machine = load_machine(options.preset)
+        machine = load_preset(options.preset)
     else:
         guess = infer_preset(run)
         if guess is not None:
             try:
-                machine = load_machine(guess)
+                machine = load_preset(guess)
                 notes.append(f"preset '{guess}' taken from the simulator's parameters in the bag")
             except AnalysisError as exc:
                 notes.append(f"the bag names preset '{guess}', which cannot be loaded here ({exc}); give --preset")

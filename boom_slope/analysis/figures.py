@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from boom_slope.analysis import evaluate as passive  # the passive suspension's θ/φ of a preset's machine
 from boom_slope.analysis.evaluate import DEG, Analysis
 
 RUN_COLOURS = ("tab:blue", "tab:red")
@@ -152,7 +153,7 @@ def timeseries(path: str | Path, analyses: list[Analysis]) -> Path | None:
             c = run.series("command")
             _line(ax_act, c.time, c["position"], color="k", lw=0.6, alpha=0.6, label="command")
         if n == 0 and a.machine is not None:
-            lo, hi = a.machine.actuator_range
+            lo, hi = a.machine.plant.actuator_range
             ax_act.axhline(lo, color="0.4", ls=":", lw=0.9)
             ax_act.axhline(hi, color="0.4", ls=":", lw=0.9, label="end stops")
         if run.has("status") and not many:
@@ -172,7 +173,7 @@ def timeseries(path: str | Path, analyses: list[Analysis]) -> Path | None:
             s = run.series("actuator_state")
             _line(ax_pow, s.time, s["velocity"], color=colour if many else "tab:purple", lw=0.8, ls=ls,
                   label=f"actuator speed{tag}")
-            unit = a.machine.actuator_unit if a.machine else "unit"
+            unit = a.machine.plant.actuator_unit if a.machine else "unit"
             ax_pow.set_ylabel(f"speed [{unit}/s]")
         if not many:
             for p in a.metrics.get("parameter_changes", []):
@@ -180,7 +181,7 @@ def timeseries(path: str | Path, analyses: list[Analysis]) -> Path | None:
                     ax.axvline(p["time"], color="tab:purple", ls="--", lw=0.8, alpha=0.8)
                 ax_ang.annotate(f"{p['name']} = {p['value']}", (p["time"], 1.0), xycoords=("data", "axes fraction"),
                                 xytext=(3, -3), textcoords="offset points", va="top", fontsize=7, color="tab:purple")
-    unit = analyses[0].machine.actuator_unit if analyses[0].machine else "unit"
+    unit = analyses[0].machine.plant.actuator_unit if analyses[0].machine else "unit"
     if angles:
         ax_ang.set_ylabel("angle [°]")
     ax_rtg.set_ylabel("roll to ground [°]")
@@ -216,17 +217,18 @@ def transmissibility(path: str | Path, analyses: list[Analysis]) -> Path | None:
                   label=f"coherence < 0.6{tag}" if (~ok).any() else None)
         ax_c.plot(f, coh, color=colour, lw=1.0, label=f"coherence{tag}")
         mc = a.machine
-        if mc is not None and mc.name not in models_drawn:
+        if mc is not None and mc.linear is not None and mc.name not in models_drawn:
             models_drawn.add(mc.name)
             dense = np.geomspace(f[0], f[-1], 1500)
             first = len(models_drawn) == 1
-            ax_g.plot(dense, np.abs(mc.transmissibility(dense)), "--", color="k" if first else "0.4", lw=1.4,
+            ax_g.plot(dense, np.abs(passive.transmissibility(mc, dense)), "--", color="k" if first else "0.4", lw=1.4,
                       label=f"passive {mc.name}, frame rolling about the ground (θ/φ − h s² θ/a_y)")
-            ax_g.plot(dense, np.abs(mc.theta_phi(dense)), ":", color="0.35" if first else "0.6", lw=1.1,
+            ax_g.plot(dense, np.abs(passive.theta_phi(mc, dense)), ":", color="0.35" if first else "0.6", lw=1.1,
                       label=f"passive {mc.name}, frame rolling about its pivot (θ/φ)")
-            if mc.natural_frequency_hz:
-                ax_g.axvline(mc.natural_frequency_hz, color="0.5", ls=":", lw=0.9)
-                ax_g.annotate(f"f_n {mc.natural_frequency_hz:.3g} Hz", (mc.natural_frequency_hz, 0.98),
+            fn = passive.natural_frequency_hz(mc)
+            if fn:
+                ax_g.axvline(fn, color="0.5", ls=":", lw=0.9)
+                ax_g.annotate(f"f_n {fn:.3g} Hz", (fn, 0.98),
                               xycoords=("data", "axes fraction"), xytext=(3, 0), textcoords="offset points",
                               fontsize=8, color="0.35", va="top")
     ax_g.axhline(1.0, color="0.6", lw=0.8)

@@ -198,7 +198,7 @@ def to_json(analyses: list[Analysis]) -> dict:
 
 
 def _unit(row: Row, analyses: list[Analysis]) -> str:
-    unit = next((a.machine.actuator_unit for a in analyses if a.machine is not None), "u")
+    unit = next((a.machine.plant.actuator_unit for a in analyses if a.machine is not None), "u")
     return row.unit.replace("{unit}", unit)
 
 
