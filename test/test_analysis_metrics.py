@@ -130,6 +130,10 @@ def test_a_bag_of_ranges_only_gets_roll_and_tip_heights_from_the_preset(ranges_b
     assert tip["rmsd"] == pytest.approx(tip_rmsd(W), rel=2e-3)
     assert tip["hockley"] == pytest.approx(hockley(W, H_TIP), abs=0.6)
     assert "roll_to_field" in a.not_computed and "estimator" in a.not_computed
+    from boom_slope.analysis.report import write_report
+
+    index = write_report(path.parent / "report", [a])
+    assert {"timeseries.png", "tip_height.png"} <= {p.name for p in index.parent.glob("*.png")}
 
 
 def test_a_bag_of_ranges_only_without_a_preset_says_what_it_needs(ranges_bag):
@@ -160,8 +164,11 @@ def test_a_sensor_silent_for_a_while_is_a_gap_in_the_ranges_roll(tmp_path):
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
             writer.write(conns[topic], round(recv * 1e9), store.serialize_cdr(msg, msgtype))
-    m = analyze(tmp_path / "bag", preset="lab_cable").metrics
+    a = analyze(tmp_path / "bag", preset="lab_cable")
+    m = a.metrics
     assert m["roll_to_ground"]["rms"] == pytest.approx(A / math.sqrt(2), rel=3e-3)
+    t, roll = a.ranges_roll  # what the figure draws: a gap once the right distance is max_pair_age old
+    assert np.isnan(roll[(t > 10.0 + 0.15) & (t < 14.0)]).all() and np.isfinite(roll[(t > 15.0) & (t < 20.0)]).all()
     # the tip heights likewise: 36 of the 40 s judged
     assert m["tip_height"]["rmsd"] == pytest.approx(tip_rmsd(W), rel=3e-3)
 

@@ -163,6 +163,7 @@ class Analysis:
     frf: object = None  # identification.frf.FrequencyResponse
     tip_series: tuple | None = None  # (t, heights n×2, 'tip' or 'sensor') the height metrics judged
     latency_series: dict = field(default_factory=dict)  # latency name -> the values its statistics are of (s)
+    ranges_roll: tuple | None = None  # (t, roll to ground, NaN where unpaired) of a bag of ranges only
     notes: list[str] = field(default_factory=list)
     not_computed: dict[str, str] = field(default_factory=dict)
 
@@ -272,6 +273,7 @@ class _Evaluator:
         self.actuator_series = None
         self.latency_series: dict[str, np.ndarray] = {}
         self._estimator = None  # RollEstimatorConfig of the preset, when needed
+        self.ranges_roll = None
         self.sim = run.series_by_role.get("sim_state") if run.has("sim_state") else None
         self.est = run.series_by_role.get("estimate") if run.has("estimate") else None
         self.ranges = self._ranges() if self.sim is None and self.est is None else None
@@ -422,6 +424,7 @@ class _Evaluator:
             weights = mx.sample_weights(tr)[paired]
             t = tr[paired]
             rtg = np.arctan2(hl[paired] - hr[paired], config.y_left - config.y_right)
+            self.ranges_roll = (tr, np.where(paired, np.arctan2(hl - hr, config.y_left - config.y_right), math.nan))
             self.skip("roll_to_field", f"needs the field's slope: {self.topic('sim_state')} (simulation) is not "
                                        "in the bag, and ranges alone see only the ground under the boom")
         else:
@@ -1064,7 +1067,7 @@ def evaluate(run: RunData, options: Options | None = None, label: str | None = N
     out["not_computed"] = ev.not_computed
     return Analysis(label=ev.label, run=run, options=options, machine=machine, window=ev.window,
                     metrics=clean(out), slope_events=ev.slope_events, frf=ev.frf, tip_series=ev.tip_series,
-                    latency_series=ev.latency_series, notes=ev.notes,
+                    latency_series=ev.latency_series, ranges_roll=ev.ranges_roll, notes=ev.notes,
                     not_computed=ev.not_computed)
 
 

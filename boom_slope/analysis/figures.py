@@ -130,6 +130,9 @@ def timeseries(path: str | Path, analyses: list[Analysis]) -> Path | None:
             _line(ax_rtg, est.time, np.where(ok, est["roll_to_ground"], np.nan) * DEG,
                   color="k" if sim is not None else colour,
                   lw=0.6, alpha=0.55 if sim is not None else 1.0, ls=ls, label=f"estimate (valid){tag}")
+        if sim is None and est is None and a.ranges_roll is not None:
+            t_r, roll_r = a.ranges_roll  # unpaired spans are NaN: gaps in the line
+            _line(ax_rtg, t_r, roll_r * DEG, color=colour, lw=0.7, ls=ls, label=f"from the two ranges{tag}")
         if n == 0:
             band = a.options.settle_band * DEG
             ax_rtg.axhspan(-band, band, color="tab:green", alpha=0.15, lw=0, label=f"±{band:.2g}°")
