@@ -50,10 +50,13 @@ def test_a_machine_epoch_is_counted_from_the_first_sample(tmp_path):
     assert a.metrics["parameter_changes"][0]["time"] == pytest.approx(8.0, abs=1e-6)
 
 
-def test_a_recorder_on_another_clock_leaves_the_metrics_but_not_the_latency(tmp_path):
+def test_a_recorder_on_another_clock_leaves_the_metrics_and_the_latency_but_not_its_lag(tmp_path):
     a = analyze(write_run(tmp_path / "bag", SHORT.with_(recorder_clock_offset=1_765_000_000.0)))
-    assert "latency" not in a.metrics
-    assert "different clocks" in a.not_computed["latency.end_to_end"]
+    same = analyze(write_run(tmp_path / "same", SHORT))
+    assert "recorder_lag" not in a.metrics
+    assert "different clocks" in a.not_computed["recorder_lag.command"]
+    # the latencies are the messages' own stamps and ages: where the recorder's clock was is no matter
+    assert a.metrics["latency"] == same.metrics["latency"] and "end_to_end" in a.metrics["latency"]
     assert a.metrics["modes"]["seconds"]["HOLD"] == pytest.approx(0.5)  # stamps carry the times
 
 
@@ -67,7 +70,9 @@ def test_a_topic_stamped_on_another_clock_is_placed_by_its_receive_times(tmp_pat
     truth = np.sort(np.concatenate([np.arange(240) / 20.0, 0.025 + np.arange(239) / 20.0]))
     np.testing.assert_allclose(est.time, truth + spec.estimate_delay - spec.state_delay, atol=1e-6)
     a = analyze(tmp_path / "bag")
-    assert "latency.estimate" in a.not_computed and "latency" in a.metrics  # the other hops still are
+    assert "recorder_lag.estimate" in a.not_computed and "range_left" in a.metrics["recorder_lag"]
+    # the steps' estimates (status stamp − estimate_age) are not among the shifted stamps: said, not guessed
+    assert "latency.oldest_sample_to_command" in a.not_computed and "end_to_end" in a.metrics["latency"]
 
 
 def test_stamps_never_set_fall_back_to_receive_times(tmp_path):
@@ -75,7 +80,10 @@ def test_stamps_never_set_fall_back_to_receive_times(tmp_path):
     run = load_run(write_run(tmp_path / "bag", spec))
     assert run.series("command").placed_by_receive
     assert any("/boom/actuator/command: stamps never set" in n for n in run.notes)
-    assert "latency.end_to_end" in analyze(tmp_path / "bag").not_computed
+    a = analyze(tmp_path / "bag")
+    assert "recorder_lag.command" in a.not_computed
+    assert "not the range samples' stamps" in a.not_computed["latency.commands_traced_to_a_range_sample"]
+    assert "end_to_end" in a.metrics["latency"]  # from the controller's status, not the commands
 
 
 def test_a_bag_whose_recorder_was_killed_reads_up_to_its_last_flush(tmp_path):
@@ -100,7 +108,7 @@ def test_a_bag_lacking_topics_is_analysed_as_far_as_it_goes(tmp_path):
     expected_missing = sorted(spec.topic(t) for t in ALL_TOPICS if t not in spec.topics)
     assert m["bag"]["missing_topics"] == expected_missing
     assert "roll_to_ground" in m and "tip_height" in m and m["sensors"]["left"]["count"] == 240
-    for key, topic in (("modes", "/boom/controller/status"), ("latency.end_to_end", "/boom/actuator/command"),
+    for key, topic in (("modes", "/boom/controller/status"), ("latency.end_to_end", "/boom/controller/status"),
                        ("sensors.right", "/boom/ultrasonic/right/range")):
         assert topic in a.not_computed[key]
     assert any("topics missing from the bag" in n and "/boom/roll/estimate" in n for n in a.notes)
@@ -277,3 +285,36 @@ def test_an_invalid_estimate_span_is_a_gap_in_the_metrics(tmp_path):
     assert a.metrics["roll_to_ground"]["rms"] == pytest.approx(expected, rel=1e-9)
     assert abs(old - expected) > 1e-3 * expected  # the check can tell the two apart
     assert "estimate" in a.metrics["roll_to_ground"]["source"]
+
+
+def test_repeated_times_compare_without_a_warning(tmp_path):
+    """Every message recorded twice (the same stamp, 1 ns apart on receipt) against the run once:
+    `--compare` and its report run without a RuntimeWarning, the rates are the messages' own."""
+    import warnings
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from boom_slope.analysis.report import analyze_bag
+    from boom_slope.analysis.synthetic import messages
+    from boom_slope.msgdefs import typestore
+
+    spec = SHORT.with_(frame_roll_std=math.radians(0.3), imu_fused=True)
+    store = typestore()
+    with Writer(tmp_path / "twice", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {}
+        for recv, topic, msgtype, msg in messages(spec):
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            for k in range(2):
+                writer.write(conns[topic], round(recv * 1e9) + k, store.serialize_cdr(msg, msgtype))
+    write_run(tmp_path / "once", spec)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = analyze_bag(tmp_path / "twice", compare=tmp_path / "once", report_dir=tmp_path / "report")
+    twice, once = result["runs"]
+    left = spec.topic(range_topic("left"))
+    assert twice["bag"]["topics"][left]["rate_hz"] == pytest.approx(spec.range_rate)
+    assert twice["bag"]["topics"][left]["repeated_times"] == once["bag"]["topics"][left]["count"]
+    assert twice["sensors"]["left"]["rate_hz"] == pytest.approx(spec.range_rate)
+    assert once["bag"]["topics"][left]["repeated_times"] == 0
+    assert (tmp_path / "report" / "index.html").is_file()

@@ -14,7 +14,7 @@ from boom_slope.analysis.evaluate import Options, evaluate
 from boom_slope.analysis.report import analyze
 from boom_slope.analysis.rundata import load_run
 from boom_slope.analysis.synthetic import ALL_TOPICS, SyntheticRun, write_run
-from boom_slope.topics import SIM_STATE
+from boom_slope.topics import SIM_STATE, range_topic
 
 A = math.radians(8.0)  # roll-to-ground amplitude of the steady runs
 W, Y, H_TIP, H_SENSOR = 2.0, 1.8, 0.95, 0.90  # lab_cable: tips and sensors at ±W, ±Y; rest heights
@@ -101,6 +101,76 @@ def test_a_machine_bag_is_judged_on_its_own_measurements(machine_bag):
     assert "transmissibility" not in m and "roll_to_field" not in m
     assert m["actuator"]["source"].startswith("/boom/actuator/state")
     assert m["bag"]["missing_topics"] == []  # sim/state is not expected of a machine
+
+
+RANGES = (range_topic("left"), range_topic("right"))
+
+
+@pytest.fixture(scope="module")
+def ranges_bag(tmp_path_factory):
+    """The steady run with nothing but the two sensors' ranges (100 Hz each, the right 5 ms after)."""
+    spec = SyntheticRun(duration=42.0, slope_changes=(), roll_amplitude=A, roll_frequency=0.5, range_rate=100.0,
+                        topics=RANGES)
+    return write_run(tmp_path_factory.mktemp("ranges") / "bag", spec), spec
+
+
+def test_a_bag_of_ranges_only_gets_roll_and_tip_heights_from_the_preset(ranges_bag):
+    path, _ = ranges_bag
+    a = analyze(path, preset="lab_cable")
+    m = a.metrics
+    roll = m["roll_to_ground"]
+    # pairing each side's latest distance: the sides 5 ms apart attenuate a 0.5 Hz roll by cos(π f τ)
+    assert roll["rms"] == pytest.approx(A / math.sqrt(2), rel=2e-3)
+    assert roll["max"] == pytest.approx(A, rel=2e-3)
+    assert "paired as the estimator pairs them" in roll["source"] and "lab_cable" in roll["source"]
+    tip = m["tip_height"]  # over the ground line through the two sensors, as the estimator extrapolates
+    assert tip["at"] == "tip" and tip["target"] == pytest.approx(H_TIP, abs=1e-9)
+    assert tip["f10"] == pytest.approx(share_within(0.10, W), abs=0.006)
+    assert tip["f25"] == pytest.approx(share_within(0.25, W), abs=0.006)
+    assert tip["rmsd"] == pytest.approx(tip_rmsd(W), rel=2e-3)
+    assert tip["hockley"] == pytest.approx(hockley(W, H_TIP), abs=0.6)
+    assert "roll_to_field" in a.not_computed and "estimator" in a.not_computed
+    from boom_slope.analysis.report import write_report
+
+    index = write_report(path.parent / "report", [a])
+    assert {"timeseries.png", "tip_height.png"} <= {p.name for p in index.parent.glob("*.png")}
+
+
+def test_a_bag_of_ranges_only_without_a_preset_says_what_it_needs(ranges_bag):
+    a = analyze(ranges_bag[0])
+    assert "roll_to_ground" not in a.metrics and "tip_height" not in a.metrics
+    assert "--preset" in a.not_computed["roll_to_ground"]
+    assert any("give --preset for the sensors' positions" in n for n in a.notes)
+
+
+def test_a_sensor_silent_for_a_while_is_a_gap_in_the_ranges_roll(tmp_path):
+    """The right sensor silent from 10 to 14 s (two periods of the roll): the span is left out, not
+    filled with its last distance (which would hold the roll at its value at 10 s, sin(10π) = 0)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from boom_slope.analysis.synthetic import messages
+    from boom_slope.msgdefs import typestore
+
+    spec = SyntheticRun(duration=42.0, slope_changes=(), roll_amplitude=A, roll_frequency=0.5, range_rate=100.0,
+                        topics=RANGES)
+    store = typestore()
+    right = spec.topic(range_topic("right"))
+    with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {}
+        for recv, topic, msgtype, msg in messages(spec):
+            t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            if topic == right and 10.0 <= t < 14.0:
+                continue
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            writer.write(conns[topic], round(recv * 1e9), store.serialize_cdr(msg, msgtype))
+    a = analyze(tmp_path / "bag", preset="lab_cable")
+    m = a.metrics
+    assert m["roll_to_ground"]["rms"] == pytest.approx(A / math.sqrt(2), rel=3e-3)
+    t, roll = a.ranges_roll  # what the figure draws: a gap once the right distance is max_pair_age old
+    assert np.isnan(roll[(t > 10.0 + 0.15) & (t < 14.0)]).all() and np.isfinite(roll[(t > 15.0) & (t < 20.0)]).all()
+    # the tip heights likewise: 36 of the 40 s judged
+    assert m["tip_height"]["rmsd"] == pytest.approx(tip_rmsd(W), rel=3e-3)
 
 
 def test_without_preset_or_target_the_sensor_heights_are_judged_against_their_median(machine_bag):
@@ -213,14 +283,23 @@ def test_actuator_modes_sensors_latency_and_events(default_bag):
     assert sensors["left"]["rate_hz"] == pytest.approx(spec.range_rate)
     coasting = (n_left // 10 + dropped_right) / (n_left + n_right)
     assert m["estimator"]["status_share"]["COASTING"] == pytest.approx(coasting)
-    # latency: range stamp -> command received, 10 ms, every 20th 30 ms
+    # latency from the stamps and ages: each step (on a left sample's time) has the right sample's
+    # estimate of half a range period before (it arrived estimate_delay after its stamp)
     lat = m["latency"]
-    assert lat["end_to_end"]["p50"] == pytest.approx(spec.latency, abs=1e-6)
-    assert lat["end_to_end"]["p99"] == pytest.approx(spec.slow_latency, abs=1e-6)
-    assert lat["end_to_end"]["count"] == n_left + n_right
-    assert lat["end_to_end"]["traced_to_a_range_sample"] == 1.0
-    assert lat["estimate"]["p50"] == pytest.approx(spec.estimate_delay, abs=1e-6)
-    assert lat["range_left"]["max"] == pytest.approx(spec.range_delay, abs=1e-6)
+    half = 0.5 / spec.range_rate
+    auto_steps = round((spec.duration - spec.off_until - (h1 - h0)) * spec.controller_rate)
+    for key in ("end_to_end", "first_command"):
+        assert lat[key]["p50"] == pytest.approx(half, abs=1e-9) and lat[key]["max"] == pytest.approx(half, abs=1e-9)
+        assert lat[key]["count"] == auto_steps
+    # the older side's sample: half a period old, one and a half after the other side's dropout
+    assert lat["range_to_estimate"]["p50"] == pytest.approx(half, abs=1e-9)
+    assert lat["range_to_estimate"]["max"] == pytest.approx(3 * half, abs=1e-9)
+    assert lat["range_to_estimate"]["count"] == n_left + n_right - 1  # the first has no right sample yet
+    assert lat["commands_traced_to_a_range_sample"] == 1.0
+    # the recorder's lag: the receive delays the synthetic recorder had
+    assert m["recorder_lag"]["estimate"]["p50"] == pytest.approx(spec.estimate_delay, abs=1e-6)
+    assert m["recorder_lag"]["range_left"]["max"] == pytest.approx(spec.range_delay, abs=1e-6)
+    assert m["recorder_lag"]["command"]["p99"] == pytest.approx(spec.slow_latency, abs=1e-6)
     loop = m["controller"]["loop_period"]
     assert loop["p50"] == pytest.approx(1 / spec.controller_rate) and loop["p99"] == pytest.approx(2 / spec.controller_rate)
     assert m["controller"]["sensitivity"] == {"first": 5.0, "last": 8.0, "min": 5.0, "max": 8.0}
@@ -246,7 +325,7 @@ def test_transmissibility_against_the_passive_model(tmp_path):
     scipy's lsim): the Welch estimate must find that model wherever the coherence is high."""
     import control
 
-    from boom_slope.analysis.evaluate import load_machine
+    from boom_slope.analysis.evaluate import load_preset, natural_frequency_hz, theta_phi, transmissibility
     from boom_slope.models import load_suspension
 
     susp = load_suspension("lab_cable")
@@ -257,11 +336,13 @@ def test_transmissibility_against_the_passive_model(tmp_path):
                         transmissibility=tf, topics=(SIM_STATE,), seed=3)
     a = analyze(write_run(tmp_path / "bag", spec), preset="lab_cable", segment=100.0)
     tr = a.metrics["transmissibility"]
-    frf, machine = a.frf, load_machine("lab_cable")
-    model = machine.transmissibility(frf.frequency_hz)
-    above = frf.frequency_hz > 2 * machine.natural_frequency_hz
-    assert np.all(np.abs(model[above]) > 3 * np.abs(machine.theta_phi(frf.frequency_hz[above])))  # not θ/φ alone
-    fn = machine.natural_frequency_hz
+    frf, machine = a.frf, load_preset("lab_cable")
+    assert a.machine.name == "lab_cable" and type(a.machine) is type(machine)  # the simulator's Machine
+    model = transmissibility(machine, frf.frequency_hz)
+    fn = natural_frequency_hz(machine)
+    assert fn == pytest.approx(lm.natural_frequency / (2 * math.pi))
+    above = frf.frequency_hz > 2 * fn
+    assert np.all(np.abs(model[above]) > 3 * np.abs(theta_phi(machine, frf.frequency_hz[above])))  # not θ/φ alone
     away = (frf.coherence > 0.9) & ((frf.frequency_hz < 0.6 * fn) | (frf.frequency_hz > 2.0 * fn))
     assert away.sum() > 50
     np.testing.assert_allclose(np.abs(frf.response[away]), np.abs(model[away]), rtol=0.1)
@@ -269,6 +350,23 @@ def test_transmissibility_against_the_passive_model(tmp_path):
     assert tr["model_natural_frequency_hz"] == pytest.approx(fn)
     assert tr["peak_frequency_hz"] == pytest.approx(fn, abs=2 * tr["resolution_hz"])
     assert tr["segment"] == pytest.approx(100.0, rel=1e-3)
+    support = tr["support"]  # noise across the band, 6 segments (5.7 averages), coherent
+    assert support["averages"] == pytest.approx(5.73, abs=0.01)
+    assert support["excited_share"] == 1.0 and support["coherent_share"] > 0.9
+
+
+@pytest.mark.parametrize("duration, segment, why", [
+    (60.0, None, "a ramp or a step, not an excitation across the band"),
+    (12.0, 5.0, "Welch averages"),
+])
+def test_a_single_frame_ramp_does_not_support_a_transmissibility(tmp_path, duration, segment, why):
+    """One 1 s ramp of the frame (a slope change), the boom following the field: no curve, and why."""
+    spec = SyntheticRun(duration=duration, slope_changes=((duration / 2, duration / 2 + 1.0, math.radians(5.0)),),
+                        topics=(SIM_STATE,))
+    a = analyze(write_run(tmp_path / "bag", spec), preset="lab_cable", segment=segment)
+    reason = a.not_computed["transmissibility"]
+    assert reason.startswith("not supported by the frame's excitation") and why in reason
+    assert "transmissibility" not in a.metrics and a.frf is None
 
 
 def test_transmissibility_needs_the_frame_to_roll(steady_bag):

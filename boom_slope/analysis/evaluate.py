@@ -15,7 +15,15 @@ is None, and `metrics["not_computed"]` says why). Two kinds of window:
 
 A bag with the simulator's ground truth (sim/state) is judged on the truth; a bag from the machine
 on what the machine measured: roll to ground from the estimate, tip heights extrapolated from the
-two sensor heights (with the preset's geometry). What cannot be computed from a bag is said.
+two sensor heights (with the preset's geometry); a bag of ranges only on the two distances paired
+as the estimator pairs them, with the preset's geometry and its roll_estimator offsets. An invalid
+span (an invalid estimate, an unpaired range) is a gap, never the last value held over it.
+
+Latency (`latency`) is from the messages' own stamps and ages, on the nodes' clock: the older side's
+sample age in each estimate (age_left/age_right), the controller's estimate_age at each step in
+AUTO/MANUAL (range sample -> command), and at the first step on each estimate. How far behind the
+recorder received each topic is `recorder_lag`, the recorder's and not the loop's.
+What cannot be computed from a bag is said.
 """
 from __future__ import annotations
 
@@ -23,14 +31,18 @@ import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from boom_slope.analysis import metrics as mx
 from boom_slope.analysis.rundata import SIM_TIME_LIMIT, RunData, role_topic
-from boom_slope.control.runtime import MODE_AUTO
+from boom_slope.control.runtime import MODE_AUTO, MODE_MANUAL
 from boom_slope.control.runtime import MODE_NAMES as CONTROL_MODE_NAMES
 from boom_slope.estimation.roll import STATUS_NAMES
+
+if TYPE_CHECKING:  # the machine is the simulator's; sim is imported only when a preset is loaded
+    from boom_slope.sim.compose import Machine
 
 DEG = 180.0 / math.pi
 # the cores' own tables (ControllerStatus.mode, BoomRoll.status), not numbers copied here
@@ -42,9 +54,19 @@ SETTLE_HOLD = 1.0  # s the roll must stay in the band before the next slope chan
 MIN_SLOPE_STEP = math.radians(1.0)
 IMU_SLOPE_RATE = math.radians(0.1)  # rad/s: a measured slope that moves slower than this is holding
 TRANSMISSIBILITY_FMAX = 5.0  # Hz: above this the boom's roll is the structure's, not the suspension's
+# When a transmissibility is supported by the frame's excitation (else it is "not supported: why"):
+# unrelated signals reach coherence c on a line with probability (1 − c)^(n − 1) for n averages (one
+# average gives exactly 1, whatever the signals): 6 % at c = 0.6 with 4
+TRANSMISSIBILITY_MIN_AVERAGES = 4.0  # Welch's equivalent averages (Hann, 50 % overlap: 5 segments give 4.8)
+TRANSMISSIBILITY_COHERENCE = 0.6  # a line is coherent from this on
+TRANSMISSIBILITY_COHERENT_SHARE = 0.5  # of the band's lines coherent, at least
+TRANSMISSIBILITY_EXCITED_DB = 30.0  # a line is excited when the frame roll's spectrum is within this of its peak
+TRANSMISSIBILITY_EXCITED_SHARE = 0.5  # of the band's lines excited, at least (a ramp's spectrum falls off fast)
 DIAGNOSTIC_SILENCE = 3.5  # s without a status from a task (published at 1 Hz) before the end: it stopped
 MAX_LISTED = 200  # spans and episodes listed in the metrics; the rest counted
 CLOCK_LATENCY_MAX = 5.0  # s: a stamp-to-receive delay above this is a recorder on another clock
+RUNNING_MODES = (MODE_AUTO, MODE_MANUAL)  # the loop commands on the estimate
+STAMP_MATCH = 1e-4  # s: two stamps this close are the same sample's (float seconds of an epoch: ~0.2 µs apart)
 
 
 class AnalysisError(ValueError):
@@ -81,60 +103,50 @@ class Options:
             raise AnalysisError(f"start ({self.start:g} s) must come before end ({self.end:g} s)")
 
 
-@dataclass
-class Machine:
-    """What the analysis needs of a preset."""
-
-    name: str
-    actuator_unit: str
-    actuator_range: tuple[float, float]
-    sensor_y: tuple[float, float]
-    mount_z: float
-    half_width: float
-    rest_tip_height: float
-    rest_sensor_height: float
-    num_phi: np.ndarray
-    num_ay: float
-    den: np.ndarray
-    frame_height: float
-    natural_frequency_hz: float | None
-    damping_ratio: float | None
-
-    def theta_phi(self, frequency_hz) -> np.ndarray:
-        """θ/φ: the frame rolling about its own reference point (the suspension's pivot)."""
-        s = 2j * np.pi * np.asarray(frequency_hz, dtype=float)
-        return np.polyval(self.num_phi, s) / np.polyval(self.den, s)
-
-    def transmissibility(self, frequency_hz) -> np.ndarray:
-        """Boom roll per frame roll for a tractor rolling about the ground: its reference point,
-        `frame_height` up, then moves sideways, a_y = −h φ'' (REP 103: positive roll = left up), so
-        θ/φ − h s² θ/a_y. This is what a field (or a simulated one) puts into the suspension."""
-        s = 2j * np.pi * np.asarray(frequency_hz, dtype=float)
-        return (np.polyval(self.num_phi, s) - self.frame_height * s * s * self.num_ay) / np.polyval(self.den, s)
-
-
-def load_machine(preset: str | Path) -> Machine:
+# ---- the preset's machine: the simulator's (boom_slope.sim.compose.Machine), read here ----------
+def load_preset(preset: str | Path) -> Machine:
+    """The machine of a preset (name or parameter file): `sim.compose.load_machine`'s, the one the
+    simulator runs; a bad preset is an AnalysisError naming it."""
     from boom_slope.config import ConfigError
-    from boom_slope.models import load_suspension
     from boom_slope.params import ParameterError
+    from boom_slope.sim.compose import load_machine
 
     try:
-        s = load_suspension(preset)
-        lm = s.linearize()
+        return load_machine(preset)
     except (ConfigError, ParameterError) as exc:
         raise AnalysisError(f"preset '{preset}': {exc}") from exc
-    pose = s.boom_pose(s.rest_theta, s.rest_u, 0.0, (0.0, s.params["frame_height"]))
-    wn = lm.natural_frequency
-    return Machine(
-        name=s.name, actuator_unit=s.actuator_unit, actuator_range=tuple(float(x) for x in s.actuator_range),
-        sensor_y=(float(s.sensors["left_y"]), float(s.sensors["right_y"])), mount_z=float(s.sensors["mount_z"]),
-        half_width=float(s.params["boom_half_width"]),
-        rest_tip_height=0.5 * (pose.tip_left[1] + pose.tip_right[1]),
-        rest_sensor_height=0.5 * (pose.sensor_left[1] + pose.sensor_right[1]),
-        num_phi=np.asarray(lm.num_phi, dtype=float), num_ay=float(lm.num_ay), den=np.asarray(lm.den, dtype=float),
-        frame_height=float(s.params["frame_height"]),
-        natural_frequency_hz=None if wn is None or not math.isfinite(wn) else wn / (2 * math.pi),
-        damping_ratio=lm.damping_ratio)
+
+
+def theta_phi(machine: Machine, frequency_hz) -> np.ndarray:
+    """θ/φ of the passive suspension: the frame rolling about its own reference point (the pivot)."""
+    lm = machine.linear
+    s = 2j * np.pi * np.asarray(frequency_hz, dtype=float)
+    return np.polyval(lm.num_phi, s) / np.polyval(lm.den, s)
+
+
+def transmissibility(machine: Machine, frequency_hz) -> np.ndarray:
+    """Boom roll per frame roll of the passive suspension for a tractor rolling about the ground: its
+    reference point, `frame_height` up, then moves sideways, a_y = −h φ'' (REP 103: positive roll =
+    left up), so θ/φ − h s² θ/a_y. This is what a field (or a simulated one) puts into the suspension."""
+    lm, h = machine.linear, machine.plant.frame_height
+    s = 2j * np.pi * np.asarray(frequency_hz, dtype=float)
+    return (np.polyval(lm.num_phi, s) - h * s * s * lm.num_ay) / np.polyval(lm.den, s)
+
+
+def natural_frequency_hz(machine: Machine) -> float | None:
+    wn = machine.linear.natural_frequency if machine.linear is not None else None
+    return None if wn is None or not math.isfinite(wn) else wn / (2 * math.pi)
+
+
+def damping_ratio(machine: Machine) -> float | None:
+    return machine.linear.damping_ratio if machine.linear is not None else None
+
+
+def rest_heights(machine: Machine) -> tuple[float, float]:
+    """(tips, sensors): their mean height over level ground with the machine at rest."""
+    p = machine.plant
+    pose = p.boom_pose(p.rest_state[0], p.rest_u, 0.0, (0.0, p.frame_height))
+    return 0.5 * (pose.tip_left[1] + pose.tip_right[1]), p.sensor_rest_height
 
 
 @dataclass
@@ -150,6 +162,8 @@ class Analysis:
     slope_events: list[dict] = field(default_factory=list)
     frf: object = None  # identification.frf.FrequencyResponse
     tip_series: tuple | None = None  # (t, heights n×2, 'tip' or 'sensor') the height metrics judged
+    latency_series: dict = field(default_factory=dict)  # latency name -> the values its statistics are of (s)
+    ranges_roll: tuple | None = None  # (t, roll to ground, NaN where unpaired) of a bag of ranges only
     notes: list[str] = field(default_factory=list)
     not_computed: dict[str, str] = field(default_factory=dict)
 
@@ -187,6 +201,14 @@ def _stats(values) -> dict:
     return {"count": int(v.size), "p50": p["p50"], "p99": p["p99"], "max": float(v.max()), "mean": float(v.mean())}
 
 
+def _rate(t: np.ndarray) -> float | None:
+    """Messages per second: 1 / the median step between distinct times (a repeated stamp, as a
+    recorder that got a message twice or a clock that stood still gives, is no step of zero)."""
+    dt = np.diff(np.asarray(t, dtype=float))
+    dt = dt[dt > 0]
+    return _f(1.0 / np.median(dt)) if dt.size else None
+
+
 def _weighted_rms(weights: np.ndarray, values: np.ndarray) -> float:
     return math.sqrt(float(np.sum(weights * values * values) / np.sum(weights))) if values.size else math.nan
 
@@ -203,15 +225,39 @@ def _spans(t: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
 
 def _smooth(t: np.ndarray, x: np.ndarray, span: float) -> np.ndarray:
     """Centred moving average over `span` seconds (for a measured, noisy slope)."""
-    if t.size < 3:
+    steps = np.diff(t)
+    steps = steps[steps > 0]  # a repeated time is no step
+    if t.size < 3 or not steps.size:
         return x
-    dt = float(np.median(np.diff(t)))
+    dt = float(np.median(steps))
     n = max(1, round(span / dt))  # dt is a Python float: round gives an int
     if n < 2:
         return x
     kernel = np.ones(n) / n
     padded = np.pad(x, (n // 2, n - 1 - n // 2), mode="edge")
     return np.convolve(padded, kernel, mode="valid")
+
+
+def pair_ranges(left: tuple[np.ndarray, np.ndarray], right: tuple[np.ndarray, np.ndarray], max_pair_age: float):
+    """Both sides' distances at every sample of either, as the estimator pairs them: each side's latest
+    distance (+Inf, no echo, and NaN are none; a −Inf, too close, is only a bound, left out too: there is
+    no outlier gate here to catch a bound far from the ground). `left`, `right`: (time, range) arrays.
+    Returns (t, range_left, range_right, paired): paired where both sides have a distance and the two
+    are no more than `max_pair_age` apart (else a gap)."""
+    t = np.union1d(left[0], right[0])
+    out = []
+    for ts, r in (left, right):
+        ok = np.isfinite(r)
+        ts, r = ts[ok], r[ok]
+        i = np.searchsorted(ts, t, side="right") - 1
+        have = i >= 0
+        k = np.clip(i, 0, None)
+        out.append((np.where(have, r[k] if r.size else math.nan, math.nan),
+                    np.where(have, ts[k] if ts.size else math.nan, math.nan)))
+    (rl, tl), (rr, tr) = out
+    with np.errstate(invalid="ignore"):
+        paired = np.isfinite(rl) & np.isfinite(rr) & (np.abs(tl - tr) <= max_pair_age)
+    return t, rl, rr, paired
 
 
 # ---- the evaluation --------------------------------------------------------------------------
@@ -225,8 +271,12 @@ class _Evaluator:
         self.tip_series = None
         self.roll_series = None
         self.actuator_series = None
+        self.latency_series: dict[str, np.ndarray] = {}
+        self._estimator = None  # RollEstimatorConfig of the preset, when needed
+        self.ranges_roll = None
         self.sim = run.series_by_role.get("sim_state") if run.has("sim_state") else None
         self.est = run.series_by_role.get("estimate") if run.has("estimate") else None
+        self.ranges = self._ranges() if self.sim is None and self.est is None else None
         first, last = run.span
         self.record = (first, last)
         if options.start is not None:
@@ -253,6 +303,52 @@ class _Evaluator:
     def topic(self, role: str) -> str:
         return role_topic(role, self.run.namespace)
 
+    def _estimator_config(self):
+        """The roll estimator's configuration in the preset (sensor positions and mounting, tips,
+        offsets, pairing), as the graph's estimator gets it; None with a note when it makes none."""
+        if self._estimator is not None or self.machine is None:
+            return self._estimator
+        from boom_slope.config import ConfigError, node_parameters
+        from boom_slope.estimation.roll import RollEstimatorConfig
+
+        node = f"{self.run.namespace.rstrip('/')}/roll_estimator"
+        try:
+            if self.machine.source is None:
+                raise ConfigError("it names no parameter file")
+            self._estimator = RollEstimatorConfig.from_params(node_parameters(self.machine.source, node))
+        except (ConfigError, ValueError, TypeError) as exc:
+            self.notes.append(f"preset {self.machine.name}: its {node} parameters do not make an estimator ({exc}): "
+                              "no tip heights from the sensors' heights")
+        return self._estimator
+
+    def _ranges(self):
+        """A bag of ranges only: (t, height_left, height_right, paired, estimator config, source), the
+        heights the estimator would take (range + the preset's offset), or None with the reason said."""
+        needed = f"{self.topic('sim_state')} or {self.topic('estimate')}"
+        sides = [r for r in ("range_left", "range_right") if self.run.has(r)]
+        if len(sides) < 2:
+            if sides:
+                self.notes.append(f"roll and tip heights need both sensors' ranges (or {needed}); only "
+                                  f"{self.topic(sides[0])} is in the bag")
+            return None
+        if self.machine is None:
+            self.notes.append(f"a bag of ranges only: give --preset for the sensors' positions (roll to ground "
+                              f"and tip heights from the ranges), or record {needed}")
+            return None
+        config = self._estimator_config()
+        if config is None:
+            return None
+        series = [self.run.series(r) for r in sides]
+        t, rl, rr, paired = pair_ranges(*((s.time, s["range"]) for s in series), config.max_pair_age)
+        if not paired.any():
+            self.notes.append(f"the two sensors never gave distances within {config.max_pair_age:g} s of each other "
+                              "(max_pair_age): no roll or tip heights from the ranges")
+            return None
+        source = (f"{series[0].topic} and {series[1].topic} paired as the estimator pairs them (each side's latest "
+                  f"distance, at most max_pair_age = {config.max_pair_age:g} s apart, else a gap; no outlier gate) "
+                  f"with preset {self.machine.name}'s geometry")
+        return t, rl + config.offset_left, rr + config.offset_right, paired, config, source
+
     def skip(self, key: str, reason: str) -> None:
         self.not_computed[key] = reason
 
@@ -276,7 +372,7 @@ class _Evaluator:
             gap_i = int(np.argmax(dt)) if dt.size else 0
             topics[series.topic] = {
                 "role": role, "type": series.msgtype, "count": len(series),
-                "rate_hz": _f(1.0 / np.median(dt)) if dt.size and np.median(dt) > 0 else None,
+                "rate_hz": _rate(t), "repeated_times": int(np.count_nonzero(dt == 0)),
                 "first": _f(t[0]), "last": _f(t[-1]),
                 "longest_gap": _f(dt[gap_i]) if dt.size else None,
                 "longest_gap_at": _f(t[gap_i]) if dt.size else None,
@@ -322,8 +418,18 @@ class _Evaluator:
             if not t.size:
                 self.skip("roll_to_ground", f"every sample of {self.est.topic} is invalid")
                 return
+        elif self.ranges is not None:
+            tr, hl, hr, paired, config, source = self.ranges
+            # a span without a pair is a gap, as an invalid estimate's (see above)
+            weights = mx.sample_weights(tr)[paired]
+            t = tr[paired]
+            rtg = np.arctan2(hl[paired] - hr[paired], config.y_left - config.y_right)
+            self.ranges_roll = (tr, np.where(paired, np.arctan2(hl - hr, config.y_left - config.y_right), math.nan))
+            self.skip("roll_to_field", f"needs the field's slope: {self.topic('sim_state')} (simulation) is not "
+                                       "in the bag, and ranges alone see only the ground under the boom")
         else:
-            self.skip("roll_to_ground", f"needs {self.topic('sim_state')} or {self.topic('estimate')}")
+            self.skip("roll_to_ground", f"needs {self.topic('sim_state')} or {self.topic('estimate')} (or both "
+                                        "sensors' ranges and --preset)")
             self.skip("roll_to_field", f"needs {self.topic('sim_state')}")
             return
         if weights is None:
@@ -373,8 +479,17 @@ class _Evaluator:
         if self.sim is not None:
             h = np.column_stack([self.sim["tip_height_left"], self.sim["tip_height_right"]])
             return self.sim.time, h, f"true tip heights ({self.sim.topic})", "tip"
+        if self.est is None and self.ranges is not None:
+            tr, hl, hr, paired, config, source = self.ranges
+            from boom_slope.estimation.roll import tip_heights
+
+            left, right = tip_heights(config, hl, hr)  # the estimator's own extrapolation
+            # the full time axis, NaN where unpaired: a gap, not the last pair held over it
+            tips = np.where(paired[:, None], np.column_stack([left, right]), math.nan)
+            return tr, tips, "tip heights over the ground line through " + source, "tip"
         if self.est is None:
-            self.skip("tip_height", f"needs {self.topic('sim_state')} or {self.topic('estimate')}")
+            self.skip("tip_height", f"needs {self.topic('sim_state')} or {self.topic('estimate')} (or both sensors' "
+                                    "ranges and --preset)")
             return None
         e = self.est
         hl, hr = e["height_left"], e["height_right"]
@@ -382,16 +497,17 @@ class _Evaluator:
         if not ok.any():
             self.skip("tip_height", f"no valid heights in {e.topic}")
             return None
-        t, hl, hr = e.time[ok], hl[ok], hr[ok]
-        if self.machine is None:
-            self.notes.append("no preset: the boom height is judged at the two sensors, not at the tips")
+        # the full time axis, NaN where invalid: an invalid span is a gap, not the last valid height held
+        t, hl, hr = e.time, np.where(ok, hl, math.nan), np.where(ok, hr, math.nan)
+        config = self._estimator_config()
+        if config is None:
+            if self.machine is None:
+                self.notes.append("no preset: the boom height is judged at the two sensors, not at the tips")
             return t, np.column_stack([hl, hr]), f"sensor heights from {e.topic} (no preset: tips unknown)", "sensor"
-        mc = self.machine
-        yl, yr = mc.sensor_y
-        slope = (hl - hr) / (yl - yr)
-        mid = 0.5 * (hl + hr) - 0.5 * (yl + yr) * slope  # height of the sensor line at y = 0
-        tips = np.column_stack([mid + mc.half_width * slope, mid - mc.half_width * slope]) - mc.mount_z
-        return t, tips, (f"tip heights extrapolated from {e.topic}'s sensor heights (ground assumed plane "
+        from boom_slope.estimation.roll import tip_heights
+
+        left, right = tip_heights(config, hl, hr)  # the estimator's own extrapolation
+        return t, np.column_stack([left, right]), (f"tip heights extrapolated from {e.topic}'s sensor heights (ground assumed plane "
                          "between the sensors; a crop's top is the ground the sensors see)"), "tip"
 
     def tip_height(self, out: dict) -> None:
@@ -405,12 +521,15 @@ class _Evaluator:
             self.skip("tip_height", "no sample in the metrics window")
             return
         t, h = t[m], h[m]
+        if not np.isfinite(h).any():
+            self.skip("tip_height", "no valid height in the metrics window")
+            return
         if self.o.target_height is not None:
             target, target_source = float(self.o.target_height), "given"
         elif self.machine is not None:
-            mc = self.machine
-            target = mc.rest_tip_height if kind == "tip" else mc.rest_sensor_height
-            target_source = f"preset {mc.name}: rest height above level ground"
+            tips, sensors = rest_heights(self.machine)
+            target = tips if kind == "tip" else sensors
+            target_source = f"preset {self.machine.name}: rest height above level ground"
         else:
             target = float(np.median(h[np.isfinite(h)]))
             target_source = "median of the heights (no preset and no target height given)"
@@ -505,11 +624,11 @@ class _Evaluator:
                 if power is not None:
                     section["power_delivered_max"] = float(np.max(power[m]))
                 if self.machine is not None:
-                    lo, hi = self.machine.actuator_range
+                    lo, hi = self.machine.plant.actuator_range
                     section["end_stop_margin"] = float(min(np.min(pos[m]) - lo, hi - np.max(pos[m])))
                     section["stroke"] = [lo, hi]
         if self.machine is not None:
-            section["unit"] = self.machine.actuator_unit
+            section["unit"] = self.machine.plant.actuator_unit
         if self.run.has("status"):
             s = self.run.series("status")
             m = self.in_window(s.time)
@@ -556,8 +675,7 @@ class _Evaluator:
             x = r["range"]
             finite = np.isfinite(x)
             outside = finite & ((x < r["min_range"]) | (x > r["max_range"]))
-            dt = np.diff(r.time)
-            section[side] = {"count": len(r), "rate_hz": _f(1.0 / np.median(dt)) if dt.size else None,
+            section[side] = {"count": len(r), "rate_hz": _rate(r.time),
                              "dropout_rate": mx.dropout_rate(x),
                              "no_echo": float(np.mean(np.isposinf(x))), "too_close": float(np.mean(np.isneginf(x))),
                              "invalid": float(np.mean(np.isnan(x))), "outside_limits": float(np.mean(outside))}
@@ -567,12 +685,94 @@ class _Evaluator:
             out["sensors"] = section
 
     def latency(self, out: dict) -> None:
+        """Range sample → estimate → command from the messages' own stamps and ages, on the nodes'
+        clock. The estimate carries its newest range sample's stamp and each side's age at it; the
+        controller's status, the age of the estimate it stepped on. The recorder's receive times
+        never enter (how far the recorder lagged is `recorder_lag`)."""
         section: dict = {}
-        hops = (("end_to_end", "command"), ("estimate", "estimate"), ("range_left", "range_left"),
-                ("range_right", "range_right"))
-        for key, role in hops:
+        older = None  # per estimate: the older side's sample age at the estimate's stamp
+        if self.est is not None:
+            e = self.est
+            ages = np.column_stack([e["age_left"], e["age_right"]])
+            ok = (e["valid"] > 0.5) & np.all(np.isfinite(ages), axis=1)
+            if ok.any():
+                older = np.where(ok, np.max(ages, axis=1), math.nan)
+                section["range_to_estimate"] = _stats(older[ok])
+                self.latency_series["range_to_estimate"] = older[ok]
+            else:
+                self.skip("latency.range_to_estimate", f"no valid estimate on {e.topic} with finite age_left/age_right")
+        else:
+            self.skip("latency.range_to_estimate", f"needs {self.topic('estimate')}")
+        if not self.run.has("status"):
+            self.skip("latency.end_to_end", f"needs {self.topic('status')}: a command carries its estimate's stamp, "
+                                            "not the time it was sent; the controller's status has the estimate's age "
+                                            "(estimate_age) at each step")
+        else:
+            s = self.run.series("status")
+            age_all = s["estimate_age"]
+            running = np.isin(s["mode"].astype(int), RUNNING_MODES) & np.isfinite(age_all)
+            if not running.any():
+                self.skip("latency.end_to_end", f"the loop never ran (AUTO or MANUAL in {s.topic}): no command "
+                                                "answered an estimate")
+            else:
+                age = age_all[running]
+                used = s.stamp[running] - age  # the stamp of the estimate each step used
+                # the first step on each estimate (steps in time order; a new stamp starts a new estimate)
+                first = np.concatenate([[True], np.abs(np.diff(used)) > STAMP_MATCH])
+                section["end_to_end"] = _stats(age)
+                section["first_command"] = _stats(age[first])
+                self.latency_series["end_to_end"] = age
+                self.latency_series["first_command"] = age[first]
+                if older is not None:
+                    order = np.argsort(self.est.stamp, kind="stable")
+                    stamps, older_sorted = self.est.stamp[order], older[order]
+                    i = np.clip(np.searchsorted(stamps, used), 1, max(stamps.size - 1, 1)) if stamps.size > 1 \
+                        else np.zeros(used.size, dtype=int)
+                    j = np.where(np.abs(stamps[i] - used) <= np.abs(stamps[i - 1] - used), i, i - 1)
+                    matched = np.abs(stamps[j] - used) <= STAMP_MATCH
+                    oldest = age + np.where(matched, older_sorted[j], math.nan)
+                    if np.isfinite(oldest).any():
+                        section["oldest_sample_to_command"] = _stats(oldest)
+                        section["oldest_sample_to_command"]["matched_share"] = float(np.mean(np.isfinite(oldest)))
+                    else:
+                        self.skip("latency.oldest_sample_to_command",
+                                  f"no step's estimate (status stamp − estimate_age) is among {self.est.topic}'s stamps")
+        if self.run.has("command") and any(self.run.has(r) for r in ("range_left", "range_right")):
+            ranges = np.sort(np.concatenate([self.run.series(r).stamp for r in ("range_left", "range_right")
+                                             if self.run.has(r)]))
+            command = self.run.series("command")
+            cmd = command.stamp
+            if command.placed_by_receive:
+                self.skip("latency.commands_traced_to_a_range_sample",
+                          f"{command.topic}'s stamps are unset or on another clock: not the range samples' stamps")
+            elif ranges.size > 1:
+                i = np.clip(np.searchsorted(ranges, cmd), 1, ranges.size - 1)
+                near = np.minimum(np.abs(ranges[i] - cmd), np.abs(ranges[i - 1] - cmd))
+            else:
+                near = np.abs(ranges[0] - cmd)
+            matched_share = None if command.placed_by_receive else float(np.mean(near <= STAMP_MATCH))
+            if matched_share is not None:
+                section["commands_traced_to_a_range_sample"] = matched_share
+            if matched_share is not None and matched_share < 0.9:
+                self.notes.append(f"only {100 * matched_share:.0f} % of the commands carry the stamp of a range sample: "
+                                  "they cannot be traced to the sample they answer")
+        if section:
+            section["clock"] = ("the nodes' own: range_to_estimate is the older side's sample age at the estimate's "
+                                "stamp (age_left/age_right; the newer sample's is 0), end_to_end the controller's "
+                                "estimate_age at each step in AUTO/MANUAL (from the newest range sample to the step's "
+                                "command), first_command the same at the first step on each estimate, "
+                                "oldest_sample_to_command the two added; with command_on_estimate the command left "
+                                "on the estimate's arrival, before the step reported it: these are upper bounds. "
+                                "Never the recorder's receive times")
+            out["latency"] = section
+        self.recorder_lag(out)
+
+    def recorder_lag(self, out: dict) -> None:
+        """How far behind the stamps the recorder received each topic: the recorder's lag (its
+        backlog on a busy machine), not the loop's latency."""
+        section: dict = {}
+        for role in ("range_left", "range_right", "estimate", "command", "status", "sim_state"):
             if not self.run.has(role):
-                self.skip(f"latency.{key}", f"needs {self.topic(role)}")
                 continue
             s = self.run.series(role)
             delay = s.receive - s.stamp
@@ -584,25 +784,13 @@ class _Evaluator:
                           if sim_stamps and not sim_receive else
                           "both are on simulated time: the recorder fell that far behind, or the stamps are not "
                           "the nodes' own" if sim_stamps else "record on the machine's clock")
-                self.skip(f"latency.{key}", f"{s.topic}: its stamps and the recorder's receive times are on different "
-                                            f"clocks (median receive − stamp {med:.6g} s); {advice}")
+                self.skip(f"recorder_lag.{role}", f"{s.topic}: its stamps and the recorder's receive times are on "
+                                                  f"different clocks (median receive − stamp {med:.6g} s); {advice}")
                 continue
-            section[key] = _stats(delay)
-        if "end_to_end" in section:
-            stamps = [self.run.series(r).stamp for r in ("range_left", "range_right") if self.run.has(r)]
-            if stamps:
-                ranges = np.sort(np.concatenate(stamps))
-                cmd = self.run.series("command").stamp
-                i = np.clip(np.searchsorted(ranges, cmd), 1, ranges.size - 1)
-                near = np.minimum(np.abs(ranges[i] - cmd), np.abs(ranges[i - 1] - cmd))
-                matched = float(np.mean(near < 1e-6))
-                section["end_to_end"]["traced_to_a_range_sample"] = matched
-                if matched < 0.9:
-                    self.notes.append(f"only {100 * matched:.0f} % of the commands carry the stamp of a range sample: "
-                                      "the end-to-end latency starts from whatever they are stamped with")
-            section["clock"] = "the recorder's receive time minus the range sample's stamp carried by each message"
+            section[role] = _stats(delay)
         if section:
-            out["latency"] = section
+            section["clock"] = "the recorder's receive time minus each message's stamp: the recorder's lag, not the loop's"
+            out["recorder_lag"] = section
 
     def controller(self, out: dict) -> None:
         if not self.run.has("status"):
@@ -624,6 +812,8 @@ class _Evaluator:
                              "estimate_age": _stats(s["estimate_age"])}
 
     def transmissibility(self, out: dict) -> None:
+        from scipy import signal
+
         from boom_slope.identification import IdentificationError
         from boom_slope.identification.frf import welch_frf
         from boom_slope.identification.signals import common_grid, resample
@@ -635,11 +825,14 @@ class _Evaluator:
         t = self.sim.time
         m = self.in_window(t)
         t, phi, theta = t[m], self.sim["frame_roll"][m], self.sim["boom_roll"][m]
+        last = np.append(np.diff(t) > 0, True)  # a repeated time: its last message (the grid needs steps)
+        t, phi, theta = t[last], phi[last], theta[last]
         if t.size < 64 or np.ptp(phi) == 0:
             self.skip("transmissibility", "the frame did not roll in the metrics window: nothing to transmit")
             return
         span = float(t[-1] - t[0])
-        segment = self.o.segment or float(np.clip(span / 4.0, 10.0, 120.0))
+        # by default segments long enough for 0.1 Hz lines, yet at least 5 of them (4.8 averages)
+        segment = self.o.segment or min(float(np.clip(span / 4.0, 10.0, 120.0)), span / 3.2)
         segment = min(segment, span / 2.0)
         try:
             grid = common_grid([("frame_roll", t), ("boom_roll", t)])
@@ -647,37 +840,65 @@ class _Evaluator:
             y = resample("boom_roll", t, theta, grid)
             nseg = round(float(segment * grid.sample_rate))
             fmax = min(TRANSMISSIBILITY_FMAX, 0.45 * grid.sample_rate)
+            band = (0.99 / segment, fmax)
             frf = welch_frf(u.values, y.values, grid.sample_rate, nseg, estimator="H1",
-                            frequency_range=(0.99 / segment, fmax), input_name="frame roll",
-                            output_name="boom roll")
+                            frequency_range=band, input_name="frame roll", output_name="boom roll")
         except IdentificationError as exc:
             self.skip("transmissibility", str(exc))
             return
-        self.frf = frf
         g = np.abs(frf.response)
-        coherent = frf.coherence >= 0.6
+        coherent = frf.coherence >= TRANSMISSIBILITY_COHERENCE
+        # the frame roll's own spectrum on the same lines (Welch's, as welch_frf takes it)
+        f_all, puu = signal.welch(u.values, fs=grid.sample_rate, window="hann", nperseg=nseg,
+                                  noverlap=round(0.5 * nseg), detrend="constant")
+        puu = np.interp(frf.frequency_hz, f_all, puu)
+        excited = puu >= puu.max() * 10 ** (-TRANSMISSIBILITY_EXCITED_DB / 10)
+        support = {"averages": float(frf.averages), "excited_share": float(np.mean(excited)),
+                   "coherent_share": float(np.mean(coherent)), "band_hz": [float(frf.frequency_hz[0]),
+                                                                            float(frf.frequency_hz[-1])]}
+        why = []
+        if frf.averages < TRANSMISSIBILITY_MIN_AVERAGES:
+            why.append(f"only {frf.averages:.2g} Welch averages ({nseg / grid.sample_rate:.3g} s segments in "
+                       f"{span:.3g} s), fewer than {TRANSMISSIBILITY_MIN_AVERAGES:g}: with few averages the coherence "
+                       "is near 1 whatever the signals; record longer or give a shorter --segment")
+        if support["excited_share"] < TRANSMISSIBILITY_EXCITED_SHARE:
+            why.append(f"the frame roll's spectrum is within {TRANSMISSIBILITY_EXCITED_DB:g} dB of its peak on only "
+                       f"{100 * support['excited_share']:.0f} % of the lines of {band[0]:.3g}..{fmax:.3g} Hz: a ramp "
+                       "or a step, not an excitation across the band (drive over rough ground, or roll the frame "
+                       "with noise or a multisine)")
+        if support["coherent_share"] < TRANSMISSIBILITY_COHERENT_SHARE:
+            why.append(f"the coherence is ≥ {TRANSMISSIBILITY_COHERENCE:g} on only "
+                       f"{100 * support['coherent_share']:.0f} % of the band's lines (median "
+                       f"{float(np.median(frf.coherence)):.2g}): the boom's roll is not the frame's through the "
+                       "suspension there")
+        if why:
+            self.skip("transmissibility", "not supported by the frame's excitation: " + "; ".join(why))
+            return
+        self.frf = frf
+        coherent &= excited
         section = {"estimator": "Welch H1, Hann, 50 % overlap", "segment": nseg / grid.sample_rate,
                    "resolution_hz": frf.resolution_hz, "lines": frf.lines,
                    "coherence_median": float(np.median(frf.coherence)),
-                   "coherent_share": float(np.mean(coherent)),
+                   "coherent_share": float(np.mean(coherent)), "support": support,
                    "warnings": list(frf.warnings)}
         if coherent.any():
             k = int(np.argmax(np.where(coherent, g, -np.inf)))
             section.update(peak_gain=float(g[k]), peak_frequency_hz=float(frf.frequency_hz[k]))
         else:
-            self.skip("transmissibility.peak_gain", "no line with coherence ≥ 0.6")
+            self.skip("transmissibility.peak_gain", f"no excited line with coherence ≥ {TRANSMISSIBILITY_COHERENCE:g}")
         mc = self.machine
-        if mc is not None:
+        if mc is not None and mc.linear is not None:
             dense = np.geomspace(frf.frequency_hz[0], frf.frequency_hz[-1], 2000)
-            model = np.abs(mc.transmissibility(dense))
+            model = np.abs(transmissibility(mc, dense))
+            fn = natural_frequency_hz(mc)
             section.update(model=f"passive suspension of preset {mc.name}, the frame rolling about the ground "
-                                 f"{mc.frame_height:g} m below its reference point: θ/φ − h s² θ/a_y",
-                           model_natural_frequency_hz=mc.natural_frequency_hz, model_damping_ratio=mc.damping_ratio,
+                                 f"{mc.plant.frame_height:g} m below its reference point: θ/φ − h s² θ/a_y",
+                           model_natural_frequency_hz=fn, model_damping_ratio=damping_ratio(mc),
                            model_peak_gain=float(model.max()), model_peak_frequency_hz=float(dense[np.argmax(model)]))
-            if mc.natural_frequency_hz:
-                above = coherent & (frf.frequency_hz >= 2 * mc.natural_frequency_hz)
+            if fn:
+                above = coherent & (frf.frequency_hz >= 2 * fn)
                 if above.any():
-                    ratio = g[above] / np.abs(mc.transmissibility(frf.frequency_hz[above]))
+                    ratio = g[above] / np.abs(transmissibility(mc, frf.frequency_hz[above]))
                     section["above_resonance_vs_model_db"] = float(np.median(20 * np.log10(ratio)))
                 section["warnings"] += _resolution_warning(frf, mc)
         else:
@@ -785,7 +1006,7 @@ def _resolution_warning(frf, machine: Machine) -> list[str]:
     """A warning when the Welch lines are too coarse for the passive resonance's half-power band:
     the measured peak is then flattened (Hann window; Bendat & Piersol's bias −(B_e/B_r)²/3 under 2 %
     needs B_e ≤ 0.245 B_r), so it is a lower bound."""
-    fn, zeta = machine.natural_frequency_hz, machine.damping_ratio
+    fn, zeta = natural_frequency_hz(machine), damping_ratio(machine)
     if not fn or zeta is None or not 0 < zeta < 1:
         return []
     band = 2 * zeta * fn
@@ -824,12 +1045,12 @@ def evaluate(run: RunData, options: Options | None = None, label: str | None = N
     notes: list[str] = []
     machine = None
     if options.preset is not None:
-        machine = load_machine(options.preset)
+        machine = load_preset(options.preset)
     else:
         guess = infer_preset(run)
         if guess is not None:
             try:
-                machine = load_machine(guess)
+                machine = load_preset(guess)
                 notes.append(f"preset '{guess}' taken from the simulator's parameters in the bag")
             except AnalysisError as exc:
                 notes.append(f"the bag names preset '{guess}', which cannot be loaded here ({exc}); give --preset")
@@ -845,7 +1066,8 @@ def evaluate(run: RunData, options: Options | None = None, label: str | None = N
     out["notes"] = ev.notes
     out["not_computed"] = ev.not_computed
     return Analysis(label=ev.label, run=run, options=options, machine=machine, window=ev.window,
-                    metrics=clean(out), slope_events=ev.slope_events, frf=ev.frf, tip_series=ev.tip_series, notes=ev.notes,
+                    metrics=clean(out), slope_events=ev.slope_events, frf=ev.frf, tip_series=ev.tip_series,
+                    latency_series=ev.latency_series, ranges_roll=ev.ranges_roll, notes=ev.notes,
                     not_computed=ev.not_computed)
 
 

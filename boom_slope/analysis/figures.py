@@ -6,7 +6,8 @@
   suspension's θ/φ of the preset;
 * `tip_height`: the tips' heights against the target, and the share of time within any error;
 * `settling`: the roll to the field after each slope change (the paper's Fig. 11 view);
-* `timing`: latency from a range sample to each message it caused, and the controller's loop period.
+* `timing`: latency from a range sample to the estimate and the command it caused (the messages' own
+  stamps and ages), and the controller's loop period.
 
 Each function draws to `path` and returns it, or returns None when the runs hold nothing to draw.
 """
@@ -17,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from boom_slope.analysis import evaluate as passive  # the passive suspension's θ/φ of a preset's machine
 from boom_slope.analysis.evaluate import DEG, Analysis
 
 RUN_COLOURS = ("tab:blue", "tab:red")
@@ -128,6 +130,9 @@ def timeseries(path: str | Path, analyses: list[Analysis]) -> Path | None:
             _line(ax_rtg, est.time, np.where(ok, est["roll_to_ground"], np.nan) * DEG,
                   color="k" if sim is not None else colour,
                   lw=0.6, alpha=0.55 if sim is not None else 1.0, ls=ls, label=f"estimate (valid){tag}")
+        if sim is None and est is None and a.ranges_roll is not None:
+            t_r, roll_r = a.ranges_roll  # unpaired spans are NaN: gaps in the line
+            _line(ax_rtg, t_r, roll_r * DEG, color=colour, lw=0.7, ls=ls, label=f"from the two ranges{tag}")
         if n == 0:
             band = a.options.settle_band * DEG
             ax_rtg.axhspan(-band, band, color="tab:green", alpha=0.15, lw=0, label=f"±{band:.2g}°")
@@ -151,7 +156,7 @@ def timeseries(path: str | Path, analyses: list[Analysis]) -> Path | None:
             c = run.series("command")
             _line(ax_act, c.time, c["position"], color="k", lw=0.6, alpha=0.6, label="command")
         if n == 0 and a.machine is not None:
-            lo, hi = a.machine.actuator_range
+            lo, hi = a.machine.plant.actuator_range
             ax_act.axhline(lo, color="0.4", ls=":", lw=0.9)
             ax_act.axhline(hi, color="0.4", ls=":", lw=0.9, label="end stops")
         if run.has("status") and not many:
@@ -171,7 +176,7 @@ def timeseries(path: str | Path, analyses: list[Analysis]) -> Path | None:
             s = run.series("actuator_state")
             _line(ax_pow, s.time, s["velocity"], color=colour if many else "tab:purple", lw=0.8, ls=ls,
                   label=f"actuator speed{tag}")
-            unit = a.machine.actuator_unit if a.machine else "unit"
+            unit = a.machine.plant.actuator_unit if a.machine else "unit"
             ax_pow.set_ylabel(f"speed [{unit}/s]")
         if not many:
             for p in a.metrics.get("parameter_changes", []):
@@ -179,7 +184,7 @@ def timeseries(path: str | Path, analyses: list[Analysis]) -> Path | None:
                     ax.axvline(p["time"], color="tab:purple", ls="--", lw=0.8, alpha=0.8)
                 ax_ang.annotate(f"{p['name']} = {p['value']}", (p["time"], 1.0), xycoords=("data", "axes fraction"),
                                 xytext=(3, -3), textcoords="offset points", va="top", fontsize=7, color="tab:purple")
-    unit = analyses[0].machine.actuator_unit if analyses[0].machine else "unit"
+    unit = analyses[0].machine.plant.actuator_unit if analyses[0].machine else "unit"
     if angles:
         ax_ang.set_ylabel("angle [°]")
     ax_rtg.set_ylabel("roll to ground [°]")
@@ -215,17 +220,18 @@ def transmissibility(path: str | Path, analyses: list[Analysis]) -> Path | None:
                   label=f"coherence < 0.6{tag}" if (~ok).any() else None)
         ax_c.plot(f, coh, color=colour, lw=1.0, label=f"coherence{tag}")
         mc = a.machine
-        if mc is not None and mc.name not in models_drawn:
+        if mc is not None and mc.linear is not None and mc.name not in models_drawn:
             models_drawn.add(mc.name)
             dense = np.geomspace(f[0], f[-1], 1500)
             first = len(models_drawn) == 1
-            ax_g.plot(dense, np.abs(mc.transmissibility(dense)), "--", color="k" if first else "0.4", lw=1.4,
+            ax_g.plot(dense, np.abs(passive.transmissibility(mc, dense)), "--", color="k" if first else "0.4", lw=1.4,
                       label=f"passive {mc.name}, frame rolling about the ground (θ/φ − h s² θ/a_y)")
-            ax_g.plot(dense, np.abs(mc.theta_phi(dense)), ":", color="0.35" if first else "0.6", lw=1.1,
+            ax_g.plot(dense, np.abs(passive.theta_phi(mc, dense)), ":", color="0.35" if first else "0.6", lw=1.1,
                       label=f"passive {mc.name}, frame rolling about its pivot (θ/φ)")
-            if mc.natural_frequency_hz:
-                ax_g.axvline(mc.natural_frequency_hz, color="0.5", ls=":", lw=0.9)
-                ax_g.annotate(f"f_n {mc.natural_frequency_hz:.3g} Hz", (mc.natural_frequency_hz, 0.98),
+            fn = passive.natural_frequency_hz(mc)
+            if fn:
+                ax_g.axvline(fn, color="0.5", ls=":", lw=0.9)
+                ax_g.annotate(f"f_n {fn:.3g} Hz", (fn, 0.98),
                               xycoords=("data", "axes fraction"), xytext=(3, 0), textcoords="offset points",
                               fontsize=8, color="0.35", va="top")
     ax_g.axhline(1.0, color="0.6", lw=0.8)
@@ -359,33 +365,33 @@ def settling(path: str | Path, analyses: list[Analysis]) -> Path | None:
 
 
 def timing(path: str | Path, analyses: list[Analysis]) -> Path | None:
-    have_lat = [a for a in analyses if "end_to_end" in a.metrics.get("latency", {})]
+    have_lat = [a for a in analyses if a.latency_series]
     have_loop = [a for a in analyses if a.run.has("status")]
     if not have_lat and not have_loop:
         return None
     plt = _plt()
     many = len(analyses) > 1
     fig, (ax_l, ax_p) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
-    hops = (("range_left", "range (left) received"), ("estimate", "estimate received"),
-            ("command", "command received (end to end)"))
+    # the messages' own stamps and ages (evaluate's latency section), never the recorder's receive times
+    hops = (("range_to_estimate", "older range sample's age in the estimate"),
+            ("first_command", "range sample → first command on its estimate"),
+            ("end_to_end", "estimate age at each step (controller)"))
     delays = {}
     for n, a in enumerate(analyses):
-        lat = a.metrics.get("latency", {})
-        for role, _ in hops:
-            if ("end_to_end" if role == "command" else role) in lat:
-                s = a.run.series(role)
-                d = (s.receive - s.stamp) * 1000
-                delays[n, role] = d[np.isfinite(d)]
+        for key, _ in hops:
+            d = np.asarray(a.latency_series.get(key, []), dtype=float) * 1000
+            if d.size and np.isfinite(d).any():
+                delays[n, key] = d[np.isfinite(d)]
     top = max((float(np.percentile(d, 99.9)) for d in delays.values() if d.size), default=1.0)
     bins = np.linspace(0.0, max(top * 1.25, 1e-3), 90)  # one set of bins: hops comparable at a glance
     for n, a in enumerate(analyses):
         lat = a.metrics.get("latency", {})
-        for j, (role, name) in enumerate(hops):
-            if (n, role) not in delays:
+        for j, (key, name) in enumerate(hops):
+            if (n, key) not in delays:
                 continue
             colour = RUN_COLOURS[n] if many else ("0.5", "tab:green", "tab:blue")[j]
-            ax_l.hist(delays[n, role], bins=bins, histtype="step", color=colour,
-                      lw=1.3 if role == "command" else 0.9, ls="-" if role == "command" else ":",
+            ax_l.hist(delays[n, key], bins=bins, histtype="step", color=colour,
+                      lw=1.3 if key == "end_to_end" else 0.9, ls="-" if key == "end_to_end" else ":",
                       label=f"{name}{_label(a, many)}")
         if "end_to_end" in lat:
             e2e = lat["end_to_end"]
@@ -399,7 +405,7 @@ def timing(path: str | Path, analyses: list[Analysis]) -> Path | None:
             p = p[np.isfinite(p) & (p > 0)]
             if p.size:
                 ax_p.hist(p, bins=80, histtype="step", color=RUN_COLOURS[n], lw=1.2, label=f"loop period{_label(a, many)}")
-    ax_l.set_xlabel("from the range sample's stamp [ms]")
+    ax_l.set_xlabel("from the range sample's stamp, on the nodes' clock [ms]")
     ax_l.set_ylabel("messages")
     ax_l.set_yscale("log")
     ax_l.set_title("latency from a range sample to what it caused", fontsize=10)
@@ -407,7 +413,7 @@ def timing(path: str | Path, analyses: list[Analysis]) -> Path | None:
     if ax_l.get_legend_handles_labels()[0]:
         ax_l.legend(loc="upper right", fontsize=8, bbox_to_anchor=(1.0, 0.85))
     else:
-        ax_l.text(0.5, 0.5, "no latency: stamps and receive times on different clocks",
+        ax_l.text(0.5, 0.5, "no latency: needs the estimate's ages or the controller's status",
                   transform=ax_l.transAxes, ha="center", fontsize=9, color="0.4")
     ax_p.set_xlabel("controller loop period [ms]")
     ax_p.set_ylabel("steps")
