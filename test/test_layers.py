@@ -17,14 +17,15 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "boom_slope"
 
-# Lowest first. Areas in one tier may import each other (identification and analysis do today:
-# identification.sources reads bags with analysis.bagio, analysis.evaluate identifies).
+# Lowest first. Areas in one tier may import each other: identification.sources reads bags with
+# analysis.bagio and analysis.evaluate identifies; sim writes its bags with analysis's writer and
+# counts tip strikes with its metrics, while analysis reads a preset through the simulator's one
+# Machine (sim.compose.load_machine) rather than a second reading of its own.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("params", "files", "topics", "msgdefs", "config", "graph"),
     ("models", "drivers", "estimation"),
     ("control",),
-    ("identification", "analysis"),
-    ("sim",),
+    ("identification", "analysis", "sim"),
     ("tuning",),
     ("nodes",),
     ("commands",),
