@@ -404,11 +404,11 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, exit_proce
         sys.stdout.flush()
         return 0
     stop = threading.Event()
-    spinning = False
+    building = False
 
     def on_signal(signum, frame):
         stop.set()
-        if not spinning:  # still building the node (a simulator precomputes its field): give up now
+        if building:  # still building the node (a simulator precomputes its field): give up now
             raise _StopDuringStartup
 
 
@@ -419,10 +419,16 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, exit_proce
     node = None
     code = 0
     try:
+        building = True
+        if stop.is_set():  # signalled during rclpy.init
+            raise _StopDuringStartup
         node = make_node()
+        # Not while the executor is made: a signal raised inside its constructor left a half-made
+        # SignalHandlerGuardCondition whose __del__ printed an exception at exit (seen once in the
+        # suite). A signal from here on only sets `stop`, which the loop sees at once.
+        building = False
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        spinning = True
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException, _StopDuringStartup):
