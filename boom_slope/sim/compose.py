@@ -11,7 +11,7 @@ the node's parameter defaults and the preset's section for that node. Each resul
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -360,11 +360,46 @@ def roll_noise(machine: Machine, sensor: UltrasonicSensor) -> float:
     return math.sqrt(2.0) * max(sensor.noise_std, 1e-4) / abs(y_left - y_right)
 
 
-def control_plant(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, **kwargs):
+def fused_estimate(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming,
+                   imus=None):
+    """The fused roll to ground's model (`boom_slope.estimation.fusion.fusion_model`) when the loop fuses a
+    boom gyro (`imus`, an ImuSpec, else the preset's `imu:` section, fits a boom IMU and the estimator's
+    `fuse_gyro` is on), else None: the ranges alone. The filter's own settings (its slope_rate_noise,
+    gyro_noise and range_noise, as the estimator node gets them) set its gain; the ranges' arrival
+    delay is the sensor's latency and the range's transport (fusion_model adds the half ping period)."""
+    from boom_slope.estimation.fusion import fusion_model
+
+    spec = imus if imus is not None else imu_spec(machine)
+    values = estimator_values(machine)
+    if not (spec.boom and bool(values["fuse_gyro"])):
+        return None
+    sensor = sensors["left"]
+    baseline = abs(float(values["sensors.left_y"]) - float(values["sensors.right_y"]))
+    # the filter's gain comes from what it assumes (its range_noise, gyro_noise)...
+    assumed = fusion_model(float(values["slope_rate_noise"]), float(values["gyro_noise"]),
+                           math.sqrt(2.0) * float(values["range_noise"]) / baseline, sensor.rate,
+                           sensor.latency + timing.range_delay, spec.rate, spec.latency)
+    # ...its scatter from what the parts really do: fusion_model's error recursion with that gain, the
+    # sensors' pair noise and the IMU's gyro noise (density x sqrt(rate) a sample, over the ping period)
+    period = 1.0 / sensor.rate
+    a = math.exp(-assumed.crossover * period)
+    k = 1.0 - a
+    gyro_density = spec.gyro_noise_density
+    variance = (a * a * gyro_density ** 2 * period + k * k * roll_noise(machine, sensor) ** 2) / (1.0 - a * a)
+    return replace(assumed, noise_std=math.sqrt(variance))
+
+
+def control_plant(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, imus=None,
+                  **kwargs):
     """boom_slope.control's Plant of this machine (`plant_from_suspension`, in the actuator's deviation
     from rest, the frame rolling about the ground) in this loop: the controller's rate, the loop's
-    delay (`loop_delay`), the sensors' noise and ping rate, the motor controller's servo. Plant fields
-    as keywords override."""
+    delay and the estimate's noise, the motor controller's servo. Plant fields as keywords override.
+
+    The delay and noise are those of the estimate the controller reads: with a fused boom gyro
+    (`fused_estimate`; `imus` an ImuSpec, else the preset's) the gyro's path (the IMU's latency and half
+    its sample period) plus the command's transport, and the fused estimate's noise; with the ranges
+    alone the ranges' (`loop_delay`, `roll_noise`). Either way held over a ping period (the fused
+    estimate's error is reset by each range pair)."""
     from boom_slope.control.plant import plant_from_suspension
 
     sensor = sensors["left"]
@@ -372,9 +407,17 @@ def control_plant(machine: Machine, sensors: dict[str, UltrasonicSensor], timing
     # the lower sensor reaches its minimum range at this roll to ground (flat ground, boom at rest)
     clearance = machine.plant.sensor_rest_height - sensor.min_range
     roll_range = math.atan2(clearance, max(abs(y) for y in machine.plant.sensor_y)) if clearance > 0 else None
-    values = {"name": machine.name, "source": f"boom_slope.sim machine {machine.name}",
-              "loop_rate": timing.controller_rate, "delay": loop_delay(machine, sensors, timing),
-              "noise_std": roll_noise(machine, sensor), "measurement_rate": min(sensor.rate, timing.controller_rate),
+    fused = fused_estimate(machine, sensors, timing, imus)
+    if fused is None:
+        delay, noise, estimate = loop_delay(machine, sensors, timing), roll_noise(machine, sensor), "the ranges alone"
+    else:
+        delay, noise = fused.loop_delay + timing.command_delay, fused.noise_std
+        estimate = (f"the fused boom gyro and ranges (delay {fused.loop_delay * 1e3:.1f} ms + command "
+                    f"{timing.command_delay * 1e3:.1f} ms, noise {math.degrees(noise):.4f}°; a slope change "
+                    f"reaches it {fused.ground_delay * 1e3:.0f} ms late through the ranges)")
+    values = {"name": machine.name, "source": f"boom_slope.sim machine {machine.name}, estimate from {estimate}",
+              "loop_rate": timing.controller_rate, "delay": delay,
+              "noise_std": noise, "measurement_rate": min(sensor.rate, timing.controller_rate),
               "servo_bandwidth": bandwidth, "servo_damping": min(damping, 4.9), "roll_range": roll_range}
     values.update(kwargs)
     return plant_from_suspension(machine.plant.model, roll_axis_depth=machine.plant.frame_height, **values)
@@ -393,6 +436,7 @@ def design_plant(machine: Machine, scenario: Scenario | None = None, **kwargs):
         timing = LoopTiming.from_mapping({"driver_rate": rate}, "timing")
     else:
         sensors, timing = make_sensors(machine, scenario), loop_timing(machine, scenario)
+        kwargs.setdefault("imus", imu_spec(machine, scenario))
     return control_plant(machine, sensors, timing, **kwargs)
 
 
@@ -425,12 +469,13 @@ def controller_from_values(values: dict[str, Any], name: str) -> NamedController
                                            feedforward=feedforward_from_values(values)), name)
 
 
-def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
+def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, imus=None):
     """boom_slope.control's default design for this machine in this loop: `design_machine` (the
     paper-style lead and the stronger design, both measured in this simulator, the better one the
-    default), designed once per machine and loop timing. `boom-slope design PRESET` makes the same."""
-    key = (timing.controller_rate, round(loop_delay(machine, sensors, timing), 9),
-           round(roll_noise(machine, sensors["left"]), 12), sensors["left"].rate)
+    default), designed once per machine and loop (its timing, sensors and the estimate it reads, fused
+    or not: `control_plant`). `boom-slope design PRESET` makes the same."""
+    plant = control_plant(machine, sensors, timing, imus)
+    key = (timing.controller_rate, round(plant.delay, 9), round(plant.noise_std, 12), sensors["left"].rate)
     cache = machine.designs
     if key not in cache:
         from boom_slope.control.design import DesignError
@@ -438,7 +483,7 @@ def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timin
         from boom_slope.control.simulated import design_machine
 
         try:
-            cache[key] = design_machine(machine, control_plant(machine, sensors, timing)).design()
+            cache[key] = design_machine(machine, plant).design()
         except (DesignError, PlantError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
             raise ParameterError("controller", f"boom_slope.control could not design a controller for "
                                  f"{machine.name} ({type(exc).__name__}: {exc}); give one with --controller, "
@@ -446,12 +491,12 @@ def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timin
     return cache[key]
 
 
-def designed_controller(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
+def designed_controller(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, imus=None):
     """The default design (`default_design`) as the slope_controller node would run it from the file
     `boom-slope design` writes (`controller_from_values` of its parameters)."""
     from boom_slope.control.params import design_parameters
 
-    design = default_design(machine, sensors, timing)
+    design = default_design(machine, sensors, timing, imus)
     return controller_from_values(design_parameters(design),
                                   f"boom_slope.control {design.kind} design '{design.name}'")
 
@@ -467,13 +512,13 @@ def controller_from_file(path: str | Path, machine: Machine) -> tuple[Any, float
 
 
 def make_controller(machine: Machine, variant: str, timing: LoopTiming, controller_file: str | Path | None = None,
-                    sensors: dict[str, UltrasonicSensor] | None = None):
+                    sensors: dict[str, UltrasonicSensor] | None = None, imus=None):
     if variant in ("passive", "dampers", "excitation"):  # excitation: the controller off, see sim.excitation
         return PassiveController()
     if controller_file is not None:
         return controller_from_file(controller_file, machine)[0]
     if machine.linear is not None:
-        return designed_controller(machine, sensors, timing)
+        return designed_controller(machine, sensors, timing, imus)
     w_n = natural_frequency(machine)
     return IntegralSlopeController(gain=0.04 * w_n, dc_gain=dc_gain(machine), stroke=machine.plant.actuator_range,
                                    max_velocity=machine.actuator.max_speed, rate=timing.controller_rate)
@@ -551,7 +596,11 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
         controller, rate = controller_from_file(controller_file, machine)
         timing = LoopTiming.from_mapping({**{f: getattr(timing, f) for f in LoopTiming.__dataclass_fields__},
                                           "controller_rate": rate}, "timing")
-    controller = controller or make_controller(machine, variant, timing, controller_file, sensors)
+    from boom_slope.sim.imu import ImuSpec, make_imus
+
+    spec = imus if isinstance(imus, ImuSpec) else (
+        imu_spec(machine, scenario) if imus is None else ImuSpec.from_mapping(dict(imus), "imus"))
+    controller = controller or make_controller(machine, variant, timing, controller_file, sensors, spec)
     initial_u = settled_actuator(machine.plant, ol) if scenario.start == "settled" else None
     driver, device = make_driver(machine, initial_u), make_device(machine, initial_u)
     if variant in ("passive", "dampers"):
@@ -566,10 +615,6 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
         experiment = ExcitationParts(scenario.excitation, machine, timing.h)
         device, driver, estimator = experiment.wrap(device, driver, estimator)
     range_drivers = make_range_drivers(machine, sensors)
-    from boom_slope.sim.imu import ImuSpec, make_imus
-
-    spec = imus if isinstance(imus, ImuSpec) else (
-        imu_spec(machine, scenario) if imus is None else ImuSpec.from_mapping(dict(imus), "imus"))
     units = make_imus(spec, ol.n_steps, timing.h, streams)
     loop = ClosedLoop(machine.plant, machine.actuator, machine.potentiometer, sensors, estimator, controller,
                       driver, device, timing, tolerance, error_control, range_drivers, units, contact)
