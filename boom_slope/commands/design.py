@@ -106,6 +106,13 @@ def _is_model_file(path: Path) -> bool:
     return isinstance(data, dict) and "model" in data
 
 
+def _boom_gyro(machine) -> bool:
+    """The preset fits a boom IMU whose gyro the estimator fuses: the design damps the resonance from it."""
+    from boom_slope.sim.compose import estimator_values, imu_spec
+
+    return bool(imu_spec(machine).boom) and bool(estimator_values(machine)["fuse_gyro"])
+
+
 def run(args: argparse.Namespace) -> int:
     import json
 
@@ -132,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--step-deg {args.step_deg} outside [0.1, 30] degrees")
     options = DesignOptions(
         scenario=SlantedStep(amplitude=math.radians(args.step_deg)),
-        noise_bandwidth=2 * math.pi * args.noise_bandwidth_hz if args.noise_bandwidth_hz else None)
+        noise_bandwidth=2 * math.pi * args.noise_bandwidth_hz if args.noise_bandwidth_hz else None,
+        rate_damping=machine is not None and _boom_gyro(machine))
     try:
         if machine is not None and not args.linear:
             ds = design_machine(machine, plant, options, measure_passive=True)

@@ -104,6 +104,7 @@ class DesignOptions:
     finalists: int = 4                        # LQG candidates measured on the design step with limits
     horizon: float | None = None              # s; None: default_horizon(plant)
     feedforward: bool = True                  # design the frame-roll feedforward (needs theta_phi)
+    rate_damping: bool = False                # damp the resonance from the boom gyro (needs a boom IMU)
     # floors every gated variant of the plant set (resonance +-15 %, damping x0.5/x2, delay +50 %) must
     # hold: by default the node's own refusal floors (min_gain_margin_db, min_phase_margin_deg), so a
     # running node never refuses its design on a plant 15 % off; the nominal plant holds the ones above.
@@ -195,6 +196,7 @@ class ControllerDesign:
     prewarp: float | None = None
     parameters: dict[str, Any] = field(default_factory=dict, compare=False)
     feedforward: Any = field(default=None, compare=False)  # FeedforwardDesign (frame roll), None: feedback only
+    damping: Any = field(default=None, compare=False)      # control.damping.DampingDesign (boom gyro), None: none
 
     @property
     def loop_rate(self) -> float:
@@ -965,6 +967,7 @@ class DesignSet:
     step_bound: str = ""               # why it is smaller than asked ("" when it is not)
     choice: str = ""                   # why the default is the default
     feedforward_note: str = ""         # why there is no feedforward ("" when there is, or none was asked)
+    damping_note: str = ""             # the rate damping chosen, or why none ("" when none was asked)
 
     def design(self, kind: str | None = None) -> ControllerDesign:
         kind = kind or self.default
@@ -1075,6 +1078,27 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
                                 f"gives {both['peak_deg']:.2f}° peak, {both['rms_deg']:.2f}° RMS against the feedback's "
                                 f"{fb['peak_deg']:.2f}°, {fb['rms_deg']:.2f}° alone (linear model)")
             results = kept
+    damping_note = ""
+    if options.rate_damping:
+        # the resonance's rate damping, inside the designed slope loop (which is left as designed: it
+        # holds its own floors when the boom gyro drops out and the damping with it)
+        from boom_slope.control.damping_design import choose_damping
+
+        floor = (lambda q: options.damping_floor(q)) if options.min_damping_all is None else (
+            lambda q: float(options.min_damping_all))
+        notes = []
+        for k, r in list(results.items()):
+            choice = choose_damping(r.design.controller(), plant, options.robust_gain_margin_db,
+                                    options.robust_phase_margin_deg, floor)
+            if choice.damping is not None:
+                results[k] = replace(r, design=replace(r.design, damping=choice.damping))
+                worst = choice.worst
+                notes.append(f"{k}: {choice.note}; over the plant set the slope loop keeps GM "
+                             f"{worst['gain_margin_db']:.1f} dB, PM {worst['phase_margin_deg']:.0f}°, damping "
+                             f"{worst['min_damping']:.3f}, the damping loop GM {worst['inner_gain_margin_db']:.1f} dB")
+            else:
+                notes.append(f"{k}: {choice.note}")
+        damping_note = "; ".join(notes)
     step = analyzer.step
     name = getattr(evaluator, "name", type(evaluator).__name__)
     try:
@@ -1104,7 +1128,7 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
     choice = "; ".join(f"{kind}: {scores[kind].describe()}" for kind in results) + note
     return DesignSet(plant, options, analyzer.horizon, results, failures, measured, default, evaluator=name,
                      step=step, step_bound=analyzer.step_bound, choice=f"measured by the {name}: {choice}",
-                     feedforward_note=ff_note)
+                     feedforward_note=ff_note, damping_note=damping_note)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -66,6 +66,12 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("design.feedforward_sos", NO_DESIGN,
               "frame-roll feedforward K_ff(z) = (1 - z^-1) F(z): frame roll (rad, frame IMU) -> target increment "
               "per period, as second-order sections b0 b1 b2 a0 a1 a2 ...; [0.0] = none (feedback only)"),
+    ParamSpec("design.damping_gain", 0.0, "rate damping of the roll resonance (boom_slope.control.damping): "
+              "actuator target per rad/s of the boom's washed-out roll rate relative to the frame (boom gyro "
+              "minus frame gyro; the boom gyro alone without a frame IMU); 0 = none", "rad or m per rad/s",
+              -100.0, 100.0),
+    ParamSpec("design.damping_washout", 0.1, "corner of the rate damping's high-pass (takes out the gyro's "
+              "bias)", "rad/s", 1e-3, 100.0),
     ParamSpec("feedforward", True, "add the design's frame-roll feedforward when the roll estimate carries a "
               "frame roll (false: feedback only)"),
     ParamSpec("plant.name", "", "the plant the design is for"),
@@ -115,6 +121,16 @@ def feedforward_from_values(values: Mapping[str, Any]) -> IncrementFilter | None
         return None
     name = (str(values["design.name"]) or "unnamed design") + " feedforward"
     return IncrementFilter.from_flat(name, float(values["loop_rate"]), sos)
+
+
+def damping_from_values(values: Mapping[str, Any]):
+    """The design's rate damping (a boom_slope.control.damping.DampingDesign; None: the file has none)."""
+    from boom_slope.control.damping import DampingDesign
+
+    gain = float(values["design.damping_gain"])
+    if gain == 0.0:
+        return None
+    return DampingDesign(gain, float(values["design.damping_washout"]), float(values["loop_rate"]))
 
 
 def plant_from_values(values: Mapping[str, Any]):
@@ -275,6 +291,10 @@ def design_parameters(design, settings_overrides: Mapping[str, Any] | None = Non
     ff = getattr(design, "feedforward", None)
     values["design.feedforward_sos"] = [float(c) for c in ff.increment_filter(design.name).flat()] \
         if ff is not None else list(NO_DESIGN)
+    damping = getattr(design, "damping", None)
+    if damping is not None:
+        values["design.damping_gain"] = float(damping.gain)
+        values["design.damping_washout"] = float(damping.washout)
     values.update(settings_overrides or {})
     return values
 

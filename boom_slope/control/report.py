@@ -84,6 +84,7 @@ def report(ds: DesignSet) -> dict[str, Any]:
         "designs": {},
         "failures": ds.failures,
         "feedforward_note": ds.feedforward_note,
+        "damping_note": ds.damping_note,
         "measured": {k: v.metrics.as_dict() | _travel(v) for k, v in ds.measured.items()},
     }
     if plant.theta_phi is not None:
@@ -179,6 +180,8 @@ def summary(ds: DesignSet) -> str:
             lines.append(f"  {kind} supported sensitivity {sens['min']:g}..{sens['max']:g}")
     if rep.get("feedforward_note"):
         lines.append(f"  feedforward: {rep['feedforward_note']}")
+    if rep.get("damping_note"):
+        lines.append(f"  rate damping (boom gyro): {rep['damping_note']}")
     trans = rep.get("transmissibility", {})
     if trans:
         lines.append("  tractor-roll transmissibility peak: " + ", ".join(

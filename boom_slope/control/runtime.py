@@ -66,6 +66,7 @@ class RollEstimate:
     valid: bool = True
     frame_roll: float = math.nan        # rad, absolute frame roll (frame IMU); NaN without one
     frame_roll_rate: float = math.nan   # rad/s
+    boom_roll_rate: float = math.nan    # rad/s, absolute boom roll rate (boom gyro); NaN without one
     tip_height_left: float = math.nan   # m above the ground line; NaN when unknown
     tip_height_right: float = math.nan  # m
 
@@ -233,10 +234,12 @@ class SlopeController:
     """Modes OFF, AUTO, MANUAL, HOLD; HOLD whenever the estimate is stale or invalid (see module doc)."""
 
     def __init__(self, design: IncrementFilter | None, settings: ControllerSettings, mode: int = MODE_OFF,
-                 feedforward: IncrementFilter | None = None):
+                 feedforward: IncrementFilter | None = None, damping=None):
+        from boom_slope.control.damping import RateDamping
         from boom_slope.control.feedforward import FrameRollFeedforward
 
         self._feedforward = FrameRollFeedforward(feedforward)
+        self._damping = RateDamping(damping)
         self._design = design
         self._filter = SosState(design) if design is not None else None
         self._settings = settings
@@ -268,6 +271,11 @@ class SlopeController:
     def feedforward_active(self) -> bool:
         """The last step added the frame-roll feedforward."""
         return self._running and self._feedforward.live
+
+    @property
+    def damping(self):
+        """The rate damping's design (boom_slope.control.damping.DampingDesign), None when off."""
+        return self._damping.design
 
     @property
     def settings(self) -> ControllerSettings:
@@ -319,6 +327,12 @@ class SlopeController:
 
         self._feedforward = FrameRollFeedforward(feedforward)
 
+    def update_damping(self, damping) -> None:
+        """Swap the rate damping (a DampingDesign, None: off) without a bump: it starts from the next rate."""
+        from boom_slope.control.damping import RateDamping
+
+        self._damping = RateDamping(damping)
+
     # -- the loop -----------------------------------------------------------------------------
     def hold_reason(self, t: float, estimate: RollEstimate | None, actuator_position: float | None) -> str:
         if self._design is None:
@@ -351,9 +365,11 @@ class SlopeController:
         saved = (self._target, self._setpoint, self._error, self._last_t, self._mode, self._reason,
                  self.status, [list(section) for section in self._filter.state], self._tip_guard.snapshot())
         saved_ff = self._feedforward.snapshot()
+        saved_damping = self._damping.snapshot()
         try:
             return self.step(t_next, estimate, actuator_position)
         finally:
+            self._damping.restore(saved_damping)
             (self._target, self._setpoint, self._error, self._last_t, self._mode, self._reason,
              self.status, self._filter.state, guard) = saved
             self._tip_guard.restore(guard)
@@ -398,6 +414,9 @@ class SlopeController:
             increment = self._gain * self._filter.step(error)
             # the frame-roll feedforward (boom_slope.control.feedforward): not scaled by the sensitivity
             increment += self._feedforward.increment(estimate.frame_roll, s.feedforward)
+            # the resonance's rate damping (boom_slope.control.damping): part of the design, not scaled either
+            increment += self._damping.increment(getattr(estimate, "boom_roll_rate", math.nan),
+                                                 getattr(estimate, "frame_roll_rate", math.nan))
             limit = s.max_velocity * dt
             increment, guard = self._guard_tips(estimate, increment, limit)
             if abs(increment) > limit:
@@ -420,6 +439,7 @@ class SlopeController:
             self._tip_guard.reset()
             guard = IDLE
             self._feedforward.stop()
+            self._damping.stop()
             self._mode = MODE_OFF if requested == MODE_OFF else MODE_HOLD
             self._target = actuator
             self._setpoint = 0.0 if requested != MODE_MANUAL else s.manual_tilt

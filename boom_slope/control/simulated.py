@@ -27,7 +27,7 @@ SCENARIOS = ("slanted_step", "hill_drive", "turn_on_slope", "two_plate_bench", "
 
 
 def controller_values(plant, design: IncrementFilter, settings: ControllerSettings | None = None,
-                      feedforward: IncrementFilter | None = None) -> dict[str, Any]:
+                      feedforward: IncrementFilter | None = None, damping=None) -> dict[str, Any]:
     """The slope_controller parameters for an increment filter (and a frame-roll feedforward) on a
     plant (what `boom-slope design` writes for it), with `settings` (in the actuator's own coordinate)
     replacing the defaults."""
@@ -37,6 +37,8 @@ def controller_values(plant, design: IncrementFilter, settings: ControllerSettin
     values.update({"loop_rate": float(design.loop_rate), "design.name": design.name,
                    "design.increment_sos": design.flat(),
                    "design.feedforward_sos": feedforward.flat() if feedforward is not None else list(NO_DESIGN)})
+    if damping is not None:  # a boom_slope.control.damping.DampingDesign
+        values.update({"design.damping_gain": float(damping.gain), "design.damping_washout": float(damping.washout)})
     if settings is not None:
         values.update({"limits.position_min": settings.position_min, "limits.position_max": settings.position_max,
                        "limits.max_velocity": settings.max_velocity, "sensitivity": settings.sensitivity,
@@ -82,7 +84,7 @@ class SimulatorEvaluator:
 
     def run(self, scenario, plant, design: IncrementFilter | None, settings: ControllerSettings | None = None,
             variant: str | None = None, seed: int | None = None, feedforward: IncrementFilter | None = None,
-            estimator=None):
+            estimator=None, damping=None):
         """One run of a scenario: the design (and its feedforward) as the node would run it (None:
         passive, or `variant`); `estimator` replaces the composed one."""
         from boom_slope.sim.compose import controller_from_values, run_variant
@@ -92,7 +94,7 @@ class SimulatorEvaluator:
             return run_variant(scenario, self.machine, variant or "passive", seed=seed)
         if abs(design.loop_rate - plant.loop_rate) > 1e-9:
             raise ValueError(f"design runs at {design.loop_rate} Hz, the plant's loop at {plant.loop_rate} Hz")
-        controller = controller_from_values(controller_values(plant, design, settings, feedforward),
+        controller = controller_from_values(controller_values(plant, design, settings, feedforward, damping),
                                             f"boom_slope.control '{design.name}'")
         return run_variant(scenario, self.machine, "controller", seed=seed,
                            timing=self.timing(scenario, design.loop_rate), controller=controller,
@@ -130,17 +132,24 @@ def step_response(result, scenario: SlantedStep, rest: float = 0.0, label: str =
 _DESIGNS: dict = {}  # design_machine's answers in this process: a design is deterministic
 
 
-def design_machine(machine, plant=None, options=None, seed: int | None = None, measure_passive: bool = False):
+def design_machine(machine, plant=None, options=None, seed: int | None = None, measure_passive: bool = False,
+                   boom_gyro: bool | None = None):
     """`design_all` for a simulator machine (its plant from `sim.compose.design_plant` unless given),
     every measurement in the simulator (the passive machine too with `measure_passive`). The answer
-    is kept for the process: the same plant, options and machine give the same design."""
+    is kept for the process: the same plant, options and machine give the same design. With a boom
+    gyro (`boom_gyro`; None: the preset's `imu:` fits one) the design damps the resonance from its
+    rate (`DesignOptions.rate_damping`) unless `options` are given."""
     import json
+    from dataclasses import replace
 
     from boom_slope.control.design import DesignOptions, design_all
-    from boom_slope.sim.compose import design_plant
+    from boom_slope.sim.compose import design_plant, imu_spec
 
     plant = plant if plant is not None else design_plant(machine)
-    options = options or DesignOptions()
+    if options is None:
+        if boom_gyro is None:
+            boom_gyro = bool(imu_spec(machine).boom)
+        options = replace(DesignOptions(), rate_damping=bool(boom_gyro))
     key = (json.dumps(plant.to_dict(), sort_keys=True, default=str), repr(options), machine.name,
            json.dumps(machine.shared, sort_keys=True, default=str), seed)
     evaluator = SimulatorEvaluator(machine, seed=seed)

@@ -22,6 +22,7 @@ from boom_slope.config import ConfigError
 from boom_slope.control.params import (
     SPEC_NAMES,
     SPECS,
+    damping_from_values,
     feedforward_from_values,
     filter_from_values,
     settings_from_values,
@@ -100,6 +101,7 @@ def estimate_from_msg(msg: BoomRoll) -> RollEstimate:
     return RollEstimate(stamp_to_seconds(msg.header.stamp), float(msg.roll_to_ground), bool(msg.valid),
                         frame_roll=float(msg.frame_roll) if frame else nan,
                         frame_roll_rate=float(msg.frame_roll_rate) if frame else nan,
+                        boom_roll_rate=float(msg.boom_roll_rate) if msg.sources & BoomRoll.SOURCE_BOOM_IMU else nan,
                         tip_height_left=float(msg.tip_height_left) if known else nan,
                         tip_height_right=float(msg.tip_height_right) if known else nan)
 
@@ -114,9 +116,10 @@ class SlopeControllerNode(Node):
                                    f"{self.get_parameter('preset').value} (design.from_preset)")
         self._design_key = (list(values["design.increment_sos"]), values["design.name"])
         self._feedforward_key = list(values["design.feedforward_sos"])
+        self._damping_key = damping_from_values(values)
         self.core = SlopeController(filter_from_values(values), settings_from_values(values),
                                     mode=MODES_BY_NAME[values["mode_on_start"]],
-                                    feedforward=feedforward_from_values(values))
+                                    feedforward=feedforward_from_values(values), damping=self._damping_key)
         self._estimate: RollEstimate | None = None
         self._estimate_stamp = None           # the message's own stamp, echoed on the command
         self._actuator: float | None = None
@@ -155,6 +158,9 @@ class SlopeControllerNode(Node):
         if list(values["design.feedforward_sos"]) != self._feedforward_key:
             self._feedforward_key = list(values["design.feedforward_sos"])
             self.core.update_feedforward(feedforward_from_values(values))
+        if damping_from_values(values) != self._damping_key:
+            self._damping_key = damping_from_values(values)
+            self.core.update_damping(self._damping_key)
 
     def _on_set_mode(self, request, response):
         ok, message = self.core.request_mode(int(request.mode))

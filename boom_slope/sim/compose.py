@@ -455,6 +455,7 @@ def controller_from_values(values: dict[str, Any], name: str) -> NamedController
     settings and limits, in AUTO): one reading of a design, for the node, a file and the simulator."""
     from boom_slope.control.params import (
         complete_values,
+        damping_from_values,
         feedforward_from_values,
         filter_from_values,
         settings_from_values,
@@ -466,7 +467,8 @@ def controller_from_values(values: dict[str, Any], name: str) -> NamedController
     if design is None:
         raise ParameterError("controller", f"{name} holds no controller design (design.increment_sos)")
     return NamedController(SlopeController(design, settings_from_values(values), mode=MODE_AUTO,
-                                           feedforward=feedforward_from_values(values)), name)
+                                           feedforward=feedforward_from_values(values),
+                                           damping=damping_from_values(values)), name)
 
 
 def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, imus=None):
@@ -475,7 +477,8 @@ def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timin
     default), designed once per machine and loop (its timing, sensors and the estimate it reads, fused
     or not: `control_plant`). `boom-slope design PRESET` makes the same."""
     plant = control_plant(machine, sensors, timing, imus)
-    key = (timing.controller_rate, round(plant.delay, 9), round(plant.noise_std, 12), sensors["left"].rate)
+    key = (timing.controller_rate, round(plant.delay, 9), round(plant.noise_std, 12), sensors["left"].rate,
+           bool((imus if imus is not None else imu_spec(machine)).boom))
     cache = machine.designs
     if key not in cache:
         from boom_slope.control.design import DesignError
@@ -483,7 +486,8 @@ def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timin
         from boom_slope.control.simulated import design_machine
 
         try:
-            cache[key] = design_machine(machine, plant).design()
+            spec = imus if imus is not None else imu_spec(machine)
+            cache[key] = design_machine(machine, plant, boom_gyro=bool(spec.boom)).design()
         except (DesignError, PlantError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
             raise ParameterError("controller", f"boom_slope.control could not design a controller for "
                                  f"{machine.name} ({type(exc).__name__}: {exc}); give one with --controller, "

@@ -24,7 +24,10 @@ def default_design(preset: str | Path, scenario: Any = None):
     if isinstance(scenario, (str, Path)):
         scenario = load_scenario(scenario) if str(scenario) else None
     try:
-        design = design_all(compose.design_plant(machine, scenario)).design()
+        from boom_slope.control.design import DesignOptions
+
+        gyro = bool(compose.imu_spec(machine, scenario).boom)  # damp the resonance from the boom gyro
+        design = design_all(compose.design_plant(machine, scenario), DesignOptions(rate_damping=gyro)).design()
     except (DesignError, PlantError, ArithmeticError, ValueError) as exc:
         raise DefaultDesignError(f"no controller could be designed for {machine.name} ({exc})") from exc
     return design, machine

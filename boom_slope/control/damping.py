@@ -1,0 +1,91 @@
+"""Active damping of the boom's roll resonance from its gyro, in the runtime: pure Python, time-free
+(one call a loop period).
+
+The slope loop closes on roll to ground, whose lightly damped resonance (ζ ≈ 0.05) caps its gain: an
+integrating loop's phase is -180° at the resonance, where |θ/u| peaks at 1/(2ζ). A rate feedback
+moves that pole pair instead: with the actuator target u_d = -g · HP(ω) (ω the boom's roll rate
+relative to the frame, HP a first-order washout), the suspension's characteristic polynomial
+s² + 2ζω_n s + ω_n² gains k ω_n² g s (k the static gain θ/u), so its damping becomes
+ζ + k ω_n g / 2 (`damping_gain` inverts this). The washout (corner well below the resonance) takes
+out the gyro's bias, so a biased gyro leaves a constant target offset that the slope loop's
+integrator removes, never a drift.
+
+The rate is the boom's relative to the frame (boom gyro minus frame gyro) when both are there: on a
+slope change the tractor's roll is the new slope, so the relative rate is the boom's rate to ground
+there and the damping helps the boom follow; with the boom gyro alone it is the absolute rate. Like
+the feedforward it runs in increments (u_d(k) - u_d(k-1)) added before the controller's speed,
+stroke and lead limits. Without a boom rate (NaN) its increment is 0 and it starts again, bumpless,
+from the next rate (the target keeps what it had put in; the slope loop's integrator takes it over).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class DampingDesign:
+    """gain: actuator target per rad/s of washed-out relative roll rate (its sign the plant's: a
+    positive gain for a positive θ/u static gain); washout: the rate's high-pass corner, rad/s;
+    loop_rate: the controller's, Hz. gain 0: off."""
+
+    gain: float
+    washout: float
+    loop_rate: float
+
+    def __post_init__(self):
+        if not math.isfinite(self.gain):
+            raise ValueError(f"damping gain must be finite, got {self.gain!r}")
+        if not (math.isfinite(self.washout) and self.washout > 0.0):
+            raise ValueError(f"damping washout must be > 0 rad/s, got {self.washout!r}")
+        if not (math.isfinite(self.loop_rate) and self.loop_rate > 0.0):
+            raise ValueError(f"damping loop_rate must be > 0 Hz, got {self.loop_rate!r}")
+
+    @property
+    def active(self) -> bool:
+        return self.gain != 0.0
+
+
+def damping_gain(static_gain: float, natural_frequency: float, damping_ratio: float, target: float) -> float:
+    """The gain that moves a resonance of damping `damping_ratio` to `target` (ζ + k ω_n g / 2)."""
+    if static_gain == 0.0 or natural_frequency <= 0.0:
+        raise ValueError("the plant needs a non-zero static gain and a resonance for rate damping")
+    return 2.0 * (target - damping_ratio) / (static_gain * natural_frequency)
+
+
+class RateDamping:
+    """The damping's state in the controller: `increment(boom_rate, frame_rate)` once a period."""
+
+    def __init__(self, design: DampingDesign | None):
+        self.design = design if design is not None and design.active else None
+        self._a = 1.0 / (1.0 + design.washout / design.loop_rate) if self.design is not None else 0.0
+        self.live = False
+        self._last_rate = 0.0
+        self._high_passed = 0.0
+
+    def increment(self, boom_rate: float, frame_rate: float = math.nan, enabled: bool = True) -> float:
+        """This period's target increment for these rates (rad/s); 0 without a boom rate."""
+        if self.design is None or not enabled or not math.isfinite(boom_rate):
+            self.live = False
+            return 0.0
+        rate = boom_rate - frame_rate if math.isfinite(frame_rate) else boom_rate
+        if not self.live:  # bumpless start: the washout's output starts at 0
+            self.live, self._last_rate, self._high_passed = True, rate, 0.0
+            return 0.0
+        # backward-Euler washout s / (s + w): y_k = a (y_{k-1} + r_k - r_{k-1})
+        high_passed = self._a * (self._high_passed + rate - self._last_rate)
+        step = -self.design.gain * (high_passed - self._high_passed)
+        self._last_rate, self._high_passed = rate, high_passed
+        return step
+
+    def stop(self) -> None:
+        self.live = False
+
+    def snapshot(self):
+        return self.live, self._last_rate, self._high_passed
+
+    def restore(self, snap) -> None:
+        self.live, self._last_rate, self._high_passed = snap
+
+
+__all__ = ["DampingDesign", "RateDamping", "damping_gain"]
