@@ -2,9 +2,11 @@
 
 Every preset on hill_drive and turn_on_slope (the scenarios' own seeds), in the in-process simulator:
 - `passive`: the suspension alone;
-- `feedback`: today's feedback-only design (`boom-slope design PRESET` without its feedforward; what
-  runs without a frame IMU);
-- `new`: the same design with its frame-roll feedforward.
+- `feedback`: the feedback-only design as it was before the fused estimate: designed for the ranges'
+  delay and noise (the loop without a boom IMU), no feedforward, no rate damping;
+- `new_no_ff`: `boom-slope design PRESET` as it is now (designed for the fused estimate's delay and
+  noise, the resonance damped from the boom gyro), without its feedforward (no frame IMU);
+- `new`: the same with its frame-roll feedforward: what runs with both IMUs.
 Figures: the peak and RMS roll to ground over the run (after the warm-up), as ratios to the passive
 boom's in the same run. Goals: peak <= 0.5x passive, RMS <= 0.35x passive.
 
@@ -109,7 +111,8 @@ def plot_runs(path: str, preset: str, scenario: str, runs: dict, metrics: dict) 
     a1.plot(s["t"], np.degrees(s["frame_roll"]), color="0.6", lw=0.6, label="frame roll")
     a1.set_ylabel("°")
     a1.legend(loc="upper right", fontsize=8)
-    labels = {"passive": "passive", "feedback": "feedback only (today's design)", "new": "feedback + frame-roll feedforward"}
+    labels = {"passive": "passive", "feedback": "feedback only, designed for the ranges (before)",
+              "new_no_ff": "fused-estimate design + rate damping", "new": "+ frame-roll feedforward (now)"}
     for variant, r in runs.items():
         m = metrics[variant]
         a2.plot(r.series["t"], np.degrees(r.series["roll_to_ground"]), lw=0.8,
@@ -135,7 +138,8 @@ def main(argv=None) -> int:
     from boom_slope.control.evaluate import SlantedStep
     from boom_slope.control.report import supported_range
     from boom_slope.control.simulated import SimulatorEvaluator, design_machine
-    from boom_slope.sim.compose import design_plant, load_machine
+    from boom_slope.sim.compose import design_plant, imu_spec, load_machine
+    from boom_slope.sim.imu import ImuSpec
     from boom_slope.sim.scenario import load_scenario
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -153,9 +157,15 @@ def main(argv=None) -> int:
     for preset in presets:
         machine = load_machine(preset)
         plant = design_plant(machine)
+        old_plant = design_plant(machine, imus=ImuSpec())  # the ranges alone: the design before the fused estimate
+        try:
+            old = design_machine(machine, old_plant, DesignOptions()).design().increment_filter()
+        except (DesignError, ArithmeticError, ValueError) as exc:
+            print(f"{preset}.design_ranges_only: refused: {exc}")
+            continue
         t0, c0 = time.perf_counter(), time.process_time()
         try:
-            ds = design_machine(machine, plant, DesignOptions())
+            ds = design_machine(machine, plant, replace(DesignOptions(), rate_damping=bool(imu_spec(machine).boom)))
         except (DesignError, ArithmeticError, ValueError) as exc:
             print(f"{preset}.design: refused: {exc}")
             continue
@@ -164,6 +174,10 @@ def main(argv=None) -> int:
         chosen = ds.design()
         fb = chosen.increment_filter()
         ff = chosen.feedforward.increment_filter(chosen.name) if chosen.feedforward is not None else None
+        damping = chosen.damping
+        print(f"{preset}.design_delay_ms: {plant.delay * 1e3:.1f} (ranges alone {old_plant.delay * 1e3:.1f})")
+        print(f"{preset}.design_noise_mrad: {plant.noise_std * 1e3:.3f} (ranges alone {old_plant.noise_std * 1e3:.3f})")
+        print(f"{preset}.rate_damping: {ds.damping_note or 'none asked'}")
         print(f"{preset}.design_time_s: {design_time:.1f}")
         print(f"{preset}.design_cpu_s: {design_cpu:.1f}")
         print(f"{preset}.design_time_goal_30s: {'met' if design_time <= 30.0 else 'missed'} (wall; the cpu time "
@@ -185,8 +199,9 @@ def main(argv=None) -> int:
             estimator, source = estimator_for(evaluator, sc, fb, None, mode, args.imu_delay)
             runs = {
                 "passive": evaluator.run(sc, plant, None, variant="passive"),
-                "feedback": evaluator.run(sc, plant, fb),
-                "new": evaluator.run(sc, plant, fb, feedforward=ff, estimator=estimator),
+                "feedback": evaluator.run(sc, old_plant, old),
+                "new_no_ff": evaluator.run(sc, plant, fb, damping=damping),
+                "new": evaluator.run(sc, plant, fb, feedforward=ff, estimator=estimator, damping=damping),
             }
             m = {k: r.metrics() for k, r in runs.items()}
             if args.plot and not plotted:
@@ -194,10 +209,11 @@ def main(argv=None) -> int:
                 plotted = True
             p_peak, p_rms = m["passive"]["roll_to_ground_max"], m["passive"]["roll_to_ground_rms"]
             print(f"{preset}.{name}.frame_roll_source: {source}")
-            for variant in ("passive", "feedback", "new"):
+            for variant in runs:
                 print(f"{preset}.{name}.{variant}_peak_deg: {math.degrees(m[variant]['roll_to_ground_max']):.3f}")
                 print(f"{preset}.{name}.{variant}_rms_deg: {math.degrees(m[variant]['roll_to_ground_rms']):.3f}")
-            for variant in ("feedback", "new"):
+            for variant in ("feedback", "new_no_ff", "new"):
+                print(f"{preset}.{name}.{variant}_tip_strikes: {m[variant]['tip_strikes']:.0f}")
                 peak = m[variant]["roll_to_ground_max"] / p_peak
                 rms = m[variant]["roll_to_ground_rms"] / p_rms
                 print(f"{preset}.{name}.{variant}_peak_over_passive: {peak:.3f}")
@@ -216,8 +232,9 @@ def main(argv=None) -> int:
             mode = "estimator" if estimate_has_frame_roll(evaluator, sc) else "ideal"
         estimator, source = estimator_for(evaluator, sc, fb, None, mode, args.imu_delay)
         ramp = {"passive": evaluator.run(sc, plant, None, variant="passive"),
-                "feedback": evaluator.run(sc, plant, fb),
-                "new": evaluator.run(sc, plant, fb, feedforward=ff, estimator=estimator)}
+                "feedback": evaluator.run(sc, old_plant, old),
+                "new_no_ff": evaluator.run(sc, plant, fb, damping=damping),
+                "new": evaluator.run(sc, plant, fb, feedforward=ff, estimator=estimator, damping=damping)}
         t = np.arange(0.0, RAMP_WINDOW, plant.period)
         bound = qp_bound(plant, t, passive_disturbance(plant, t, step.angle(t)))
         print(f"{preset}.ramp_8deg_3s.frame_roll_source: {source}")
@@ -225,7 +242,7 @@ def main(argv=None) -> int:
         print(f"{preset}.ramp_8deg_3s.qp_bound_stroke_ratio: {bound.stroke_ratio:.2f}")
         for variant, r in ramp.items():
             print(f"{preset}.ramp_8deg_3s.{variant}_rms_deg: {math.degrees(ramp_rms(r, RAMP_WINDOW)):.4f}")
-        for variant in ("feedback", "new"):
+        for variant in ("feedback", "new_no_ff", "new"):
             ratio = ramp_rms(ramp[variant], RAMP_WINDOW) / bound.rms if bound.rms > 0 else math.inf
             print(f"{preset}.ramp_8deg_3s.{variant}_over_qp: {ratio:.1f}")
         ratio = ramp_rms(ramp["new"], RAMP_WINDOW) / bound.rms if bound.rms > 0 else math.inf

@@ -1,0 +1,193 @@
+"""The resonance's rate damping (boom_slope.control.damping, damping_design) and the design plant of
+a fused estimate (boom_slope.sim.compose.control_plant), against closed forms and independent
+computations (python-control's feedback and margins, scipy's filter, a Monte Carlo of the filter)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from boom_slope.control.damping import DampingDesign, RateDamping, damping_gain
+from boom_slope.control.damping_design import damped_plant, inner_margins
+from boom_slope.control.plant import ActuatorLimits, Plant, Rational
+
+W_N, ZETA, K = 1.4, 0.05, -0.2  # a lab-like resonance; a negative static gain, as lab_cable's
+
+
+def second_order(servo_bandwidth: float = 60.0, delay: float = 0.0) -> Plant:
+    act = ActuatorLimits(position_min=-0.5, position_max=0.5, max_velocity=3.0, servo_bandwidth=servo_bandwidth,
+                         servo_damping=0.9)
+    return Plant("second_order", Rational((K * W_N ** 2,), (1.0, 2 * ZETA * W_N, W_N ** 2)), act,
+                 theta_phi=Rational((2 * ZETA * W_N, W_N ** 2), (1.0, 2 * ZETA * W_N, W_N ** 2)),
+                 loop_rate=50.0, delay=delay)
+
+
+def test_the_gain_gives_the_target_damping_in_closed_form_and_python_control_agrees():
+    """With a fast servo and a slow washout, the damped resonance has the target damping (the
+    second-order closed form ζ + k ω_n g / 2), and python-control's own feedback interconnection of
+    the same loop has the same poles as `damped_plant`."""
+    import control as ct
+
+    plant = second_order()
+    target = 0.4
+    g = damping_gain(K, W_N, ZETA, target)
+    assert g == pytest.approx(2 * (target - ZETA) / (K * W_N))
+    design = DampingDesign(g, 0.01 * W_N, 50.0)
+    damped = damped_plant(plant, design)
+    assert damped.resonance()[1] == pytest.approx(target, abs=0.01)
+    assert damped.theta_u.dc_gain() == pytest.approx(K)  # the washout leaves the static gain alone
+    s = ct.tf("s")
+    ws, zs = plant.actuator.servo_bandwidth, plant.actuator.servo_damping
+    forward = ct.tf([K * W_N ** 2], [1, 2 * ZETA * W_N, W_N ** 2]) * ct.tf([ws ** 2], [1, 2 * zs * ws, ws ** 2])
+    loop = ct.feedback(forward, g * s * s / (s + design.washout))
+    ours = np.sort_complex(damped.theta_u.poles())  # theta_u' S: its own servo poles cancel
+    theirs = np.sort_complex(ct.poles(loop))
+    theirs = theirs[np.abs(theirs) > 1e-9]
+    ours = ours[np.abs(ours) > 1e-9]
+    np.testing.assert_allclose(np.sort_complex(ours), np.sort_complex(theirs), rtol=1e-6, atol=1e-6)
+
+
+def test_the_frame_path_follows_the_frame_at_low_frequency_and_is_damped_at_the_resonance():
+    plant = second_order()
+    design = DampingDesign(damping_gain(K, W_N, ZETA, 0.4), 0.1 * W_N, 50.0)
+    damped = damped_plant(plant, design)
+    assert damped.theta_phi.dc_gain() == pytest.approx(1.0)
+    before = abs(plant.theta_phi(1j * W_N))
+    after = abs(damped.theta_phi(1j * W_N))
+    assert after < 0.3 * before  # the transmissibility peak (≈ 1/(2ζ)) is cut with the damping
+
+
+def test_the_damping_loops_margins_match_python_controls():
+    """`inner_margins` against python-control's stability margins of the same loop g W s G S (no delay:
+    python-control has none; the delay's own phase is then checked by the phase margin's drop)."""
+    import control as ct
+
+    plant = second_order(servo_bandwidth=8.0)
+    g = damping_gain(K, W_N, ZETA, 0.4) * 6.0  # a gain high enough for a finite gain margin
+    design = DampingDesign(g, 0.1 * W_N, 50.0)
+    ours = inner_margins(plant, design)
+    s = ct.tf("s")
+    ws, zs = plant.actuator.servo_bandwidth, plant.actuator.servo_damping
+    L = (g * s * s / (s + design.washout) * ct.tf([K * W_N ** 2], [1, 2 * ZETA * W_N, W_N ** 2])
+         * ct.tf([ws ** 2], [1, 2 * zs * ws, ws ** 2]))
+    gm, pm, _, _ = ct.margin(L)
+    assert ours.gain_margin_db == pytest.approx(20 * math.log10(gm), abs=0.2)
+    assert ours.phase_margin_deg == pytest.approx(pm, abs=0.5)
+    delayed = inner_margins(second_order(servo_bandwidth=8.0, delay=0.05), design)
+    # the delay takes ω_c τ of phase at the crossover
+    _, _, _, wc = ct.margin(L)
+    assert delayed.phase_margin_deg == pytest.approx(pm - math.degrees(wc * 0.05), abs=1.0)
+
+
+def test_the_runtime_increments_sum_to_the_washed_out_rate_and_a_bias_leaves_no_drift():
+    """RateDamping's increments against scipy's lfilter of the same backward-Euler washout: their sum is
+    -g times the washed-out rate; a constant rate (a gyro bias) washes out to no target change."""
+    from scipy.signal import lfilter
+
+    g, ww, rate = -1.3, 0.14, 50.0
+    d = RateDamping(DampingDesign(g, ww, rate))
+    t = np.arange(0, 60, 1 / rate)
+    boom = 0.02 * np.sin(1.4 * t) + 2e-3  # a swing and a bias
+    frame = 0.005 * np.sin(0.3 * t)
+    increments = np.array([d.increment(b, f) for b, f in zip(boom, frame)])
+    a = 1.0 / (1.0 + ww / rate)
+    r = boom - frame
+    high_passed = lfilter([a, -a], [1.0, -a], r - r[0])  # the filter starts at 0 on the first rate
+    np.testing.assert_allclose(np.cumsum(increments), -g * high_passed, atol=1e-12)
+    d2 = RateDamping(DampingDesign(g, ww, rate))
+    bias = [d2.increment(5e-3, math.nan) for _ in range(3000)]
+    assert abs(sum(bias)) < 1e-12  # a constant rate from the start: nothing
+    d3 = RateDamping(DampingDesign(g, ww, rate))
+    d3.increment(0.0)
+    step = [d3.increment(5e-3) for _ in range(int(60 * rate))]
+    assert abs(sum(step)) < 1e-3 * abs(g) * 5e-3  # a bias appearing later: washed out again
+
+
+def test_without_a_boom_rate_the_damping_is_off_and_restarts_without_a_bump():
+    d = RateDamping(DampingDesign(-1.0, 0.1, 50.0))
+    assert d.increment(0.01) == 0.0 and d.live
+    assert d.increment(0.02) != 0.0
+    assert d.increment(math.nan) == 0.0 and not d.live
+    assert d.increment(0.5) == 0.0  # bumpless: the first rate after the gap starts the washout at 0
+    assert RateDamping(None).increment(1.0) == 0.0
+    assert RateDamping(DampingDesign(0.0, 0.1, 50.0)).design is None
+    with pytest.raises(ValueError, match="washout"):
+        DampingDesign(1.0, 0.0, 50.0)
+
+
+def test_the_controller_adds_the_damping_and_the_parameters_carry_it():
+    from boom_slope.control.params import complete_values, damping_from_values, settings_from_values
+    from boom_slope.control.runtime import MODE_AUTO, IncrementFilter, RollEstimate, SlopeController
+
+    filt = IncrementFilter("i", 50.0, ((0.0, 0.0, 0.0, 1.0, 0.0, 0.0),))  # no feedback: the damping alone
+    values = complete_values({"loop_rate": 50.0, "design.damping_gain": -1.0, "design.damping_washout": 0.1,
+                              "limits.position_min": -1.0, "limits.position_max": 1.0, "limits.max_velocity": 1.0})
+    damping = damping_from_values(values)
+    assert damping == DampingDesign(-1.0, 0.1, 50.0)
+    assert damping_from_values(complete_values({})) is None
+    c = SlopeController(filt, settings_from_values(values), mode=MODE_AUTO, damping=damping)
+    targets = [0.0]
+    for k in range(12):  # the actuator where it was told (no lead clip)
+        estimate = RollEstimate(k / 50.0, 0.0, boom_roll_rate=0.005 * min(k, 10))
+        targets.append(c.step(k / 50.0, estimate, targets[-1]).position)
+    # the rate rose by 5 mrad/s a period (within the speed limit): the target is -g times the
+    # washed-out rate, the washout's backward-Euler recursion written out here
+    a, y = 1.0 / (1.0 + 0.1 / 50.0), 0.0
+    for k in range(1, 12):
+        y = a * (y + 0.005 * (min(k, 10) - min(k - 1, 10)))
+    assert targets[-1] == pytest.approx(1.0 * y, rel=1e-9)
+    assert c.damping == damping
+
+
+def test_the_design_plant_of_a_fused_estimate_has_the_gyros_delay_and_the_filters_noise():
+    """lab_cable fits a boom IMU: the design plant's delay is fusion_model's gyro path plus the command's
+    transport; its noise is the scatter a Monte Carlo of the preset's RollFusion (its own settings,
+    the sensors' pair noise, the IMU's gyro noise) shows just after each range pair; without the boom
+    IMU the design plant keeps the ranges' delay and noise."""
+    from boom_slope.estimation.fusion import RollFusion, fusion_model
+    from boom_slope.sim.compose import (
+        design_plant,
+        estimator_values,
+        imu_spec,
+        load_machine,
+        loop_delay,
+        roll_noise,
+    )
+    from boom_slope.sim.imu import ImuSpec
+    from boom_slope.sim.loop import LoopTiming
+    from boom_slope.sim.ultrasonic import UltrasonicSensor
+
+    machine = load_machine("lab_cable")
+    spec = imu_spec(machine)
+    assert spec.boom
+    sensor = UltrasonicSensor.from_mapping(dict(machine.sensor), "sensor")
+    timing = LoopTiming()
+    v = estimator_values(machine)
+    baseline = abs(v["sensors.left_y"] - v["sensors.right_y"])
+    model = fusion_model(v["slope_rate_noise"], v["gyro_noise"], math.sqrt(2) * v["range_noise"] / baseline,
+                         sensor.rate, sensor.latency + timing.range_delay, spec.rate, spec.latency)
+    plant = design_plant(machine)
+    assert plant.delay == pytest.approx(spec.latency + 0.5 / spec.rate + timing.command_delay)
+    assert plant.delay == pytest.approx(model.loop_delay + timing.command_delay)
+
+    rng = np.random.default_rng(3)
+    pair_sigma = roll_noise(machine, sensor)
+    f = RollFusion(v["slope_rate_noise"], v["gyro_noise"], bias_walk=1e-7, initial_bias_sigma=1e-6,
+                   stuck_count=10 ** 9, consistency_limit=1e9)
+    assumed = math.sqrt(2) * v["range_noise"] / baseline
+    f.start(0.0, 0.0, assumed)
+    out = []
+    per_pair = round(spec.rate / sensor.rate)
+    for k in range(1, 40_001):
+        t = k / spec.rate
+        f.predict(rng.normal(0.0, spec.gyro_noise_density * math.sqrt(spec.rate)), t)
+        if k % per_pair == 0:
+            f.update(rng.normal(0.0, pair_sigma), t, assumed)
+            out.append(f.roll)
+    assert plant.noise_std == pytest.approx(float(np.std(out[200:])), rel=0.1)
+
+    ranges = design_plant(machine, imus=ImuSpec())
+    assert ranges.delay == pytest.approx(loop_delay(machine, {"left": sensor, "right": sensor}, timing))
+    assert ranges.noise_std == pytest.approx(pair_sigma)
+    assert plant.delay < 0.25 * ranges.delay
