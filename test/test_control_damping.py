@@ -49,6 +49,8 @@ def test_the_gain_gives_the_target_damping_in_closed_form_and_python_control_agr
 
 
 def test_the_frame_path_follows_the_frame_at_low_frequency_and_is_damped_at_the_resonance():
+    """Skyhook: the washout passes the frame's slow roll (a slope change) and damps its transmission at
+    the resonance."""
     plant = second_order()
     design = DampingDesign(damping_gain(K, W_N, ZETA, 0.4), 0.1 * W_N, 50.0)
     damped = damped_plant(plant, design)
@@ -89,14 +91,13 @@ def test_the_runtime_increments_sum_to_the_washed_out_rate_and_a_bias_leaves_no_
     d = RateDamping(DampingDesign(g, ww, rate))
     t = np.arange(0, 60, 1 / rate)
     boom = 0.02 * np.sin(1.4 * t) + 2e-3  # a swing and a bias
-    frame = 0.005 * np.sin(0.3 * t)
-    increments = np.array([d.increment(b, f) for b, f in zip(boom, frame)])
+    increments = np.array([d.increment(b) for b in boom])
     a = 1.0 / (1.0 + ww / rate)
-    r = boom - frame
+    r = boom
     high_passed = lfilter([a, -a], [1.0, -a], r - r[0])  # the filter starts at 0 on the first rate
     np.testing.assert_allclose(np.cumsum(increments), -g * high_passed, atol=1e-12)
     d2 = RateDamping(DampingDesign(g, ww, rate))
-    bias = [d2.increment(5e-3, math.nan) for _ in range(3000)]
+    bias = [d2.increment(5e-3) for _ in range(3000)]
     assert abs(sum(bias)) < 1e-12  # a constant rate from the start: nothing
     d3 = RateDamping(DampingDesign(g, ww, rate))
     d3.increment(0.0)

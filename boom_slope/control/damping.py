@@ -3,16 +3,18 @@
 
 The slope loop closes on roll to ground, whose lightly damped resonance (ζ ≈ 0.05) caps its gain: an
 integrating loop's phase is -180° at the resonance, where |θ/u| peaks at 1/(2ζ). A rate feedback
-moves that pole pair instead: with the actuator target u_d = -g · HP(ω) (ω the boom's roll rate
-relative to the frame, HP a first-order washout), the suspension's characteristic polynomial
+moves that pole pair instead: with the actuator target u_d = -g · HP(ω) (ω the boom's absolute roll
+rate from its gyro, HP a first-order washout), the suspension's characteristic polynomial
 s² + 2ζω_n s + ω_n² gains k ω_n² g s (k the static gain θ/u), so its damping becomes
 ζ + k ω_n g / 2 (`damping_gain` inverts this). The washout (corner well below the resonance) takes
 out the gyro's bias, so a biased gyro leaves a constant target offset that the slope loop's
 integrator removes, never a drift.
 
-The rate is the boom's relative to the frame (boom gyro minus frame gyro) when both are there: on a
-slope change the tractor's roll is the new slope, so the relative rate is the boom's rate to ground
-there and the damping helps the boom follow; with the boom gyro alone it is the absolute rate. Like
+The rate is the boom's absolute one ("skyhook" damping): it holds the boom still in space against
+the tractor's roll, which the suspension passes through at its resonance. A rate relative to the
+frame (boom gyro minus frame gyro) was tried and measured: on hill_drive it tied the boom to the
+frame's bouncing (curved_profile_example RMS 0.81 -> 1.13x passive, 6 -> 27 tip strikes); following
+a slope change is the slope loop's and the feedforward's job, the washout lets it through. Like
 the feedforward it runs in increments (u_d(k) - u_d(k-1)) added before the controller's speed,
 stroke and lead limits. Without a boom rate (NaN) its increment is 0 and it starts again, bumpless,
 from the next rate (the target keeps what it had put in; the slope loop's integrator takes it over).
@@ -25,7 +27,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class DampingDesign:
-    """gain: actuator target per rad/s of washed-out relative roll rate (its sign the plant's: a
+    """gain: actuator target per rad/s of washed-out boom roll rate (its sign the plant's: a
     positive gain for a positive θ/u static gain); washout: the rate's high-pass corner, rad/s;
     loop_rate: the controller's, Hz. gain 0: off."""
 
@@ -54,7 +56,7 @@ def damping_gain(static_gain: float, natural_frequency: float, damping_ratio: fl
 
 
 class RateDamping:
-    """The damping's state in the controller: `increment(boom_rate, frame_rate)` once a period."""
+    """The damping's state in the controller: `increment(boom_rate)` once a period."""
 
     def __init__(self, design: DampingDesign | None):
         self.design = design if design is not None and design.active else None
@@ -63,12 +65,12 @@ class RateDamping:
         self._last_rate = 0.0
         self._high_passed = 0.0
 
-    def increment(self, boom_rate: float, frame_rate: float = math.nan, enabled: bool = True) -> float:
-        """This period's target increment for these rates (rad/s); 0 without a boom rate."""
+    def increment(self, boom_rate: float, enabled: bool = True) -> float:
+        """This period's target increment for this boom roll rate (rad/s); 0 without one."""
         if self.design is None or not enabled or not math.isfinite(boom_rate):
             self.live = False
             return 0.0
-        rate = boom_rate - frame_rate if math.isfinite(frame_rate) else boom_rate
+        rate = boom_rate
         if not self.live:  # bumpless start: the washout's output starts at 0
             self.live, self._last_rate, self._high_passed = True, rate, 0.0
             return 0.0

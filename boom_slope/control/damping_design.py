@@ -1,12 +1,11 @@
 """Designing the resonance's rate damping (boom_slope.control.damping) for a plant, and checking it.
 
 The damping loop closes inside the slope loop: the actuator target is u_o + u_d with
-u_d = -g W(s) s θ_rel, W(s) = s / (s + ω_w) the washout and θ_rel the boom's roll relative to the
-frame. What the slope loop then sees (`damped_plant`) is, with S(s) the servo and G = θ/u:
+u_d = -g W(s) s θ, W(s) = s / (s + ω_w) the washout and θ the boom's absolute roll (its gyro). What the slope loop then sees (`damped_plant`) is, with S(s) the servo and G = θ/u:
 
     θ/u_o = G S / (1 + g W s G S)                      (the servo kept as the Plant's own, so
     theta_u' = G / (1 + g W s G S)                      theta_u' S is the line above)
-    θ/φ  = (G_φ + g W s G S) / (1 + g W s G S)          (the rate is relative to the frame)
+    θ/φ  = G_φ / (1 + g W s G S)                         (the rate is absolute: skyhook)
 
 The gain is set for a target damping of the resonance (`damping.damping_gain`, the second-order
 closed form), then checked, with the chosen feedback, over the plant set (boom_slope.control.robustness):
@@ -53,10 +52,9 @@ def damped_plant(plant: Plant, damping: DampingDesign) -> Plant:
     theta_u = Rational(tuple(_poly(n, [1.0, ww], ds)), tuple(char))
     theta_phi = plant.theta_phi
     if theta_phi is not None:
-        # (G_phi + g W s G S) / (1 + g W s G S), G_phi = p / q
+        # G_phi / (1 + g W s G S), G_phi = p / q
         p, q = theta_phi.num, theta_phi.den
-        num = _add(_poly(p, [1.0, ww], d, ds), g * _poly(q, [1.0, 0.0, 0.0], n, ns))
-        theta_phi = Rational(tuple(num), tuple(_poly(q, char)))
+        theta_phi = Rational(tuple(_poly(p, [1.0, ww], d, ds)), tuple(_poly(q, char)))
     return replace(plant, theta_u=theta_u, theta_phi=theta_phi, theta_phi_with_dampers=None,
                    notes=(*plant.notes, f"rate damping g={g:.4g} closed inside (washout {ww:.3g} rad/s)"))
 

@@ -67,8 +67,7 @@ SPECS: tuple[ParamSpec, ...] = (
               "frame-roll feedforward K_ff(z) = (1 - z^-1) F(z): frame roll (rad, frame IMU) -> target increment "
               "per period, as second-order sections b0 b1 b2 a0 a1 a2 ...; [0.0] = none (feedback only)"),
     ParamSpec("design.damping_gain", 0.0, "rate damping of the roll resonance (boom_slope.control.damping): "
-              "actuator target per rad/s of the boom's washed-out roll rate relative to the frame (boom gyro "
-              "minus frame gyro; the boom gyro alone without a frame IMU); 0 = none", "rad or m per rad/s",
+              "actuator target per rad/s of the boom's washed-out absolute roll rate (boom gyro); 0 = none", "rad or m per rad/s",
               -100.0, 100.0),
     ParamSpec("design.damping_washout", 0.1, "corner of the rate damping's high-pass (takes out the gyro's "
               "bias)", "rad/s", 1e-3, 100.0),

@@ -415,8 +415,7 @@ class SlopeController:
             # the frame-roll feedforward (boom_slope.control.feedforward): not scaled by the sensitivity
             increment += self._feedforward.increment(estimate.frame_roll, s.feedforward)
             # the resonance's rate damping (boom_slope.control.damping): part of the design, not scaled either
-            increment += self._damping.increment(getattr(estimate, "boom_roll_rate", math.nan),
-                                                 getattr(estimate, "frame_roll_rate", math.nan))
+            increment += self._damping.increment(getattr(estimate, "boom_roll_rate", math.nan))
             limit = s.max_velocity * dt
             increment, guard = self._guard_tips(estimate, increment, limit)
             if abs(increment) > limit:
