@@ -33,14 +33,14 @@ def test_the_gain_gives_the_target_damping_in_closed_form_and_python_control_agr
     target = 0.4
     g = damping_gain(K, W_N, ZETA, target)
     assert g == pytest.approx(2 * (target - ZETA) / (K * W_N))
-    design = DampingDesign(g, 0.01 * W_N, 50.0)
+    design = DampingDesign(g, 0.01 * W_N, 50.0, lowpass=100.0 * W_N)  # the closed form's W = 1 at the resonance
     damped = damped_plant(plant, design)
     assert damped.resonance()[1] == pytest.approx(target, abs=0.01)
     assert damped.theta_u.dc_gain() == pytest.approx(K)  # the washout leaves the static gain alone
     s = ct.tf("s")
     ws, zs = plant.actuator.servo_bandwidth, plant.actuator.servo_damping
     forward = ct.tf([K * W_N ** 2], [1, 2 * ZETA * W_N, W_N ** 2]) * ct.tf([ws ** 2], [1, 2 * zs * ws, ws ** 2])
-    loop = ct.feedback(forward, g * s * s / (s + design.washout))
+    loop = ct.feedback(forward, g * s * s / (s + design.washout) * design.lowpass / (s + design.lowpass))
     ours = np.sort_complex(damped.theta_u.poles())  # theta_u' S: its own servo poles cancel
     theirs = np.sort_complex(ct.poles(loop))
     theirs = theirs[np.abs(theirs) > 1e-9]
@@ -67,11 +67,12 @@ def test_the_damping_loops_margins_match_python_controls():
 
     plant = second_order(servo_bandwidth=8.0)
     g = damping_gain(K, W_N, ZETA, 0.4) * 6.0  # a gain high enough for a finite gain margin
-    design = DampingDesign(g, 0.1 * W_N, 50.0)
+    design = DampingDesign(g, 0.1 * W_N, 50.0, lowpass=4.0 * W_N)
     ours = inner_margins(plant, design)
     s = ct.tf("s")
     ws, zs = plant.actuator.servo_bandwidth, plant.actuator.servo_damping
-    L = (g * s * s / (s + design.washout) * ct.tf([K * W_N ** 2], [1, 2 * ZETA * W_N, W_N ** 2])
+    L = (g * s * s / (s + design.washout) * design.lowpass / (s + design.lowpass)
+         * ct.tf([K * W_N ** 2], [1, 2 * ZETA * W_N, W_N ** 2])
          * ct.tf([ws ** 2], [1, 2 * zs * ws, ws ** 2]))
     gm, pm, _, _ = ct.margin(L)
     assert ours.gain_margin_db == pytest.approx(20 * math.log10(gm), abs=0.2)
@@ -82,20 +83,29 @@ def test_the_damping_loops_margins_match_python_controls():
     assert delayed.phase_margin_deg == pytest.approx(pm - math.degrees(wc * 0.05), abs=1.0)
 
 
-def test_the_runtime_increments_sum_to_the_washed_out_rate_and_a_bias_leaves_no_drift():
-    """RateDamping's increments against scipy's lfilter of the same backward-Euler washout: their sum is
-    -g times the washed-out rate; a constant rate (a gyro bias) washes out to no target change."""
+def test_the_runtime_increments_sum_to_the_band_passed_rate_and_a_bias_leaves_no_drift():
+    """RateDamping's increments against scipy's lfilter of the same backward-Euler low-pass and washout:
+    their sum is -g times the band-passed rate; a constant rate (a gyro bias) gives no target change;
+    the gyro's white noise reaches the target's speed cut by the low-pass."""
     from scipy.signal import lfilter
 
-    g, ww, rate = -1.3, 0.14, 50.0
-    d = RateDamping(DampingDesign(g, ww, rate))
+    g, ww, wl, rate = -1.3, 0.14, 5.6, 50.0
+    d = RateDamping(DampingDesign(g, ww, rate, wl))
     t = np.arange(0, 60, 1 / rate)
     boom = 0.02 * np.sin(1.4 * t) + 2e-3  # a swing and a bias
     increments = np.array([d.increment(b) for b in boom])
     a = 1.0 / (1.0 + ww / rate)
-    r = boom
-    high_passed = lfilter([a, -a], [1.0, -a], r - r[0])  # the filter starts at 0 on the first rate
+    b = (wl / rate) / (1.0 + wl / rate)
+    low = lfilter([b], [1.0, -(1.0 - b)], boom - boom[0])  # the low-pass starts settled on the first rate
+    high_passed = lfilter([a, -a], [1.0, -a], low)
     np.testing.assert_allclose(np.cumsum(increments), -g * high_passed, atol=1e-12)
+    noise = np.random.default_rng(1).normal(0.0, 8.7e-4, 20_000)  # the presets' gyro: 8.7e-5 x sqrt(100 Hz)
+    raw = RateDamping(DampingDesign(g, ww, rate, 1e4))
+    filtered = RateDamping(DampingDesign(g, ww, rate, wl))
+    speed_raw = np.std([raw.increment(x) for x in noise]) * rate
+    speed = np.std([filtered.increment(x) for x in noise]) * rate
+    assert speed_raw == pytest.approx(abs(g) * 8.7e-4 * math.sqrt(2) * rate, rel=0.05)  # each sample a step
+    assert speed < 0.1 * speed_raw
     d2 = RateDamping(DampingDesign(g, ww, rate))
     bias = [d2.increment(5e-3) for _ in range(3000)]
     assert abs(sum(bias)) < 1e-12  # a constant rate from the start: nothing
@@ -123,9 +133,10 @@ def test_the_controller_adds_the_damping_and_the_parameters_carry_it():
 
     filt = IncrementFilter("i", 50.0, ((0.0, 0.0, 0.0, 1.0, 0.0, 0.0),))  # no feedback: the damping alone
     values = complete_values({"loop_rate": 50.0, "design.damping_gain": -1.0, "design.damping_washout": 0.1,
+                              "design.damping_lowpass": 20.0,
                               "limits.position_min": -1.0, "limits.position_max": 1.0, "limits.max_velocity": 1.0})
     damping = damping_from_values(values)
-    assert damping == DampingDesign(-1.0, 0.1, 50.0)
+    assert damping == DampingDesign(-1.0, 0.1, 50.0, 20.0)
     assert damping_from_values(complete_values({})) is None
     c = SlopeController(filt, settings_from_values(values), mode=MODE_AUTO, damping=damping)
     targets = [0.0]
@@ -134,9 +145,11 @@ def test_the_controller_adds_the_damping_and_the_parameters_carry_it():
         targets.append(c.step(k / 50.0, estimate, targets[-1]).position)
     # the rate rose by 5 mrad/s a period (within the speed limit): the target is -g times the
     # washed-out rate, the washout's backward-Euler recursion written out here
-    a, y = 1.0 / (1.0 + 0.1 / 50.0), 0.0
+    a, b = 1.0 / (1.0 + 0.1 / 50.0), (20.0 / 50.0) / (1.0 + 20.0 / 50.0)
+    x = y = 0.0
     for k in range(1, 12):
-        y = a * (y + 0.005 * (min(k, 10) - min(k - 1, 10)))
+        x_new = x + b * (0.005 * min(k, 10) - x)
+        y, x = a * (y + x_new - x), x_new
     assert targets[-1] == pytest.approx(1.0 * y, rel=1e-9)
     assert c.damping == damping
 

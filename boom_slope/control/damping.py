@@ -3,12 +3,15 @@
 
 The slope loop closes on roll to ground, whose lightly damped resonance (ζ ≈ 0.05) caps its gain: an
 integrating loop's phase is -180° at the resonance, where |θ/u| peaks at 1/(2ζ). A rate feedback
-moves that pole pair instead: with the actuator target u_d = -g · HP(ω) (ω the boom's absolute roll
-rate from its gyro, HP a first-order washout), the suspension's characteristic polynomial
+moves that pole pair instead: with the actuator target u_d = -g · B(ω) (ω the boom's absolute roll
+rate from its gyro, B a band-pass: a first-order washout and a first-order low-pass), the suspension's characteristic polynomial
 s² + 2ζω_n s + ω_n² gains k ω_n² g s (k the static gain θ/u), so its damping becomes
 ζ + k ω_n g / 2 (`damping_gain` inverts this). The washout (corner well below the resonance) takes
 out the gyro's bias, so a biased gyro leaves a constant target offset that the slope loop's
-integrator removes, never a drift.
+integrator removes, never a drift. The low-pass (a few times the resonance) keeps the gyro's white
+noise out of the actuator: unfiltered, each sample's noise is a target step, and on the hydraulic
+presets (0.05 m/s) that alone asked more than the cylinder's speed (g σ √2 / T = 0.07 m/s on
+curved_profile_example), which made the boom worse on hill_drive, not better.
 
 The rate is the boom's absolute one ("skyhook" damping): it holds the boom still in space against
 the tractor's roll, which the suspension passes through at its resonance. A rate relative to the
@@ -27,13 +30,14 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class DampingDesign:
-    """gain: actuator target per rad/s of washed-out boom roll rate (its sign the plant's: a
+    """gain: actuator target per rad/s of band-passed boom roll rate (its sign the plant's: a
     positive gain for a positive θ/u static gain); washout: the rate's high-pass corner, rad/s;
-    loop_rate: the controller's, Hz. gain 0: off."""
+    loop_rate: the controller's, Hz; lowpass: the rate's low-pass corner, rad/s. gain 0: off."""
 
     gain: float
     washout: float
     loop_rate: float
+    lowpass: float = 10.0
 
     def __post_init__(self):
         if not math.isfinite(self.gain):
@@ -42,6 +46,8 @@ class DampingDesign:
             raise ValueError(f"damping washout must be > 0 rad/s, got {self.washout!r}")
         if not (math.isfinite(self.loop_rate) and self.loop_rate > 0.0):
             raise ValueError(f"damping loop_rate must be > 0 Hz, got {self.loop_rate!r}")
+        if not (math.isfinite(self.lowpass) and self.lowpass > self.washout):
+            raise ValueError(f"damping lowpass must be above the washout ({self.washout!r} rad/s), got {self.lowpass!r}")
 
     @property
     def active(self) -> bool:
@@ -61,7 +67,10 @@ class RateDamping:
     def __init__(self, design: DampingDesign | None):
         self.design = design if design is not None and design.active else None
         self._a = 1.0 / (1.0 + design.washout / design.loop_rate) if self.design is not None else 0.0
+        lt = design.lowpass / design.loop_rate if self.design is not None else 0.0
+        self._b = lt / (1.0 + lt)
         self.live = False
+        self._low_passed = 0.0
         self._last_rate = 0.0
         self._high_passed = 0.0
 
@@ -70,24 +79,26 @@ class RateDamping:
         if self.design is None or not enabled or not math.isfinite(boom_rate):
             self.live = False
             return 0.0
-        rate = boom_rate
-        if not self.live:  # bumpless start: the washout's output starts at 0
-            self.live, self._last_rate, self._high_passed = True, rate, 0.0
+        if not self.live:  # bumpless start: the low-pass settled on this rate, the washout's output 0
+            self.live, self._low_passed, self._last_rate, self._high_passed = True, boom_rate, boom_rate, 0.0
             return 0.0
-        # backward-Euler washout s / (s + w): y_k = a (y_{k-1} + r_k - r_{k-1})
+        # backward Euler: low-pass l/(s + l): x_k = x_{k-1} + b (r_k - x_{k-1}); washout s/(s + w) of it:
+        # y_k = a (y_{k-1} + x_k - x_{k-1})
+        rate = self._low_passed + self._b * (boom_rate - self._low_passed)
         high_passed = self._a * (self._high_passed + rate - self._last_rate)
         step = -self.design.gain * (high_passed - self._high_passed)
-        self._last_rate, self._high_passed = rate, high_passed
+        self._low_passed = self._last_rate = rate
+        self._high_passed = high_passed
         return step
 
     def stop(self) -> None:
         self.live = False
 
     def snapshot(self):
-        return self.live, self._last_rate, self._high_passed
+        return self.live, self._low_passed, self._last_rate, self._high_passed
 
     def restore(self, snap) -> None:
-        self.live, self._last_rate, self._high_passed = snap
+        self.live, self._low_passed, self._last_rate, self._high_passed = snap
 
 
 __all__ = ["DampingDesign", "RateDamping", "damping_gain"]

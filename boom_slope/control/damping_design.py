@@ -1,7 +1,8 @@
 """Designing the resonance's rate damping (boom_slope.control.damping) for a plant, and checking it.
 
 The damping loop closes inside the slope loop: the actuator target is u_o + u_d with
-u_d = -g W(s) s θ, W(s) = s / (s + ω_w) the washout and θ the boom's absolute roll (its gyro). What the slope loop then sees (`damped_plant`) is, with S(s) the servo and G = θ/u:
+u_d = -g W(s) s θ, W(s) = s / (s + ω_w) · ω_l / (s + ω_l) the washout and the low-pass and θ the
+boom's absolute roll (its gyro). What the slope loop then sees (`damped_plant`) is, with S(s) the servo and G = θ/u:
 
     θ/u_o = G S / (1 + g W s G S)                      (the servo kept as the Plant's own, so
     theta_u' = G / (1 + g W s G S)                      theta_u' S is the line above)
@@ -25,6 +26,7 @@ from boom_slope.control.plant import Plant, Rational
 
 TARGETS = (0.4, 0.3, 0.2, 0.1)  # resonance damping ratios tried, highest first
 WASHOUT = 0.1                   # x the resonance: the gyro's bias out, the resonance's rate in (5.7° lead there)
+LOWPASS = 4.0                   # x the resonance: the gyro's noise out (14° lag at the resonance)
 
 
 def _poly(*factors) -> np.ndarray:
@@ -42,19 +44,19 @@ def damped_plant(plant: Plant, damping: DampingDesign) -> Plant:
     """The plant the slope loop sees with the rate damping closed around it (module docstring). The
     force paths are kept (they are the actuator's load per its own position) and the delay is the
     slope loop's."""
-    g, ww = damping.gain, damping.washout
+    g, ww, wl = damping.gain, damping.washout, damping.lowpass
     servo = plant.actuator.servo()
     n, d = plant.theta_u.num, plant.theta_u.den
     ns, ds = servo.num, servo.den
-    # 1 + g W s G S = [(s + ww) d ds + g s^2 n ns] / [(s + ww) d ds]
-    base = _poly([1.0, ww], d, ds)
-    char = _add(base, g * _poly([1.0, 0.0, 0.0], n, ns))
-    theta_u = Rational(tuple(_poly(n, [1.0, ww], ds)), tuple(char))
+    # 1 + g W s G S = [(s + ww)(s + wl) d ds + g wl s^2 n ns] / [(s + ww)(s + wl) d ds]
+    filters = _poly([1.0, ww], [1.0, wl])
+    char = _add(_poly(filters, d, ds), g * wl * _poly([1.0, 0.0, 0.0], n, ns))
+    theta_u = Rational(tuple(_poly(n, filters, ds)), tuple(char))
     theta_phi = plant.theta_phi
     if theta_phi is not None:
         # G_phi / (1 + g W s G S), G_phi = p / q
         p, q = theta_phi.num, theta_phi.den
-        theta_phi = Rational(tuple(_poly(p, [1.0, ww], d, ds)), tuple(_poly(q, char)))
+        theta_phi = Rational(tuple(_poly(p, filters, d, ds)), tuple(_poly(q, char)))
     return replace(plant, theta_u=theta_u, theta_phi=theta_phi, theta_phi_with_dampers=None,
                    notes=(*plant.notes, f"rate damping g={g:.4g} closed inside (washout {ww:.3g} rad/s)"))
 
@@ -66,22 +68,22 @@ class InnerMargins:
 
 
 def inner_margins(plant: Plant, damping: DampingDesign, points: int = 4000) -> InnerMargins:
-    """The damping loop's margins: L(jω) = g W s G S e^(-jωτ) on a log grid (no crossing: inf)."""
+    """The damping loop's margins: L(jω) = g W(jω) jω G S e^(-jωτ) on a log grid (no crossing: inf)."""
     wn = plant.resonance()[0]
     w = np.logspace(math.log10(wn / 100.0), math.log10(math.pi * plant.loop_rate), points)
     s = 1j * w
-    L = (damping.gain * s * s / (s + damping.washout) * plant.theta_u(s) * plant.actuator.servo()(s)
-         * np.exp(-s * plant.delay))
-    mag, phase = np.abs(L), np.unwrap(np.angle(L))
+    L = (damping.gain * s * s / (s + damping.washout) * damping.lowpass / (s + damping.lowpass)
+         * plant.theta_u(s) * plant.actuator.servo()(s) * np.exp(-s * plant.delay))
+    mag = np.abs(L)
+    # the phase unwrapped from the low end, where the loop is g k s^2 / ω_w: 180° (a small negative real)
+    phase = np.degrees(np.unwrap(np.angle(L)))
+    phase -= 360.0 * math.floor(phase[0] / 360.0)          # phase[0] in [0°, 360°)
     gm = math.inf
-    # phase crossings of -180° (mod 360) where the loop would turn positive feedback
-    wrapped = np.mod(phase + math.pi, 2 * math.pi) - math.pi   # -180 at ±pi
-    for i in np.nonzero(np.diff(np.signbit(wrapped)))[0]:
-        if abs(wrapped[i]) > 2.0:  # a true crossing of ±180°, not of 0°
-            gm = min(gm, -20.0 * math.log10(max(mag[i], 1e-300)))
+    for i in np.nonzero(np.diff(np.signbit(phase + 180.0)))[0]:  # falling through -180°: the critical point
+        gm = min(gm, -20.0 * math.log10(max(float(mag[i]), 1e-300)))
     pm = math.inf
     for i in np.nonzero(np.diff(np.signbit(mag - 1.0)))[0]:
-        pm = min(pm, 180.0 - abs(math.degrees(wrapped[i])))
+        pm = min(pm, 180.0 - abs(float(phase[i])))  # the angle from -1 (negative: past it)
     return InnerMargins(gm, pm)
 
 
@@ -139,7 +141,7 @@ def choose_damping(controller, plant: Plant, min_gain_margin_db: float, min_phas
     for target in targets:
         if target <= zeta:
             continue
-        design = DampingDesign(damping_gain(k, wn, zeta, target), WASHOUT * wn, plant.loop_rate)
+        design = DampingDesign(damping_gain(k, wn, zeta, target), WASHOUT * wn, plant.loop_rate, LOWPASS * wn)
         why, worst = check_damping(controller, plant, design, min_gain_margin_db, min_phase_margin_deg,
                                    damping_floor)
         if why is None:

@@ -71,6 +71,8 @@ SPECS: tuple[ParamSpec, ...] = (
               -100.0, 100.0),
     ParamSpec("design.damping_washout", 0.1, "corner of the rate damping's high-pass (takes out the gyro's "
               "bias)", "rad/s", 1e-3, 100.0),
+    ParamSpec("design.damping_lowpass", 10.0, "corner of the rate damping's low-pass (keeps the gyro's noise "
+              "out of the actuator)", "rad/s", 1e-3, 1000.0),
     ParamSpec("feedforward", True, "add the design's frame-roll feedforward when the roll estimate carries a "
               "frame roll (false: feedback only)"),
     ParamSpec("plant.name", "", "the plant the design is for"),
@@ -129,7 +131,8 @@ def damping_from_values(values: Mapping[str, Any]):
     gain = float(values["design.damping_gain"])
     if gain == 0.0:
         return None
-    return DampingDesign(gain, float(values["design.damping_washout"]), float(values["loop_rate"]))
+    return DampingDesign(gain, float(values["design.damping_washout"]), float(values["loop_rate"]),
+                         float(values["design.damping_lowpass"]))
 
 
 def plant_from_values(values: Mapping[str, Any]):
@@ -294,6 +297,7 @@ def design_parameters(design, settings_overrides: Mapping[str, Any] | None = Non
     if damping is not None:
         values["design.damping_gain"] = float(damping.gain)
         values["design.damping_washout"] = float(damping.washout)
+        values["design.damping_lowpass"] = float(damping.lowpass)
     values.update(settings_overrides or {})
     return values
 

@@ -38,7 +38,8 @@ def controller_values(plant, design: IncrementFilter, settings: ControllerSettin
                    "design.increment_sos": design.flat(),
                    "design.feedforward_sos": feedforward.flat() if feedforward is not None else list(NO_DESIGN)})
     if damping is not None:  # a boom_slope.control.damping.DampingDesign
-        values.update({"design.damping_gain": float(damping.gain), "design.damping_washout": float(damping.washout)})
+        values.update({"design.damping_gain": float(damping.gain), "design.damping_washout": float(damping.washout),
+                       "design.damping_lowpass": float(damping.lowpass)})
     if settings is not None:
         values.update({"limits.position_min": settings.position_min, "limits.position_max": settings.position_max,
                        "limits.max_velocity": settings.max_velocity, "sensitivity": settings.sensitivity,
