@@ -6,8 +6,11 @@ over the operator's range and beyond (x0.5 .. x2.37, the sensitivity 1..10), and
 - the RMS roll to ground on the clean 8°-in-3 s ramp (linear model, 20 s),
 - the actuator travel a minute the measurement noise alone causes (linear model).
 Faster loops follow the ramp better and pass more of the sensors' noise and the field's roughness
-into the actuator; the figure shows where the design sits. With a fused estimate (gyros) the noise
-is lower, and the same figure made with `--noise-std` shows what the faster loop would give.
+into the actuator; the figure shows where the design sits. The design is `boom-slope design PRESET`'s:
+for the fused estimate's delay and noise where the preset fits a boom IMU, with its rate damping (the
+linear figures on the plant with the damping closed, `control.damping_design.damped_plant`; the gain
+scaled is the slope loop's, the damping's stays). `--ranges-only` makes the figure for the design of
+a loop without the boom IMU (the ranges' delay and noise, no damping), as before.
 
     python bench/bench_crossover_trade.py [--preset lab_cable] [--plot docs/crossover_trade.png]
 """
@@ -23,11 +26,15 @@ GAINS = (0.5, 0.71, 1.0, 1.41, 2.0, 2.37)
 
 
 def main(argv=None) -> int:
+    from dataclasses import replace
+
+    from boom_slope.control.damping_design import damped_plant
     from boom_slope.control.design import Analyzer, DesignOptions
     from boom_slope.control.evaluate import SlantedStep
     from boom_slope.control.lti import LOOP_ROLL, closed_loop, margins
     from boom_slope.control.simulated import SimulatorEvaluator, design_machine
-    from boom_slope.sim.compose import design_plant, load_machine
+    from boom_slope.sim.compose import design_plant, imu_spec, load_machine
+    from boom_slope.sim.imu import ImuSpec
     from boom_slope.sim.scenario import load_scenario
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -35,11 +42,19 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=60.0, help="hill_drive seconds (default 60)")
     parser.add_argument("--noise-std", type=float, help="roll noise for the linear figures, rad (default: the plant's)")
     parser.add_argument("--plot", help="write the figure here (PNG)")
+    parser.add_argument("--ranges-only", action="store_true", help="the design for the ranges alone (no boom IMU)")
     args = parser.parse_args(argv)
     machine = load_machine(args.preset)
-    plant = design_plant(machine)
-    ds = design_machine(machine, plant, DesignOptions())
+    gyro = bool(imu_spec(machine).boom) and not args.ranges_only
+    plant = design_plant(machine) if gyro else design_plant(machine, imus=ImuSpec())
+    ds = design_machine(machine, plant, replace(DesignOptions(), rate_damping=gyro))
     chosen = ds.design()
+    run_plant = plant
+    print(f"{args.preset}.design_delay_ms: {plant.delay * 1e3:.1f}")
+    print(f"{args.preset}.design_noise_mrad: {plant.noise_std * 1e3:.3f}")
+    print(f"{args.preset}.rate_damping: {ds.damping_note or 'none'}")
+    if chosen.damping is not None:
+        plant = damped_plant(plant, chosen.damping)
     if args.noise_std is not None:
         plant = plant.with_loop(None, None, args.noise_std)
     ramp = SlantedStep(math.radians(8.0), ramp_time=3.0)
@@ -60,7 +75,7 @@ def main(argv=None) -> int:
             ramp_rms = float(np.sqrt(np.mean(r ** 2)))
             noise_travel = analyzer.noise_rms(c) * math.sqrt(2 / math.pi) * 60.0
             try:
-                run = evaluator.run(field, design_plant(machine), d.increment_filter())
+                run = evaluator.run(field, run_plant, d.increment_filter(), damping=chosen.damping)
                 field_rms = run.metrics()["roll_to_ground_rms"]
             except (ArithmeticError, ValueError):
                 field_rms = math.nan
@@ -92,8 +107,10 @@ def main(argv=None) -> int:
         ax2 = ax.twinx()
         ax2.plot(arr[:, 1], arr[:, 6], "^:", color="grey", label="noise travel a minute")
         ax2.set_ylabel("actuator travel a minute from sensor noise")
-        ax.axvline(plant.resonance()[0] / (2 * math.pi), color="k", lw=0.5, ls="--")
-        ax.set_title(f"{args.preset}: {chosen.kind} design, noise {plant.noise_std * 1e3:.2f} mrad")
+        ax.axvline(run_plant.resonance()[0] / (2 * math.pi), color="k", lw=0.5, ls="--")
+        damped = " + rate damping" if chosen.damping is not None else ""
+        ax.set_title(f"{args.preset}: {chosen.kind} design{damped}, delay {run_plant.delay * 1e3:.0f} ms, "
+                     f"noise {plant.noise_std * 1e3:.2f} mrad")
         ax.legend(loc="upper right", fontsize=8)
         fig.tight_layout()
         fig.savefig(args.plot, dpi=110)
