@@ -148,8 +148,9 @@ def main(argv=None) -> int:
     parser.add_argument("--frame-imu", choices=("auto", "ideal", "estimator"), default="auto",
                         help="where the frame roll comes from (auto: the estimator's when it has one, else ideal)")
     parser.add_argument("--imu-delay", type=float, default=0.01, help="ideal frame IMU's delay, s")
-    parser.add_argument("--plot", help="the first preset's first scenario as a figure (PNG): slope, roll to "
+    parser.add_argument("--plot", help="a preset's first scenario as a figure (PNG): slope, roll to "
                         "ground of each variant, actuator")
+    parser.add_argument("--plot-preset", help="the preset of the figure (default: the first)")
     args = parser.parse_args(argv)
     plotted = False
     presets = args.presets or list_presets()
@@ -204,7 +205,7 @@ def main(argv=None) -> int:
                 "new": evaluator.run(sc, plant, fb, feedforward=ff, estimator=estimator, damping=damping),
             }
             m = {k: r.metrics() for k, r in runs.items()}
-            if args.plot and not plotted:
+            if args.plot and not plotted and preset == (args.plot_preset or presets[0]):
                 plot_runs(args.plot, preset, name, runs, m)
                 plotted = True
             p_peak, p_rms = m["passive"]["roll_to_ground_max"], m["passive"]["roll_to_ground_rms"]
