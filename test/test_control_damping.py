@@ -1,5 +1,5 @@
 """The resonance's rate damping (boom_slope.control.damping, damping_design) and the design plant of
-a fused estimate (boom_slope.sim.compose.control_plant), against closed forms and independent
+a fused estimate (boom_slope.tuning.plant.control_plant), against closed forms and independent
 computations (python-control's feedback and margins, scipy's filter, a Monte Carlo of the filter)."""
 from __future__ import annotations
 
@@ -160,17 +160,11 @@ def test_the_design_plant_of_a_fused_estimate_has_the_gyros_delay_and_the_filter
     the sensors' pair noise, the IMU's gyro noise) shows just after each range pair; without the boom
     IMU the design plant keeps the ranges' delay and noise."""
     from boom_slope.estimation.fusion import RollFusion, fusion_model
-    from boom_slope.sim.compose import (
-        design_plant,
-        estimator_values,
-        imu_spec,
-        load_machine,
-        loop_delay,
-        roll_noise,
-    )
+    from boom_slope.sim.compose import estimator_values, imu_spec, load_machine
     from boom_slope.sim.imu import ImuSpec
     from boom_slope.sim.loop import LoopTiming
     from boom_slope.sim.ultrasonic import UltrasonicSensor
+    from boom_slope.tuning.plant import design_plant, loop_delay, roll_noise
 
     machine = load_machine("lab_cable")
     spec = imu_spec(machine)

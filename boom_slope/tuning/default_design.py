@@ -19,6 +19,7 @@ def default_design(preset: str | Path, scenario: Any = None):
     from boom_slope.control.plant import PlantError
     from boom_slope.sim import compose
     from boom_slope.sim.scenario import load_scenario
+    from boom_slope.tuning.plant import design_plant
 
     machine = compose.load_machine(preset)
     if isinstance(scenario, (str, Path)):
@@ -27,7 +28,7 @@ def default_design(preset: str | Path, scenario: Any = None):
         from boom_slope.control.design import DesignOptions
 
         gyro = bool(compose.imu_spec(machine, scenario).boom)  # damp the resonance from the boom gyro
-        design = design_all(compose.design_plant(machine, scenario), DesignOptions(rate_damping=gyro)).design()
+        design = design_all(design_plant(machine, scenario), DesignOptions(rate_damping=gyro)).design()
     except (DesignError, PlantError, ArithmeticError, ValueError) as exc:
         raise DefaultDesignError(f"no controller could be designed for {machine.name} ({exc})") from exc
     return design, machine
