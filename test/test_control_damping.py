@@ -199,3 +199,19 @@ def test_the_design_plant_of_a_fused_estimate_has_the_gyros_delay_and_the_filter
     assert ranges.delay == pytest.approx(loop_delay(machine, {"left": sensor, "right": sensor}, timing))
     assert ranges.noise_std == pytest.approx(pair_sigma)
     assert plant.delay < 0.25 * ranges.delay
+
+
+def test_an_undamped_resonance_is_damped_with_margins_to_spare():
+    """paper_pendulum's ζ = 0: the phase's 180° turn at the resonance is a jump on the frequency grid
+    (evaluated 0.01 ω_n right of the axis it is smooth); the damped loop reaches the closed form's
+    damping, and its margins are positive and large, as the 1 %-damped loop's are."""
+    act = ActuatorLimits(position_min=-0.1, position_max=0.1, max_velocity=0.05, servo_bandwidth=15.0,
+                         servo_damping=0.63)
+    undamped = Plant("undamped", Rational((K * W_N ** 2,), (1.0, 0.0, W_N ** 2)), act, loop_rate=50.0, delay=0.015)
+    barely = Plant("barely", Rational((K * W_N ** 2,), (1.0, 0.02 * W_N, W_N ** 2)), act, loop_rate=50.0, delay=0.015)
+    design = DampingDesign(damping_gain(K, W_N, 0.0, 0.4), 0.1 * W_N, 50.0, 4.0 * W_N)
+    ours, ref = inner_margins(undamped, design), inner_margins(barely, design)
+    assert ours.phase_margin_deg > 30.0 and ours.gain_margin_db > 6.0
+    assert ours.phase_margin_deg == pytest.approx(ref.phase_margin_deg, abs=3.0)
+    assert ours.gain_margin_db == pytest.approx(ref.gain_margin_db, abs=1.0)
+    assert damped_plant(undamped, design).resonance()[1] == pytest.approx(0.4, abs=0.08)

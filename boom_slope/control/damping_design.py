@@ -69,9 +69,13 @@ class InnerMargins:
 
 def inner_margins(plant: Plant, damping: DampingDesign, points: int = 4000) -> InnerMargins:
     """The damping loop's margins: L(jω) = g W(jω) jω G S e^(-jωτ) on a log grid (no crossing: inf)."""
-    wn = plant.resonance()[0]
+    wn, zeta = plant.resonance()
     w = np.logspace(math.log10(wn / 100.0), math.log10(math.pi * plant.loop_rate), points)
     s = 1j * w
+    if zeta < 0.01:
+        # an undamped resonance (paper_pendulum's ζ = 0) turns the phase by 180° in a jump the grid cannot
+        # place: evaluated 0.01 ω_n right of the axis (the poles 0.01 ω_n more damped) it turns smoothly
+        s = s + 0.01 * wn
     L = (damping.gain * s * s / (s + damping.washout) * damping.lowpass / (s + damping.lowpass)
          * plant.theta_u(s) * plant.actuator.servo()(s) * np.exp(-s * plant.delay))
     mag = np.abs(L)
