@@ -117,7 +117,7 @@ def test_simulator_carries_the_centring_spring():
     """The in-process simulator integrates the sprung model: on the slanted step (frame rolled 5° in 1 s)
     the passive boom settles at the nonlinear rest angle of the rolled frame, the spring's share of the
     frame roll (θ/φ = 0.80 at DC against 0.48 for the same trapezium without it)."""
-    from boom_slope.sim.compose import simulate
+    from boom_slope.tuning.controllers import simulate
 
     susp = load_suspension("trailed_24m")
     result = simulate("slanted_step", "trailed_24m", variants=["passive"])[0]
