@@ -20,7 +20,7 @@ from boom_slope.sim.physics import TIP_CONTACT, TipContact
 from boom_slope.sim.result import SimResult
 from boom_slope.sim.scenario import Scenario, load_scenario
 from boom_slope.sim.ultrasonic import UltrasonicSensor
-from boom_slope.tuning.plant import control_plant, loop_delay, roll_noise
+from boom_slope.tuning.plant import control_plant
 
 
 class NamedController:
@@ -38,6 +38,7 @@ def controller_from_values(values: dict[str, Any], name: str) -> NamedController
     settings and limits, in AUTO): one reading of a design, for the node, a file and the simulator."""
     from boom_slope.control.params import (
         complete_values,
+        damping_from_values,
         feedforward_from_values,
         filter_from_values,
         settings_from_values,
@@ -49,22 +50,26 @@ def controller_from_values(values: dict[str, Any], name: str) -> NamedController
     if design is None:
         raise ParameterError("controller", f"{name} holds no controller design (design.increment_sos)")
     return NamedController(SlopeController(design, settings_from_values(values), mode=MODE_AUTO,
-                                           feedforward=feedforward_from_values(values)), name)
+                                           feedforward=feedforward_from_values(values),
+                                           damping=damping_from_values(values)), name)
 
 
-def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
+def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, imus=None):
     """boom_slope.control's default design for this machine in this loop: `design_machine` (the
     paper-style lead and the stronger design, both measured in this simulator, the better one the
-    default), designed once per machine and loop timing. `boom-slope design PRESET` makes the same."""
-    key = (timing.controller_rate, round(loop_delay(machine, sensors, timing), 9),
-           round(roll_noise(machine, sensors["left"]), 12), sensors["left"].rate)
+    default), designed once per machine and loop (its timing, sensors and the estimate it reads, fused
+    or not: `control_plant`; `imus` an ImuSpec, else the preset's). `boom-slope design PRESET` makes the same."""
+    spec = imus if imus is not None else compose.imu_spec(machine)
+    plant = control_plant(machine, sensors, timing, spec)
+    key = (timing.controller_rate, round(plant.delay, 9), round(plant.noise_std, 12), sensors["left"].rate,
+           bool(spec.boom))
     cache = machine.designs
     if key not in cache:
         from boom_slope.control.design import DesignError
         from boom_slope.tuning.simulated import design_machine
 
         try:
-            cache[key] = design_machine(machine, control_plant(machine, sensors, timing)).design()
+            cache[key] = design_machine(machine, plant, boom_gyro=bool(spec.boom)).design()
         except (DesignError, PlantError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
             raise ParameterError("controller", f"boom_slope.control could not design a controller for "
                                  f"{machine.name} ({type(exc).__name__}: {exc}); give one with --controller, "
@@ -72,12 +77,12 @@ def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timin
     return cache[key]
 
 
-def designed_controller(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming):
+def designed_controller(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, imus=None):
     """The default design (`default_design`) as the slope_controller node would run it from the file
     `boom-slope design` writes (`controller_from_values` of its parameters)."""
     from boom_slope.control.params import design_parameters
 
-    design = default_design(machine, sensors, timing)
+    design = default_design(machine, sensors, timing, imus)
     return controller_from_values(design_parameters(design),
                                   f"boom_slope.control {design.kind} design '{design.name}'")
 
@@ -93,7 +98,7 @@ def controller_from_file(path: str | Path, machine: Machine) -> tuple[Any, float
 
 
 def make_controller(machine: Machine, variant: str, timing: LoopTiming, controller_file: str | Path | None = None,
-                    sensors: dict[str, UltrasonicSensor] | None = None):
+                    sensors: dict[str, UltrasonicSensor] | None = None, imus=None):
     """The controller of a variant: the simulator's stand-in (none, or the integral one), else the
     file's, else the machine's default design (`designed_controller`)."""
     stand_in = compose.stand_in_controller(machine, variant, timing)
@@ -101,7 +106,7 @@ def make_controller(machine: Machine, variant: str, timing: LoopTiming, controll
         return stand_in
     if controller_file is not None:
         return controller_from_file(controller_file, machine)[0]
-    return designed_controller(machine, sensors, timing)
+    return designed_controller(machine, sensors, timing, imus)
 
 
 def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller", seed: int | None = None,
@@ -116,9 +121,18 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
         controller, rate = controller_from_file(controller_file, machine)
         timing = LoopTiming.from_mapping({**{f: getattr(timing, f) for f in LoopTiming.__dataclass_fields__},
                                           "controller_rate": rate}, "timing")
+    from boom_slope.sim.imu import ImuSpec
+
+    # the default design is made for the estimate this run's IMUs give (fused with a boom gyro, or not)
+    spec = imus if isinstance(imus, ImuSpec) else (
+        compose.imu_spec(machine, scenario) if imus is None else ImuSpec.from_mapping(dict(imus), "imus"))
+
+    def controller_for(m, sensors, t):
+        return designed_controller(m, sensors, t, spec)
+
     return compose.run_variant(scenario, machine, variant, seed=seed, timing=timing, tolerance=tolerance,
                                error_control=error_control, controller=controller, estimator=estimator,
-                               imus=imus, contact=contact, controller_for=designed_controller)
+                               imus=imus, contact=contact, controller_for=controller_for)
 
 
 def simulate(scenario: str | Path | Scenario, preset: str | Path | dict, variants=None, seed: int | None = None,

@@ -7,12 +7,21 @@ names. Above control and sim: it imports both.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from boom_slope.control.plant import ActuatorLimits, Plant, PlantError, Rational, plant_from_suspension
 from boom_slope.sim.actuator import HydraulicCylinder, servo_gains
-from boom_slope.sim.compose import Machine, load_machine, loop_timing, make_sensors, node_values
+from boom_slope.sim.compose import (
+    Machine,
+    estimator_values,
+    imu_spec,
+    load_machine,
+    loop_timing,
+    make_sensors,
+    node_values,
+)
 from boom_slope.sim.loop import LoopTiming
 from boom_slope.sim.scenario import Scenario
 from boom_slope.sim.ultrasonic import UltrasonicSensor
@@ -50,19 +59,62 @@ def roll_noise(machine: Machine, sensor: UltrasonicSensor) -> float:
     return math.sqrt(2.0) * max(sensor.noise_std, 1e-4) / abs(y_left - y_right)
 
 
-def control_plant(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, **kwargs):
+def fused_estimate(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming,
+                   imus=None):
+    """The fused roll to ground's model (`boom_slope.estimation.fusion.fusion_model`) when the loop fuses a
+    boom gyro (`imus`, an ImuSpec, else the preset's `imu:` section, fits a boom IMU and the estimator's
+    `fuse_gyro` is on), else None: the ranges alone. The filter's own settings (its slope_rate_noise,
+    gyro_noise and range_noise, as the estimator node gets them) set its gain; the ranges' arrival
+    delay is the sensor's latency and the range's transport (fusion_model adds the half ping period)."""
+    from boom_slope.estimation.fusion import fusion_model
+
+    spec = imus if imus is not None else imu_spec(machine)
+    values = estimator_values(machine)
+    if not (spec.boom and bool(values["fuse_gyro"])):
+        return None
+    sensor = sensors["left"]
+    baseline = abs(float(values["sensors.left_y"]) - float(values["sensors.right_y"]))
+    # the filter's gain comes from what it assumes (its range_noise, gyro_noise)...
+    assumed = fusion_model(float(values["slope_rate_noise"]), float(values["gyro_noise"]),
+                           math.sqrt(2.0) * float(values["range_noise"]) / baseline, sensor.rate,
+                           sensor.latency + timing.range_delay, spec.rate, spec.latency)
+    # ...its scatter from what the parts really do: fusion_model's error recursion with that gain, the
+    # sensors' pair noise and the IMU's gyro noise (density x sqrt(rate) a sample, over the ping period)
+    period = 1.0 / sensor.rate
+    a = math.exp(-assumed.crossover * period)
+    k = 1.0 - a
+    gyro_density = spec.gyro_noise_density
+    variance = (a * a * gyro_density ** 2 * period + k * k * roll_noise(machine, sensor) ** 2) / (1.0 - a * a)
+    return replace(assumed, noise_std=math.sqrt(variance))
+
+
+def control_plant(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, imus=None,
+                  **kwargs):
     """boom_slope.control's Plant of this machine (`plant_from_suspension`, in the actuator's deviation
     from rest, the frame rolling about the ground) in this loop: the controller's rate, the loop's
-    delay (`loop_delay`), the sensors' noise and ping rate, the motor controller's servo. Plant fields
-    as keywords override."""
+    delay and the estimate's noise, the motor controller's servo. Plant fields as keywords override.
+
+    The delay and noise are those of the estimate the controller reads: with a fused boom gyro
+    (`fused_estimate`; `imus` an ImuSpec, else the preset's) the gyro's path (the IMU's latency and half
+    its sample period) plus the command's transport, and the fused estimate's noise; with the ranges
+    alone the ranges' (`loop_delay`, `roll_noise`). Either way held over a ping period (the fused
+    estimate's error is reset by each range pair)."""
     sensor = sensors["left"]
     bandwidth, damping = servo_model(machine)
     # the lower sensor reaches its minimum range at this roll to ground (flat ground, boom at rest)
     clearance = machine.plant.sensor_rest_height - sensor.min_range
     roll_range = math.atan2(clearance, max(abs(y) for y in machine.plant.sensor_y)) if clearance > 0 else None
-    values = {"name": machine.name, "source": f"boom_slope.sim machine {machine.name}",
-              "loop_rate": timing.controller_rate, "delay": loop_delay(machine, sensors, timing),
-              "noise_std": roll_noise(machine, sensor), "measurement_rate": min(sensor.rate, timing.controller_rate),
+    fused = fused_estimate(machine, sensors, timing, imus)
+    if fused is None:
+        delay, noise, estimate = loop_delay(machine, sensors, timing), roll_noise(machine, sensor), "the ranges alone"
+    else:
+        delay, noise = fused.loop_delay + timing.command_delay, fused.noise_std
+        estimate = (f"the fused boom gyro and ranges (delay {fused.loop_delay * 1e3:.1f} ms + command "
+                    f"{timing.command_delay * 1e3:.1f} ms, noise {math.degrees(noise):.4f}°; a slope change "
+                    f"reaches it {fused.ground_delay * 1e3:.0f} ms late through the ranges)")
+    values = {"name": machine.name, "source": f"boom_slope.sim machine {machine.name}, estimate from {estimate}",
+              "loop_rate": timing.controller_rate, "delay": delay,
+              "noise_std": noise, "measurement_rate": min(sensor.rate, timing.controller_rate),
               "servo_bandwidth": bandwidth, "servo_damping": min(damping, 4.9), "roll_range": roll_range}
     values.update(kwargs)
     return plant_from_suspension(machine.plant.model, roll_axis_depth=machine.plant.frame_height, **values)
@@ -81,6 +133,7 @@ def design_plant(machine: Machine, scenario: Scenario | None = None, **kwargs):
         timing = LoopTiming.from_mapping({"driver_rate": rate}, "timing")
     else:
         sensors, timing = make_sensors(machine, scenario), loop_timing(machine, scenario)
+        kwargs.setdefault("imus", imu_spec(machine, scenario))
     return control_plant(machine, sensors, timing, **kwargs)
 
 
