@@ -50,62 +50,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def load_plant(model: str, args: argparse.Namespace | None = None):
-    """MODEL -> (Plant, the simulator's Machine to measure it in or None); see the module docstring."""
+    """MODEL -> (Plant, the simulator's Machine to measure it in or None): `boom_slope.tuning.design
+    .load_plant`, with --stroke/--max-velocity/--max-power as an identified model's actuator limits."""
     from boom_slope.control.plant import ActuatorLimits, PlantError
-    from boom_slope.control.reference import REFERENCE_PLANTS, reference_plant
     from boom_slope.params import ParameterError
-    from boom_slope.tuning.plant import plant_from_model_file
+    from boom_slope.tuning.design import load_plant as tuning_load_plant
 
+    actuator = None
+    if args is not None and (args.stroke or args.max_velocity):
+        if not (args.stroke and args.max_velocity):
+            raise CommandError("give both --stroke MIN MAX and --max-velocity (and --max-power)")
+        actuator = ActuatorLimits(position_min=args.stroke[0], position_max=args.stroke[1],
+                                  max_velocity=args.max_velocity, max_power=args.max_power)
     try:
-        if model.startswith("reference:"):
-            name = model.split(":", 1)[1]
-            if name not in REFERENCE_PLANTS:
-                raise CommandError(f"unknown reference plant '{name}'; known: {', '.join(REFERENCE_PLANTS)}")
-            return reference_plant(name), None
-        from boom_slope.sim.compose import load_machine
-        from boom_slope.tuning.plant import design_plant
-
-        path = Path(model)
-        if path.suffix in (".yaml", ".yml") and path.is_file() and _is_model_file(path):
-            actuator = None
-            if args is not None and (args.stroke or args.max_velocity):
-                if not (args.stroke and args.max_velocity):
-                    raise CommandError("give both --stroke MIN MAX and --max-velocity (and --max-power)")
-                actuator = ActuatorLimits(position_min=args.stroke[0], position_max=args.stroke[1],
-                                          max_velocity=args.max_velocity, max_power=args.max_power)
-            plant = plant_from_model_file(path, actuator=actuator)
-            preset = _model_preset(path)
-            return plant, (load_machine(preset) if preset else None)
-        machine = load_machine(model)
-        return design_plant(machine), machine  # the plant the simulator's controller variant designs for
+        return tuning_load_plant(model, actuator)
     except PlantError as exc:
         raise CommandError(str(exc)) from exc
-    except (ParameterError, ValueError) as exc:
+    except (ParameterError, ValueError) as exc:  # a ConfigError too
         raise CommandError(f"{model}: {exc}") from exc
-    except Exception as exc:
-        from boom_slope.config import ConfigError
-
-        if isinstance(exc, ConfigError):
-            raise CommandError(str(exc)) from exc
-        raise
-
-
-def _model_preset(path: Path) -> str | None:
-    import yaml
-
-    data = yaml.safe_load(path.read_text())
-    preset = data.get("preset") if isinstance(data, dict) else None
-    return str(preset) if preset else None
-
-
-def _is_model_file(path: Path) -> bool:
-    import yaml
-
-    try:
-        data = yaml.safe_load(path.read_text())
-    except Exception as exc:
-        raise CommandError(f"cannot read '{path}': {exc}") from exc
-    return isinstance(data, dict) and "model" in data
 
 
 def run(args: argparse.Namespace) -> int:

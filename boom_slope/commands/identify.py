@@ -309,15 +309,13 @@ def _input_resolution(args) -> float:
         return float(args.input_resolution)
     if args.preset is None or args.sim_truth:
         return 0.0
-    from boom_slope.models import load_suspension
+    from boom_slope.identification import IdentificationError
+    from boom_slope.identification.measurement import preset_input_resolution
 
     try:
-        act = load_suspension(args.preset).actuator
-    except ValueError as exc:
-        raise CommandError(f"--preset {args.preset}: {exc}") from exc
-    if act.get("type", "dc_motor_pulley") == "dc_motor_pulley":
-        return float(act["potentiometer_range"]) / 2 ** int(act["potentiometer_bits"])
-    return float(act.get("position_resolution", 0.0))
+        return preset_input_resolution(args.preset)
+    except IdentificationError as exc:
+        raise CommandError(f"--{exc}") from exc
 
 
 def _delay_option(text: str) -> float | str:
@@ -359,9 +357,10 @@ def run(args: argparse.Namespace) -> int:
 
     from boom_slope.identification import IdentificationError
     from boom_slope.identification.excitation import Multisine
+    from boom_slope.identification.measurement import read_measurement
     from boom_slope.identification.modelfile import write_model_file
     from boom_slope.identification.pipeline import identify_records
-    from boom_slope.identification.sources import BagSelection, read_signals
+    from boom_slope.identification.sources import BagSelection
 
     sources = [Path(p) for p in args.source]
     for source in sources:
@@ -413,31 +412,18 @@ def run(args: argparse.Namespace) -> int:
         start=args.start, end=args.end, keep_invalid=args.keep_invalid,
         pairing_correction=not args.no_pairing_correction, preset=args.preset,
         allow_closed_loop=args.allow_closed_loop)
-    measured = []
-    for source in sources:
-        try:
-            measured.append(read_signals(source, selection=selection, input_column=args.input_column,
-                                         output_column=args.output_column, time_column=args.time_column,
-                                         header=False if args.no_header else None))
-        except IdentificationError as exc:
-            raise CommandError(str(exc)) from exc
-    input_unit = args.input_unit
-    signal_units = {m.input_unit for m in measured if m.input_unit}
-    if input_unit is None:
-        if len(signal_units) > 1:
-            raise CommandError(f"the records' input units differ ({', '.join(sorted(signal_units))})")
-        input_unit = signal_units.pop() if signal_units else "rad"
-        if input_unit not in ("rad", "m"):
-            raise CommandError(f"the input column is in '{input_unit}'; the model file (what design reads) needs rad "
-                               "or m: convert it, or give --input-unit to say what its numbers are")
-    output_units = {m.output_unit for m in measured if m.output_unit}
-    output_unit = output_units.pop() if len(output_units) == 1 else "rad"
-    input_name, output_name = measured[0].input_name, measured[0].output_name
+    try:
+        m = read_measurement(sources, selection, input_unit=args.input_unit, input_column=args.input_column,
+                             output_column=args.output_column, time_column=args.time_column,
+                             header=False if args.no_header else None)
+    except IdentificationError as exc:
+        raise CommandError(str(exc)) from exc
+    measured, records = m.signals, list(m.records)
+    input_unit, output_unit, input_name, output_name = m.input_unit, m.output_unit, m.input_name, m.output_name
     resolution = _input_resolution(args)
     frequency_range = None
     if args.fmin is not None or args.fmax is not None:
         frequency_range = (args.fmin or 0.0, args.fmax or math.inf)
-    records = [m.record(str(src)) for m, src in zip(measured, sources)]
     try:
         result = identify_records(
             records, orders=None if args.orders is None else tuple(args.orders), delay=delay,
