@@ -43,6 +43,7 @@ test: $(STAMP_PKG)
 
 lint: $(STAMP_PKG)
 	$(VENV)/bin/ruff check boom_slope test bench tools
+	$(VENV)/bin/mypy --cache-dir $(VENV)/.mypy_cache
 
 # hill_drive is 180 s of field; at twice real time the graph runs it, records and analyses it in
 # well under 2 minutes. Each demo starts afresh in runs/demo/.

@@ -413,13 +413,14 @@ def run(args: argparse.Namespace) -> int:
         pairing_correction=not args.no_pairing_correction, preset=args.preset,
         allow_closed_loop=args.allow_closed_loop)
     try:
-        m = read_measurement(sources, selection, input_unit=args.input_unit, input_column=args.input_column,
+        measurement = read_measurement(sources, selection, input_unit=args.input_unit, input_column=args.input_column,
                              output_column=args.output_column, time_column=args.time_column,
                              header=False if args.no_header else None)
     except IdentificationError as exc:
         raise CommandError(str(exc)) from exc
-    measured, records = m.signals, list(m.records)
-    input_unit, output_unit, input_name, output_name = m.input_unit, m.output_unit, m.input_name, m.output_name
+    measured, records = measurement.signals, list(measurement.records)
+    input_unit, output_unit = measurement.input_unit, measurement.output_unit
+    input_name, output_name = measurement.input_name, measurement.output_name
     resolution = _input_resolution(args)
     frequency_range = None
     if args.fmin is not None or args.fmax is not None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +19,9 @@ from boom_slope.identification.signals import (
     resample,
 )
 
+if TYPE_CHECKING:  # for the annotation only: the scan is imported where it runs
+    from boom_slope.identification.order import OrderScan
+
 
 @dataclass(frozen=True)
 class Identification:
@@ -27,7 +31,7 @@ class Identification:
     output: UniformSignal
     excitation: str  # one line: what experiment the FRF came from
     warnings: tuple[str, ...] = field(default=())
-    scan: object | None = None  # order.OrderScan when the order was found by the scan
+    scan: OrderScan | None = None  # when the order was found by the scan
     validation: tuple = ()  # validation.Validation per record
     signals: tuple = ()  # every record's (input, output) on its grid
 

@@ -222,7 +222,7 @@ def make_estimator(machine: Machine, sensors: dict[str, UltrasonicSensor] | None
     from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
 
     estimator = RollEstimator(RollEstimatorConfig.from_params(estimator_values(machine)))
-    estimator.name = "boom_slope.estimation RollEstimator"
+    estimator.name = "boom_slope.estimation RollEstimator"  # type: ignore[attr-defined]  # what `parts` reports
     return estimator
 
 

@@ -127,7 +127,7 @@ class MachineSimulator:
             return []
         k = phys.k
         t = phys.t
-        out = []
+        out: list[Output] = []
         if self._imu_sampler is not None:
             self._imu_pending.extend(self._imu_sampler.step())
             due = [x for x in self._imu_pending if x[5] <= k]

@@ -143,7 +143,7 @@ class Physics:
         self.alpha, self.force = plant.evaluate((self.theta, 0.0), self._inputs(0, u, 0.0, 0.0))
         # both sensors' pings merged into one schedule: (step, side index, ping index)
         self._sides = []
-        schedule = []
+        schedule: list[tuple[int, int, int]] = []
         for si, side in enumerate(SIDES):
             p = ol.pings[side]
             sensor = sensors[side]
@@ -163,6 +163,7 @@ class Physics:
     def _tip_penetrations(self) -> tuple[float, float]:
         """How far each tip is below the ground under it now (m; negative: above)."""
         k, j, tan = self.k, 2 * self.k, math.tan
+        points: tuple[complex, ...]
         if self._pose_k == k:
             points = self._pose_at
         else:

@@ -187,6 +187,7 @@ def _from_mapping(data: dict, name: str, source: str) -> Scenario:
     if start not in ("rest", "settled"):
         raise ParameterError("start", f"{start!r} is not one of 'rest', 'settled'")
     tractor = None
+    setup: Field | Shaker | PlateSegments | Slant
     if kind == "field_drive":
         setup = Field.from_mapping(data.get("field"), "field")
         tractor = Tractor.from_mapping(data.get("tractor"), "tractor")

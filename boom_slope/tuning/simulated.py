@@ -256,7 +256,8 @@ def scorecard(machine, plant, design: IncrementFilter, scenarios=SCENARIOS, dura
         if durations and name in durations:
             sc = sc.with_(duration=durations[name])
         hz = wp / (2 * math.pi)
-        runs, figures = {}, {}
+        runs: dict[str, Any] = {}
+        figures: dict[str, dict[str, Any]] = {}
         for variant, d in (("controller", design), ("passive", None)):
             try:
                 runs[variant] = evaluator.run(sc, plant, d, seed=seed)
