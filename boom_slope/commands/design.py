@@ -148,20 +148,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _robustness_header(rep: dict, kind: str) -> list[str]:
+    from boom_slope.control.report import robustness_lines
+
     entry = rep["designs"].get(kind, {})
-    lines = []
-    rob = entry.get("robustness")
-    if rob:
-        w, of = rob["worst"], rob["worst_of"]
-        lines.append(f"over the plant set (resonance +-15/30 %, damping x0.5/x2, delay +50 %) worst gain margin "
-                     f"{w['gain_margin_db']:.1f} dB ({of['gain_margin_db']}), phase margin "
-                     f"{w['phase_margin_deg']:.1f} deg ({of['phase_margin_deg']}), damping {w['min_damping']:.3f} "
-                     f"({of['min_damping']})")
-    sens = entry.get("supported_sensitivity")
-    if sens:
-        lines.append(f"supported sensitivity {sens['min']:g}..{sens['max']:g}"
-                     + ("" if not sens["refused"] else "; the node refuses the others: " + "; ".join(
-                         f"{k}: {v}" for k, v in list(sens["refused"].items())[:2])))
+    lines = robustness_lines(entry, ascii=True, refused=True)
     ff = entry.get("feedforward")
     if ff:
         lines.append(f"frame-roll feedforward {ff['bandwidth_hz']:.2f} Hz (design.feedforward_sos; parameter "

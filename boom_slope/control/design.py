@@ -309,19 +309,13 @@ class _Scenario:
 
 
 def _sample_scenario(plant: Plant, scenario: SlantedStep, horizon: float) -> _Scenario:
-    from boom_slope.control.evaluate import _lsim, split_improper
+    from boom_slope.control.evaluate import _lsim, frame_roll_force
 
     T = plant.period
     t = np.arange(round(horizon / T) + 1) * T
     phi = scenario.angle(t)
     theta_phi = _lsim(plant.theta_phi, t, phi) if plant.theta_phi is not None else np.zeros_like(t)
-    force = np.zeros_like(t)
-    if plant.force_phi is not None:
-        poly, rest = split_improper(plant.force_phi)
-        force = poly[0] * scenario.acceleration(t) + poly[1] * scenario.rate(t) + poly[2] * phi
-        if rest is not None:
-            force = force + _lsim(rest, t, phi)
-    return _Scenario(t, phi, theta_phi - phi, force)
+    return _Scenario(t, phi, theta_phi - phi, frame_roll_force(plant, scenario, t, phi))
 
 
 MINUTE = 60.0

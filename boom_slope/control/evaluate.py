@@ -119,6 +119,18 @@ class Evaluator(Protocol):
                      scenario: SlantedStep, horizon: float, *, dampers: bool = False) -> StepResponse: ...
 
 
+def frame_roll_force(plant: Plant, scenario: SlantedStep, t: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """The actuator's force from the frame's roll φ(t) of `scenario` alone (F/φ · φ: its improper part
+    from φ'', φ', φ, the rest simulated), zero without a force model."""
+    if plant.force_phi is None:
+        return np.zeros_like(t)
+    poly, rest = split_improper(plant.force_phi)
+    force = poly[0] * scenario.acceleration(t) + poly[1] * scenario.rate(t) + poly[2] * phi
+    if rest is not None:
+        force = force + _lsim(rest, t, phi)
+    return force
+
+
 def split_improper(tf: Rational) -> tuple[np.ndarray, Rational | None]:
     """tf = c2 s^2 + c1 s + c0 + R(s), R strictly proper: returns ([c2, c1, c0], R or None)."""
     quotient, remainder = np.polydiv(np.asarray(tf.num, float), np.asarray(tf.den, float))
@@ -201,13 +213,7 @@ class LinearPlantEvaluator:
         # What frame roll does with the actuator held (θ) and to the actuator's force, precomputed.
         # (without a frame-roll model, e.g. an identified θ/u alone, the boom is taken not to feel it)
         theta_phi = _lsim(plant.theta_phi, t_fine, phi) if plant.theta_phi is not None else np.zeros_like(t_fine)
-        force_phi = np.zeros_like(t_fine)
-        if plant.force_phi is not None:
-            poly, rest = split_improper(plant.force_phi)
-            force_phi = (poly[0] * scenario.acceleration(t_fine) + poly[1] * scenario.rate(t_fine)
-                         + poly[2] * phi)
-            if rest is not None:
-                force_phi += _lsim(rest, t_fine, phi)
+        force_phi = frame_roll_force(plant, scenario, t_fine, phi)
 
         # Simulated state X = [u, u', x_P, x_R] driven by the actuator's acceleration a.
         ap, bp, cp, dp = _ss(plant.theta_u)

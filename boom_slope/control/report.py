@@ -131,6 +131,26 @@ def _fmt(x: Any, spec: str, unit: str = "") -> str:
     return f"{x:{spec}}{unit}" if isinstance(x, (int, float)) else str(x)
 
 
+def robustness_lines(entry: dict, *, ascii: bool = False, refused: bool = False) -> list[str]:
+    """A design's report entry over the plant set and its supported sensitivity, one line each: for the
+    text summary, and (`ascii`, with the `refused` settings' reasons) for the parameter file's header."""
+    pm, deg = ("+-", " deg") if ascii else ("±", "°")
+    lines = []
+    rob = entry.get("robustness")
+    if rob:
+        w, of = rob["worst"], rob["worst_of"]
+        lines.append(f"over the plant set (resonance {pm}15/30 %, damping x0.5/x2, delay +50 %): worst GM "
+                     f"{_fmt(w['gain_margin_db'], '.1f', ' dB')} ({of['gain_margin_db']}), PM "
+                     f"{_fmt(w['phase_margin_deg'], '.0f', deg)} ({of['phase_margin_deg']}), damping "
+                     f"{_fmt(w['min_damping'], '.3f')} ({of['min_damping']})")
+    sens = entry.get("supported_sensitivity")
+    if sens:
+        lines.append(f"supported sensitivity {sens['min']:g}..{sens['max']:g}"
+                     + ("" if not (refused and sens["refused"]) else "; the node refuses the others: " + "; ".join(
+                         f"{k}: {v}" for k, v in list(sens["refused"].items())[:2])))
+    return lines
+
+
 def summary(ds: DesignSet) -> str:
     rep = report(ds)
     p = rep["plant"]
@@ -166,17 +186,7 @@ def summary(ds: DesignSet) -> str:
                              ff["flat_field_transmissibility_1hz_2hz"]["without"][0],
                              ff["flat_field_transmissibility_1hz_2hz"]["with"][0]))
     for kind, entry in rep["designs"].items():
-        rob = entry.get("robustness")
-        if rob:
-            w = rob["worst"]
-            of = rob["worst_of"]
-            lines.append(f"  {kind} over the plant set (resonance ±15/30 %, damping x0.5/x2, delay +50 %): worst "
-                         f"GM {_fmt(w['gain_margin_db'], '.1f', ' dB')} ({of['gain_margin_db']}), PM "
-                         f"{_fmt(w['phase_margin_deg'], '.0f', '°')} ({of['phase_margin_deg']}), damping "
-                         f"{_fmt(w['min_damping'], '.3f')} ({of['min_damping']})")
-        sens = entry.get("supported_sensitivity")
-        if sens:
-            lines.append(f"  {kind} supported sensitivity {sens['min']:g}..{sens['max']:g}")
+        lines += [f"  {kind} {line}" for line in robustness_lines(entry)]
     if rep.get("feedforward_note"):
         lines.append(f"  feedforward: {rep['feedforward_note']}")
     trans = rep.get("transmissibility", {})

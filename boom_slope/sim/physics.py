@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from boom_slope.sim.actuator import ActuatorState
-from boom_slope.sim.integrate import StepStats, Tolerance, controlled_step
+from boom_slope.sim.integrate import StepStats, Tolerance, controlled_step, error_norm, rk4_step
 from boom_slope.sim.signals import SIDES, OpenLoop
 from boom_slope.sim.ultrasonic import first_echo_range
 
@@ -272,8 +272,9 @@ class Physics:
     def advance(self, duty: float) -> None:
         """Move the actuator at `duty` (-1..1) and integrate the plant over one step.
 
-        The step is `integrate.rk4_step` written out (the same arithmetic in the same order, so the
-        same bits; the tests check it), with the actuator's cubic (`ActuatorState.at`) inline."""
+        The step is `integrate.rk4_step` from the first stage's acceleration (the last step's, when the
+        actuator's motion is continuous), with the actuator's cubic (`ActuatorState.at`) inline for
+        the stage inputs."""
         h, k = self.h, self.k
         j = 2 * k
         act = self.act
@@ -303,23 +304,12 @@ class Physics:
         j2 = j + 2
         in1 = (u0 + h * (w0 + h * (0.5 * a0 + h * da / (6.0 * ah))), w0 + h * (a0 + 0.5 * h * da / ah),
                a0 + da * h / ah, roll[j2], roll_r[j2], roll_a[j2], acc_y[j2], acc_z[j2])
-        w2 = omega + hh * alpha1
-        alpha2 = evaluate((theta + hh * omega, w2), in_mid)[0]
-        w3 = omega + hh * alpha2
-        alpha3 = evaluate((theta + hh * w2, w3), in_mid)[0]
-        w4 = omega + h * alpha3
-        alpha4 = evaluate((theta + h * w3, w4), in1)[0]
-        h6 = h / 6.0
-        th1 = theta + h6 * (omega + 2.0 * (w2 + w3) + w4)
-        om1 = omega + h6 * (alpha1 + 2.0 * (alpha2 + alpha3) + alpha4)
-        alpha5, force5 = evaluate((th1, om1), in1)
+        th1, om1, alpha5, force5, e_th, e_om, _ = rk4_step(evaluate, theta, omega, h, None, in_mid, in1, alpha1)
         stats = self.stats
         stats.evaluations += used
         if self.error_control:
             tol = self.tol
-            e_th = h6 * (w4 - om1)
-            e_om = h6 * (alpha4 - alpha5)
-            e = max(abs(e_th) / (tol.atol_angle + tol.rtol * abs(th1)), abs(e_om) / (tol.atol_rate + tol.rtol * abs(om1)))
+            e = error_norm(e_th, e_om, th1, om1, tol)
             if e > 1.0:
                 # rejected: two error-controlled half steps
                 stats.rejected += 1

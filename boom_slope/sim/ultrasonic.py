@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import maximum_filter1d
 
-from boom_slope.drivers.maxbotix import encode_frame
+from boom_slope.drivers.maxbotix import encode_frame, speed_of_sound  # the sensor's own physics, once
 from boom_slope.params import ParameterError, ParamSpec
 from boom_slope.sim.spec import build
 
@@ -41,14 +41,6 @@ from boom_slope.sim.spec import build
 ECHO = 0
 DROPOUT = 1
 FALSE_ECHO = 2
-
-
-def speed_of_sound(temperature_c: float) -> float:
-    """Speed of sound in dry air [m/s] (ideal gas: 331.3 √(T / 273.15 K))."""
-    kelvin = temperature_c + 273.15
-    if not kelvin > 0.0:
-        raise ValueError(f"temperature {temperature_c!r} °C is below absolute zero")
-    return 331.3 * math.sqrt(kelvin / 273.15)
 
 
 def first_echo_range(perpendicular: float, tilt: float, half_angle: float) -> float:
