@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
+from boom_slope.control.runtime import COMMAND_POSITION, ActuatorCommand
 from boom_slope.params import ParameterError
 from boom_slope.sim.actuator import DcMotorActuator
 from boom_slope.sim.compose import load_machine, loop_timing, machine_from_plant, make_sensors
 from boom_slope.sim.machine import MachineSimulator
-from boom_slope.sim.parts import COMMAND_POSITION, Command
 from boom_slope.sim.physics import TRUTH_FIELDS
 from boom_slope.sim.plant import RotaryPendulum
 from boom_slope.sim.scenario import load_scenario, scenario_from_mapping
@@ -59,7 +59,7 @@ class EndToEnd:
         self.stroke, self.max_velocity, self.period = stroke, max_velocity, period
 
     def step(self, t, estimate, actuator_position):
-        return Command(t, COMMAND_POSITION, self.stroke[int(t // self.period) % 2], 0.0, self.max_velocity)
+        return ActuatorCommand(t, COMMAND_POSITION, self.stroke[int(t // self.period) % 2], 0.0, self.max_velocity)
 
 
 def _end_to_end(machine, plant_rate: float):
@@ -328,9 +328,9 @@ def test_plug_in_estimator_and_controller_are_used():
             return True
 
         def estimate(self, t):
-            from boom_slope.sim.parts import Estimate
+            from boom_slope.control.runtime import RollEstimate
 
-            return Estimate(t, False, math.nan, math.nan, math.nan)
+            return RollEstimate(t, math.nan, False)
 
     spy = Spy()
     machine = machine_from_plant(RotaryPendulum())

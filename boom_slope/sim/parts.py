@@ -20,30 +20,9 @@ the suspension without its controller, as in the reference paper's comparisons; 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
-COMMAND_POSITION = 0  # boom_slope_msgs/ActuatorCommand.MODE_POSITION
-COMMAND_HOLD = 1  # boom_slope_msgs/ActuatorCommand.MODE_HOLD
-
-
-@dataclass(frozen=True)
-class Command:
-    """Mirrors boom_slope_msgs/ActuatorCommand."""
-
-    stamp: float
-    mode: int
-    position: float
-    velocity: float
-    max_velocity: float
-
-
-@dataclass(frozen=True)
-class Estimate:
-    stamp: float
-    valid: bool
-    roll_to_ground: float
-    height_left: float
-    height_right: float
+# the loop's command is the controller's own (one definition: boom_slope.control.runtime)
+from boom_slope.control.runtime import COMMAND_HOLD, COMMAND_POSITION, ActuatorCommand
 
 
 class PassiveController:
@@ -53,7 +32,7 @@ class PassiveController:
 
     def step(self, t: float, estimate, actuator_position):
         position = actuator_position if actuator_position is not None else math.nan
-        return Command(t, COMMAND_HOLD, position, 0.0, 1.0)
+        return ActuatorCommand(t, COMMAND_HOLD, position, 0.0, 1.0)
 
 
 class IntegralSlopeController:
@@ -73,14 +52,14 @@ class IntegralSlopeController:
         if (estimate is None or not estimate.valid or t - estimate.stamp > self.timeout
                 or actuator_position is None or not math.isfinite(actuator_position)):
             self.target = None
-            return Command(t, COMMAND_HOLD, actuator_position if actuator_position is not None else math.nan,
+            return ActuatorCommand(t, COMMAND_HOLD, actuator_position if actuator_position is not None else math.nan,
                            0.0, self.max_velocity)
         if self.target is None:
             self.target = actuator_position
         velocity = -self.gain * estimate.roll_to_ground / self.dc_gain
         velocity = min(max(velocity, -self.max_velocity), self.max_velocity)
         self.target = min(max(self.target + velocity * self.period, self.stroke[0]), self.stroke[1])
-        return Command(estimate.stamp, COMMAND_POSITION, self.target, velocity, self.max_velocity)
+        return ActuatorCommand(estimate.stamp, COMMAND_POSITION, self.target, velocity, self.max_velocity)
 
 
 class DirectRanges:
@@ -201,5 +180,5 @@ class RelativeController:
         position = None if actuator_position is None else actuator_position - self.rest_u
         out = self.controller.step(t, estimate, position)
         command = out[0] if isinstance(out, tuple) else out
-        return Command(command.stamp, command.mode, command.position + self.rest_u, command.velocity,
+        return ActuatorCommand(command.stamp, command.mode, command.position + self.rest_u, command.velocity,
                        command.max_velocity)

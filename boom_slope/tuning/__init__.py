@@ -15,4 +15,6 @@ Modules (import what you need; nothing heavy is imported here):
                     simulate` runs), `scorecard` (a design and the passive machine on named scenarios)
 - `default_design`: `default_design(preset, scenario)` / `default_design_values` (what `boom-slope sim`
                     writes and the slope_controller node's `design.from_preset` asks for)
+- `design`:         `design(model)` (what `boom-slope design MODEL` designs, for scripts: a preset, an
+                    identified model file, `reference:NAME` or a Plant) and its `load_plant`
 """
