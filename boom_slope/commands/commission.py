@@ -1,0 +1,101 @@
+"""Commission a machine in one run: checks at rest (the sensors alive and where the preset's geometry
+puts them; the actuator moving both ways, as far and as fast as asked, the boom's roll following with
+the model's sign), an excitation designed for the machine played with the slope controller OFF while
+the run watches the roll to ground and the tips (beyond the limits: back to rest, held, nothing
+loaded), the bag, identification with uncertainty, a robust design (the identified delay added to
+the loop's), the new design against the current one on the preset's scenarios, and on confirmation
+(--yes) the new design written as the slope_controller's parameter file. An HTML report of every
+step: DIR/index.html.
+
+Today the machine is the in-process simulator (`--sim`: the graph's own cores, the controller's
+place taken by the run), optionally with a suspension that differs from the preset
+(`--truth-resonance 0.8 --truth-damping 1.2`: what commissioning should find).
+
+    boom-slope commission --preset lab_cable --sim --truth-resonance 0.8 --truth-damping 1.2 -o runs/commission --yes
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from boom_slope.commands import CommandError
+
+NAME = "commission"
+HELP = "commission a machine: checks, excitation, identification, robust design, switch-over, report"
+ORDER = 45
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--preset", required=True, help="machine preset or parameter file")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="DIR",
+                        help="new directory for the bag, the model, the designs and the report")
+    parser.add_argument("--sim", action="store_true",
+                        help="commission the in-process simulator of the preset (the only machine link so far)")
+    parser.add_argument("--truth-resonance", type=float, default=1.0, metavar="X",
+                        help="--sim: the simulated suspension's resonance, times the preset's (default 1)")
+    parser.add_argument("--truth-damping", type=float, default=1.0, metavar="X",
+                        help="--sim: its damping ratio, times the preset's (default 1)")
+    parser.add_argument("--yes", action="store_true", help="switch over to the new design without asking")
+    parser.add_argument("--max-roll-deg", type=float, default=6.0,
+                        help="abort beyond this roll to ground from rest, degrees (default 6)")
+    parser.add_argument("--min-tip-height", type=float, default=0.15, help="abort below this tip height, m "
+                        "(default 0.15)")
+    parser.add_argument("--period", type=float, default=100.0, help="the excitation's period, s (default 100)")
+    parser.add_argument("--periods", type=int, default=4, help="averaged periods after one settling period "
+                        "(default 4)")
+    parser.add_argument("--scenarios", nargs="+", default=["hill_drive", "turn_on_slope"],
+                        help="scenarios the designs are compared on (default hill_drive turn_on_slope)")
+    parser.add_argument("--scenario-duration", type=float, default=60.0, metavar="S",
+                        help="simulated seconds of each comparison (default 60)")
+    parser.add_argument("--current", type=Path, help="the design running today (default: the preset's)")
+    parser.add_argument("--seed", type=int, default=6)
+    parser.add_argument("--json", action="store_true", help="print the outcome as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import sys
+
+    from boom_slope.commission.core import Limits
+    from boom_slope.commission.run import CommissionError, commission
+    from boom_slope.commission.simlink import SimulatorLink, truth_machine
+    from boom_slope.config import preset_path
+
+    if not args.sim:
+        raise CommandError("only the in-process simulator can be commissioned so far: give --sim "
+                           "(a graph link is not written yet)")
+    if args.output.exists() and any(args.output.iterdir()):
+        raise CommandError(f"output directory '{args.output}' is not empty: commission into a new one")
+    if not (0.5 <= args.max_roll_deg <= 20):
+        raise CommandError(f"--max-roll-deg must be within 0.5..20, got {args.max_roll_deg}")
+    if not (0.0 <= args.min_tip_height <= 2.0):
+        raise CommandError(f"--min-tip-height must be within 0..2 m, got {args.min_tip_height}")
+    if not (10.0 <= args.period <= 1000.0) or not (1 <= args.periods <= 20):
+        raise CommandError("--period must be within 10..1000 s and --periods within 1..20")
+    if args.current is not None and not args.current.is_file():
+        raise CommandError(f"--current '{args.current}' does not exist")
+    preset = preset_path(args.preset)
+    machine, fn, zeta, _ = truth_machine(preset, args.truth_resonance, args.truth_damping)
+    say = (lambda *a: None) if args.json else (lambda text: print(text, flush=True))
+    say(f"[commission] the simulated machine: resonance {fn:.4g} Hz, damping ratio {zeta:.3g}")
+    limits = Limits(max_roll=math.radians(args.max_roll_deg), min_tip_height=args.min_tip_height)
+    try:
+        outcome = commission(str(preset), SimulatorLink(machine, args.seed), args.output, yes=args.yes,
+                             limits=limits, period=args.period, periods=args.periods,
+                             scenarios=tuple(args.scenarios), scenario_duration=args.scenario_duration,
+                             current=args.current, say=say)
+    except CommissionError as exc:
+        raise CommandError(str(exc)) from exc
+    if args.json:
+        summary = outcome.as_dict()
+        summary["comparison"] = [{k: v for k, v in r.items() if not k.endswith("_series")}
+                                 for r in outcome.comparison]
+        summary["truth"] = {"resonance_hz": fn, "damping_ratio": zeta}
+        print(json.dumps(summary, indent=2, default=str))
+    else:
+        say(f"[commission] report: {args.output / 'index.html'}")
+    if not outcome.ok:
+        print(f"boom-slope commission: stopped: {outcome.stopped}", file=sys.stderr)
+        return 1
+    return 0
