@@ -1,0 +1,158 @@
+"""Commissioning (issue 20): the pure core's checks and watch against hand-made inputs, then the whole
+run against the in-process simulator of a machine that differs from its preset (resonance x0.8,
+damping x1.2): the resonance recovered within 3 % of that machine's own linearisation, the new design
+holding the robustness floors on the identified plant set and, independently, on the true machine's
+plant set; and an abort (a limit crossed mid-excitation: back to rest, nothing loaded, the report says
+why)."""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from boom_slope.commission.core import (
+    Geometry,
+    Limits,
+    Move,
+    check_moves,
+    check_sensors,
+    check_stroke,
+    watch,
+)
+
+GEOMETRY = Geometry(rest_position=0.0, stroke=(-0.9, 0.9), max_speed=3.14, sensor_height=0.9, min_range=0.3,
+                    max_range=5.0, dc_gain=-0.37, resonance_hz=0.22)
+
+
+@dataclass
+class Est:
+    valid: bool = True
+    roll_to_ground: float = 0.0
+    height_left: float = 0.9
+    height_right: float = 0.9
+    tip_height_left: float = 0.95
+    tip_height_right: float = 0.95
+
+
+def test_sensors_plausible_silent_and_misplaced():
+    ok = check_sensors([(0.1 * k, Est()) for k in range(100)], GEOMETRY, 10.0)
+    assert ok.ok, ok.detail
+    silent = check_sensors([(0.1 * k, Est(valid=k % 10 == 0)) for k in range(100)], GEOMETRY, 10.0)
+    assert not silent.ok and "valid" in silent.detail
+    low = check_sensors([(0.1 * k, Est(height_left=0.5)) for k in range(100)], GEOMETRY, 10.0)
+    assert not low.ok and "left sensor reads 0.500 m" in low.detail
+    tilted = check_sensors([(0.1 * k, Est(roll_to_ground=math.radians(5))) for k in range(100)], GEOMETRY, 10.0)
+    assert not tilted.ok and "level" in tilted.detail
+
+
+def test_stroke_refuses_moves_beyond_the_end_stops():
+    assert check_stroke(GEOMETRY, 0.1, (-0.3, 0.3)).ok
+    bad = check_stroke(GEOMETRY, 0.1, (-0.3, 0.95))
+    assert not bad.ok and "excitation" in bad.detail
+
+
+def test_moves_judged_on_reach_speed_and_the_roll_sign():
+    def move(target, roll_change, reached=None, speed=0.02):
+        return Move(target=target, start_position=0.0, reached=target if reached is None else reached,
+                    peak_speed=speed, roll_before=0.0, roll_after=roll_change)
+
+    good = [move(0.09, -0.37 * 0.09), move(-0.09, 0.37 * 0.09)]
+    assert check_moves(good, GEOMETRY, 0.25).ok
+    reversed_roll = [move(0.09, 0.37 * 0.09), move(-0.09, -0.37 * 0.09)]
+    verdict = check_moves(reversed_roll, GEOMETRY, 0.25)
+    assert not verdict.ok and "reversed" in verdict.detail
+    stuck = [move(0.09, -0.37 * 0.09, reached=0.01), move(-0.09, 0.37 * 0.09)]
+    assert not check_moves(stuck, GEOMETRY, 0.25).ok
+    too_fast = [move(0.09, -0.37 * 0.09, speed=5.0), move(-0.09, 0.37 * 0.09)]
+    assert "above the preset's speed" in check_moves(too_fast, GEOMETRY, 0.25).detail
+
+
+def test_watch_stops_on_roll_tips_and_lost_sensors():
+    limits = Limits(max_roll=math.radians(4.0), min_tip_height=0.2, max_estimate_age=1.0)
+    assert watch(10.0, Est(roll_to_ground=math.radians(3.9)), 10.0, 0.0, limits) is None
+    assert "beyond the limit" in watch(10.0, Est(roll_to_ground=math.radians(-4.1)), 10.0, 0.0, limits)
+    # the limit is from the roll at rest
+    assert watch(10.0, Est(roll_to_ground=math.radians(4.5)), 10.0, math.radians(1.0), limits) is None
+    assert "right tip" in watch(10.0, Est(tip_height_right=0.19), 10.0, 0.0, limits)
+    assert watch(10.5, Est(valid=False), 10.0, 0.0, limits) is None
+    assert "sensors are lost" in watch(11.5, Est(valid=False), 10.0, 0.0, limits)
+
+
+def _controller_of(path):
+    """D(z) of a slope_controller parameter file (error -> actuator target), for robustness.check."""
+    from boom_slope.control.lti import ss_from_sos, with_accumulator
+    from boom_slope.control.params import complete_values, filter_from_values, read_param_file
+
+    filt = filter_from_values(complete_values(read_param_file(path)))
+    return with_accumulator(ss_from_sos(np.array(filt.sos), 1.0 / filt.loop_rate))
+
+
+@pytest.mark.slow
+def test_commissioning_finds_a_machine_that_differs_from_its_preset(tmp_path):
+    from boom_slope.commission.run import commission, robustness_floors
+    from boom_slope.commission.simlink import SimulatorLink, truth_machine
+    from boom_slope.control.robustness import check
+    from boom_slope.sim.compose import design_plant, load_machine
+
+    machine, fn, zeta, _ = truth_machine("lab_cable", 0.8, 1.2)
+    nominal = load_machine("lab_cable").linear
+    assert fn == pytest.approx(0.8 * nominal.natural_frequency / (2 * math.pi), rel=1e-3)
+    assert zeta == pytest.approx(1.2 * nominal.damping_ratio, rel=1e-3)
+    out = tmp_path / "run"
+    outcome = commission("lab_cable", SimulatorLink(machine), out, yes=True, scenarios=("hill_drive",),
+                         scenario_duration=30.0, say=lambda *_: None)
+    assert outcome.ok, outcome.stopped
+    ident = outcome.identification
+    assert ident["natural_frequency_hz"] == pytest.approx(fn, rel=0.03)
+    assert abs(ident["natural_frequency_hz"] - 0.8 * nominal.natural_frequency / (2 * math.pi)) > \
+        5 * ident["natural_frequency_std_hz"]  # it found the machine, not the preset
+    assert ident["damping_ratio"] == pytest.approx(zeta, rel=0.15)
+    # the floors on the gated plant set around the identified plant (what the design saw) ...
+    gm, pm = robustness_floors()
+    gated = outcome.design["gated_worst"]
+    assert gated["stable"] and gated["gain_margin_db"] >= gm and gated["phase_margin_deg"] >= pm
+    # ... and, independently, around the true machine's own linear plant in the same loop
+    truth = design_plant(machine).with_loop(delay=outcome.design["delay_s"])
+    rob = check(_controller_of(outcome.parameter_file), truth, gm, pm)
+    assert rob.refusal is None, rob.refusal
+    # switched over: the parameter file the node reads, and the report of every step
+    assert outcome.parameter_file == out / "controller.yaml" and outcome.parameter_file.is_file()
+    html = (out / "index.html").read_text()
+    for name in ("check sensors", "check actuator", "excitation", "identification", "design", "comparison",
+                 "switch-over", "model_frf.png", "comparison.png", "run.png"):
+        assert name in html, name
+    summary = json.loads((out / "commission.json").read_text())
+    assert summary["ok"] and [s["step"] for s in summary["steps"]][-1] == "switch-over"
+
+
+@pytest.mark.slow
+def test_an_abort_mid_excitation_returns_to_rest_and_loads_nothing(tmp_path):
+    from boom_slope.commission.run import commission
+    from boom_slope.commission.simlink import SimulatorLink, truth_machine
+
+    # a boom damped far less than its preset swings more than the excitation's design predicts
+    machine, _, _, _ = truth_machine("lab_cable", 1.0, 0.3)
+    link = SimulatorLink(machine)
+    limits = Limits(max_roll=math.radians(2.5))
+    out = tmp_path / "run"
+    outcome = commission("lab_cable", link, out, yes=True, limits=limits, period=50.0, periods=2,
+                         say=lambda *_: None)
+    assert not outcome.ok
+    seq = outcome.sequencer
+    assert seq["phase"] == "aborted" and "roll to ground" in seq["abort_reason"]
+    assert seq["excitation_start"] is not None and seq["abort_time"] > seq["excitation_start"]
+    assert all(c["ok"] for c in seq["checks"])  # the checks passed: the watch stopped it
+    # the actuator back at rest and held there to the end of the run
+    s = link.result.series
+    after = s["t"] > seq["abort_time"] + 30.0
+    assert np.any(after) and np.max(np.abs(s["actuator_position"][after])) < 0.01
+    assert np.all(s["command_hold"][s["t"] > seq["abort_time"] + 60.0] > 0.5)
+    # nothing loaded, nothing written as a design, the report says why
+    assert not outcome.loaded and outcome.parameter_file is None
+    assert not (out / "controller.yaml").exists() and not (out / "model.yaml").exists()
+    assert "roll to ground" in outcome.stopped
+    html = (out / "index.html").read_text()
+    assert "Stopped" in html and "roll to ground" in html and "Nothing was loaded" in html
