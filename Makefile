@@ -1,5 +1,6 @@
 # boom_slope: every target builds what it needs from a fresh machine, and is quick when nothing changed.
 #   make demo    the whole node graph against the simulator on hill_drive: a recorded bag and a report
+#   make commission-demo  commissioning in one run on a simulated machine that differs from its preset
 #   make test    the test suite (lint included)
 #   make bench   every benchmark under bench/, printing `name: value` lines
 #   make colcon  the ROS 2 install path: colcon build of both packages on top of the venv's ROS wheels
@@ -21,7 +22,7 @@ STAMP_MSGS := $(VENV)/.stamp-msgs
 STAMP_PKG := $(VENV)/.stamp-package
 MSG_FILES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv) msg_defs/CMakeLists.txt msg_defs/package.xml
 
-.PHONY: setup test demo bench lint colcon ros2-check clean
+.PHONY: setup test demo commission-demo bench lint colcon ros2-check clean
 
 setup: $(STAMP_PKG)
 
@@ -49,6 +50,13 @@ lint: $(STAMP_PKG)
 demo: $(STAMP_PKG)
 	@rm -rf runs/demo
 	$(VENV)/bin/boom-slope sim --scenario hill_drive --preset lab_cable --rate-factor 2 --record runs/demo/bag --report runs/demo/report
+
+# Commissioning in one run (issue 20) on the in-process simulator of a lab_cable whose resonance is
+# 20 % lower and damping 20 % higher than its preset says: checks, excitation, identification,
+# robust design, before/after, switch-over, report in runs/commission/index.html.
+commission-demo: $(STAMP_PKG)
+	@rm -rf runs/commission
+	$(VENV)/bin/boom-slope commission --preset lab_cable --sim --truth-resonance 0.8 --truth-damping 1.2 -o runs/commission --yes
 
 bench: $(STAMP_PKG)
 	$(VPY) bench/run_all.py

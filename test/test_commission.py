@@ -107,8 +107,8 @@ def test_commissioning_finds_a_machine_that_differs_from_its_preset(tmp_path):
     assert outcome.ok, outcome.stopped
     ident = outcome.identification
     assert ident["natural_frequency_hz"] == pytest.approx(fn, rel=0.03)
-    assert abs(ident["natural_frequency_hz"] - 0.8 * nominal.natural_frequency / (2 * math.pi)) > \
-        5 * ident["natural_frequency_std_hz"]  # it found the machine, not the preset
+    preset_hz = nominal.natural_frequency / (2 * math.pi)
+    assert abs(ident["natural_frequency_hz"] - preset_hz) > 0.15 * preset_hz  # it found the machine, not the preset
     assert ident["damping_ratio"] == pytest.approx(zeta, rel=0.15)
     # the floors on the gated plant set around the identified plant (what the design saw) ...
     gm, pm = robustness_floors()
@@ -156,3 +156,18 @@ def test_an_abort_mid_excitation_returns_to_rest_and_loads_nothing(tmp_path):
     assert "roll to ground" in outcome.stopped
     html = (out / "index.html").read_text()
     assert "Stopped" in html and "roll to ground" in html and "Nothing was loaded" in html
+
+
+def test_command_refuses_what_it_cannot_do(tmp_path, capsys):
+    from boom_slope.cli import main
+
+    assert main(["commission", "--preset", "lab_cable", "-o", str(tmp_path / "a")]) == 2
+    assert "--sim" in capsys.readouterr().err
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    (busy / "x").write_text("")
+    assert main(["commission", "--preset", "lab_cable", "--sim", "-o", str(busy)]) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert main(["commission", "--preset", "lab_cable", "--sim", "--max-roll-deg", "40", "-o", str(tmp_path / "b")]) == 2
+    assert "--max-roll-deg" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -36,7 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="--sim: the simulated suspension's resonance, times the preset's (default 1)")
     parser.add_argument("--truth-damping", type=float, default=1.0, metavar="X",
                         help="--sim: its damping ratio, times the preset's (default 1)")
-    parser.add_argument("--yes", action="store_true", help="switch over to the new design without asking")
+    parser.add_argument("--yes", action="store_true", help="switch over to the new design without asking (on a "
+                        "terminal the run asks; otherwise, without --yes, nothing changes)")
     parser.add_argument("--max-roll-deg", type=float, default=6.0,
                         help="abort beyond this roll to ground from rest, degrees (default 6)")
     parser.add_argument("--min-tip-height", type=float, default=0.15, help="abort below this tip height, m "
@@ -80,11 +81,16 @@ def run(args: argparse.Namespace) -> int:
     say = (lambda *a: None) if args.json else (lambda text: print(text, flush=True))
     say(f"[commission] the simulated machine: resonance {fn:.4g} Hz, damping ratio {zeta:.3g}")
     limits = Limits(max_roll=math.radians(args.max_roll_deg), min_tip_height=args.min_tip_height)
+    def confirm(question: str) -> bool:
+        if args.json or not sys.stdin.isatty():
+            return False
+        return input(f"[commission] {question} [y/N] ").strip().lower() in ("y", "yes")
+
     try:
         outcome = commission(str(preset), SimulatorLink(machine, args.seed), args.output, yes=args.yes,
                              limits=limits, period=args.period, periods=args.periods,
                              scenarios=tuple(args.scenarios), scenario_duration=args.scenario_duration,
-                             current=args.current, say=say)
+                             current=args.current, confirm=confirm, say=say)
     except CommissionError as exc:
         raise CommandError(str(exc)) from exc
     if args.json:

@@ -12,6 +12,7 @@ import contextlib
 import io
 import json
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -122,9 +123,10 @@ def _cli_json(argv: list[str]) -> dict:
 def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: Limits | None = None,
                plan: Plan | None = None, period: float = 100.0, settle: int = 1, periods: int = 4,
                scenarios: tuple[str, ...] = ("hill_drive", "turn_on_slope"), scenario_duration: float | None = 60.0,
-               current: Path | None = None, load=None, say=print) -> Outcome:
+               current: Path | None = None, load=None, confirm=None, say=print) -> Outcome:
     """The whole run on `link` (e.g. commission.simlink.SimulatorLink). `load(values)` puts a design
-    live (returns None or the reason it was refused); without `yes` nothing is loaded or written."""
+    live (returns None or the reason it was refused); without `yes` (or `confirm(question)` answering
+    True) nothing is loaded or written."""
     from boom_slope.config import preset_path
     from boom_slope.sim.compose import load_machine
 
@@ -135,9 +137,11 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
     machine = load_machine(preset_file)
     outcome = Outcome(str(preset), out_dir)
 
+    wall0 = time.monotonic()
+
     def step(name: str, ok: bool, detail: str, **values):
         outcome.steps.append({"step": name, "ok": ok, "detail": detail, **values})
-        say(f"[{len(outcome.steps)}] {name}: {'ok' if ok else 'STOP'}: {detail}")
+        say(f"[{len(outcome.steps)} {time.monotonic() - wall0:5.0f} s] {name}: {'ok' if ok else 'STOP'}: {detail}")
         if not ok and outcome.stopped is None:
             outcome.stopped = f"{name}: {detail}"
         return ok
@@ -253,8 +257,8 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
     reason = validate_values(values)
     if reason is not None:
         step("switch-over", False, f"the slope_controller would refuse the design: {reason}")
-    elif not yes:
-        step("switch-over", True, f"not confirmed (--yes): nothing loaded, nothing written; the candidate is "
+    elif not (yes or (confirm is not None and confirm(f"switch over to {chosen} ({controller.name})?"))):
+        step("switch-over", True, f"not confirmed (--yes or the prompt): nothing loaded, nothing written; the candidate is "
              f"{controller}")
     else:
         refused = load(values) if load is not None else None
