@@ -171,3 +171,69 @@ def test_command_refuses_what_it_cannot_do(tmp_path, capsys):
     assert main(["commission", "--preset", "lab_cable", "--sim", "--max-roll-deg", "40", "-o", str(tmp_path / "b")]) == 2
     assert "--max-roll-deg" in capsys.readouterr().err
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+class _Sine:
+    """A one-line 'multisine' about 0 for the pure sequencer tests."""
+
+    period_s = 10.0
+    offset = 0.0
+    duration = 20.0
+
+    def value(self, tau):
+        return 0.05 * math.sin(2 * math.pi * tau / self.period_s)
+
+    def values(self, taus):
+        return 0.05 * np.sin(2 * np.pi * np.asarray(taus) / self.period_s)
+
+    def rate(self, tau):
+        return 0.05 * 2 * math.pi / self.period_s * math.cos(2 * math.pi * tau / self.period_s)
+
+    def peak(self, derivative=0):
+        return 0.05 * (2 * math.pi / self.period_s) ** derivative
+
+
+def _drive(seq, lose_sensors_at=math.inf, gain=-0.37):
+    """A toy machine: the actuator follows the command at once, the roll is gain x its position."""
+    from boom_slope.commission.core import COMMAND_HOLD
+
+    position, t, h = 0.0, 0.0, 0.02
+    commands = []
+    while t < seq.duration() + 20.0:
+        est = Est(valid=t < lose_sensors_at, roll_to_ground=gain * position)
+        c = seq.step(t, est, position)
+        commands.append((t, c))
+        if c.mode != COMMAND_HOLD:
+            position = c.position
+        t += h
+    return commands, position
+
+
+def test_sequencer_runs_its_phases_and_judges_the_excitation():
+    from boom_slope.commission.core import Plan, Sequencer
+
+    seq = Sequencer(GEOMETRY, _Sine(), Limits(), Plan(move_amplitude=0.05, lead_in_speed=0.1, safe_speed=0.1))
+    _, position = _drive(seq)
+    assert seq.ok and seq.abort_reason is None
+    assert [c.name for c in seq.checks] == ["sensors", "end stops", "actuator", "actuator speed"]
+    assert all(c.ok for c in seq.checks), [c.detail for c in seq.checks]
+    assert [e.split(":")[0] for _, e in seq.events] == ["move_plus", "move_minus", "move_back", "lead_in", "excite",
+                                                        "done"]
+    assert seq.excitation_end - seq.excitation_start == pytest.approx(_Sine.duration, abs=0.05)
+    assert position == pytest.approx(0.0, abs=1e-9)
+
+
+def test_sequencer_stops_on_a_reversed_actuator_and_on_lost_sensors():
+    from boom_slope.commission.core import COMMAND_HOLD, Plan, Sequencer
+
+    plan = Plan(move_amplitude=0.05, lead_in_speed=0.1, safe_speed=0.1)
+    reversed_seq = Sequencer(GEOMETRY, _Sine(), Limits(), plan)
+    _drive(reversed_seq, gain=+0.37)
+    assert reversed_seq.phase == "aborted" and "reversed" in reversed_seq.abort_reason
+    assert reversed_seq.excitation_start is None
+    lost = Sequencer(GEOMETRY, _Sine(), Limits(), plan)
+    start = lost.plan.rest_time + 3 * (lost.move_time + lost.move_hold) + 2.0
+    commands, position = _drive(lost, lose_sensors_at=start + 5.0)
+    assert lost.phase == "aborted" and "sensors are lost" in lost.abort_reason
+    assert lost.abort_time == pytest.approx(start + 5.0 + Limits().max_estimate_age, abs=0.1)
+    assert position == pytest.approx(0.0, abs=1e-9) and commands[-1][1].mode == COMMAND_HOLD

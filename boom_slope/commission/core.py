@@ -252,6 +252,8 @@ class Sequencer:
         self._last_position = math.nan
         self._window: list[float] = []
         self._lead = geometry.rest_position
+        self._rest_sent = False
+        self._held = False
         self._peak_speed = 0.0
         self._track: list[tuple[float, float]] = []   # (tau, actuator position) during the excitation
         self.name = "commissioning"
@@ -266,8 +268,10 @@ class Sequencer:
         return self.phase == "done"
 
     def _at_rest(self) -> bool:
+        """Within 0.2 % of the stroke of rest (a count or so of a potentiometer's)."""
+        lo, hi = self.geometry.stroke
         return math.isfinite(self._last_position) and \
-            abs(self._last_position - self.geometry.rest_position) < 0.05 * max(self.plan.move_amplitude, 1e-6)
+            abs(self._last_position - self.geometry.rest_position) <= 2e-3 * (hi - lo)
 
     def duration(self) -> float:
         """Simulated seconds the whole plan takes when nothing stops it (and a margin to come to rest)."""
@@ -454,8 +458,13 @@ class Sequencer:
         return best[0], dev, best[1]
 
     def _phase_done(self, t, estimate, position, speed):
+        # rest commanded on an earlier tick and reached: held there (a HOLD holds where it is)
+        if self._held or (self._rest_sent and self._at_rest()):
+            self._held = True  # and stays held: the potentiometer's noise must not restart the move
+            return self._hold(t, self.geometry.rest_position)
         command, arrived = self._ramp(t, self._from, self.geometry.rest_position, self.plan.safe_speed)
-        return self._hold(t, self.geometry.rest_position) if arrived and self._at_rest() else command
+        self._rest_sent = arrived
+        return command
 
     def _phase_aborted(self, t, estimate, position, speed):
         return self._phase_done(t, estimate, position, speed)
