@@ -246,9 +246,18 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
     outcome.comparison = compare(calibrated, scenarios, {"current": current_file, "new": controller},
                                  scenario_duration)
     outcome.figures["comparison"] = _comparison_figure(outcome.comparison, out_dir / "comparison.png")
-    lines = [f"{c['scenario']}: RMS roll to ground {c['current']['rms_deg']:.2f}° -> {c['new']['rms_deg']:.2f}°, "
-             f"peak {c['current']['peak_deg']:.2f}° -> {c['new']['peak_deg']:.2f}°" for c in outcome.comparison]
-    step("comparison", True, "; ".join(lines) + f" (the preset's machine with the identified resonance {cal_fn:.4g} Hz and damping {cal_zeta:.3g})")
+    lines, better = [], []
+    for c in outcome.comparison:
+        better.append(c["new"]["rms_deg"] < c["current"]["rms_deg"])
+        lines.append(f"{c['scenario']}: RMS roll to ground {c['current']['rms_deg']:.2f}° -> {c['new']['rms_deg']:.2f}° "
+                     f"({'better' if better[-1] else 'worse'}), peak {c['current']['peak_deg']:.2f}° -> "
+                     f"{c['new']['peak_deg']:.2f}°")
+    where = f" (the preset's machine with the identified resonance {cal_fn:.4g} Hz and damping {cal_zeta:.3g})"
+    if better and not any(better):
+        step("comparison", False, "the current design does better on every scenario: " + "; ".join(lines) + where)
+        write_report(outcome)
+        return outcome
+    step("comparison", True, "; ".join(lines) + where)
 
     # -- 4. switch-over ------------------------------------------------------------------------
     from boom_slope.control.params import complete_values, read_param_file, validate_values
