@@ -95,7 +95,8 @@ def test_commissioning_finds_a_machine_that_differs_from_its_preset(tmp_path):
     from boom_slope.commission.run import commission, robustness_floors
     from boom_slope.commission.simlink import SimulatorLink, truth_machine
     from boom_slope.control.robustness import check
-    from boom_slope.sim.compose import design_plant, load_machine
+    from boom_slope.sim.compose import load_machine
+    from boom_slope.tuning.plant import design_plant
 
     machine, fn, zeta, _ = truth_machine("lab_cable", 0.8, 1.2)
     nominal = load_machine("lab_cable").linear

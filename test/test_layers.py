@@ -27,7 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sim",),
     ("tuning",),
     ("nodes",),
-    ("commands",),
+    ("commands", "commission"),  # commission runs the identify and design commands
     ("cli", "__init__"),
 )
 SHELLS = ("nodes", "commands")  # the only areas that may import rclpy

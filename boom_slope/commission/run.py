@@ -108,15 +108,26 @@ def design_excitation(machine, period: float, settle: int, periods: int, max_rol
 
 
 def _cli_json(argv: list[str]) -> dict:
-    """A boom-slope subcommand with --json, its output parsed; its one-line error as CommissionError."""
-    from boom_slope.cli import main
+    """A boom-slope subcommand (identify, design) run with --json, its output parsed; its one-line
+    error as CommissionError. The command modules themselves, so the run is what the user would type."""
+    import argparse
 
+    from boom_slope.commands import CommandError, design, identify
+    from boom_slope.config import ConfigError
+    from boom_slope.params import ParameterError
+
+    module = {"identify": identify, "design": design}[argv[0]]
+    parser = argparse.ArgumentParser(prog=f"boom-slope {argv[0]}")
+    module.add_arguments(parser)
+    args = parser.parse_args([*argv[1:], "--json"])
     out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main([*argv, "--json"])
-    if code != 0:
-        raise CommissionError(err.getvalue().strip().splitlines()[-1] if err.getvalue().strip() else
-                              f"boom-slope {argv[0]} exited {code}")
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = module.run(args)
+    except (CommandError, ConfigError, ParameterError) as exc:
+        raise CommissionError(f"boom-slope {argv[0]}: {exc}") from exc
+    if code:
+        raise CommissionError(f"boom-slope {argv[0]} exited {code}: {err.getvalue().strip()[-300:]}")
     return json.loads(out.getvalue())
 
 
@@ -202,7 +213,7 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
          f"{ident['orders']}", resonance_hz=fn, damping_ratio=zeta)
 
     # -- 3b. robust design from the model (its identified delay added to the loop's) -------------
-    from boom_slope.control.plant import plant_from_model_file
+    from boom_slope.tuning.plant import plant_from_model_file
 
     plant = plant_from_model_file(model)
     delay = float(plant.delay) + max(0.0, float(ident.get("delay_s") or 0.0))
@@ -312,8 +323,9 @@ def _small(entry: dict) -> dict:
 def _current_design(preset_file: Path, path: Path) -> Path:
     """The design the machine runs today: the preset's default (what boom-slope sim loads)."""
     from boom_slope.control.params import design_parameters, write_param_file
-    from boom_slope.control.simulated import design_machine
-    from boom_slope.sim.compose import design_plant, load_machine
+    from boom_slope.sim.compose import load_machine
+    from boom_slope.tuning.plant import design_plant
+    from boom_slope.tuning.simulated import design_machine
 
     machine = load_machine(preset_file)
     design = design_machine(machine, design_plant(machine)).design()
@@ -326,8 +338,8 @@ def compare(machine, scenarios, files: dict[str, Path], duration: float | None) 
     """Each design on each scenario in the in-process simulator: roll to ground RMS and peak, tips."""
     import numpy as np
 
-    from boom_slope.sim.compose import run_variant
     from boom_slope.sim.scenario import load_scenario
+    from boom_slope.tuning.controllers import run_variant
 
     rows = []
     for name in scenarios:
