@@ -28,7 +28,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("identification", "analysis", "sim"),
     ("tuning",),
     ("nodes",),
-    ("commands",),
+    ("commands", "commission"),  # commission runs the identify and design commands
     ("cli", "__init__"),
 )
 SHELLS = ("nodes", "commands")  # the only areas that may import rclpy
