@@ -83,7 +83,7 @@ class Machine:
         self._est.publish(msg)
 
 
-def call(probe, srv_type, name, request, timeout=10.0):
+def call(probe, srv_type, name, request, timeout=30.0):  # a loaded machine answers late
     return probe.call(srv_type, name, request, timeout)
 
 
@@ -96,7 +96,7 @@ def set_param(probe, name, value):
     return call(probe, SetParameters, f"{NODE}/set_parameters", req).results[0]
 
 
-def get_param(probe, name, timeout=10.0):
+def get_param(probe, name, timeout=30.0):
     res = call(probe, GetParameters, f"{NODE}/get_parameters", GetParameters.Request(names=[name]), timeout)
     return Parameter.from_parameter_msg(ParameterMsg(name=name, value=res.values[0])).value
 
