@@ -9,7 +9,6 @@ import math
 import multiprocessing
 import os
 import subprocess
-from pathlib import Path
 
 import pytest
 from rosgraph_harness import BIN
@@ -35,24 +34,12 @@ def _hog() -> None:
         pass
 
 
-def ranges_only_scenario(tmp_path) -> Path:
-    """slanted_step without the IMUs. Lockstep waits for the estimate of every range frame it sends,
-    but not yet for the IMU samples (100 Hz, best effort) that a fused estimator also takes: with
-    them the estimate, and so the run, still depends on the load (CI measured roll to ground RMS
-    0.059 quiet against 0.105 rad loaded). Until lockstep orders them too, it is shown here on the
-    ranges-only graph it was built for."""
-    path = tmp_path / "slanted_step_ranges_only.yaml"
-    if not path.exists():
-        text = (Path(__file__).resolve().parents[1] / "config" / "scenarios" / "slanted_step.yaml").read_text()
-        path.write_text(text + "\nimu:\n  boom: false\n  frame: false\n")
-    return path
-
-
 def run_graph(tmp_path, name: str) -> dict:
     run = tmp_path / name
     run.mkdir()
-    scenario = ranges_only_scenario(tmp_path)
-    out = subprocess.run([str(BIN / "boom-slope"), "sim", "--scenario", str(scenario), "--preset", "lab_cable",
+    # slanted_step on lab_cable with the preset's frame and boom IMUs (100 Hz, best effort): lockstep
+    # waits for the estimate of every IMU sample, then of every range frame, it sends
+    out = subprocess.run([str(BIN / "boom-slope"), "sim", "--scenario", "slanted_step", "--preset", "lab_cable",
                           "--duration", str(DURATION), "--seed", "7", "--rate-factor", "100",
                           "--record", str(run / "bag"), "--report", str(run / "report"), "--json"],
                          capture_output=True, text=True, timeout=900, cwd=run)

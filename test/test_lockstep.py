@@ -31,6 +31,31 @@ def test_the_estimator_owes_one_estimate_per_frame_sent():
     assert ls.blocking_a(0.3) == ESTIMATOR
 
 
+def test_the_estimator_owes_one_estimate_per_imu_sample_sent_too():
+    ls = make()
+    ls.expect(ESTIMATOR)
+    ls.imu_samples_sent(2)  # the step's boom and frame IMU samples
+    assert ls.blocking_a(0.0) == ESTIMATOR
+    ls.estimate_received(0.1)
+    ls.estimate_received(0.2)
+    assert ls.blocking_a(0.2) is None  # now the frames may go
+    ls.frames_sent(1)
+    assert ls.blocking_a(0.2) == ESTIMATOR
+    ls.estimate_received(0.3)
+    assert ls.blocking_a(0.3) is None
+    assert ls.summary()["lockstep_imu_samples"] == "2"
+    assert ls.summary()["lockstep_estimator"] == "3 received, 0 given up"
+
+
+def test_imu_samples_are_not_owed_before_the_estimator_is_expected_or_seen():
+    ls = make()
+    ls.imu_samples_sent(5)
+    assert ls.blocking_a(0.0) is None
+    ls.estimate_received(0.1)  # seen: from now on its answers are waited for
+    ls.imu_samples_sent(1)
+    assert ls.blocking_a(0.1) == ESTIMATOR
+
+
 def test_a_ticking_stage_is_waited_for_until_its_tick_at_or_before_the_clock():
     ls = make()
     ls.expect(CONTROLLER)

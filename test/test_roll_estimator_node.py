@@ -2,6 +2,7 @@
 IMU fusion and parameter validation."""
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -26,6 +27,8 @@ class Sensors:
         self.probe = probe
         self.left, self.right = left, right
         self.running = True
+        self.published = 0  # Range messages sent
+        self.wobble = 0.0  # added to the left range with alternating sign: a rough ground's scatter
         self.pubs = {side: probe.node.create_publisher(Range, f"/boom/ultrasonic/{side}/range",
                                                        qos_profile_sensor_data) for side in ("left", "right")}
         self.timer = probe.node.create_timer(0.05, self._tick)
@@ -34,11 +37,13 @@ class Sensors:
         if not self.running:
             return
         stamp = self.probe.node.get_clock().now().to_msg()
-        for side, value in (("left", self.left), ("right", self.right)):
+        left = self.left + (self.wobble if self.published % 4 else -self.wobble)
+        for side, value in (("left", left), ("right", self.right)):
             msg = Range(radiation_type=Range.ULTRASOUND, min_range=0.3, max_range=4.999, range=value)
             msg.header.stamp = stamp
             msg.header.frame_id = f"sonar_{side}"
             self.pubs[side].publish(msg)
+            self.published += 1
 
 
 def test_ranges_give_the_roll_to_ground(probe, start_node):
@@ -131,6 +136,7 @@ class RawImu:
         self.offset = 0.0
         self.gyro = None  # a value that replaces the gyro's (e.g. NaN)
         self.running = True
+        self.published = 0
         self.rng = np.random.default_rng(7)
         self.pub = probe.node.create_publisher(Imu, f"/boom/imu/{name}", qos_profile_sensor_data)
         self.timer = probe.node.create_timer(0.01, self._tick)
@@ -148,6 +154,7 @@ class RawImu:
         msg.linear_acceleration.y = 9.80665 * math.sin(self.roll)
         msg.linear_acceleration.z = 9.80665 * math.cos(self.roll)
         self.pub.publish(msg)
+        self.published += 1
 
 
 def _values(diagnostics):
@@ -211,3 +218,65 @@ def test_an_imu_that_stops_drops_out_of_the_sources_and_is_reported(probe, start
     later = [m for m in list(out)[n:] if not m.sources & BoomRoll.SOURCE_FRAME_IMU]
     assert math.isnan(later[-1].frame_roll)
     wait_until(lambda: "frame IMU stopped" in _values(diagnostics)[1], TIMEOUT, "the stopped IMU reported")
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def test_estimates_come_at_the_imu_rate_stamped_with_the_newest_sample_and_fall_back_without_a_jump(
+        probe, start_node):
+    """Ranges only: one estimate per range. With a boom IMU: one more per IMU sample (100 Hz here, the
+    fused roll reaching the controller at the gyro's rate), stamped with that sample, stamps never going
+    back; when the IMU stops, the estimate returns to the ranges' roll without a step."""
+    out = probe.subscribe(BoomRoll, "/boom/roll/estimate", qos_profile_sensor_data)
+    start_node("roll_estimator")
+    sensors = Sensors(probe, left=0.9, right=0.7)
+    wait_until(lambda: any(m.valid for m in out), TIMEOUT, "a valid estimate")
+
+    def answers_per_input(inputs, wanted=60):
+        n0, i0 = len(out), inputs()
+        wait_until(lambda: inputs() - i0 >= wanted, TIMEOUT, f"{wanted} input samples")
+        i1 = inputs()
+        # the answers to the last inputs may still be on their way
+        wait_until(lambda: len(out) - n0 >= 0.8 * (i1 - i0), TIMEOUT, "their estimates")
+        return (len(out) - n0) / (i1 - i0), list(out)[n0:]
+
+    ratio, _ = answers_per_input(lambda: sensors.published)
+    assert 0.8 <= ratio <= 1.3, ratio  # one per range (+ a rare timer one)
+
+    imu = RawImu(probe, "boom", roll=0.02, rate=0.0)
+    wait_until(lambda: any(m.valid and m.sources & BoomRoll.SOURCE_BOOM_IMU for m in out), TIMEOUT, "a fused estimate")
+    ratio, fused = answers_per_input(lambda: sensors.published + imu.published, wanted=150)
+    assert ratio >= 0.8, ratio  # one per input, the IMU's samples included
+    valid = [m for m in fused if m.valid]
+    stamps = [_stamp(m) for m in valid]
+    assert all(b >= a for a, b in itertools.pairwise(stamps)), "stamps went back"
+    # most estimates are answers to an IMU sample: stamped with it (newer than the newest range)
+    newer = [m for m in valid if min(m.age_left, m.age_right) > 1e-4]
+    assert len(newer) >= 0.5 * len(valid), (len(newer), len(valid))
+
+    # a rough ground: each left range 1 cm off its mean, alternately up and down. The fused roll is the
+    # mean (the gyro says the boom is still), the ranges' own roll of a sample ~2.8 mrad away from it:
+    # what a fall-back that took the ranges' roll at once would jump by
+    sensors.wobble = 0.01
+    n0 = len(out)
+    wait_until(lambda: len(out) - n0 > 200, TIMEOUT, "fused estimates over the rough ground")
+    imu.running = False
+    n = len(out)
+    wait_until(lambda: any(m.valid and not m.sources & BoomRoll.SOURCE_BOOM_IMU for m in list(out)[n:]), TIMEOUT,
+               "the fall-back to the ranges")
+    msgs = [m for m in list(out)[n0:] if m.valid]
+    first = next(i for i, m in enumerate(msgs) if i > 0 and not m.sources & BoomRoll.SOURCE_BOOM_IMU
+                 and msgs[i - 1].sources & BoomRoll.SOURCE_BOOM_IMU)
+    last_fused, fallen_back = msgs[first - 1], msgs[first]
+
+    def ranges_roll(m):
+        return math.atan2(m.height_left - m.height_right, 3.6)
+
+    would_jump = abs(ranges_roll(fallen_back) - last_fused.roll_to_ground)
+    step = abs(fallen_back.roll_to_ground - last_fused.roll_to_ground)
+    assert would_jump > 1e-3, would_jump  # the fall-back had something to jump over
+    assert step < 0.5 * would_jump, (step, would_jump)
+    stamps = [_stamp(m) for m in msgs]
+    assert all(b >= a for a, b in itertools.pairwise(stamps)), "stamps went back at the fall-back"

@@ -509,6 +509,7 @@ class RollEstimator:
         self.echo = {side: EchoSelector(self.config) for side in self.sides}
         self._pairs: deque[tuple[float, float, float]] = deque()  # (stamp, roll, mean height)
         self._imu: tuple[float, float] | None = None  # (stamp, boom roll)
+        self._newest_imu = -math.inf  # stamp of the newest IMU sample taken (the estimate's stamp, with the ranges')
         # raw IMUs (gyro + accelerometer): the boom's and the frame's
         self.inertial = {name: InertialChannel(self.config.imu_gravity_tau) for name in IMU_SOURCES}
         cfg = self.config
@@ -546,6 +547,7 @@ class RollEstimator:
         """Absolute roll of the boom [rad] (REP 103, gravity as reference) at `stamp`."""
         if math.isfinite(boom_roll) and (self._imu is None or stamp >= self._imu[0]):
             self._imu = (float(stamp), float(boom_roll))
+            self._newest_imu = max(self._newest_imu, float(stamp))
             self._version += 1
 
     def update_inertial(self, which: str, gyro_x: float, accel_y: float, accel_z: float, stamp: float) -> bool:
@@ -557,6 +559,8 @@ class RollEstimator:
             raise ValueError(f"IMU must be one of {', '.join(IMU_SOURCES)}, got {which!r}") from None
         self._version += 1
         accepted = channel.update(float(gyro_x), float(accel_y), float(accel_z), float(stamp))
+        if accepted:
+            self._newest_imu = max(self._newest_imu, float(stamp))
         if accepted and which == "boom" and self.config.fuse_gyro:
             self._fuse_gyro(float(gyro_x), float(stamp))
         return accepted
@@ -664,7 +668,8 @@ class RollEstimator:
             imu_fresh, boom_roll = True, raw_boom_roll
         rejected = (left.counters.rejected, right.counters.rejected)
         if left.height is None or right.height is None or len(self._pairs) < 2:
-            stamp = max((s.stamp for s in (left, right) if s.stamp is not None), default=t)
+            stamp = max((s.stamp for s in (left, right) if s.stamp is not None), default=-math.inf)
+            stamp = t if stamp == -math.inf and self._newest_imu == -math.inf else max(stamp, self._newest_imu)
             return RollEstimate(
                 stamp=stamp,
                 valid=False, status=STATUS_NO_DATA, roll_to_ground=nan, roll_to_ground_rate=nan,
@@ -675,7 +680,9 @@ class RollEstimator:
                 age_right=nan if right.stamp is None else stamp - right.stamp,
                 rejected_left=rejected[0], rejected_right=rejected[1],
                 imu_fused=imu_fresh, boom_roll=boom_roll, field_slope=nan, **inertial)
-        stamp = max(left.stamp, right.stamp)
+        # the newest sample taken, of any source: monotonic, so an estimate published on an IMU sample
+        # is stamped with it and one falling back to the ranges does not go back in time
+        stamp = max(left.stamp, right.stamp, self._newest_imu)
         stale = t - left.stamp > cfg.timeout or t - right.stamp > cfg.timeout
         fused = (not stale and cfg.fuse_gyro and bool(inertial["sources"] & SOURCE_BOOM_IMU)
                  and self.fusion.started and self.fusion.fault is None)
@@ -708,7 +715,6 @@ class RollEstimator:
                 turn = math.tan(self.fusion.roll) - math.tan(roll)
                 tip_left, tip_right = tip_left + cfg.half_width * turn, tip_right - cfg.half_width * turn
                 roll, roll_rate = self.fusion.roll, self.fusion.rate
-                stamp = max(stamp, self.fusion.stamp)
             elif handing_over:
                 roll += self.handover.value(t)
             if not fused:

@@ -9,9 +9,15 @@ A sample with a NaN, another frame_id than `<imu>_frame_id` (empty: any), a stam
 reason, dropped and reported on /diagnostics; an IMU that stops drops out of `sources` after the
 estimator's `imu_timeout`, the estimate falling back to the other sources without a jump.
 
-Publishes on every range sample (lowest latency) and at least at `min_publish_rate`, so that a
-sensor falling silent shows as a stale, invalid estimate rather than as no news. The estimation
-is `boom_slope.estimation.RollEstimator`'s; this node converts messages.
+Publishes once per input sample, a range or an IMU sample of an IMU it uses (lowest latency: the
+fused roll reaches the controller at the IMU's rate, 100-200 Hz, not only at the ranges' 10-20 Hz,
+as the in-process loop reads it at each controller tick), stamped with the newest sample taken;
+ranges only, that is today's one estimate per range. Not decimated to the controller's 50 Hz:
+one answer per input is what lets the simulator's lockstep order the IMU samples (it counts the
+answers, `boom_slope.sim.lockstep`), and a BoomRoll at 200-400 Hz is a few tens of kB/s. Also at
+least at `min_publish_rate`, so that a sensor falling silent shows as a stale, invalid estimate
+rather than as no news. The estimation is `boom_slope.estimation.RollEstimator`'s; this node
+converts messages.
 """
 from __future__ import annotations
 
@@ -123,6 +129,10 @@ class RollEstimatorNode(Node):
         self._publish(now_seconds(self))
 
     def _on_imu(self, name: str, msg: Imu) -> None:
+        self._take_imu(name, msg)
+        self._publish(now_seconds(self))  # one answer per sample, refused or not (as for a range)
+
+    def _take_imu(self, name: str, msg: Imu) -> None:
         stamp = stamp_to_seconds(msg.header.stamp)
         raw = msg.orientation_covariance[0] == -1.0  # REP 145: no orientation estimate
         o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration

@@ -1,6 +1,7 @@
 """`slope_controller`: roll/estimate + actuator/state -> actuator/command and controller/status at the
 loop rate; modes OFF/AUTO/MANUAL/HOLD through controller/set_mode. With `command_on_estimate` (the
-default) a new estimate also sends the next period's command at once (SlopeController.preview).
+default) an estimate bringing a new range sample also sends the next period's command at once
+(SlopeController.preview; one published on an IMU sample waits for the tick).
 
 A thin adapter around boom_slope.control.runtime.SlopeController: messages in, plain values to the
 core, messages out. Parameters (boom_slope.control.params.SPECS) are validated on every change; a
@@ -104,6 +105,13 @@ def estimate_from_msg(msg: BoomRoll) -> RollEstimate:
                         tip_height_right=float(msg.tip_height_right) if known else nan)
 
 
+def _newest_range(msg: BoomRoll) -> float:
+    """Stamp of the newest range sample behind an estimate (its header.stamp is the newest sample of
+    any source, the ages are the ranges' at that stamp); -inf without one."""
+    ages = [a for a in (msg.age_left, msg.age_right) if math.isfinite(a)]
+    return stamp_to_seconds(msg.header.stamp) - min(ages) if ages else -math.inf
+
+
 class SlopeControllerNode(Node):
     def __init__(self):
         super().__init__(NODE_SLOPE_CONTROLLER, namespace=DEFAULT_NAMESPACE)
@@ -119,6 +127,7 @@ class SlopeControllerNode(Node):
                                     feedforward=feedforward_from_values(values))
         self._estimate: RollEstimate | None = None
         self._estimate_stamp = None           # the message's own stamp, echoed on the command
+        self._newest_range = -math.inf        # stamp of the newest range sample an estimate brought
         self._actuator: float | None = None
         self._last_status = None
         self._saturations = 0
@@ -137,7 +146,14 @@ class SlopeControllerNode(Node):
     def _on_estimate(self, msg: BoomRoll) -> None:
         self._estimate = estimate_from_msg(msg)
         self._estimate_stamp = msg.header.stamp
-        if self.params["command_on_estimate"]:
+        # the early command is for what a new range brings (as in the in-process loop): an estimate
+        # published on an IMU sample (100-200 Hz) waits for the tick, or the actuator driver would get
+        # a command per IMU sample racing its own tick
+        newest_range = _newest_range(msg)
+        fresh_range = newest_range > self._newest_range + 1e-6
+        if fresh_range:
+            self._newest_range = newest_range
+        if self.params["command_on_estimate"] and fresh_range:
             command = self.core.preview(now_seconds(self), self._estimate, self._actuator)
             if command is not None:
                 self._publish_command(command)

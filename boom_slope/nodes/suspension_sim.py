@@ -25,8 +25,8 @@ does once the graph is connected; `autostart: true` starts it at once (e.g. from
 When the scenario ends the simulation stops (the clock stops with it) and the diagnostics say so.
 
 Pacing. With `lockstep` (the default) the simulation advances a plant step only when the loop's
-messages for the last one have arrived (`boom_slope.sim.lockstep`: the estimates of the frames sent,
-the controller's and the actuator driver's ticks), and never faster than `rate_factor`: a seed gives
+messages for the last one have arrived (`boom_slope.sim.lockstep`: the estimates of the IMU samples
+sent, then of the frames sent, the controller's and the actuator driver's ticks), and never faster than `rate_factor`: a seed gives
 the same run on a quiet and on a loaded machine, only slower. A node of the loop that stops
 answering for `lockstep_timeout` wall seconds twice is declared dead (an error naming it, in the log and the
 diagnostics) and no longer waited for. Without `lockstep` (it can be switched off live, as
@@ -63,6 +63,7 @@ from boom_slope.topics import (
     FRAME_BASE,
     FRAME_IMU,
     IMU_TOPICS,
+    NODE_ROLL_ESTIMATOR,
     NODE_SUSPENSION_SIM,
     ROLL_ESTIMATE,
     SIDES,
@@ -138,6 +139,9 @@ class SuspensionSimNode(Node):
         self._lockstep_on = values["lockstep"]
         self._deaths_logged = 0
         self._clock_pending = False  # lockstep: the last step's frames are out, its clock not yet
+        self._frames_pending: list | None = None  # lockstep: the last step's frames, sent after its IMU samples
+        self._answered_imus: set[str] = set()  # IMU topics the roll estimator takes (it answers each sample)
+        self._estimator_gave_up = 0
         self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
         self.create_subscription(ControllerStatus, CONTROLLER_STATUS, self._on_status, SENSOR_QOS)
         self.started = values["autostart"]
@@ -169,6 +173,11 @@ class SuspensionSimNode(Node):
 
     def _on_estimate(self, msg: BoomRoll) -> None:
         if self.started and self._lockstep_on:
+            from boom_slope.sim.lockstep import ESTIMATOR
+
+            stage = self.lockstep.stages[ESTIMATOR]
+            if not stage.active:  # an estimator that came up after the start: which IMUs does it take?
+                self._find_answered_imus()
             self.lockstep.estimate_received(time.monotonic())
             self._advance()
 
@@ -227,27 +236,43 @@ class SuspensionSimNode(Node):
             self._sim0, self._wall0 = sim.t, time.monotonic()
             target = sim.t + sim.h
         while sim.t + 0.5 * sim.h < target and not sim.finished:
-            self._step()
+            self._send_frames(self._step()[1])
             if self._publish_clock:
                 self._clock_pub.publish(Clock(clock=seconds_to_stamp(sim.t)))
         self._finish_if_done()
 
-    def _step(self) -> int:
-        """One plant step; what the devices sent is published; returns the sensor frames sent."""
-        frames = 0
+    def _step(self) -> tuple[int, list]:
+        """One plant step: its IMU samples and state are published, its sensor frames returned (to be
+        sent by `_send_frames`: lockstep sends them once the estimator has taken the IMU samples, the
+        in-process loop's order). Returns (IMU samples sent that the estimator answers, frames)."""
+        frames = []
+        answered = 0
         for o in self.sim.step():
             if o.kind == "ultrasonic":
-                msg = ByteFrame()
-                msg.header.stamp = seconds_to_stamp(o.stamp)
-                msg.header.frame_id = sonar_frame(o.side)
-                msg.data = list(o.data)
-                self._raw_pubs[o.side].publish(msg)
-                frames += 1
+                frames.append(o)
             elif o.kind == "imu":
                 self._imu_pubs[o.side].publish(self._imu_msg(o))
+                answered += o.side in self._answered_imus
             else:
                 self._state_pub.publish(self._state_msg(o.truth))
-        return frames
+        return answered, frames
+
+    def _send_frames(self, frames: list) -> int:
+        for o in frames:
+            msg = ByteFrame()
+            msg.header.stamp = seconds_to_stamp(o.stamp)
+            msg.header.frame_id = sonar_frame(o.side)
+            msg.data = list(o.data)
+            self._raw_pubs[o.side].publish(msg)
+        return len(frames)
+
+    def _find_answered_imus(self) -> None:
+        """The IMU topics the roll estimator subscribes to: it answers each of their samples."""
+        wanted = (NODE_ROLL_ESTIMATOR, DEFAULT_NAMESPACE)
+        self._answered_imus = {
+            name for name in self._imu_pubs
+            if any((info.node_name, info.node_namespace) == wanted
+                   for info in self.get_subscriptions_info_by_topic(self.resolve_topic_name(IMU_TOPICS[name])))}
 
     def _finish_if_done(self) -> None:
         sim = self.sim
@@ -263,6 +288,7 @@ class SuspensionSimNode(Node):
                              (ls.DRIVER, SIM_ACTUATOR_RAW_IN)):
             if self.count_publishers(self.resolve_topic_name(topic)):
                 self.lockstep.expect(stage)
+        self._find_answered_imus()
 
     def _advance(self) -> None:
         """Lockstep: as many plant steps as the loop's messages and `rate_factor` allow."""
@@ -277,6 +303,11 @@ class SuspensionSimNode(Node):
         lockstep = self.lockstep
         while not sim.finished:
             wall = time.monotonic()
+            if self._frames_pending is not None:  # the step's IMU samples first, then its frames
+                if lockstep.blocking_a(wall):
+                    break
+                lockstep.frames_sent(self._send_frames(self._frames_pending))
+                self._frames_pending = None
             if self._clock_pending:
                 if lockstep.blocking_a(wall):
                     break
@@ -285,17 +316,32 @@ class SuspensionSimNode(Node):
                 self._clock_pending = False
             if lockstep.blocking_b(sim.t, wall) or sim.t + 0.5 * sim.h >= target:
                 break
-            lockstep.frames_sent(self._step())
+            imu_samples, self._frames_pending = self._step()
+            lockstep.imu_samples_sent(imu_samples)
             self._clock_pending = True
+        self._check_estimator()
         for why in lockstep.deaths[self._deaths_logged:]:
             self.get_logger().error(why)
         self._deaths_logged = len(lockstep.deaths)
         if not sim.finished:
             return
+        if self._frames_pending is not None:
+            self._send_frames(self._frames_pending)
+            self._frames_pending = None
         if self._clock_pending and self._publish_clock:
             self._clock_pub.publish(Clock(clock=seconds_to_stamp(sim.t)))
             self._clock_pending = False
         self._finish_if_done()
+
+    def _check_estimator(self) -> None:
+        """After a given-up wait for the estimator, ask again which IMUs it takes (a live change of its
+        use_imu / use_frame_imu ends or starts its answers to their samples)."""
+        from boom_slope.sim.lockstep import ESTIMATOR
+
+        gave_up = self.lockstep.stages[ESTIMATOR].gave_up
+        if gave_up != self._estimator_gave_up:
+            self._estimator_gave_up = gave_up
+            self._find_answered_imus()
 
     def _imu_msg(self, o) -> Imu:
         msg = Imu()

@@ -4,9 +4,14 @@ machine (pure: no rclpy; wall times are arguments).
 
 A plant step of the `suspension_sim` node has two halves:
 
-A. the step's sensor frames are out, its clock is not: wait for the *estimator* (one BoomRoll per
-   range it is given, so as many estimates as frames sent), so that the controller's tick on the next
-   clock sees the estimate of every frame sent before it, as in the in-process loop;
+A. the step's sensor samples are out, its clock is not: wait for the *estimator*, which answers every
+   sample it takes with one BoomRoll (a range, through its ultrasonic driver, or an IMU sample), so
+   as many estimates as samples sent to it. In two halves, in the in-process loop's order: first the
+   step's IMU samples (`imu_samples_sent`) and their estimates, then the sensor frames
+   (`frames_sent`) and theirs, so that the estimator takes the IMU samples before the ranges of the
+   same step and the controller's tick on the next clock sees the estimate of every sample sent
+   before it, as in the in-process loop; the simulator counts the IMU samples only on the topics
+   the estimator subscribes to (an IMU it does not use is not answered);
 B. the clock is out: wait for the *controller* (its ControllerStatus stamped with the latest tick of
    its period at or before the clock), the *actuator driver* (its bytes on sim/actuator/raw_in stamped
    likewise: its cycle ran, target out and feedback asked), then step.
@@ -36,8 +41,8 @@ ESTIMATOR = "estimator"
 CONTROLLER = "controller"
 DRIVER = "driver"
 STAGES = (ESTIMATOR, CONTROLLER, DRIVER)
-WHAT = {ESTIMATOR: "roll estimates (roll/estimate) from the roll estimator (or ranges from the ultrasonic "
-                   "drivers feeding it)",
+WHAT = {ESTIMATOR: "roll estimates (roll/estimate) from the roll estimator, one per range and per IMU sample "
+                   "(or ranges from the ultrasonic drivers feeding it)",
         CONTROLLER: "controller status (controller/status) from the slope controller",
         DRIVER: "actuator bytes (sim/actuator/raw_in) from the actuator driver"}
 
@@ -51,7 +56,8 @@ class _Stage:
     forgiven_until: float = -math.inf  # a given-up wait: ticks up to this sim time are not waited for
     last_wall: float = -math.inf   # wall time of the newest message
     received: int = 0
-    owed: int = 0                  # estimator: estimates still owed for the frames sent
+    owed: int = 0                  # estimator: estimates still owed for the samples sent
+    imu_samples: int = 0           # estimator: IMU samples sent to it
     waiting_since: float | None = None
     gave_up: int = 0
     silent_gave_up: int = 0        # waits given up since its last message
@@ -83,8 +89,16 @@ class Lockstep:
         self.stages[stage].active = True
 
     def frames_sent(self, count: int) -> None:
+        """`count` sensor frames are out: each makes a range, which the estimator answers."""
         if self.stages[ESTIMATOR].active:
             self.stages[ESTIMATOR].owed += count
+
+    def imu_samples_sent(self, count: int) -> None:
+        """`count` IMU samples are out on topics the estimator takes: it answers each."""
+        s = self.stages[ESTIMATOR]
+        if s.active:
+            s.owed += count
+            s.imu_samples += count
 
     def _seen(self, stage: str, stamp: float, wall: float) -> _Stage:
         s = self.stages[stage]
@@ -158,9 +172,11 @@ class Lockstep:
         return self._check((CONTROLLER, DRIVER), t, wall)
 
     def summary(self) -> dict[str, str]:
-        return {f"lockstep_{s.name}": ("off" if not s.active else s.dead or
-                                       f"{s.received} received, {s.gave_up} given up")
-                for s in self.stages.values()}
+        out = {f"lockstep_{s.name}": ("off" if not s.active else s.dead or
+                                      f"{s.received} received, {s.gave_up} given up")
+               for s in self.stages.values()}
+        out["lockstep_imu_samples"] = str(self.stages[ESTIMATOR].imu_samples)
+        return out
 
     def dead(self) -> list[str]:
         """Why each stage no longer waited for is so."""

@@ -8,7 +8,7 @@ uint8 STATUS_COASTING = 1     # riding through a short dropout or a rejected out
 uint8 STATUS_STALE = 2        # a side has had no accepted sample within the timeout (invalid)
 uint8 STATUS_NO_DATA = 3      # nothing received yet on a side (invalid)
 
-std_msgs/Header header        # stamp: newest range sample used; frame_id: boom_link
+std_msgs/Header header        # stamp: newest sample taken (range or IMU); frame_id: boom_link
 bool valid                    # false: never control on this estimate
 uint8 status                  # one of STATUS_*
 float64 roll_to_ground        # rad, atan2(height_left - height_right, y_left - y_right)
