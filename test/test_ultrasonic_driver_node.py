@@ -87,6 +87,41 @@ def test_serial_ranges_follow_rep117(sonar, probe, start_node):
     assert proc.alive()
 
 
+def test_a_sensor_id_names_the_node_topic_and_frame_one_emulator_per_sensor(tmp_path, probe, start_node):
+    """A third (centre) sensor beside the left one: its own emulator on its own pty, its own driver
+    node ultrasonic_centre on ultrasonic/centre/range with frame sonar_centre, its position reported."""
+    centre = MaxSonarEmulator(lambda t: 1.234, link=tmp_path / "sonar_centre", rate=20.0)
+    left = MaxSonarEmulator(lambda t: 0.8, link=tmp_path / "sonar_left", rate=20.0)
+    centre.start()
+    left.start()
+    try:
+        ranges = probe.subscribe(Range, "/boom/ultrasonic/centre/range", qos_profile_sensor_data)
+        left_ranges = probe.subscribe(Range, TOPIC, qos_profile_sensor_data)
+        diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+        start_node("ultrasonic_driver", "--ros-args", "-p", "sensor_id:=centre", "-p", "lateral_position:=0.25",
+                   "-p", f"device:={centre.path}")
+        start_node("ultrasonic_driver", "--ros-args", "-p", f"device:={left.path}")
+        wait_until(lambda: len(ranges) >= 3 and len(left_ranges) >= 3, TIMEOUT, "ranges of both sensors")
+        assert all(m.range == pytest.approx(1.234, abs=1e-6) and m.header.frame_id == "sonar_centre"
+                   for m in list(ranges))
+        assert all(m.range == pytest.approx(0.8, abs=1e-6) for m in list(left_ranges))
+        probe.wait_for_node("/boom/ultrasonic_centre")
+        status = wait_for_status(diagnostics, "/boom/ultrasonic_centre", lambda s: any(
+            kv.key == "lateral_position" for kv in s.values), "the centre sensor's diagnostics")
+        values = {kv.key: kv.value for kv in status.values}
+        assert values["sensor"] == "centre" and float(values["lateral_position"]) == pytest.approx(0.25)
+    finally:
+        centre.stop()
+        left.stop()
+
+
+def test_a_bad_sensor_id_is_refused_with_the_reason(start_node):
+    proc = start_node("ultrasonic_driver", "--ros-args", "-p", "sensor_id:=Centre-1")
+    wait_until(lambda: not proc.alive(), TIMEOUT, "the exit")
+    assert proc.stop() != 0
+    assert "sensor_id must be a lower-case name token" in proc.stderr() + proc.stdout()
+
+
 def test_unplug_is_reported_nothing_is_published_and_replug_resumes(sonar, probe, start_node):
     ranges = probe.subscribe(Range, TOPIC, qos_profile_sensor_data)
     diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")

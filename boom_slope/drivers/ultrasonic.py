@@ -27,9 +27,23 @@ def _side(value: str) -> str | None:
     return None if value in ("left", "right") else f"side must be 'left' or 'right', got {value!r}"
 
 
+def sensor_id_problem(value: str) -> str | None:
+    if value == "" or (value.isascii() and value.replace("_", "a").isalnum() and value[0].isalpha()
+                       and value == value.lower()):
+        return None
+    return (f"sensor_id must be a lower-case name token (letters, digits, '_', starting with a letter), "
+            f"got {value!r}")
+
+
 PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec("side", "left", "which boom side this sensor is on; names the node and topics",
-              choices=("left", "right"), read_only=True, constraint=_side),
+    ParamSpec("side", "left", "which boom side this sensor is on; names the node and topics when sensor_id "
+              "is empty", choices=("left", "right"), read_only=True, constraint=_side),
+    ParamSpec("sensor_id", "", "the sensor's id (one of the preset's 2 to 6 height sensors, e.g. 'centre'): "
+              "names the node ultrasonic_<id>, its topics ultrasonic/<id>/range and sim/ultrasonic/<id>/raw and "
+              "its frame sonar_<id>; empty: the side", read_only=True, constraint=sensor_id_problem),
+    ParamSpec("lateral_position", 0.0, "the sensor's lateral position y in boom_link (REP 103: y left), "
+              "as in the preset's sensors: section; reported on /diagnostics (the estimator takes the "
+              "positions from the preset)", unit="m", minimum=-30.0, maximum=30.0),
     ParamSpec("backend", "serial", "where the bytes come from: a serial port or the simulator's "
               "ByteFrame topic", choices=("serial", "sim")),
     ParamSpec("device", "", "serial device path (e.g. /dev/serial/by-id/...); empty: none configured"),

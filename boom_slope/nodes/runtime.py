@@ -341,11 +341,11 @@ class ValidatedParameters:
         return response
 
 
-def side_from_args(args: list[str], default: str = "left") -> str:
-    """The `side` parameter given on the command line (`-p side:=right`), so that the driver's
-    default node name can be `ultrasonic_<side>`; a `__node:=` remap still wins."""
+def side_from_args(args: list[str], default: str = "left", key: str = "side") -> str:
+    """The `side` (or another `key`) parameter given on the command line (`-p side:=right`), so that
+    the driver's default node name can be `ultrasonic_<side>`; a `__node:=` remap still wins."""
     for i, arg in enumerate(args):
-        if arg.startswith("side:=") and i > 0 and args[i - 1] in ("-p", "--param"):
+        if arg.startswith(f"{key}:=") and i > 0 and args[i - 1] in ("-p", "--param"):
             return arg.split(":=", 1)[1]
     return default
 

@@ -1,8 +1,13 @@
-"""`ultrasonic_driver`: one ultrasonic range sensor (left or right) -> sensor_msgs/Range (REP 117).
+"""`ultrasonic_driver`: one ultrasonic range sensor -> sensor_msgs/Range (REP 117).
+
+One node per height sensor (2 to 6): `sensor_id` (e.g. `centre`) names it `ultrasonic_<id>` with
+topics `ultrasonic/<id>/range` and `sim/ultrasonic/<id>/raw`, frame `sonar_<id>`; without one,
+`side:=left/right` does the same with the side's name (the lab presets' two sensors).
+`lateral_position` is the sensor's y (REP 103), reported on /diagnostics.
 
 A lifecycle node: configure opens the device (backend `serial`: a serial port; `sim`: the
-simulator's ByteFrame topic `sim/ultrasonic/<side>/raw`), activate starts publishing
-`ultrasonic/<side>/range`. A lost or silent device is reported on /diagnostics and reopened with
+simulator's ByteFrame topic `sim/ultrasonic/<id>/raw`), activate starts publishing
+`ultrasonic/<id>/range`. A lost or silent device is reported on /diagnostics and reopened with
 back-off; nothing is published that the sensor did not send. The bytes go through
 `boom_slope.drivers.ultrasonic.UltrasonicCore` on both backends.
 """
@@ -16,7 +21,14 @@ from sensor_msgs.msg import Range
 
 from boom_slope.drivers.session import ERROR as CORE_ERROR
 from boom_slope.drivers.session import DeviceSession, serial_session
-from boom_slope.drivers.ultrasonic import PARAMS, UltrasonicConfig, UltrasonicCore, diagnose_sensor, validate
+from boom_slope.drivers.ultrasonic import (
+    PARAMS,
+    UltrasonicConfig,
+    UltrasonicCore,
+    diagnose_sensor,
+    sensor_id_problem,
+    validate,
+)
 from boom_slope.nodes.runtime import (
     SENSOR_QOS,
     WARN,
@@ -29,6 +41,7 @@ from boom_slope.nodes.runtime import (
     side_from_args,
     stamp_to_seconds,
 )
+from boom_slope.params import ParameterError
 from boom_slope.topics import (
     DEFAULT_NAMESPACE,
     NODE_ULTRASONIC,
@@ -41,10 +54,15 @@ _TRANSPORT_PARAMS = ("backend", "device", "baudrate", "poll_rate")
 
 
 class UltrasonicDriverNode(LifecycleNode):
-    def __init__(self, side: str):
-        super().__init__(NODE_ULTRASONIC.get(side, "ultrasonic_driver"), namespace=DEFAULT_NAMESPACE)
+    def __init__(self, sensor: str):
+        reason = sensor_id_problem(sensor)
+        if reason:  # before it names the node (which rcl would refuse less clearly)
+            raise ParameterError("sensor_id", reason)
+        super().__init__(NODE_ULTRASONIC.get(sensor, f"ultrasonic_{sensor}" if sensor else "ultrasonic_driver"),
+                         namespace=DEFAULT_NAMESPACE)
         self.params = ValidatedParameters(self, PARAMS, validate=validate, apply=self._apply)
-        self.side = self.params["side"]
+        # the sensor's name in topics and frames: its id, else its side
+        self.side = self.params["sensor_id"] or self.params["side"]
         self.core = UltrasonicCore(UltrasonicConfig.from_params(self.params.values()))
         self.session: DeviceSession | None = None
         self._configured_at = 0.0
@@ -200,13 +218,15 @@ class UltrasonicDriverNode(LifecycleNode):
         level, message, values = diagnose_sensor(self.core, self.session, now_seconds(self), self._active,
                                                  sim_ultrasonic_raw_topic(self.side)
                                                  if self.params["backend"] == "sim" else None)
-        values.update(backend=self.params["backend"], device=self.params["device"])
+        values.update(backend=self.params["backend"], device=self.params["device"], sensor=self.side,
+                      lateral_position=self.params["lateral_position"])
         return level, message, values
 
 
 def main(args: list[str] | None = None) -> int:
     args = sys.argv if args is None else args
-    return run(lambda: UltrasonicDriverNode(side_from_args(args)), args)
+    return run(lambda: UltrasonicDriverNode(side_from_args(args, key="sensor_id", default="")
+                                            or side_from_args(args)), args)
 
 
 if __name__ == "__main__":
