@@ -497,3 +497,22 @@ def test_height_sensors_must_be_left_to_right_and_at_most_six():
         RollEstimatorConfig(y_left=6.0, y_right=-6.0, inner_sensors=(("a", -1.0), ("b", 1.0)))
     with pytest.raises(ValueError, match="at most 6"):
         RollEstimatorConfig(y_left=6.0, y_right=-6.0, inner_sensors=tuple((f"s{i}", 4.0 - i) for i in range(5)))
+
+
+def test_the_inner_sensors_parameter_gives_the_config_its_sensors_or_says_what_is_wrong():
+    from boom_slope.estimation.roll import PARAMS, RollEstimatorConfig, parse_inner_sensors, validate
+    from boom_slope.params import defaults
+
+    assert parse_inner_sensors("") == ()
+    assert parse_inner_sensors("a:0.9, centre:0 b:-0.9") == (("a", 0.9), ("centre", 0.0), ("b", -0.9))
+    values = defaults(PARAMS) | {"sensors.inner": "centre:0.0"}
+    config = RollEstimatorConfig.from_params(values)
+    assert config.inner_sensors == (("centre", 0.0),) and config.y_left == 1.8
+    spec = next(p for p in PARAMS if p.name == "sensors.inner")
+    assert "is not 'id:y'" in spec.check("centre=0.0")
+    assert "not a number" in spec.check("centre:x")
+    assert "lower-case name token" in spec.check("Centre:0.0")
+    assert spec.check("a:0.5 b:-0.5") is None
+    # the geometry is checked with the outer two: inside them, left to right
+    assert "left to right" in validate(defaults(PARAMS) | {"sensors.inner": "b:-0.5 a:0.5"})
+    assert "left to right" in validate(defaults(PARAMS) | {"sensors.inner": "far:2.5"})

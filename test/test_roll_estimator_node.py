@@ -280,3 +280,51 @@ def test_estimates_come_at_the_imu_rate_stamped_with_the_newest_sample_and_fall_
     assert step < 0.5 * would_jump, (step, would_jump)
     stamps = [_stamp(m) for m in msgs]
     assert all(b >= a for a, b in itertools.pairwise(stamps)), "stamps went back at the fall-back"
+
+
+def test_five_height_sensors_a_false_echo_on_one_does_not_move_the_estimate(probe, start_node):
+    """sensors.inner adds three sensors between left and right, each on ultrasonic/<id>/range; the ground
+    line through the five (a 0.2 m rise over 3.6 m) is the roll to ground, and one sensor's false echoes
+    (half its range, every other sample) and dropouts leave it where the four others put it."""
+    out = probe.subscribe(BoomRoll, "/boom/roll/estimate", qos_profile_sensor_data)
+    start_node("roll_estimator", "--ros-args", "-p", "sensors.inner:=a:0.9 centre:0.0 b:-0.9")
+    ys = {"left": 1.8, "a": 0.9, "centre": 0.0, "b": -0.9, "right": -1.8}
+    slope = 0.2 / 3.6
+    heights = {sid: 0.8 + slope * y for sid, y in ys.items()}
+    pubs = {sid: probe.node.create_publisher(Range, f"/boom/ultrasonic/{sid}/range", qos_profile_sensor_data)
+            for sid in ys}
+    state = {"n": 0, "faulty": False}
+
+    def tick():
+        stamp = probe.node.get_clock().now().to_msg()
+        state["n"] += 1
+        for sid, h in heights.items():
+            value = h
+            if sid == "a" and state["faulty"]:
+                value = (0.5 * h) if state["n"] % 2 else (math.inf if state["n"] % 5 == 0 else h)
+            msg = Range(radiation_type=Range.ULTRASOUND, min_range=0.3, max_range=4.999, range=float(value))
+            msg.header.stamp = stamp
+            msg.header.frame_id = f"sonar_{sid}"
+            pubs[sid].publish(msg)
+
+    probe.node.create_timer(0.05, tick)
+    wait_until(lambda: any(m.valid and len(m.sensor_ids) == 5 and all(m.sensor_used) for m in out), TIMEOUT,
+               "a valid estimate from the five sensors")
+    msg = [m for m in out if m.valid][-1]
+    assert list(msg.sensor_ids) == ["left", "a", "centre", "b", "right"]
+    assert list(msg.sensor_y) == pytest.approx([1.8, 0.9, 0.0, -0.9, -1.8])
+    assert msg.roll_to_ground == pytest.approx(math.atan(slope), abs=1e-6)
+    state["faulty"] = True
+    n = len(out)
+    wait_until(lambda: sum(1 for m in list(out)[n:] if m.valid and not m.sensor_used[1]) >= 10, TIMEOUT,
+               "estimates with sensor a left out")
+    later = [m for m in list(out)[n:] if m.valid]
+    assert later and all(m.roll_to_ground == pytest.approx(math.atan(slope), abs=1e-6) for m in later), \
+        max(abs(m.roll_to_ground - math.atan(slope)) for m in later)
+
+
+def test_a_malformed_inner_sensor_list_is_refused_with_the_reason(start_node):
+    proc = start_node("roll_estimator", "--ros-args", "-p", "sensors.inner:=centre=0.0")
+    wait_until(lambda: not proc.alive(), TIMEOUT, "the exit")
+    assert proc.stop() != 0
+    assert "'centre=0.0' is not 'id:y'" in proc.stderr() + proc.stdout()

@@ -74,6 +74,11 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("sensors.left_y", 1.8, "lateral position of the left sensor in boom_link (REP 103: y left)",
               unit="m"),
     ParamSpec("sensors.right_y", -1.8, "lateral position of the right sensor in boom_link", unit="m"),
+    # 2 to 6 height sensors: those between the outermost two, by id and position (each has its
+    # ultrasonic_driver with sensor_id:=<id> publishing ultrasonic/<id>/range)
+    ParamSpec("sensors.inner", "", "height sensors between the left and the right one, left to right, as "
+              "'id:y' pairs separated by spaces or commas (y in m, REP 103), e.g. 'centre:0.0'; empty: none "
+              "(two sensors)", read_only=True, constraint=lambda v: _inner_problem(v)),
     # where the tips are, for their heights over the ground line: the shared `machine:` and `sensors:`
     # entries the suspension models read (tips on the boom's reference line z = 0, sensor faces at
     # mount_z), so that the tips the estimator protects are the model's
@@ -135,7 +140,35 @@ PARAMS: tuple[ParamSpec, ...] = (
 )
 # parameter name -> RollEstimatorConfig field, where they differ
 PARAM_FIELDS = {"sensors.left_y": "y_left", "sensors.right_y": "y_right", "machine.boom_half_width": "half_width",
-                "sensors.mount_z": "mount_z"}
+                "sensors.mount_z": "mount_z", "sensors.inner": "inner_sensors"}
+
+
+def parse_inner_sensors(text: str) -> tuple[tuple[str, float], ...]:
+    """'centre:0.0, b:-0.9' -> (('centre', 0.0), ('b', -0.9)); ValueError naming what is wrong."""
+    out = []
+    for item in text.replace(",", " ").split():
+        sensor_id, sep, y = item.partition(":")
+        if not sep or not sensor_id:
+            raise ValueError(f"sensors.inner: {item!r} is not 'id:y' (e.g. 'centre:0.0')")
+        if not (sensor_id.isascii() and sensor_id.replace("_", "a").isalnum() and sensor_id[0].isalpha()
+                and sensor_id == sensor_id.lower()):
+            raise ValueError(f"sensors.inner: sensor id {sensor_id!r} is not a lower-case name token")
+        try:
+            value = float(y)
+        except ValueError:
+            raise ValueError(f"sensors.inner: the position of {sensor_id!r}, {y!r}, is not a number in m") from None
+        if not math.isfinite(value):
+            raise ValueError(f"sensors.inner: the position of {sensor_id!r} must be finite, got {y!r}")
+        out.append((sensor_id, value))
+    return tuple(out)
+
+
+def _inner_problem(text: str) -> str | None:
+    try:
+        parse_inner_sensors(text)
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 @dataclass(frozen=True)
@@ -185,6 +218,8 @@ class RollEstimatorConfig:
     def from_params(cls, values: dict[str, Any]) -> RollEstimatorConfig:
         names = cls.__dataclass_fields__
         renamed = {PARAM_FIELDS.get(k, k): v for k, v in values.items()}
+        if isinstance(renamed.get("inner_sensors"), str):
+            renamed["inner_sensors"] = parse_inner_sensors(renamed["inner_sensors"])
         return cls(**{k: v for k, v in renamed.items() if k in names})
 
 

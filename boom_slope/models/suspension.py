@@ -145,6 +145,9 @@ SENSOR_SPECS = (
     _pos("min_range", 0.3, "shortest measurable range", "m", 0.0),
     _pos("max_range", 5.0, "longest measurable range", "m", 1e-9),
     _pos("update_rate", 10.0, "measurement rate of each sensor", "Hz", 1e-9),
+    # the roll estimator's (boom_slope.estimation.roll): sensors between the outermost two
+    ParamSpec("inner", "", "height sensors between the left and the right one, as 'id:y' pairs (the roll "
+              "estimator's sensors.inner); the simulated suspension pings the left and the right one"),
 )
 
 

@@ -1,4 +1,8 @@
-"""`roll_estimator`: left and right ranges (+ optional frame and boom IMUs) -> roll/estimate (BoomRoll).
+"""`roll_estimator`: 2 to 6 ranges (+ optional frame and boom IMUs) -> roll/estimate (BoomRoll).
+
+The height sensors: left and right (ultrasonic/left/range, ultrasonic/right/range) and those of
+`sensors.inner` between them (ultrasonic/<id>/range each), fitted robustly by the estimator core (a
+dropout or a false echo on one of four or more does not move the ground line).
 
 IMUs (sensor_msgs/Imu, REP 145) on imu/frame and imu/boom, each optional (`use_frame_imu`,
 `use_imu`): one without orientation (orientation_covariance[0] == -1) gives its gyro x and
@@ -80,13 +84,15 @@ class RollEstimatorNode(Node):
         self.params = ValidatedParameters(self, ESTIMATOR_PARAMS + NODE_PARAMS,
                                           validate=validate, apply=self._apply)
         self.estimator = RollEstimator(RollEstimatorConfig.from_params(self.params.values()))
-        self.out_of_limits = {side: 0 for side in SIDES}
+        # the height sensors: left, those between (sensors.inner, each on ultrasonic/<id>/range), right
+        self.sensor_ids = tuple(self.estimator.positions)
+        self.out_of_limits = dict.fromkeys(self.sensor_ids, 0)
         self.imu_samples = 0
         self.imu_refused = 0
         self.gates = {}
         self._last_publish = -math.inf
         self._pub = self.create_publisher(BoomRoll, ROLL_ESTIMATE, RELIABLE_QOS)
-        for side in SIDES:
+        for side in self.sensor_ids:
             self.create_subscription(Range, range_topic(side), lambda msg, s=side: self._on_range(s, msg),
                                      SENSOR_QOS)
         self._imu_subs = {}
@@ -216,7 +222,7 @@ class RollEstimatorNode(Node):
             if stopped:
                 return WARN, text + "; " + ", ".join(stopped), values
             return (OK if est.status == 0 else WARN), text, values
-        missing = [side for side, f in self.estimator.sides.items() if f.height is None]
+        missing = [side for side in SIDES if self.estimator.sides[side].height is None]
         if missing:
             return ERROR, f"invalid: no accepted sample yet from {' and '.join(missing)}", values
         return ERROR, (f"invalid ({STATUS_NAMES[est.status]}): last samples {est.age_left:.2f} s / "

@@ -341,6 +341,23 @@ class ValidatedParameters:
         return response
 
 
+def take_pending(subscription, callback) -> int:
+    """Run `callback(msg)` for every message `subscription` has received but its executor has not
+    handed over yet; returns how many. For a timer callback that must see what arrived before its
+    tick: rclpy's executor serves ready timers before ready subscriptions, so a message that arrived
+    just after the clock that fired the timer would otherwise reach the node only after the tick
+    (on the simulated graph: an estimate sent before the clock, seen by the next tick only, as the
+    machine's load decides). The executor takes messages the same way (Subscription.handle)."""
+    taken = 0
+    with subscription.handle:
+        while True:
+            msg_info = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            if msg_info is None:
+                return taken
+            callback(msg_info[0])
+            taken += 1
+
+
 def side_from_args(args: list[str], default: str = "left", key: str = "side") -> str:
     """The `side` (or another `key`) parameter given on the command line (`-p side:=right`), so that
     the driver's default node name can be `ultrasonic_<side>`; a `__node:=` remap still wins."""

@@ -52,6 +52,7 @@ from boom_slope.nodes.runtime import (
     run,
     seconds_to_stamp,
     stamp_to_seconds,
+    take_pending,
 )
 from boom_slope.params import ParameterError
 from boom_slope.topics import (
@@ -135,8 +136,8 @@ class SlopeControllerNode(Node):
         self._tip_guard_steps = 0
         self._cmd_pub = self.create_publisher(ActuatorCommand, ACTUATOR_COMMAND, RELIABLE_QOS)
         self._status_pub = self.create_publisher(ControllerStatus, CONTROLLER_STATUS, RELIABLE_QOS)
-        self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
-        self.create_subscription(JointState, ACTUATOR_STATE, self._on_state, SENSOR_QOS)
+        self._estimate_sub = self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
+        self._state_sub = self.create_subscription(JointState, ACTUATOR_STATE, self._on_state, SENSOR_QOS)
         self.create_service(SetMode, SET_MODE_SERVICE, self._on_set_mode)
         self._timer = self.create_timer(1.0 / float(values["loop_rate"]), self._step)
         self.diagnostics = Diagnostics(self, hardware_id="slope_controller")
@@ -188,6 +189,9 @@ class SlopeControllerNode(Node):
 
     # -- the loop -----------------------------------------------------------------------------
     def _step(self) -> None:
+        # what arrived before this tick counts for it (rclpy serves a ready timer first)
+        take_pending(self._estimate_sub, self._on_estimate)
+        take_pending(self._state_sub, self._on_state)
         t = now_seconds(self)
         command = self.core.step(t, self._estimate, self._actuator)
         status = self.core.status
