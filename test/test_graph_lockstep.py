@@ -19,7 +19,8 @@ pytestmark = pytest.mark.slow  # whole graphs: deselected on CI's second Python
 
 DURATION = 12.0  # s: the slanted step and its settling
 # What lockstep leaves to the scheduler: a command reaching the driver one tick (20 ms) early, an
-# actuator state one plant step late. Measured: quiet vs hogged within 0.5 % and 0.01 s.
+# actuator state one plant step late. Measured (ranges only, before the IMUs): quiet vs hogged within
+# 0.5 % and 0.01 s.
 RELATIVE = {"roll_to_ground_rms": 0.02, "roll_to_ground_max": 0.02, "actuator_travel": 0.03}
 ABSOLUTE = {"settling_time": 0.1, "final_roll_to_ground": math.radians(0.05)}
 
@@ -58,6 +59,8 @@ def test_a_seed_gives_the_same_metrics_on_a_quiet_and_on_a_loaded_machine(tmp_pa
         for h in hogs:
             h.kill()
             h.join()
+    for name in (*RELATIVE, *ABSOLUTE):
+        print(f"{name}: quiet {quiet[name]!r}, loaded {loaded[name]!r}")  # shown with pytest -s
     for name, tol in RELATIVE.items():
         a, b = quiet[name], loaded[name]
         assert a is not None and b is not None, (name, a, b)

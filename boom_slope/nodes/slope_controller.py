@@ -139,6 +139,7 @@ class SlopeControllerNode(Node):
         self._estimate_sub = self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
         self._state_sub = self.create_subscription(JointState, ACTUATOR_STATE, self._on_state, SENSOR_QOS)
         self.create_service(SetMode, SET_MODE_SERVICE, self._on_set_mode)
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._timer = self.create_timer(1.0 / float(values["loop_rate"]), self._step)
         self.diagnostics = Diagnostics(self, hardware_id="slope_controller")
         self.diagnostics.add("controller", self._diagnose)
@@ -189,9 +190,12 @@ class SlopeControllerNode(Node):
 
     # -- the loop -----------------------------------------------------------------------------
     def _step(self) -> None:
-        # what arrived before this tick counts for it (rclpy serves a ready timer first)
-        take_pending(self._estimate_sub, self._on_estimate)
-        take_pending(self._state_sub, self._on_state)
+        # On the simulated clock, an estimate that arrived before the clock that fired this tick counts
+        # for it (rclpy serves a ready timer before a ready subscription, so it would otherwise wait for
+        # the next tick or not, as the machine's load decides: the lockstepped graph's result would
+        # depend on it). On the wall clock a few microseconds either side of a tick are as good.
+        if self._sim_time:
+            take_pending(self._estimate_sub, self._on_estimate)
         t = now_seconds(self)
         command = self.core.step(t, self._estimate, self._actuator)
         status = self.core.status
