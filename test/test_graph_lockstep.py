@@ -19,8 +19,9 @@ pytestmark = pytest.mark.slow  # whole graphs: deselected on CI's second Python
 
 DURATION = 12.0  # s: the slanted step and its settling
 # What lockstep leaves to the scheduler: a command reaching the driver one tick (20 ms) early, an
-# actuator state one plant step late. Measured (ranges only, before the IMUs): quiet vs hogged within
-# 0.5 % and 0.01 s.
+# actuator state one plant step late. Measured with the IMUs, four runs: roll to ground RMS quiet vs
+# hogged within 0.4 % (0.0590-0.0591 rad), actuator travel within 0.2 %, settling within 0.04 s, final
+# roll to ground within 2.1e-4 rad.
 RELATIVE = {"roll_to_ground_rms": 0.02, "roll_to_ground_max": 0.02, "actuator_travel": 0.03}
 ABSOLUTE = {"settling_time": 0.1, "final_roll_to_ground": math.radians(0.05)}
 

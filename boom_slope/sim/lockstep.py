@@ -25,6 +25,12 @@ from it since is dead: it is no longer waited for (the simulation goes on withou
 deadlocking, so the rest of the graph shows its reaction), `dead` says which node and why, until
 a message from it arrives again. The supervisor (`boom-slope sim`), which sees a process exit at
 once, releases the simulator to the wall clock without waiting for this.
+The controller, on the simulated clock, takes the estimates already received at each tick
+(`boom_slope.nodes.runtime.take_pending`): rclpy serves a ready timer before a ready subscription,
+so an estimate that arrived just after the clock would otherwise miss the tick as the load decides
+(with the IMUs' estimates on every plant step, measured: 0.059 against 0.047 rad RMS roll to ground,
+quiet against loaded). An estimate still on its way to the controller when the clock reaches it (the
+estimator's write to the simulator landing before its write to the controller) is not ordered.
 What the graph cannot order remains: the actuator driver and the controller tick on the same clock,
 so a command reaches the driver on its next tick, as in the in-process loop, unless the driver runs
 its tick after the controller's command arrived (one driver period earlier); and the actuator state
