@@ -57,6 +57,8 @@ class ReferenceRollEstimator(RollEstimator):
         """Absolute roll of the boom [rad] (REP 103, gravity as reference) at `stamp`."""
         if math.isfinite(boom_roll) and (self._imu is None or stamp >= self._imu[0]):
             self._imu = (float(stamp), float(boom_roll))
+            # the estimate's stamp is the newest sample taken, of any source (the sensing contract)
+            self._newest_imu = max(getattr(self, "_newest_imu", -math.inf), float(stamp))
 
     def _add_pair(self) -> None:
         left, right = self.sides["left"], self.sides["right"]
@@ -81,7 +83,9 @@ class ReferenceRollEstimator(RollEstimator):
         boom_roll = self._imu[1] if imu_fresh else nan
         rejected = (left.counters.rejected, right.counters.rejected)
         if left.height is None or right.height is None or len(self._pairs) < 2:
-            stamp = max((s.stamp for s in (left, right) if s.stamp is not None), default=t)
+            stamp = max((s.stamp for s in (left, right) if s.stamp is not None), default=-math.inf)
+            newest_imu = getattr(self, "_newest_imu", -math.inf)
+            stamp = t if stamp == -math.inf and newest_imu == -math.inf else max(stamp, newest_imu)
             return RollEstimate(
                 stamp=stamp,
                 valid=False, status=STATUS_NO_DATA, roll_to_ground=nan, roll_to_ground_rate=nan,
@@ -92,7 +96,7 @@ class ReferenceRollEstimator(RollEstimator):
                 age_right=nan if right.stamp is None else stamp - right.stamp,
                 rejected_left=rejected[0], rejected_right=rejected[1],
                 imu_fused=imu_fresh, boom_roll=boom_roll, field_slope=nan)
-        stamp = max(left.stamp, right.stamp)
+        stamp = max(left.stamp, right.stamp, getattr(self, "_newest_imu", -math.inf))
         stale = t - left.stamp > cfg.timeout or t - right.stamp > cfg.timeout
         if stale:
             status = STATUS_STALE
