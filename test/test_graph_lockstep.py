@@ -9,7 +9,6 @@ import math
 import multiprocessing
 import os
 import subprocess
-from pathlib import Path
 
 import pytest
 from rosgraph_harness import BIN
@@ -20,7 +19,9 @@ pytestmark = pytest.mark.slow  # whole graphs: deselected on CI's second Python
 
 DURATION = 12.0  # s: the slanted step and its settling
 # What lockstep leaves to the scheduler: a command reaching the driver one tick (20 ms) early, an
-# actuator state one plant step late. Measured: quiet vs hogged within 0.5 % and 0.01 s.
+# actuator state one plant step late. Measured with the IMUs, four runs: roll to ground RMS quiet vs
+# hogged within 0.4 % (0.0590-0.0591 rad), actuator travel within 0.2 %, settling within 0.04 s, final
+# roll to ground within 2.1e-4 rad.
 RELATIVE = {"roll_to_ground_rms": 0.02, "roll_to_ground_max": 0.02, "actuator_travel": 0.03}
 ABSOLUTE = {"settling_time": 0.1, "final_roll_to_ground": math.radians(0.05)}
 
@@ -35,24 +36,12 @@ def _hog() -> None:
         pass
 
 
-def ranges_only_scenario(tmp_path) -> Path:
-    """slanted_step without the IMUs. Lockstep waits for the estimate of every range frame it sends,
-    but not yet for the IMU samples (100 Hz, best effort) that a fused estimator also takes: with
-    them the estimate, and so the run, still depends on the load (CI measured roll to ground RMS
-    0.059 quiet against 0.105 rad loaded). Until lockstep orders them too, it is shown here on the
-    ranges-only graph it was built for."""
-    path = tmp_path / "slanted_step_ranges_only.yaml"
-    if not path.exists():
-        text = (Path(__file__).resolve().parents[1] / "config" / "scenarios" / "slanted_step.yaml").read_text()
-        path.write_text(text + "\nimu:\n  boom: false\n  frame: false\n")
-    return path
-
-
 def run_graph(tmp_path, name: str) -> dict:
     run = tmp_path / name
     run.mkdir()
-    scenario = ranges_only_scenario(tmp_path)
-    out = subprocess.run([str(BIN / "boom-slope"), "sim", "--scenario", str(scenario), "--preset", "lab_cable",
+    # slanted_step on lab_cable with the preset's frame and boom IMUs (100 Hz, best effort): lockstep
+    # waits for the estimate of every IMU sample, then of every range frame, it sends
+    out = subprocess.run([str(BIN / "boom-slope"), "sim", "--scenario", "slanted_step", "--preset", "lab_cable",
                           "--duration", str(DURATION), "--seed", "7", "--rate-factor", "100",
                           "--record", str(run / "bag"), "--report", str(run / "report"), "--json"],
                          capture_output=True, text=True, timeout=900, cwd=run)
@@ -71,6 +60,8 @@ def test_a_seed_gives_the_same_metrics_on_a_quiet_and_on_a_loaded_machine(tmp_pa
         for h in hogs:
             h.kill()
             h.join()
+    for name in (*RELATIVE, *ABSOLUTE):
+        print(f"{name}: quiet {quiet[name]!r}, loaded {loaded[name]!r}")  # shown with pytest -s
     for name, tol in RELATIVE.items():
         a, b = quiet[name], loaded[name]
         assert a is not None and b is not None, (name, a, b)

@@ -74,6 +74,11 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("sensors.left_y", 1.8, "lateral position of the left sensor in boom_link (REP 103: y left)",
               unit="m"),
     ParamSpec("sensors.right_y", -1.8, "lateral position of the right sensor in boom_link", unit="m"),
+    # 2 to 6 height sensors: those between the outermost two, by id and position (each has its
+    # ultrasonic_driver with sensor_id:=<id> publishing ultrasonic/<id>/range)
+    ParamSpec("sensors.inner", "", "height sensors between the left and the right one, left to right, as "
+              "'id:y' pairs separated by spaces or commas (y in m, REP 103), e.g. 'centre:0.0'; empty: none "
+              "(two sensors)", read_only=True, constraint=lambda v: _inner_problem(v)),
     # where the tips are, for their heights over the ground line: the shared `machine:` and `sensors:`
     # entries the suspension models read (tips on the boom's reference line z = 0, sensor faces at
     # mount_z), so that the tips the estimator protects are the model's
@@ -135,7 +140,35 @@ PARAMS: tuple[ParamSpec, ...] = (
 )
 # parameter name -> RollEstimatorConfig field, where they differ
 PARAM_FIELDS = {"sensors.left_y": "y_left", "sensors.right_y": "y_right", "machine.boom_half_width": "half_width",
-                "sensors.mount_z": "mount_z"}
+                "sensors.mount_z": "mount_z", "sensors.inner": "inner_sensors"}
+
+
+def parse_inner_sensors(text: str) -> tuple[tuple[str, float], ...]:
+    """'centre:0.0, b:-0.9' -> (('centre', 0.0), ('b', -0.9)); ValueError naming what is wrong."""
+    out = []
+    for item in text.replace(",", " ").split():
+        sensor_id, sep, y = item.partition(":")
+        if not sep or not sensor_id:
+            raise ValueError(f"sensors.inner: {item!r} is not 'id:y' (e.g. 'centre:0.0')")
+        if not (sensor_id.isascii() and sensor_id.replace("_", "a").isalnum() and sensor_id[0].isalpha()
+                and sensor_id == sensor_id.lower()):
+            raise ValueError(f"sensors.inner: sensor id {sensor_id!r} is not a lower-case name token")
+        try:
+            value = float(y)
+        except ValueError:
+            raise ValueError(f"sensors.inner: the position of {sensor_id!r}, {y!r}, is not a number in m") from None
+        if not math.isfinite(value):
+            raise ValueError(f"sensors.inner: the position of {sensor_id!r} must be finite, got {y!r}")
+        out.append((sensor_id, value))
+    return tuple(out)
+
+
+def _inner_problem(text: str) -> str | None:
+    try:
+        parse_inner_sensors(text)
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 @dataclass(frozen=True)
@@ -185,6 +218,8 @@ class RollEstimatorConfig:
     def from_params(cls, values: dict[str, Any]) -> RollEstimatorConfig:
         names = cls.__dataclass_fields__
         renamed = {PARAM_FIELDS.get(k, k): v for k, v in values.items()}
+        if isinstance(renamed.get("inner_sensors"), str):
+            renamed["inner_sensors"] = parse_inner_sensors(renamed["inner_sensors"])
         return cls(**{k: v for k, v in renamed.items() if k in names})
 
 
@@ -509,6 +544,7 @@ class RollEstimator:
         self.echo = {side: EchoSelector(self.config) for side in self.sides}
         self._pairs: deque[tuple[float, float, float]] = deque()  # (stamp, roll, mean height)
         self._imu: tuple[float, float] | None = None  # (stamp, boom roll)
+        self._newest_imu = -math.inf  # stamp of the newest IMU sample taken (the estimate's stamp, with the ranges')
         # raw IMUs (gyro + accelerometer): the boom's and the frame's
         self.inertial = {name: InertialChannel(self.config.imu_gravity_tau) for name in IMU_SOURCES}
         cfg = self.config
@@ -546,6 +582,7 @@ class RollEstimator:
         """Absolute roll of the boom [rad] (REP 103, gravity as reference) at `stamp`."""
         if math.isfinite(boom_roll) and (self._imu is None or stamp >= self._imu[0]):
             self._imu = (float(stamp), float(boom_roll))
+            self._newest_imu = max(self._newest_imu, float(stamp))
             self._version += 1
 
     def update_inertial(self, which: str, gyro_x: float, accel_y: float, accel_z: float, stamp: float) -> bool:
@@ -557,6 +594,8 @@ class RollEstimator:
             raise ValueError(f"IMU must be one of {', '.join(IMU_SOURCES)}, got {which!r}") from None
         self._version += 1
         accepted = channel.update(float(gyro_x), float(accel_y), float(accel_z), float(stamp))
+        if accepted:
+            self._newest_imu = max(self._newest_imu, float(stamp))
         if accepted and which == "boom" and self.config.fuse_gyro:
             self._fuse_gyro(float(gyro_x), float(stamp))
         return accepted
@@ -664,7 +703,8 @@ class RollEstimator:
             imu_fresh, boom_roll = True, raw_boom_roll
         rejected = (left.counters.rejected, right.counters.rejected)
         if left.height is None or right.height is None or len(self._pairs) < 2:
-            stamp = max((s.stamp for s in (left, right) if s.stamp is not None), default=t)
+            stamp = max((s.stamp for s in (left, right) if s.stamp is not None), default=-math.inf)
+            stamp = t if stamp == -math.inf and self._newest_imu == -math.inf else max(stamp, self._newest_imu)
             return RollEstimate(
                 stamp=stamp,
                 valid=False, status=STATUS_NO_DATA, roll_to_ground=nan, roll_to_ground_rate=nan,
@@ -675,7 +715,9 @@ class RollEstimator:
                 age_right=nan if right.stamp is None else stamp - right.stamp,
                 rejected_left=rejected[0], rejected_right=rejected[1],
                 imu_fused=imu_fresh, boom_roll=boom_roll, field_slope=nan, **inertial)
-        stamp = max(left.stamp, right.stamp)
+        # the newest sample taken, of any source: monotonic, so an estimate published on an IMU sample
+        # is stamped with it and one falling back to the ranges does not go back in time
+        stamp = max(left.stamp, right.stamp, self._newest_imu)
         stale = t - left.stamp > cfg.timeout or t - right.stamp > cfg.timeout
         fused = (not stale and cfg.fuse_gyro and bool(inertial["sources"] & SOURCE_BOOM_IMU)
                  and self.fusion.started and self.fusion.fault is None)
@@ -708,7 +750,6 @@ class RollEstimator:
                 turn = math.tan(self.fusion.roll) - math.tan(roll)
                 tip_left, tip_right = tip_left + cfg.half_width * turn, tip_right - cfg.half_width * turn
                 roll, roll_rate = self.fusion.roll, self.fusion.rate
-                stamp = max(stamp, self.fusion.stamp)
             elif handing_over:
                 roll += self.handover.value(t)
             if not fused:

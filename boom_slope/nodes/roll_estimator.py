@@ -1,4 +1,8 @@
-"""`roll_estimator`: left and right ranges (+ optional frame and boom IMUs) -> roll/estimate (BoomRoll).
+"""`roll_estimator`: 2 to 6 ranges (+ optional frame and boom IMUs) -> roll/estimate (BoomRoll).
+
+The height sensors: left and right (ultrasonic/left/range, ultrasonic/right/range) and those of
+`sensors.inner` between them (ultrasonic/<id>/range each), fitted robustly by the estimator core (a
+dropout or a false echo on one of four or more does not move the ground line).
 
 IMUs (sensor_msgs/Imu, REP 145) on imu/frame and imu/boom, each optional (`use_frame_imu`,
 `use_imu`): one without orientation (orientation_covariance[0] == -1) gives its gyro x and
@@ -9,9 +13,15 @@ A sample with a NaN, another frame_id than `<imu>_frame_id` (empty: any), a stam
 reason, dropped and reported on /diagnostics; an IMU that stops drops out of `sources` after the
 estimator's `imu_timeout`, the estimate falling back to the other sources without a jump.
 
-Publishes on every range sample (lowest latency) and at least at `min_publish_rate`, so that a
-sensor falling silent shows as a stale, invalid estimate rather than as no news. The estimation
-is `boom_slope.estimation.RollEstimator`'s; this node converts messages.
+Publishes once per input sample, a range or an IMU sample of an IMU it uses (lowest latency: the
+fused roll reaches the controller at the IMU's rate, 100-200 Hz, not only at the ranges' 10-20 Hz,
+as the in-process loop reads it at each controller tick), stamped with the newest sample taken;
+ranges only, that is today's one estimate per range. Not decimated to the controller's 50 Hz:
+one answer per input is what lets the simulator's lockstep order the IMU samples (it counts the
+answers, `boom_slope.sim.lockstep`), and a BoomRoll at 200-400 Hz is a few tens of kB/s. Also at
+least at `min_publish_rate`, so that a sensor falling silent shows as a stale, invalid estimate
+rather than as no news. The estimation is `boom_slope.estimation.RollEstimator`'s; this node
+converts messages.
 """
 from __future__ import annotations
 
@@ -74,13 +84,15 @@ class RollEstimatorNode(Node):
         self.params = ValidatedParameters(self, ESTIMATOR_PARAMS + NODE_PARAMS,
                                           validate=validate, apply=self._apply)
         self.estimator = RollEstimator(RollEstimatorConfig.from_params(self.params.values()))
-        self.out_of_limits = {side: 0 for side in SIDES}
+        # the height sensors: left, those between (sensors.inner, each on ultrasonic/<id>/range), right
+        self.sensor_ids = tuple(self.estimator.positions)
+        self.out_of_limits = dict.fromkeys(self.sensor_ids, 0)
         self.imu_samples = 0
         self.imu_refused = 0
         self.gates = {}
         self._last_publish = -math.inf
         self._pub = self.create_publisher(BoomRoll, ROLL_ESTIMATE, RELIABLE_QOS)
-        for side in SIDES:
+        for side in self.sensor_ids:
             self.create_subscription(Range, range_topic(side), lambda msg, s=side: self._on_range(s, msg),
                                      SENSOR_QOS)
         self._imu_subs = {}
@@ -123,6 +135,10 @@ class RollEstimatorNode(Node):
         self._publish(now_seconds(self))
 
     def _on_imu(self, name: str, msg: Imu) -> None:
+        self._take_imu(name, msg)
+        self._publish(now_seconds(self))  # one answer per sample, refused or not (as for a range)
+
+    def _take_imu(self, name: str, msg: Imu) -> None:
         stamp = stamp_to_seconds(msg.header.stamp)
         raw = msg.orientation_covariance[0] == -1.0  # REP 145: no orientation estimate
         o, w, a = msg.orientation, msg.angular_velocity, msg.linear_acceleration
@@ -206,7 +222,7 @@ class RollEstimatorNode(Node):
             if stopped:
                 return WARN, text + "; " + ", ".join(stopped), values
             return (OK if est.status == 0 else WARN), text, values
-        missing = [side for side, f in self.estimator.sides.items() if f.height is None]
+        missing = [side for side in SIDES if self.estimator.sides[side].height is None]
         if missing:
             return ERROR, f"invalid: no accepted sample yet from {' and '.join(missing)}", values
         return ERROR, (f"invalid ({STATUS_NAMES[est.status]}): last samples {est.age_left:.2f} s / "

@@ -1,6 +1,7 @@
 """`slope_controller`: roll/estimate + actuator/state -> actuator/command and controller/status at the
 loop rate; modes OFF/AUTO/MANUAL/HOLD through controller/set_mode. With `command_on_estimate` (the
-default) a new estimate also sends the next period's command at once (SlopeController.preview).
+default) an estimate bringing a new range sample also sends the next period's command at once
+(SlopeController.preview; one published on an IMU sample waits for the tick).
 
 A thin adapter around boom_slope.control.runtime.SlopeController: messages in, plain values to the
 core, messages out. Parameters (boom_slope.control.params.SPECS) are validated on every change; a
@@ -52,6 +53,7 @@ from boom_slope.nodes.runtime import (
     run,
     seconds_to_stamp,
     stamp_to_seconds,
+    take_pending,
 )
 from boom_slope.params import ParameterError
 from boom_slope.topics import (
@@ -106,6 +108,13 @@ def estimate_from_msg(msg: BoomRoll) -> RollEstimate:
                         tip_height_right=float(msg.tip_height_right) if known else nan)
 
 
+def _newest_range(msg: BoomRoll) -> float:
+    """Stamp of the newest range sample behind an estimate (its header.stamp is the newest sample of
+    any source, the ages are the ranges' at that stamp); -inf without one."""
+    ages = [a for a in (msg.age_left, msg.age_right) if math.isfinite(a)]
+    return stamp_to_seconds(msg.header.stamp) - min(ages) if ages else -math.inf
+
+
 class SlopeControllerNode(Node):
     def __init__(self):
         super().__init__(NODE_SLOPE_CONTROLLER, namespace=DEFAULT_NAMESPACE)
@@ -122,6 +131,7 @@ class SlopeControllerNode(Node):
                                     feedforward=feedforward_from_values(values), damping=self._damping_key)
         self._estimate: RollEstimate | None = None
         self._estimate_stamp = None           # the message's own stamp, echoed on the command
+        self._newest_range = -math.inf        # stamp of the newest range sample an estimate brought
         self._actuator: float | None = None
         self._last_status = None
         self._saturations = 0
@@ -129,9 +139,10 @@ class SlopeControllerNode(Node):
         self._tip_guard_steps = 0
         self._cmd_pub = self.create_publisher(ActuatorCommand, ACTUATOR_COMMAND, RELIABLE_QOS)
         self._status_pub = self.create_publisher(ControllerStatus, CONTROLLER_STATUS, RELIABLE_QOS)
-        self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
-        self.create_subscription(JointState, ACTUATOR_STATE, self._on_state, SENSOR_QOS)
+        self._estimate_sub = self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
+        self._state_sub = self.create_subscription(JointState, ACTUATOR_STATE, self._on_state, SENSOR_QOS)
         self.create_service(SetMode, SET_MODE_SERVICE, self._on_set_mode)
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._timer = self.create_timer(1.0 / float(values["loop_rate"]), self._step)
         self.diagnostics = Diagnostics(self, hardware_id="slope_controller")
         self.diagnostics.add("controller", self._diagnose)
@@ -140,7 +151,14 @@ class SlopeControllerNode(Node):
     def _on_estimate(self, msg: BoomRoll) -> None:
         self._estimate = estimate_from_msg(msg)
         self._estimate_stamp = msg.header.stamp
-        if self.params["command_on_estimate"]:
+        # the early command is for what a new range brings (as in the in-process loop): an estimate
+        # published on an IMU sample (100-200 Hz) waits for the tick, or the actuator driver would get
+        # a command per IMU sample racing its own tick
+        newest_range = _newest_range(msg)
+        fresh_range = newest_range > self._newest_range + 1e-6
+        if fresh_range:
+            self._newest_range = newest_range
+        if self.params["command_on_estimate"] and fresh_range:
             command = self.core.preview(now_seconds(self), self._estimate, self._actuator)
             if command is not None:
                 self._publish_command(command)
@@ -178,6 +196,12 @@ class SlopeControllerNode(Node):
 
     # -- the loop -----------------------------------------------------------------------------
     def _step(self) -> None:
+        # On the simulated clock, an estimate that arrived before the clock that fired this tick counts
+        # for it (rclpy serves a ready timer before a ready subscription, so it would otherwise wait for
+        # the next tick or not, as the machine's load decides: the lockstepped graph's result would
+        # depend on it). On the wall clock a few microseconds either side of a tick are as good.
+        if self._sim_time:
+            take_pending(self._estimate_sub, self._on_estimate)
         t = now_seconds(self)
         command = self.core.step(t, self._estimate, self._actuator)
         status = self.core.status
