@@ -217,8 +217,11 @@ def test_a_new_estimate_is_answered_without_waiting_for_the_tick(probe, start_no
     on = median_delay()
     assert set_param(probe, "command_on_estimate", False).successful
     off = median_delay()
+    # Relative to the same run's tick-bound delay, not an absolute bound (a loaded machine adds its
+    # scheduling delay to both): answering on arrival saves the wait for the tick, half a period on
+    # the median.
     period = 1.0 / 50.0
-    assert on < 0.35 * period and on < 0.6 * off, (on, off)
+    assert on < 0.6 * off and off - on > 0.2 * period, (on, off)
 
 
 def test_without_a_design_auto_is_refused_and_the_actuator_held(probe, start_node):
