@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from model_checks import assert_fast_path_equals_mechanism, random_inputs
 from scipy.integrate import solve_ivp
 
 from boom_slope.config import list_presets, load_param_file, preset_path
@@ -49,28 +50,9 @@ def sweep(n_per_preset: int = 4, seed: int = 7):
 SWEEP = sweep()
 
 
-def random_inputs(s: Suspension, rng) -> tuple[tuple[float, float], Inputs]:
-    lo, hi = s.actuator_range
-    u = float(rng.uniform(s.rest_u + 0.5 * (lo - s.rest_u), s.rest_u + 0.5 * (hi - s.rest_u)))
-    state = (s.equilibrium(u, s.rest_theta) + float(rng.uniform(-0.05, 0.05)), float(rng.uniform(-0.2, 0.2)))
-    inputs = Inputs(u, float(rng.uniform(-1, 1)) * 0.1 * (hi - lo), float(rng.uniform(-1, 1)) * (hi - lo),
-                    float(rng.uniform(-0.05, 0.05)), float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-1, 1)),
-                    float(rng.uniform(-2, 2)), float(rng.uniform(-2, 2)))
-    return state, inputs
-
-
 @pytest.mark.parametrize("susp", SWEEP, ids=lambda s: s.name)
 def test_fast_path_equals_generic_mechanism(susp):
-    rng = np.random.default_rng(11)
-    for _ in range(5):
-        state, inputs = random_inputs(susp, rng)
-        thdd, force = susp.evaluate(state, inputs)
-        _, thdd_ref, force_ref = susp.reference.derivatives(0.0, state, inputs)
-        assert abs(thdd - thdd_ref) <= 1e-9 * max(1.0, abs(thdd_ref))
-        assert abs(force - force_ref) <= 1e-9 * max(1.0, abs(force_ref))
-        e = susp.energy(state, inputs)
-        e_ref = susp.reference.energy(state, inputs.u, inputs.u_dot, inputs.roll, inputs.roll_rate)
-        assert abs(e - e_ref) <= 1e-9 * max(1.0, abs(e_ref))
+    assert_fast_path_equals_mechanism(susp, np.random.default_rng(11), 5)
 
 
 def test_dampers_agree_between_fast_and_generic():

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from model_checks import assert_fast_path_equals_mechanism, random_inputs
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
@@ -28,16 +29,6 @@ def with_centring(preset: str, stiffness: float, damping: float = 0.0, **machine
     data = sections(preset)
     data["machine"].update(centring_stiffness=stiffness, centring_damping=damping, **machine)
     return Suspension(data["machine"], data["actuator"], data["sensors"], name=f"{preset}+spring")
-
-
-def random_inputs(s: Suspension, rng) -> tuple[tuple[float, float], Inputs]:
-    lo, hi = s.actuator_range
-    u = float(rng.uniform(s.rest_u + 0.5 * (lo - s.rest_u), s.rest_u + 0.5 * (hi - s.rest_u)))
-    state = (s.equilibrium(u, s.rest_theta) + float(rng.uniform(-0.05, 0.05)), float(rng.uniform(-0.2, 0.2)))
-    inputs = Inputs(u, float(rng.uniform(-1, 1)) * 0.1 * (hi - lo), float(rng.uniform(-1, 1)) * (hi - lo),
-                    float(rng.uniform(-0.05, 0.05)), float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-1, 1)),
-                    float(rng.uniform(-2, 2)), float(rng.uniform(-2, 2)))
-    return state, inputs
 
 
 # ---- nothing changes where there is no centring element ------------------------------------------
@@ -139,16 +130,7 @@ SPRUNG = [("paper_pendulum", 4.0e4), ("lab_cable", 30.0), ("inuma_sprayer", 2.0e
 @pytest.mark.parametrize("preset,k", SPRUNG)
 def test_fast_path_equals_generic_mechanism_with_a_centring_element(preset, k):
     susp = with_centring(preset, k, 0.05 * k)
-    rng = np.random.default_rng(17)
-    for _ in range(6):
-        state, inputs = random_inputs(susp, rng)
-        thdd, force = susp.evaluate(state, inputs)
-        _, thdd_ref, force_ref = susp.reference.derivatives(0.0, state, inputs)
-        assert abs(thdd - thdd_ref) <= 1e-9 * max(1.0, abs(thdd_ref))
-        assert abs(force - force_ref) <= 1e-9 * max(1.0, abs(force_ref))
-        e = susp.energy(state, inputs)
-        e_ref = susp.reference.energy(state, inputs.u, inputs.u_dot, inputs.roll, inputs.roll_rate)
-        assert abs(e - e_ref) <= 1e-9 * max(1.0, abs(e_ref))
+    assert_fast_path_equals_mechanism(susp, np.random.default_rng(17), 6)
     # the spring changed the motion (the check above is not of two identical models)
     plain = load_suspension(preset)
     state, inputs = random_inputs(susp, np.random.default_rng(17))
