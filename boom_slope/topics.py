@@ -4,6 +4,12 @@ DEFAULT_NAMESPACE = "/boom"
 SIDES = ("left", "right")
 
 
+def absolute(name: str) -> str:
+    """A topic, service or node name of the graph in its default namespace: 'roll/estimate' ->
+    '/boom/roll/estimate' (tools outside the namespace, bags and parameter files use these)."""
+    return name if name.startswith("/") else f"{DEFAULT_NAMESPACE}/{name}"
+
+
 def range_topic(side: str) -> str:
     return f"ultrasonic/{side}/range"
 

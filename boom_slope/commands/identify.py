@@ -42,6 +42,7 @@ import os
 import sys
 from pathlib import Path
 
+from boom_slope import topics
 from boom_slope.commands import CommandError
 from boom_slope.files import replacing, staged_file
 
@@ -49,9 +50,9 @@ NAME = "identify"
 HELP = "bag or CSV -> FRF -> maximum-likelihood transfer function -> model YAML and FRF figure"
 ORDER = 20
 
-ACTUATOR_STATE = "/boom/actuator/state"
-ROLL_ESTIMATE = "/boom/roll/estimate"
-SIM_STATE = "/boom/sim/state"
+ACTUATOR_STATE = topics.absolute(topics.ACTUATOR_STATE)
+ROLL_ESTIMATE = topics.absolute(topics.ROLL_ESTIMATE)
+SIM_STATE = topics.absolute(topics.SIM_STATE)
 BOOM_ROLL_TYPE = "boom_slope_msgs/msg/BoomRoll"
 
 

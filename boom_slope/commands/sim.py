@@ -14,6 +14,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from boom_slope import topics as t
 from boom_slope.commands import CommandError
 
 NAME = "sim"
@@ -22,8 +23,8 @@ ORDER = 50
 
 # Topic edges that must be matched (publisher and subscriber both present) before the run starts.
 EDGES = (
-    "sim/ultrasonic/left/raw", "sim/ultrasonic/right/raw", "ultrasonic/left/range", "ultrasonic/right/range",
-    "roll/estimate", "actuator/command", "actuator/state", "sim/actuator/raw_in", "sim/actuator/raw_out",
+    *(t.sim_ultrasonic_raw_topic(side) for side in t.SIDES), *(t.range_topic(side) for side in t.SIDES),
+    t.ROLL_ESTIMATE, t.ACTUATOR_COMMAND, t.ACTUATOR_STATE, t.SIM_ACTUATOR_RAW_IN, t.SIM_ACTUATOR_RAW_OUT,
 )
 
 
@@ -116,20 +117,20 @@ def run(args: argparse.Namespace) -> int:
             procs.start(node)
         say(f"started {len(nodes)} nodes and the recorder on ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0')}"
             f"{'' if args.network else ' (this host only)'}; logs in {logs}")
-        failure = probe.wait_connected([n.fqn for n in nodes], [f"/boom/{e}" for e in EDGES],
+        failure = probe.wait_connected([n.fqn for n in nodes], [t.absolute(e) for e in EDGES],
                                        procs, timeout=args.connect_timeout)
         if failure is None and args.mode == "auto":
             say("graph connected; controller to AUTO")
-            failure = probe.set_mode("/boom/controller/set_mode", "AUTO", procs)
+            failure = probe.set_mode(t.absolute(t.SET_MODE_SERVICE), "AUTO", procs)
         if failure is None:
             say("starting the scenario")
-            failure = probe.start_simulation("/boom/suspension_sim", procs)
+            failure = probe.start_simulation(t.absolute(t.NODE_SUSPENSION_SIM), procs)
         if failure is None:
             t0 = time.monotonic()
             # in lockstep the pace is the loop's, however slow the machine: the run is bounded by
             # the probe's check that simulated time keeps advancing, the total only loosely
             budget = duration * 30 + 60 if args.lockstep else duration / args.rate_factor * 3 + 30
-            failure = probe.wait_sim_time("/boom/sim/state", duration, procs, timeout=budget)
+            failure = probe.wait_sim_time(t.absolute(t.SIM_STATE), duration, procs, timeout=budget)
             if failure is None:
                 say(f"scenario done: {duration:g} s simulated in {time.monotonic() - t0:.1f} s")
         if failure and procs.dead():
@@ -140,9 +141,9 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr, flush=True)
             if all(p.launch.name != "suspension_sim" for p in procs.dead()):
                 if args.lockstep:
-                    probe.set_bool_parameter("/boom/suspension_sim", "lockstep", False, timeout=5.0)
+                    probe.set_bool_parameter(t.absolute(t.NODE_SUSPENSION_SIM), "lockstep", False, timeout=5.0)
                 # simulated seconds, so that a loaded machine records as much of the reaction
-                probe.spin_sim_for("/boom/sim/state", args.grace, wall_timeout=20 * args.grace + 10, end=duration)
+                probe.spin_sim_for(t.absolute(t.SIM_STATE), args.grace, wall_timeout=20 * args.grace + 10, end=duration)
             else:
                 probe.spin_for(args.grace)
     except KeyboardInterrupt:

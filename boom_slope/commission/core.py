@@ -20,20 +20,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
-COMMAND_POSITION = 0  # boom_slope_msgs/ActuatorCommand.MODE_POSITION
-COMMAND_HOLD = 1      # boom_slope_msgs/ActuatorCommand.MODE_HOLD
-
-
-@dataclass(frozen=True)
-class Command:
-    """Mirrors boom_slope_msgs/ActuatorCommand (what the actuator driver takes)."""
-
-    stamp: float
-    mode: int
-    position: float
-    velocity: float
-    max_velocity: float
+from boom_slope.control.runtime import COMMAND_HOLD, COMMAND_POSITION
+from boom_slope.control.runtime import ActuatorCommand as Command
 
 
 @dataclass(frozen=True)
@@ -76,7 +66,7 @@ class Check:
         return {"name": self.name, "ok": self.ok, "detail": self.detail, "values": self.values}
 
 
-def check_sensors(samples: list[tuple[float, object]], geometry: Geometry, rest_time: float,
+def check_sensors(samples: list[tuple[float, Any]], geometry: Geometry, rest_time: float,
                   height_tolerance: float = 0.25, max_roll: float = math.radians(3.0)) -> Check:
     """The sensors alive (valid estimates through the rest period) and plausible for the preset's
     geometry: both heights within `height_tolerance` (share) of the rest height the geometry gives,
@@ -230,11 +220,11 @@ class Sequencer:
     def __init__(self, geometry: Geometry, multisine, limits: Limits = Limits(), plan: Plan = Plan()):
         self.geometry, self.multisine, self.limits, self.plan = geometry, multisine, limits, plan
         self.phase = "rest"
-        self.t_phase = None           # start of the current phase
+        self.t_phase: float | None = None  # start of the current phase
         self.checks: list[Check] = []
         self.abort_reason: str | None = None
         self.abort_time: float | None = None
-        self.rest_samples: list[tuple[float, object]] = []
+        self.rest_samples: list[tuple[float, Any]] = []
         self.rest_roll = math.nan
         self.last_valid = -math.inf
         self.moves: list[Move] = []

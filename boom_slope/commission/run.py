@@ -15,6 +15,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from boom_slope.commission.core import Geometry, Limits, Plan, Sequencer
 
@@ -27,7 +28,7 @@ class CommissionError(RuntimeError):
 class Played:
     """A multisine as the sequencer plays it: `settle` + `periods` whole periods from tau = 0."""
 
-    ms: object
+    ms: Any  # the identification's Multisine
     settle: int
     periods: int
 
@@ -86,7 +87,7 @@ def geometry_of(machine) -> Geometry:
     """What the preset says the checks should see (its nominal machine)."""
     p = machine.plant
     sensor = machine.sensor
-    return Geometry(rest_position=float(p.rest_u), stroke=tuple(float(x) for x in p.actuator_range),
+    return Geometry(rest_position=float(p.rest_u), stroke=(float(p.actuator_range[0]), float(p.actuator_range[1])),
                     max_speed=float(machine.actuator.max_speed), sensor_height=float(p.sensor_rest_height),
                     min_range=float(sensor.get("min_range", 0.0)), max_range=float(sensor.get("max_range", 10.0)),
                     dc_gain=float(machine.linear.dc_gain),
@@ -258,11 +259,11 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
                                  scenario_duration)
     outcome.figures["comparison"] = _comparison_figure(outcome.comparison, out_dir / "comparison.png")
     lines, better = [], []
-    for c in outcome.comparison:
-        better.append(c["new"]["rms_deg"] < c["current"]["rms_deg"])
-        lines.append(f"{c['scenario']}: RMS roll to ground {c['current']['rms_deg']:.2f}° -> {c['new']['rms_deg']:.2f}° "
-                     f"({'better' if better[-1] else 'worse'}), peak {c['current']['peak_deg']:.2f}° -> "
-                     f"{c['new']['peak_deg']:.2f}°")
+    for row in outcome.comparison:
+        better.append(row["new"]["rms_deg"] < row["current"]["rms_deg"])
+        lines.append(f"{row['scenario']}: RMS roll to ground {row['current']['rms_deg']:.2f}° -> {row['new']['rms_deg']:.2f}° "
+                     f"({'better' if better[-1] else 'worse'}), peak {row['current']['peak_deg']:.2f}° -> "
+                     f"{row['new']['peak_deg']:.2f}°")
     where = f" (the preset's machine with the identified resonance {cal_fn:.4g} Hz and damping {cal_zeta:.3g})"
     if better and not any(better):
         step("comparison", False, "the current design does better on every scenario: " + "; ".join(lines) + where)

@@ -333,6 +333,7 @@ def write_param_file(path: str | Path, values: Mapping[str, Any], header: str = 
 def read_param_file(path: str | Path) -> dict[str, Any]:
     """The slope controller's flat parameter values in a parameter file (for the tools and tests)."""
     from boom_slope.config import node_parameters
+    from boom_slope.topics import NODE_SLOPE_CONTROLLER, absolute
 
-    flat = node_parameters(path, "/boom/slope_controller")
+    flat = node_parameters(path, absolute(NODE_SLOPE_CONTROLLER))
     return {k: v for k, v in flat.items() if k in SPEC_NAMES}

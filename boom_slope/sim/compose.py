@@ -192,9 +192,10 @@ def node_values(machine: Machine, node: str, specs) -> tuple[dict[str, Any], set
     given: set[str] = set()
     if machine.source is not None:
         from boom_slope.config import node_parameters
+        from boom_slope.topics import absolute
 
         names = {s.name for s in specs}
-        for key, value in node_parameters(machine.source, f"/boom/{node}").items():
+        for key, value in node_parameters(machine.source, absolute(node)).items():
             if key in names:
                 values[key] = value
                 given.add(key)
