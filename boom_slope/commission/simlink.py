@@ -57,18 +57,15 @@ truth_machine = scaled_machine  # a machine that differs from its preset, for co
 
 
 class _SequencerController:
-    """The Sequencer as the in-process loop's controller part, its answers as the loop's Command."""
+    """The Sequencer as the in-process loop's controller part: its answers are the loop's command type
+    (control.runtime.ActuatorCommand) already."""
 
     def __init__(self, sequencer):
-        from boom_slope.sim.parts import Command
-
         self.sequencer = sequencer
         self.name = "commissioning sequencer (slope controller OFF)"
-        self._command = Command
 
     def step(self, t, estimate, actuator_position):
-        c = self.sequencer.step(t, estimate, actuator_position)
-        return self._command(c.stamp, c.mode, c.position, c.velocity, c.max_velocity)
+        return self.sequencer.step(t, estimate, actuator_position)
 
 
 def commissioning_scenario(duration: float, seed: int = 6):
