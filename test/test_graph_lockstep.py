@@ -17,11 +17,14 @@ from boom_slope.analysis.report import simulator_metrics
 
 pytestmark = pytest.mark.slow  # whole graphs: deselected on CI's second Python
 
-DURATION = 12.0  # s: the slanted step and its settling
+# s: the slanted step and its settling (the rate-damped design settles in about 14 s: `boom-slope
+# simulate slanted_step --preset lab_cable --seed 7`; in 12 s it had not, and both runs gave None)
+DURATION = 20.0
 # What lockstep leaves to the scheduler: a command reaching the driver one tick (20 ms) early, an
-# actuator state one plant step late. Measured with the IMUs, four runs: roll to ground RMS quiet vs
-# hogged within 0.4 % (0.0590-0.0591 rad), actuator travel within 0.2 %, settling within 0.04 s, final
-# roll to ground within 2.1e-4 rad.
+# actuator state one plant step late. Measured with the IMUs, four runs before the rate damping: roll
+# to ground RMS quiet vs hogged within 0.4 % (0.0590-0.0591 rad), actuator travel within 0.2 %,
+# settling within 0.04 s, final roll to ground within 2.1e-4 rad; with it (CI, 12 s): RMS 0.040156
+# vs 0.040141 rad, peak 0.083225 vs 0.083180 rad.
 RELATIVE = {"roll_to_ground_rms": 0.02, "roll_to_ground_max": 0.02, "actuator_travel": 0.03}
 ABSOLUTE = {"settling_time": 0.1, "final_roll_to_ground": math.radians(0.05)}
 
