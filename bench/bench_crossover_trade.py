@@ -28,10 +28,11 @@ GAINS = (0.5, 0.71, 1.0, 1.41, 2.0, 2.37)
 def main(argv=None) -> int:
     from dataclasses import replace
 
+    from boom_slope.control.analyzer import Analyzer
     from boom_slope.control.damping_design import damped_plant
-    from boom_slope.control.design import Analyzer, DesignOptions
     from boom_slope.control.evaluate import SlantedStep
     from boom_slope.control.lti import LOOP_ROLL, closed_loop, margins
+    from boom_slope.control.requirements import DesignOptions
     from boom_slope.sim.compose import imu_spec, load_machine
     from boom_slope.sim.imu import ImuSpec
     from boom_slope.sim.scenario import load_scenario

@@ -134,9 +134,9 @@ def plot_runs(path: str, preset: str, scenario: str, runs: dict, metrics: dict) 
 def main(argv=None) -> int:
     from boom_slope.config import list_presets
     from boom_slope.control.bound import passive_disturbance, qp_bound
-    from boom_slope.control.design import DesignError, DesignOptions
     from boom_slope.control.evaluate import SlantedStep
     from boom_slope.control.report import supported_range
+    from boom_slope.control.requirements import DesignError, DesignOptions
     from boom_slope.sim.compose import imu_spec, load_machine
     from boom_slope.sim.imu import ImuSpec
     from boom_slope.sim.scenario import load_scenario

@@ -8,18 +8,13 @@ import control
 import numpy as np
 import pytest
 
-from boom_slope.control.design import (
-    Analyzer,
-    DesignError,
-    DesignOptions,
-    design_all,
-    design_paper_lead,
-    integral_gain,
-    paper_lead_design,
-    transmissibility,
-)
+from boom_slope.control.analyzer import Analyzer, transmissibility
+from boom_slope.control.controller_design import integral_gain
+from boom_slope.control.design import design_all
 from boom_slope.control.lti import DiscreteSS, loop_response, sample_plant, with_accumulator
+from boom_slope.control.paper_lead import design_paper_lead, paper_lead_design
 from boom_slope.control.reference import lab_cable_plant, paper_pendulum_plant
+from boom_slope.control.requirements import DesignError, DesignOptions
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +127,7 @@ def test_noise_bounds_the_gain_and_the_bound_is_named(lab, lab_set, lab_lead):
     noise budget is what holds the paper-style design back: loosened, it is used beyond the default."""
     from dataclasses import replace
 
-    from boom_slope.control.design import bounds
+    from boom_slope.control.analyzer import bounds
 
     analyzer = Analyzer(lab, lab_set.options)
     for result in [*lab_set.results.values(), lab_lead]:
@@ -159,7 +154,7 @@ def test_a_design_that_cannot_be_met_says_which_requirement_bound(lab):
 def test_a_step_beyond_the_stroke_is_made_smaller_and_says_so(lab):
     from dataclasses import replace
 
-    from boom_slope.control.design import step_actuator_change
+    from boom_slope.control.requirements import step_actuator_change
 
     short = replace(lab, actuator=replace(lab.actuator, position_min=-0.05, position_max=0.05))
     options = DesignOptions()

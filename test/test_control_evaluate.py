@@ -9,7 +9,7 @@ import control
 import numpy as np
 import pytest
 
-from boom_slope.control.design import Analyzer, DesignOptions, lqg_design, paper_lead_design
+from boom_slope.control.analyzer import Analyzer
 from boom_slope.control.evaluate import (
     LinearPlantEvaluator,
     SlantedStep,
@@ -17,8 +17,11 @@ from boom_slope.control.evaluate import (
     split_improper,
     step_metrics,
 )
+from boom_slope.control.lqg import lqg_design
+from boom_slope.control.paper_lead import paper_lead_design
 from boom_slope.control.plant import Rational
 from boom_slope.control.reference import lab_cable_plant, paper_pendulum_plant
+from boom_slope.control.requirements import DesignOptions
 from boom_slope.control.runtime import ControllerSettings
 
 UNLIMITED = ControllerSettings(-1e6, 1e6, 1e6, setpoint_rate=1e9, max_lead_time=1e6)

@@ -88,7 +88,7 @@ def test_slope_transmission_cancelled_below_the_band_and_tractor_roll_left_to_th
 def test_increment_filter_is_stable_and_loads_through_the_parameters(plant, ff):
     from dataclasses import replace
 
-    from boom_slope.control.design import lqg_design
+    from boom_slope.control.lqg import lqg_design
 
     wp, _ = plant.resonance()
     design = replace(lqg_design(plant, 1.0, 1.0, 0.5 * wp, 1.0 * wp), feedforward=ff)
@@ -135,7 +135,7 @@ def test_runtime_target_is_the_filtered_frame_roll(lab_ff):
 
 def test_no_frame_roll_or_switched_off_runs_feedback_only_bit_for_bit(lab_ff):
     plant, _ff, filt = lab_ff
-    from boom_slope.control.design import lqg_design
+    from boom_slope.control.lqg import lqg_design
 
     wp, _ = plant.resonance()
     fb = lqg_design(plant, 1.0, 1.0, 0.5 * wp, 1.0 * wp).increment_filter()

@@ -8,7 +8,7 @@ import control
 import numpy as np
 import pytest
 
-from boom_slope.control.design import lqg_design, paper_lead_design
+from boom_slope.control.lqg import lqg_design
 from boom_slope.control.lti import (
     DiscreteSS,
     closed_loop,
@@ -21,6 +21,7 @@ from boom_slope.control.lti import (
     tustin,
     with_accumulator,
 )
+from boom_slope.control.paper_lead import paper_lead_design
 from boom_slope.control.plant import Rational
 from boom_slope.control.reference import lab_cable_plant
 

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from boom_slope.control.design import Analyzer, DesignOptions, paper_lead_design
+from boom_slope.control.analyzer import Analyzer
+from boom_slope.control.paper_lead import paper_lead_design
 from boom_slope.control.params import (
     SPECS,
     complete_values,
@@ -19,6 +20,7 @@ from boom_slope.control.params import (
     write_param_file,
 )
 from boom_slope.control.reference import lab_cable_plant
+from boom_slope.control.requirements import DesignOptions
 from boom_slope.control.runtime import SENSITIVITY_DB_PER_STEP, SENSITIVITY_NOMINAL
 from boom_slope.params import ParameterError, check_values
 
@@ -121,7 +123,7 @@ def test_mode_names_survive_ros_yaml():
 
 
 def test_a_loop_refusal_states_the_sensitivities_the_design_holds():
-    from boom_slope.control.design import paper_lead_design
+    from boom_slope.control.paper_lead import paper_lead_design
     from boom_slope.control.params import (
         design_parameters,
         filter_from_values,

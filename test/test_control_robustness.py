@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from boom_slope.control.bound import passive_disturbance, qp_bound, step_response
-from boom_slope.control.design import lqg_design, passive_settling_time
 from boom_slope.control.evaluate import SlantedStep
+from boom_slope.control.lqg import lqg_design
 from boom_slope.control.params import loop_check
 from boom_slope.control.reference import lab_cable_plant
+from boom_slope.control.requirements import passive_settling_time
 from boom_slope.control.robustness import PLANT_SET, Variant, check, supported_sensitivity, variant_plant
 from boom_slope.control.runtime import sensitivity_gain
 

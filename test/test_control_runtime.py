@@ -11,8 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from boom_slope.control.design import lqg_design, paper_lead_design
 from boom_slope.control.evaluate import LinearPlantEvaluator, SlantedStep, default_horizon
+from boom_slope.control.lqg import lqg_design
+from boom_slope.control.paper_lead import paper_lead_design
 from boom_slope.control.reference import lab_cable_plant, paper_pendulum_plant
 from boom_slope.control.runtime import (
     COMMAND_HOLD,

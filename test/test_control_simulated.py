@@ -11,9 +11,10 @@ import math
 import numpy as np
 import pytest
 
-from boom_slope.control.design import DesignOptions, design_all
+from boom_slope.control.design import design_all
 from boom_slope.control.evaluate import LinearPlantEvaluator
 from boom_slope.control.params import design_parameters, write_param_file
+from boom_slope.control.requirements import DesignOptions
 from boom_slope.sim.compose import load_machine, loop_timing, make_sensors
 from boom_slope.sim.scenario import load_scenario, scenario_from_mapping
 from boom_slope.tuning.controllers import controller_from_file, designed_controller, run_variant

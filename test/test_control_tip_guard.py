@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from boom_slope.control.design import paper_lead_design
+from boom_slope.control.paper_lead import paper_lead_design
 from boom_slope.control.reference import lab_cable_plant
 from boom_slope.control.runtime import MODE_AUTO, ControllerSettings, RollEstimate, SlopeController
 from boom_slope.control.tip_guard import (

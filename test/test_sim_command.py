@@ -83,7 +83,7 @@ def test_a_scenario_file_of_ones_own(tmp_path):
 
 
 def test_a_controller_file_from_boom_slope_design(tmp_path):
-    from boom_slope.control.design import design_paper_lead
+    from boom_slope.control.paper_lead import design_paper_lead
     from boom_slope.control.params import design_parameters, write_param_file
     from boom_slope.sim.compose import load_machine, loop_timing, make_sensors
     from boom_slope.sim.scenario import load_scenario

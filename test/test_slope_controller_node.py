@@ -17,7 +17,7 @@ from rclpy.parameter import Parameter
 from rosgraph_harness import wait_until
 from sensor_msgs.msg import JointState
 
-from boom_slope.control.design import paper_lead_design
+from boom_slope.control.paper_lead import paper_lead_design
 from boom_slope.control.params import complete_values, design_parameters, write_param_file
 from boom_slope.control.reference import lab_cable_plant
 

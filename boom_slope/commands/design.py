@@ -80,7 +80,7 @@ def _boom_gyro(machine) -> bool:
 def run(args: argparse.Namespace) -> int:
     import json
 
-    from boom_slope.control.design import DesignError, DesignOptions, design_all
+    from boom_slope.control.design import design_all
     from boom_slope.control.evaluate import SlantedStep
     from boom_slope.control.params import (
         complete_values,
@@ -90,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from boom_slope.control.plant import PlantError
     from boom_slope.control.report import report, summary
+    from boom_slope.control.requirements import DesignError, DesignOptions
     from boom_slope.tuning.simulated import design_machine
 
     if args.output is None and not args.json and args.plots is None:

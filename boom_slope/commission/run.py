@@ -297,7 +297,7 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
 
 def robustness_floors() -> tuple[float, float]:
     """The gain and phase margins every gated variant must keep (the design's robust floors)."""
-    from boom_slope.control.design import DesignOptions
+    from boom_slope.control.requirements import DesignOptions
 
     o = DesignOptions()
     return float(o.robust_gain_margin_db), float(o.robust_phase_margin_deg)

@@ -25,7 +25,7 @@ def _arr(p) -> np.ndarray:
     return np.atleast_1d(np.asarray(p, dtype=float))
 
 
-def trim_zinv(b: Sequence[float], a: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+def trim_zinv(b: Sequence[float] | np.ndarray, a: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Normalise a0 = 1 and drop trailing zero coefficients."""
     b, a = _arr(b), _arr(a)
     if a[0] == 0.0:
@@ -168,7 +168,7 @@ class DiscreteSS:
         return bool(np.all(np.abs(p) < 1.0 - tol)) if p.size else True
 
 
-def ss_from_zinv(b: Sequence[float], a: Sequence[float], period: float) -> DiscreteSS:
+def ss_from_zinv(b: Sequence[float] | np.ndarray, a: Sequence[float] | np.ndarray, period: float) -> DiscreteSS:
     b, a = trim_zinv(b, a)
     n = max(len(b), len(a))
     b, a = np.pad(b, (0, n - len(b))), np.pad(a, (0, n - len(a)))

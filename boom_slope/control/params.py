@@ -282,7 +282,7 @@ def plant_values(plant) -> dict[str, Any]:
 
 
 def design_parameters(design, settings_overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Flat parameter values for a ControllerDesign (boom_slope.control.design)."""
+    """Flat parameter values for a ControllerDesign (boom_slope.control.controller_design)."""
     values = plant_values(design.plant)
     values.update({
         "loop_rate": float(design.loop_rate),

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from boom_slope.control.design import Analyzer, DesignSet, transmissibility
+from boom_slope.control.analyzer import Analyzer, transmissibility
+from boom_slope.control.design import DesignSet
 from boom_slope.control.lti import loop_response, sample_plant
 
 COLORS = {"passive": "0.55", "passive_with_dampers": "tab:brown", "paper_lead": "tab:blue", "lqg": "tab:red"}

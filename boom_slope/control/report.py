@@ -6,14 +6,9 @@ from typing import Any
 
 import numpy as np
 
-from boom_slope.control.design import (
-    Analyzer,
-    DesignSet,
-    bounds,
-    feedforward_effect,
-    integral_gain,
-    transmissibility,
-)
+from boom_slope.control.analyzer import Analyzer, bounds, feedforward_effect, transmissibility
+from boom_slope.control.controller_design import integral_gain
+from boom_slope.control.design import DesignSet
 
 
 def _finite(x: float) -> float | str:

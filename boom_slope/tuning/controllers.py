@@ -65,7 +65,7 @@ def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timin
            bool(spec.boom))
     cache = machine.designs
     if key not in cache:
-        from boom_slope.control.design import DesignError
+        from boom_slope.control.requirements import DesignError
         from boom_slope.tuning.simulated import design_machine
 
         try:

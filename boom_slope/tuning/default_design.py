@@ -15,8 +15,9 @@ class DefaultDesignError(ValueError):
 def default_design(preset: str | Path, scenario: Any = None):
     """(design, machine) for `preset` (a name or parameter file) and `scenario` (a Scenario, a
     scenario name or file, or None or '': the loop as the preset and the nodes' defaults give it)."""
-    from boom_slope.control.design import DesignError, design_all
+    from boom_slope.control.design import design_all
     from boom_slope.control.plant import PlantError
+    from boom_slope.control.requirements import DesignError
     from boom_slope.sim import compose
     from boom_slope.sim.scenario import load_scenario
     from boom_slope.tuning.plant import design_plant
@@ -25,7 +26,7 @@ def default_design(preset: str | Path, scenario: Any = None):
     if isinstance(scenario, (str, Path)):
         scenario = load_scenario(scenario) if str(scenario) else None
     try:
-        from boom_slope.control.design import DesignOptions
+        from boom_slope.control.requirements import DesignOptions
 
         gyro = bool(compose.imu_spec(machine, scenario).boom)  # damp the resonance from the boom gyro
         design = design_all(design_plant(machine, scenario), DesignOptions(rate_damping=gyro)).design()

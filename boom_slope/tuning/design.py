@@ -7,8 +7,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from boom_slope.control.design import DesignOptions, DesignSet, design_all
+from boom_slope.control.design import DesignSet, design_all
 from boom_slope.control.plant import ActuatorLimits, Plant, PlantError
+from boom_slope.control.requirements import DesignOptions
 
 
 def _model_file_preset(path: Path) -> str | None:

@@ -144,7 +144,8 @@ def design_machine(machine, plant=None, options=None, seed: int | None = None, m
     import json
     from dataclasses import replace
 
-    from boom_slope.control.design import DesignOptions, design_all
+    from boom_slope.control.design import design_all
+    from boom_slope.control.requirements import DesignOptions
     from boom_slope.sim.compose import imu_spec
     from boom_slope.tuning.plant import design_plant
 
