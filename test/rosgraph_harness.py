@@ -24,8 +24,10 @@ class NodeProcess:
         self._err = open(self.log_dir / f"{executable}-{id(self)}.err", "w+")
         full_env = dict(os.environ)
         full_env.update(env or {})
+        # its own process group: what it starts (the graph's nodes under `boom-slope sim`) is stopped
+        # with it, so that no node of one test lives on into the next on the same ROS domain
         self.popen = subprocess.Popen([str(BIN / executable), *args], stdout=self._out, stderr=self._err,
-                                      env=full_env)
+                                      env=full_env, start_new_session=True)
         self.returncode: int | None = None
 
     @property
@@ -45,7 +47,15 @@ class NodeProcess:
                 self.popen.kill()
                 self.popen.wait()
         self.returncode = self.popen.returncode
+        self._kill_group()
         return self.returncode
+
+    def _kill_group(self) -> None:
+        """SIGKILL whatever of its process group outlived it (orphans it did not stop)."""
+        try:
+            os.killpg(self.popen.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
 
     def stdout(self) -> str:
         self._out.flush()

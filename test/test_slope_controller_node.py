@@ -112,6 +112,11 @@ def test_runs_in_auto_on_fresh_estimates_and_echoes_their_stamps(probe, start_no
     proc = start_node("slope_controller", "--ros-args", "--params-file", str(design_file))
     probe.wait_for_node(NODE, timeout=20.0)
     machine = Machine(probe, roll=0.02)
+    wait_until(lambda: probe.node.get_publishers_info_by_topic("/boom/actuator/command"), 15.0, "a command publisher")
+    # the commands below must all be this node's (a node left over on the domain would mix in its own)
+    publishers = [f"{p.node_namespace}/{p.node_name}" for p in probe.node.get_publishers_info_by_topic(
+        "/boom/actuator/command")]
+    assert publishers == [NODE], f"actuator commands from {publishers}"
     wait_until(lambda: latest(machine.status) is not None, 15.0, "controller status")
     assert latest(machine.status).mode == ControllerStatus.MODE_OFF
     assert latest(machine.commands).mode == ActuatorCommand.MODE_HOLD
