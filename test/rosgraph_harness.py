@@ -47,15 +47,8 @@ class NodeProcess:
                 self.popen.kill()
                 self.popen.wait()
         self.returncode = self.popen.returncode
-        self._kill_group()
+        kill_group(self.popen)
         return self.returncode
-
-    def _kill_group(self) -> None:
-        """SIGKILL whatever of its process group outlived it (orphans it did not stop)."""
-        try:
-            os.killpg(self.popen.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
 
     def stdout(self) -> str:
         self._out.flush()
@@ -64,6 +57,32 @@ class NodeProcess:
     def stderr(self) -> str:
         self._err.flush()
         return Path(self._err.name).read_text()
+
+
+def kill_group(popen: subprocess.Popen) -> None:
+    """SIGKILL what is left of the process group of a process started with start_new_session=True (the
+    nodes a `boom-slope sim` started, when it was killed or left them): no node of one test lives on
+    into the next on the same ROS domain."""
+    try:
+        os.killpg(popen.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def run_group(cmd: list[str], timeout: float, **kwargs: Any) -> subprocess.CompletedProcess:
+    """subprocess.run(capture_output=True, text=True) in a process group of its own, the whole group
+    killed at the end (on a timeout too, which then raises as run does)."""
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                          **kwargs) as popen:
+        try:
+            out, err = popen.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            kill_group(popen)
+            popen.communicate()
+            raise
+        finally:
+            kill_group(popen)
+    return subprocess.CompletedProcess(cmd, popen.returncode, out, err)
 
 
 class ProbeNode:

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 
 import pytest
 from rosbags.highlevel import AnyReader
-from rosgraph_harness import BIN
+from rosgraph_harness import BIN, run_group
 
 from boom_slope.analysis.report import simulator_metrics
 from boom_slope.msgdefs import typestore
@@ -42,9 +41,9 @@ TOLERANCE = {
 @pytest.fixture(scope="module")
 def graph_run(tmp_path_factory):
     run = tmp_path_factory.mktemp("graph")
-    out = subprocess.run([str(BIN / "boom-slope"), "sim", "--scenario", "slanted_step", "--preset", "lab_cable",
+    out = run_group([str(BIN / "boom-slope"), "sim", "--scenario", "slanted_step", "--preset", "lab_cable",
                           "--duration", str(DURATION), "--record", str(run / "bag"), "--report", str(run / "report"),
-                          "--json"], capture_output=True, text=True, timeout=300, cwd=run)
+                          "--json"], timeout=300, cwd=run)
     assert out.returncode == 0, out.stderr[-3000:]
     return run, json.loads(out.stdout)
 

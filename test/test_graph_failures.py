@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rosgraph_harness import BIN, wait_until
+from rosgraph_harness import BIN, kill_group, wait_until
 
 from boom_slope.analysis.bagio import read_topics
 from boom_slope.nodes.runtime import SENSOR_QOS, stamp_to_seconds
@@ -40,7 +40,7 @@ def test_a_dead_controller_is_reported_and_the_actuator_is_held(tmp_path, probe)
     bag = tmp_path / "bag"
     sim = subprocess.Popen([str(BIN / "boom-slope"), "sim", "--scenario", "hill_drive", "--duration", "60",
                             "--record", str(bag), "--grace", "3"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                           text=True, cwd=tmp_path)
+                           text=True, cwd=tmp_path, start_new_session=True)
     try:
         # lockstep: the simulation goes at the loop's pace, on a loaded machine below real time
         wait_until(lambda: bool(states) and stamp_to_seconds(states[-1].header.stamp) > KILL_AT, 400.0,
@@ -53,6 +53,7 @@ def test_a_dead_controller_is_reported_and_the_actuator_is_held(tmp_path, probe)
     finally:
         if sim.poll() is None:
             sim.kill()
+        kill_group(sim)
     assert sim.returncode == 2, err
     assert "/boom/slope_controller died with exit code -9" in err
     # every other process was stopped cleanly (the recorder closed the bag)

@@ -8,10 +8,9 @@ import json
 import math
 import multiprocessing
 import os
-import subprocess
 
 import pytest
-from rosgraph_harness import BIN
+from rosgraph_harness import BIN, run_group
 
 from boom_slope.analysis.report import simulator_metrics
 
@@ -44,10 +43,10 @@ def run_graph(tmp_path, name: str) -> dict:
     run.mkdir()
     # slanted_step on lab_cable with the preset's frame and boom IMUs (100 Hz, best effort): lockstep
     # waits for the estimate of every IMU sample, then of every range frame, it sends
-    out = subprocess.run([str(BIN / "boom-slope"), "sim", "--scenario", "slanted_step", "--preset", "lab_cable",
+    out = run_group([str(BIN / "boom-slope"), "sim", "--scenario", "slanted_step", "--preset", "lab_cable",
                           "--duration", str(DURATION), "--seed", "7", "--rate-factor", "100",
                           "--record", str(run / "bag"), "--report", str(run / "report"), "--json"],
-                         capture_output=True, text=True, timeout=900, cwd=run)
+                         timeout=900, cwd=run)
     assert out.returncode == 0, out.stderr[-3000:]
     return simulator_metrics(json.loads(out.stdout))
 

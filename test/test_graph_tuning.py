@@ -10,7 +10,7 @@ import json
 import subprocess
 
 import pytest
-from rosgraph_harness import BIN, wait_until
+from rosgraph_harness import BIN, kill_group, wait_until
 
 from boom_slope.nodes.runtime import SENSOR_QOS, stamp_to_seconds
 
@@ -25,7 +25,7 @@ def test_sensitivity_changed_live_changes_the_loop_and_is_recorded(tmp_path, pro
     states = probe.subscribe(SuspensionState, "/boom/sim/state", SENSOR_QOS)
     sim = subprocess.Popen([str(BIN / "boom-slope"), "sim", "--scenario", "slanted_step", "--duration", "40",
                             "--record", str(tmp_path / "bag"), "--report", str(tmp_path / "report"), "--json"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path, start_new_session=True)
     try:
         # lockstep: the simulation goes at the loop's pace, on a loaded machine below real time
         wait_until(lambda: bool(states) and stamp_to_seconds(states[-1].header.stamp) > CHANGE_AT, 300.0,
@@ -39,6 +39,7 @@ def test_sensitivity_changed_live_changes_the_loop_and_is_recorded(tmp_path, pro
     finally:
         if sim.poll() is None:
             sim.kill()
+        kill_group(sim)
     assert sim.returncode == 0, stderr[-3000:]
     metrics = json.loads(stdout)
 
