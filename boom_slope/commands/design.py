@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
         rep["plots"] = plots
         print(json.dumps(rep, indent=2))
     else:
-        print(summary(ds))
+        print(summary(ds, rep))
         print(f"  chosen: {chosen.kind}" + (f" -> {args.output}" if args.output else ""))
         for p in plots:
             print(f"  figure: {p}")

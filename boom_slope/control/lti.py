@@ -332,7 +332,27 @@ def _sample_with_delay(A, B, C, D, period: float, delay: int) -> DiscreteSS:
     return DiscreteSS(Ap, Bp, Cp, np.zeros((cd.shape[0], 1)), period)
 
 
+_SAMPLED: dict = {}   # sample_plant's answers: the same plant is sampled for every candidate and check
+_SAMPLED_KEEP = 64
+
+
 def sample_plant(plant: Plant) -> SampledPlant:
+    """The plant sampled at its loop rate (`SampledPlant`). Kept per plant for the process (a Plant is
+    immutable; the answer is never changed by its users): a design samples the same plant for every
+    candidate, the robustness check and the operator's sensitivity range."""
+    try:
+        return _SAMPLED[plant]
+    except KeyError:
+        pass
+    except TypeError:  # an unhashable plant (a coefficient given as a list): sampled every time
+        return _sample_plant(plant)
+    if len(_SAMPLED) >= _SAMPLED_KEEP:
+        _SAMPLED.pop(next(iter(_SAMPLED)))
+    _SAMPLED[plant] = out = _sample_plant(plant)
+    return out
+
+
+def _sample_plant(plant: Plant) -> SampledPlant:
     A, B, C, D, has_force, n_loop = actuated_ss(plant)
     T, n = plant.period, plant.delay_samples
     full = _sample_with_delay(A, B, C, D, T, n)
@@ -399,48 +419,63 @@ def margins(controller: DiscreteSS, sampled: SampledPlant, gain: float = 1.0,
     omega = np.geomspace(omega_min, nyquist * (1 - 1e-9), points)
     L = loop_response(controller, sampled, omega, gain)
 
-    def L_at(w: float) -> complex:
-        return complex(loop_response(controller, sampled, np.array([w]), gain)[0])
+    def L_at(w: np.ndarray) -> np.ndarray:
+        return loop_response(controller, sampled, np.asarray(w, float), gain)
 
-    def refine(f, lo, hi, iters=40):
-        """A sign change of f in [lo, hi]: regula falsi, Illinois variant, in log frequency."""
-        a, b = math.log(lo), math.log(hi)
-        fa, fb = f(lo), f(hi)
+    def refine(f, lo: np.ndarray, hi: np.ndarray, iters: int = 40) -> np.ndarray:
+        """Sign changes of f in each [lo_i, hi_i]: regula falsi, Illinois variant, in log frequency,
+        all brackets at once (one frequency response per iteration for all of them; f maps an array
+        of frequencies to an array of values). Each bracket follows exactly the steps it would alone."""
+        a = np.array([math.log(x) for x in lo])
+        b = np.array([math.log(x) for x in hi])
+        fa, fb = f(np.asarray(lo, float)), f(np.asarray(hi, float))
+        out = np.full(len(a), math.nan)
+        active = np.ones(len(a), bool)
         for _ in range(iters):
-            if fb == fa:
+            stalled = active & (fb == fa)
+            out[stalled] = [math.exp(x) for x in b[stalled]]
+            active &= ~stalled
+            idx = np.flatnonzero(active)
+            if idx.size == 0:
                 break
-            c = (a * fb - b * fa) / (fb - fa)
-            fc = f(math.exp(c))
-            if fc == 0.0 or abs(c - b) < 1e-13:
-                return math.exp(c)
-            if (fc > 0) != (fb > 0):
-                a, fa = b, fb   # [c, b] brackets the root
-            else:
-                fa *= 0.5       # the same end kept again: halve it so the estimate moves
-            b, fb = c, fc
-        return math.exp(b)
+            c = (a[idx] * fb[idx] - b[idx] * fa[idx]) / (fb[idx] - fa[idx])
+            fc = f(np.array([math.exp(x) for x in c]))
+            hit = (fc == 0.0) | (np.abs(c - b[idx]) < 1e-13)
+            out[idx[hit]] = [math.exp(x) for x in c[hit]]
+            active[idx[hit]] = False
+            go, c, fc = idx[~hit], c[~hit], fc[~hit]
+            flip = (fc > 0) != (fb[go] > 0)
+            a[go[flip]], fa[go[flip]] = b[go[flip]], fb[go[flip]]   # [c, b] brackets the root
+            fa[go[~flip]] *= 0.5     # the same end kept again: halve it so the estimate moves
+            b[go], fb[go] = c, fc
+        out[active] = [math.exp(x) for x in b[active]]
+        return out
 
     upper, lower = math.inf, 0.0
     im = L.imag
-    for i in np.flatnonzero(np.sign(im[:-1]) != np.sign(im[1:])):
-        w = refine(lambda x: L_at(x).imag, omega[i], omega[i + 1])
-        value = L_at(w)
-        if value.real < 0:
-            critical = -1.0 / value.real
-            if critical > 1.0:
-                upper = min(upper, critical)
-            else:
-                lower = max(lower, critical)
+    cross = np.flatnonzero(np.sign(im[:-1]) != np.sign(im[1:]))
+    if cross.size:
+        ws = refine(lambda x: L_at(x).imag, omega[cross], omega[cross + 1])
+        for value in L_at(ws):
+            if value.real < 0:
+                critical = -1.0 / value.real
+                if critical > 1.0:
+                    upper = min(upper, critical)
+                else:
+                    lower = max(lower, critical)
     pm, wc, dm = math.inf, math.nan, math.inf
     mag = np.abs(L) - 1.0
-    for i in np.flatnonzero(np.sign(mag[:-1]) != np.sign(mag[1:])):
-        w = refine(lambda x: abs(L_at(x)) - 1.0, omega[i], omega[i + 1])
-        phase = math.degrees(np.angle(L_at(w)))    # (-180, 180]
-        distance = 180.0 - abs(phase)              # to -1, either way round
-        if distance < pm:
-            pm, wc = distance, w
-        lag_to_spare = (phase + 180.0) % 360.0      # extra lag (delay) that reaches -1
-        dm = min(dm, math.radians(lag_to_spare) / w)
+    cross = np.flatnonzero(np.sign(mag[:-1]) != np.sign(mag[1:]))
+    if cross.size:
+        ws = refine(lambda x: np.abs(L_at(x)) - 1.0, omega[cross], omega[cross + 1])
+        for w, value in zip(ws, L_at(ws)):
+            w = float(w)
+            phase = math.degrees(np.angle(value))    # (-180, 180]
+            distance = 180.0 - abs(phase)              # to -1, either way round
+            if distance < pm:
+                pm, wc = distance, w
+            lag_to_spare = (phase + 180.0) % 360.0      # extra lag (delay) that reaches -1
+            dm = min(dm, math.radians(lag_to_spare) / w)
     S = 1.0 / np.abs(1.0 + L)
     k = int(np.argmax(S))
     return Margins(

@@ -147,8 +147,9 @@ def robustness_lines(entry: dict, *, ascii: bool = False, refused: bool = False)
     return lines
 
 
-def summary(ds: DesignSet) -> str:
-    rep = report(ds)
+def summary(ds: DesignSet, rep: dict[str, Any] | None = None) -> str:
+    """The text summary of `report(ds)` (pass the report when it is already made: it is not cheap)."""
+    rep = report(ds) if rep is None else rep
     p = rep["plant"]
     lines = [f"plant {p['name']}: resonance {p['resonance_hz']:.3f} Hz, damping {p['resonance_damping']:.3f}, "
              f"loop {p['loop_rate_hz']:g} Hz, {p['delay_samples']} samples of delay "

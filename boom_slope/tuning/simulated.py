@@ -105,7 +105,16 @@ class SimulatorEvaluator:
     def slanted_step(self, plant, design: IncrementFilter | None, settings: ControllerSettings | None,
                      scenario: SlantedStep, horizon: float, *, dampers: bool = False) -> StepResponse:
         sc = self.scenario(scenario, horizon)
-        result = self.run(sc, plant, design, settings, variant="dampers" if dampers else "passive")
+        if design is None:
+            # the passive machine: the motor is off and nothing reads the estimate, so the IMUs are not
+            # simulated (the boom's motion is the same to the bit; a third of the run's time saved)
+            from boom_slope.sim.compose import run_variant
+            from boom_slope.sim.imu import ImuSpec
+
+            result = run_variant(sc, self.machine, "dampers" if dampers else "passive", seed=self.seed,
+                                 imus=ImuSpec())
+        else:
+            result = self.run(sc, plant, design, settings)
         self.last_result = result
         return step_response(result, scenario, plant.rest_position,
                              label=design.name if design is not None else result.variant)
