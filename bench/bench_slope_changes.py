@@ -244,6 +244,14 @@ def main(argv=None) -> int:
         print(f"{preset}.ramp_8deg_3s.qp_bound_stroke_ratio: {bound.stroke_ratio:.2f}")
         for variant, r in ramp.items():
             print(f"{preset}.ramp_8deg_3s.{variant}_rms_deg: {math.degrees(ramp_rms(r, RAMP_WINDOW)):.4f}")
+        if chosen.feedforward is not None:
+            # what the band-limited feedforward alone gives on the linear plant (no feedback, no noise):
+            # how much of the gap to the bound is the feedforward's own low-pass and inverse
+            from boom_slope.control.feedforward_design import slope_response
+
+            alone, _ = slope_response(plant, chosen.feedforward, t, step.angle(t))
+            print(f"{preset}.ramp_8deg_3s.feedforward_alone_linear_rms_deg: "
+                  f"{math.degrees(float(np.sqrt(np.mean(alone ** 2)))):.4f}")
         for variant in ("feedback", "new_no_ff", "new"):
             ratio = ramp_rms(ramp[variant], RAMP_WINDOW) / bound.rms if bound.rms > 0 else math.inf
             print(f"{preset}.ramp_8deg_3s.{variant}_over_qp: {ratio:.1f}")
