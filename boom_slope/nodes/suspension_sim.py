@@ -5,7 +5,9 @@ real time or faster (`rate_factor` simulated seconds per wall second), and publi
 
 * `/clock` (rosgraph_msgs/Clock) every plant step when `publish_clock` is set, so the other nodes
   run on the simulation's time with `use_sim_time`;
-* `sim/ultrasonic/<side>/raw`: the sensors' `R####\\r` frames (ByteFrame, sensor-data QoS);
+* `sim/ultrasonic/<id>/raw`: each height sensor's `R####\\r` frames (ByteFrame, sensor-data QoS):
+  `left`, `right` and the preset's `sensors.inner` between them (2 to 6 in all; `sensors.inner` set
+  on this node overrides the preset's, e.g. to try 5 sensors: give the roll estimator the same);
 * `sim/actuator/raw_out`: the motor controller's (Jrk G2) answers to the bytes the actuator driver
   sends on `sim/actuator/raw_in` (raw device bytes: sensor-data QoS, like the driver's; its host
   side times out and re-asks a lost answer, as on a serial line);
@@ -66,7 +68,6 @@ from boom_slope.topics import (
     NODE_ROLL_ESTIMATOR,
     NODE_SUSPENSION_SIM,
     ROLL_ESTIMATE,
-    SIDES,
     SIM_ACTUATOR_RAW_IN,
     SIM_ACTUATOR_RAW_OUT,
     SIM_STATE,
@@ -79,6 +80,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("scenario", "hill_drive", "scenario name or scenario file", read_only=True),
     ParamSpec("seed", -1, "seed of every random draw (-1: the scenario's own)", minimum=-1, read_only=True),
     ParamSpec("duration", 0.0, "simulated seconds (0: the scenario's own)", "s", 0.0, 86400.0, read_only=True),
+    ParamSpec("sensors.inner", "", "height sensors between the left and the right one, as the roll estimator's "
+              "parameter of that name ('id:y' pairs); empty: the preset's own", read_only=True),
     ParamSpec("dampers", -1.0, "each damper of the machine's pair (-1: the preset's own)", "N s/m", -1.0, 1e7,
               read_only=True),
     ParamSpec("plant_rate", 100.0, "rate of the plant's integration steps", "Hz", 10.0, 2000.0, read_only=True),
@@ -115,12 +118,16 @@ class SuspensionSimNode(Node):
             scenario = scenario.with_(duration=values["duration"])
         timing = LoopTiming.from_mapping({**_timing_values(scenario.timing), "plant_rate": values["plant_rate"]})
         machine = load_machine(values["preset"], dampers=None if values["dampers"] < 0 else values["dampers"])
+        if values["sensors.inner"]:
+            from boom_slope.sim.compose import with_inner_sensors
+
+            machine = with_inner_sensors(machine, values["sensors.inner"])
         self.sim = MachineSimulator(scenario, machine, seed=None if values["seed"] < 0 else values["seed"],
                                     timing=timing, state_rate=values["state_rate"])
         self.scenario_name = scenario.name
         self._clock_pub = self.create_publisher(Clock, CLOCK, 10)
         self._raw_pubs = {side: self.create_publisher(ByteFrame, sim_ultrasonic_raw_topic(side), SENSOR_QOS)
-                          for side in SIDES}
+                          for side in self.sim.sensor_ids}
         self._out_pub = self.create_publisher(ByteFrame, SIM_ACTUATOR_RAW_OUT, SENSOR_QOS)
         self._state_pub = self.create_publisher(SuspensionState, SIM_STATE, SENSOR_QOS)
         self._imu_pubs = {name: self.create_publisher(Imu, IMU_TOPICS[name], SENSOR_QOS) for name in self.sim.imus}
@@ -400,7 +407,7 @@ class SuspensionSimNode(Node):
     def _diagnose_devices(self):
         sim = self.sim
         jrk = sim.jrk
-        values = {"frames_left": sim.frames["left"], "frames_right": sim.frames["right"],
+        values = {**{f"frames_{side}": count for side, count in sim.frames.items()},
                   "actuator_bytes_in": sim.bytes_in, "actuator_bytes_out": sim.bytes_out,
                   "jrk_target": getattr(jrk, "target", ""), "jrk_duty_cycle": getattr(jrk, "duty_cycle", ""),
                   "jrk_error_flags_halting": getattr(jrk, "error_flags_halting", "")}

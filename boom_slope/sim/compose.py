@@ -11,6 +11,8 @@ the node's parameter defaults and the preset's section for that node. Each resul
 """
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -118,6 +120,48 @@ def load_machine(preset: str | Path | dict, dampers: float | None = None) -> Mac
                    Path(source) if source else None)
 
 
+def inner_sensors(machine: Machine) -> tuple[tuple[str, float], ...]:
+    """The height sensors between the left and the right one, (id, y) left to right: the preset's
+    `sensors.inner` (the estimator's parameter of the same name; empty: two sensors)."""
+    from boom_slope.estimation.roll import parse_inner_sensors
+
+    text = ((machine.shared or {}).get("sensors") or {}).get("inner", "")
+    try:
+        inner = parse_inner_sensors(str(text))
+    except ValueError as exc:
+        raise ParameterError("sensors.inner", str(exc).removeprefix("sensors.inner: ")) from None
+    ys = [machine.plant.sensor_y[0], *(y for _, y in inner), machine.plant.sensor_y[1]]
+    if any(not a > b for a, b in itertools.pairwise(ys)):
+        raise ParameterError("sensors.inner", f"the height sensors must lie left to right between left_y and "
+                             f"right_y (y decreasing), got y = {ys}")
+    ids = ["left", "right", *(i for i, _ in inner)]
+    if len(set(ids)) != len(ids) or len(ids) > 6:
+        raise ParameterError("sensors.inner", f"2 to 6 height sensors with unique ids, got {ids}")
+    return inner
+
+
+def evenly_spaced_inner(machine: Machine, count: int) -> str:
+    """`sensors.inner` for `count` height sensors in all (2 to 6), evenly spaced between the left and
+    the right one: ids `inner1`.. left to right ('' for two)."""
+    if not 2 <= int(count) <= 6:
+        raise ParameterError("sensors", f"2 to 6 height sensors, got {count!r}")
+    y_left, y_right = machine.plant.sensor_y
+    k = int(count) - 1
+    return " ".join(f"inner{i}:{y_left + i * (y_right - y_left) / k:.6g}" for i in range(1, k))
+
+
+def with_inner_sensors(machine: Machine, inner: str | int) -> Machine:
+    """The machine with other height sensors between the left and the right one: `inner` a
+    `sensors.inner` string ('id:y ...') or the number of sensors in all (evenly spaced). The preset's
+    own file is untouched; the simulator, its range drivers and its estimator take the override."""
+    text = evenly_spaced_inner(machine, inner) if isinstance(inner, int) else str(inner)
+    shared = {k: (dict(v) if isinstance(v, dict) else v) for k, v in (machine.shared or {}).items()}
+    shared.setdefault("sensors", {})["inner"] = text
+    out = dataclasses.replace(machine, shared=shared, designs={})
+    inner_sensors(out)  # refuse a bad one here, naming it
+    return out
+
+
 def _check_sensor(values: dict[str, Any], path: str) -> None:
     """Refuse a preset's sensor values under the preset's own key names (`update_rate`, not the
     simulator's `rate`), so that the error points at the line to change."""
@@ -216,6 +260,8 @@ def estimator_values(machine: Machine) -> dict[str, Any]:
         values["machine.boom_half_width"] = 0.5 * (machine.plant.tip_y[0] - machine.plant.tip_y[1])
     if "sensors.mount_z" not in given:
         values["sensors.mount_z"] = 0.5 * sum(machine.plant.sensor_z)
+    # the machine's own height sensors (its preset's, or an override: with_inner_sensors)
+    values["sensors.inner"] = " ".join(f"{i}:{y!r}" for i, y in inner_sensors(machine))
     return values
 
 
@@ -245,7 +291,7 @@ def make_range_drivers(machine: Machine, sensors: dict[str, UltrasonicSensor]) -
     from boom_slope.drivers.ultrasonic import UltrasonicConfig, UltrasonicCore
 
     return {side: UltrasonicDriverCore(UltrasonicCore(UltrasonicConfig.from_params(
-        range_driver_values(machine, sensors[side], side)))) for side in sig.SIDES}
+        range_driver_values(machine, sensors[side], side)))) for side in sensors}
 
 
 def driver_calibration(machine: Machine) -> dict[str, list]:
@@ -357,12 +403,18 @@ def make_sensors(machine: Machine, scenario: Scenario) -> dict[str, UltrasonicSe
     values = dict(machine.sensor)
     values.update(scenario.sensor_overrides)
     sensor = UltrasonicSensor.from_mapping(values, f"{scenario.name}: sensor")
-    return {"left": sensor, "right": sensor}
+    # every height sensor the same device (their errors are drawn per sensor: signals)
+    return {side: sensor for side in geometry(machine).sensor_ids}
 
 
 def geometry(machine: Machine) -> sig.Geometry:
     p = machine.plant
-    return sig.Geometry(p.sensor_y, p.tip_y, p.frame_height, p.sensor_rest_height)
+    return sig.Geometry(p.sensor_y, p.tip_y, p.frame_height, p.sensor_rest_height, inner_sensors(machine))
+
+
+def streams_for(machine: Machine, seed: int) -> dict:
+    """The run's random streams (signals.random_streams), the machine's inner sensors' included."""
+    return sig.random_streams(seed, tuple(i for i, _ in inner_sensors(machine)))
 
 
 def open_loop(scenario: Scenario, machine: Machine, sensors: dict[str, UltrasonicSensor], h: float,
@@ -409,7 +461,7 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
         coefficient = scenario.dampers or damper_coefficient_for(machine, scenario.dampers_damping_ratio)
         machine = load_machine(machine.shared | {"name": machine.name, "source": machine.source}, dampers=coefficient)
     sensors = make_sensors(machine, scenario)
-    streams = sig.random_streams(seed)
+    streams = streams_for(machine, seed)
     ol = open_loop(scenario, machine, sensors, timing.h, streams)
     estimator = estimator or make_estimator(machine, sensors)
     if controller is None:
@@ -470,5 +522,6 @@ def _name(part) -> str:
     return getattr(part, "name", None) if isinstance(getattr(part, "name", None), str) else type(part).__name__
 
 
-__all__ = ["Machine", "dc_gain", "load_machine", "loop_timing", "machine_from_plant", "make_sensors",
-           "open_loop", "run_variant", "stand_in_controller"]
+__all__ = ["Machine", "dc_gain", "evenly_spaced_inner", "inner_sensors", "load_machine", "loop_timing",
+           "machine_from_plant", "make_sensors", "open_loop", "run_variant", "stand_in_controller", "streams_for",
+           "with_inner_sensors"]

@@ -117,16 +117,22 @@ class Roughness:
     def coherence(self, n, dy: float) -> np.ndarray:
         return np.exp(-self.coherence_decay * np.asarray(n, dtype=float) * abs(dy))
 
-    def lines(self, lateral: np.ndarray, length: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def lines(self, lateral: np.ndarray, length: float, rng: np.random.Generator,
+              added: tuple[tuple[float, np.random.Generator], ...] = ()) -> tuple[np.ndarray, np.ndarray]:
         """Undulation heights of lines at lateral positions `lateral` [m] over distances 0..length.
 
-        Returns (s, z): the distance grid (spacing `spacing`) and z[k] for line k [m]."""
+        `added`: more lines, (lateral position, its own Generator) each, drawn from the joint law
+        given the `lateral` lines (which come out bit for bit as without them): a height sensor
+        added between two others sees the same field they do.
+
+        Returns (s, z): the distance grid (spacing `spacing`) and z[k] for line k [m], the added
+        lines after the `lateral` ones."""
         lateral = np.asarray(lateral, dtype=float).ravel()
         n_points = math.ceil(length / self.spacing) + 2
         n_fft = fft.next_fast_len(n_points, real=True)
         s = np.arange(n_points) * self.spacing
         if self.reference_psd == 0.0:
-            return s, np.zeros((lateral.size, n_points))
+            return s, np.zeros((lateral.size + len(added), n_points))
         dn = 1.0 / (n_fft * self.spacing)
         n = np.arange(n_fft // 2 + 1) * dn
         sigma = np.sqrt(self.psd(n) * dn / 4.0)
@@ -144,7 +150,45 @@ class Roughness:
             coeffs[k] = c
             previous = c
         z = fft.irfft(coeffs * (sigma * n_fft), n=n_fft, axis=1)[:, :n_points]
-        return s, z
+        if not added:
+            return s, z
+        extra = self._bridge(n, lateral, coeffs, added)
+        return s, np.vstack([z, fft.irfft(extra * (sigma * n_fft), n=n_fft, axis=1)[:, :n_points]])
+
+    def _bridge(self, n: np.ndarray, lateral: np.ndarray, coeffs: np.ndarray,
+                added: tuple[tuple[float, np.random.Generator], ...]) -> np.ndarray:
+        """Coefficients of the added lines given the others'. In each frequency bin the lines sorted
+        by y are a stationary Gauss-Markov chain of correlation r(dy) = coherence(n, dy), so a line at
+        y between its nearest neighbours a (below) and b (above) depends on them only:
+            mean = (r_a (1 - r_b^2) c_a + r_b (1 - r_a^2) c_b) / (1 - r_a^2 r_b^2),
+            var  = (1 - r_a^2) (1 - r_b^2) / (1 - r_a^2 r_b^2)
+        (r_a = r(y - y_a), r_b = r(y_b - y)); with one neighbour only, the chain's own step. The added
+        lines are drawn in ascending y, each given the lines below it drawn so far and the nearest
+        given line above: the chain's joint law exactly."""
+        known = [(float(y), coeffs[k]) for k, y in enumerate(lateral)]
+        out = np.empty((len(added), n.size), dtype=complex)
+        for index in sorted(range(len(added)), key=lambda i: added[i][0]):
+            y, rng = float(added[index][0]), added[index][1]
+            white = rng.standard_normal(n.size) + 1j * rng.standard_normal(n.size)
+            below = max((p for p in known if p[0] <= y), key=lambda p: p[0], default=None)
+            above = min((p for p in known[:lateral.size] if p[0] > y), key=lambda p: p[0], default=None)
+            if below is None and above is None:
+                c = white
+            elif below is None or above is None:
+                y0, c0 = below if below is not None else above
+                r = self.coherence(n, y - y0)
+                c = r * c0 + np.sqrt(1.0 - r * r) * white
+            else:
+                ra, rb = self.coherence(n, y - below[0]), self.coherence(n, above[0] - y)
+                denominator = 1.0 - ra * ra * rb * rb
+                safe = np.where(denominator > 0.0, denominator, 1.0)
+                mean = np.where(denominator > 0.0, (ra * (1.0 - rb * rb) * below[1] + rb * (1.0 - ra * ra) * above[1])
+                                / safe, below[1])
+                var = np.where(denominator > 0.0, (1.0 - ra * ra) * (1.0 - rb * rb) / safe, 0.0)
+                c = mean + np.sqrt(np.maximum(var, 0.0)) * white
+            out[index] = c
+            known.append((y, c))
+        return out
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from boom_slope.params import ParameterError, ParamSpec
 from boom_slope.sim.integrate import Tolerance
 from boom_slope.sim.parts import DirectRanges
 from boom_slope.sim.physics import TIP_CONTACT, TRUTH_FIELDS, Physics, TipContact, equilibrium
-from boom_slope.sim.signals import SIDES, OpenLoop
+from boom_slope.sim.signals import OpenLoop
 from boom_slope.sim.spec import build
 
 CHANNELS = (*TRUTH_FIELDS, "command_position", "command_hold", "estimate_roll", "estimate_valid")
@@ -85,7 +85,7 @@ class ClosedLoop:
                  contact: TipContact | None = TIP_CONTACT):
         self.imus = dict(imus or {})  # boom_slope.sim.imu SimulatedImu by name ('frame', 'boom')
         self.contact = contact  # tip-ground contact (None: tips pass through the soil, as before it existed)
-        self.range_drivers = range_drivers or {side: DirectRanges() for side in SIDES}
+        self.range_drivers = range_drivers or {}  # by sensor id; DirectRanges where none is given
         self.plant = plant
         self.actuator = actuator
         self.pot = potentiometer
@@ -124,8 +124,9 @@ class ClosedLoop:
         # the next step at the earliest (an early command, sent on an estimate's arrival, too)
         d_cmd = max(1, round(timing.command_delay / h))
         d_state = max(1, round(timing.state_delay / h))
-        delays = [round((timing.range_delay + self.sensors[side].latency) / h) for side in SIDES]
-        latencies = [self.sensors[side].latency for side in SIDES]
+        ids = phys.sensor_ids  # left, right, then the inner sensors
+        delays = [round((timing.range_delay + self.sensors[side].latency) / h) for side in ids]
+        latencies = [self.sensors[side].latency for side in ids]
         # messages in flight, (due step, ...) in the order sent; `never` past the last step
         never = n + 1
         ranges: deque = deque()
@@ -138,14 +139,14 @@ class ClosedLoop:
         rec = {name: array("d") for name in CHANNELS}
         record = tuple(rec[name].append for name in TRUTH_FIELDS)
         record_command = tuple(rec[name].append for name in CHANNELS if name not in TRUTH_FIELDS)
-        pings_rec = {side: {name: array("d") for name in PING_CHANNELS} for side in SIDES}
-        ping_record = [tuple(pings_rec[side][name].append for name in PING_CHANNELS) for side in SIDES]
+        pings_rec = {side: {name: array("d") for name in PING_CHANNELS} for side in ids}
+        ping_record = [tuple(pings_rec[side][name].append for name in PING_CHANNELS) for side in ids]
         nan = math.nan
-        range_drivers = [self.range_drivers[side] for side in SIDES]
-        frames = [self.sensors[side].frame for side in SIDES]
+        range_drivers = [self.range_drivers.get(side) or DirectRanges() for side in ids]
+        frames = [self.sensors[side].frame for side in ids]
         # what a too-close code stands for: the driver's min_range, as on sensor_msgs/Range
-        min_range_of = {side: getattr(self.range_drivers[side], "min_range", None) or self.sensors[side].min_range
-                        for side in SIDES}
+        min_range_of = {side: getattr(driver, "min_range", None) or self.sensors[side].min_range
+                        for side, driver in zip(ids, range_drivers)}
         # bound once: what runs every step
         update_estimator, estimate_at, controller_step = estimator.update, estimator.estimate, controller.step
         preview = getattr(controller, "preview", None)
@@ -181,7 +182,7 @@ class ClosedLoop:
                     # the sensor's frame reaches its driver `latency` after the ping
                     for value, stamp in range_drivers[si].receive(reported, frames[si](reported),
                                                                   t + latencies[si]):
-                        ranges.append((k + delays[si], SIDES[si], value, stamp))
+                        ranges.append((k + delays[si], ids[si], value, stamp))
                     for append, value in zip(ping_record[si], (t, reported, true_range, height,
                                                                float(phys.ping_outcome(si, i)))):
                         append(value)
@@ -242,7 +243,7 @@ class ClosedLoop:
             set_feedback(feedback_counts())
             advance(device_update(t))
 
-        effective = {f"effective_range_delay_{side}": delays[i] * h for i, side in enumerate(SIDES)}
+        effective = {f"effective_range_delay_{side}": delays[i] * h for i, side in enumerate(ids)}
         effective["effective_command_delay"] = d_cmd * h
         effective["effective_state_delay"] = d_state * h
         return {

@@ -19,7 +19,6 @@ from collections import deque
 from dataclasses import dataclass
 
 from boom_slope.params import ParameterError
-from boom_slope.sim import signals as sig
 from boom_slope.sim.compose import (
     Machine,
     imu_spec,
@@ -28,6 +27,7 @@ from boom_slope.sim.compose import (
     make_sensors,
     open_loop,
     settled_actuator,
+    streams_for,
 )
 from boom_slope.sim.imu import ImuSampler, make_imus
 from boom_slope.sim.integrate import Tolerance
@@ -59,7 +59,7 @@ class MachineSimulator:
         self.seed = scenario.seed if seed is None else int(seed)
         self.timing = timing or scenario.timing
         self.sensors = make_sensors(self.machine, scenario)
-        streams = sig.random_streams(self.seed)
+        streams = streams_for(self.machine, self.seed)
         ol = open_loop(scenario, self.machine, self.sensors, self.timing.h, streams)
         m = self.machine
         initial_u = settled_actuator(m.plant, ol) if scenario.start == "settled" else None
@@ -90,10 +90,11 @@ class MachineSimulator:
         self._state_j = 0
         self._next_state = 0
         self._pending: deque[tuple[int, Output]] = deque()  # frames on their way out of the sensors
-        self.delays = [round(self.sensors[side].latency / self.h) for side in sig.SIDES]
+        self.sensor_ids = self.physics.sensor_ids  # left, right, then the inner sensors
+        self.delays = [round(self.sensors[side].latency / self.h) for side in self.sensor_ids]
         self.bytes_in = 0
         self.bytes_out = 0
-        self.frames = {side: 0 for side in sig.SIDES}
+        self.frames = {side: 0 for side in self.sensor_ids}
 
     @property
     def t(self) -> float:
@@ -136,7 +137,7 @@ class MachineSimulator:
                 out.extend(Output("imu", stamp, name, truth=(gyro, ay, az)) for name, gyro, ay, az, stamp, _ in due)
         for si, i in phys.due_pings():
             reported, _, _ = phys.ping(si, i)
-            side = sig.SIDES[si]
+            side = self.sensor_ids[si]
             frame = self.sensors[side].frame(reported)
             self._pending.append((k + self.delays[si], Output("ultrasonic", t + self.sensors[side].latency, side, frame)))
         while self._pending and self._pending[0][0] <= k:

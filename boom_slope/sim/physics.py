@@ -141,13 +141,18 @@ class Physics:
         self.omega = 0.0
         self.act = ActuatorState(u)
         self.alpha, self.force = plant.evaluate((self.theta, 0.0), self._inputs(0, u, 0.0, 0.0))
-        # both sensors' pings merged into one schedule: (step, side index, ping index)
+        # every sensor's pings merged into one schedule: (step, sensor index, ping index); sensors in
+        # the order of ol.pings (left, right, the inner ones). An inner sensor is on the line through
+        # the outer two (a rigid boom): its point is right + w (left - right), w from the positions
+        self.sensor_ids = tuple(ol.pings)
+        y_left, y_right = ol.line_y["sensor_left"], ol.line_y["sensor_right"]
         self._sides = []
         schedule: list[tuple[int, int, int]] = []
-        for si, side in enumerate(SIDES):
+        for si, side in enumerate(self.sensor_ids):
             p = ol.pings[side]
             sensor = sensors[side]
-            self._sides.append((si == 0, sensor, sensor.half_angle, ol.line_y[f"sensor_{side}"],
+            where = si if side in SIDES else (ol.line_y[f"sensor_{side}"] - y_right) / (y_left - y_right)
+            self._sides.append((where, sensor, sensor.half_angle, ol.line_y[f"sensor_{side}"],
                                 self.st[f"sensor_{side}_z"], self.st[f"sensor_{side}_slope"],
                                 self.st[f"canopy_{side}"], p.outcome.tolist(), p.noise.tolist(),
                                 p.fraction.tolist(), p.canopy_echo.tolist()))
@@ -224,7 +229,8 @@ class Physics:
 
     # -- sensors ---------------------------------------------------------------------------------
     def due_pings(self) -> list[tuple[int, int]]:
-        """(side index, ping index) of every ping at the present step (0 left, 1 right)."""
+        """(sensor index, ping index) of every ping at the present step (0 left, 1 right, then the
+        inner sensors: `sensor_ids`)."""
         out = []
         schedule = self._schedule
         while schedule[self._next_ping][0] == self.k:
@@ -247,9 +253,13 @@ class Physics:
     def ping(self, si: int, i: int) -> tuple[float, float, float]:
         """(reported range, true first-echo range, true vertical height) of ping i of side si now;
         the report in whole millimetres (the device's resolution) or a REP 117 infinity."""
-        is_left, sensor, half_angle, k_y, line_z, line_slope, canopy, outcome, noise, fraction, echo = self._sides[si]
+        where, sensor, half_angle, k_y, line_z, line_slope, canopy, outcome, noise, fraction, echo = self._sides[si]
         k = self.k
-        p = self._pose()[0 if is_left else 1]
+        pose = self._pose()
+        if type(where) is int:
+            p = pose[where]
+        else:  # an inner sensor, on the line through the outer two
+            p = pose[1] + where * (pose[0] - pose[1])
         sy, sz = p.real, p.imag
         ls = line_slope[k]
         height = sz - (line_z[k] + (sy - k_y) * math.tan(ls))

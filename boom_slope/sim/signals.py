@@ -6,6 +6,12 @@ the field's slope, distance and speed on the plant steps; and each sensor's ping
 draws. All random numbers come from independent streams of one `numpy.random.SeedSequence`, so a
 seed reproduces a run bit for bit and changing one part (e.g. the sensor noise) leaves the others'
 draws alone.
+
+Height sensors: the left and the right one, and those between them (`Geometry.inner`, the preset's
+`sensors.inner`: 2 to 6 in all). Each inner sensor has its own streams (pings, canopy echoes, its
+canopy line, its ground line), children of the seed's after the fixed ones, so adding sensors leaves
+every draw of the two-sensor run as it was: its ground line is drawn given the others' (see
+`field.Roughness.lines`), on the same field.
 """
 from __future__ import annotations
 
@@ -25,10 +31,18 @@ STREAMS = ("roughness", "canopy", "canopy_echo", "sensor_left", "sensor_right", 
            "imu_frame", "imu_boom")
 
 
-def random_streams(seed: int) -> dict[str, np.random.Generator]:
-    """One independent Generator per part of the simulation, from one seed."""
-    children = np.random.SeedSequence(seed).spawn(len(STREAMS))
-    return {name: np.random.default_rng(child) for name, child in zip(STREAMS, children)}
+INNER_STREAMS = ("sensor", "canopy_echo", "canopy", "roughness")  # per inner sensor: `<part>_<id>`
+
+
+def random_streams(seed: int, inner: tuple[str, ...] = ()) -> dict[str, np.random.Generator]:
+    """One independent Generator per part of the simulation, from one seed; per inner sensor (ids
+    `inner`, left to right) its own four, `<part>_<id>` for the parts of INNER_STREAMS."""
+    children = np.random.SeedSequence(seed).spawn(len(STREAMS) + len(inner))
+    out = {name: np.random.default_rng(child) for name, child in zip(STREAMS, children)}
+    for sensor_id, child in zip(inner, children[len(STREAMS):]):
+        out.update({f"{part}_{sensor_id}": np.random.default_rng(c)
+                    for part, c in zip(INNER_STREAMS, child.spawn(len(INNER_STREAMS)))})
+    return out
 
 
 @dataclass(frozen=True)
@@ -39,6 +53,17 @@ class Geometry:
     tip_y: tuple[float, float]
     frame_height: float
     sensor_height: float  # the sensors' height over level ground at rest
+    # the height sensors between the left and the right one: (id, y), left to right, on the line
+    # through the outer two sensors (the boom is rigid: their points follow from the outer two's)
+    inner: tuple[tuple[str, float], ...] = ()
+
+    @property
+    def sensor_ids(self) -> tuple[str, ...]:
+        """Every height sensor: left, right, then the inner ones (the order of OpenLoop.pings)."""
+        return (*SIDES, *(sensor_id for sensor_id, _ in self.inner))
+
+    def sensor_positions(self) -> dict[str, float]:
+        return {"left": self.sensor_y[0], "right": self.sensor_y[1], **dict(self.inner)}
 
 
 @dataclass
@@ -100,13 +125,19 @@ def field_drive(field_: Field, tractor: Tractor, geometry: Geometry, sensors: di
     names = ["wheel_left", "wheel_right", "sensor_left", "sensor_right", "tip_left", "tip_right"]
     lateral = np.array([b, -b, geometry.sensor_y[0], geometry.sensor_y[1], geometry.tip_y[0], geometry.tip_y[1]])
     start = -offset - 5.0  # the boom starts behind the tractor
-    grid_s, z = rough.lines(lateral, float(s[-1]) - start + 5.0, streams["roughness"])
+    inner = geometry.inner
+    names += [f"sensor_{sensor_id}" for sensor_id, _ in inner]
+    added = tuple((y, streams[f"roughness_{sensor_id}"]) for sensor_id, y in inner)
+    grid_s, z = rough.lines(lateral, float(s[-1]) - start + 5.0, streams["roughness"], added)
+    lateral = np.concatenate([lateral, [y for _, y in inner]])
     grid_s = grid_s + start
     z[0] = tractor.wheel_filter(z[0], rough.spacing)
     z[1] = tractor.wheel_filter(z[1], rough.spacing)
-    for i in (2, 3):
-        z[i] = sensors[SIDES[i - 2]].footprint_filter(z[i], rough.spacing, geometry.sensor_height)
-    canopy = field_.canopy.lines(2, grid_s.size, rough.spacing, streams["canopy"])
+    for i, sensor_id in ((2, "left"), (3, "right"), *((6 + j, sid) for j, (sid, _) in enumerate(inner))):
+        z[i] = sensors[sensor_id].footprint_filter(z[i], rough.spacing, geometry.sensor_height)
+    canopy = list(field_.canopy.lines(2, grid_s.size, rough.spacing, streams["canopy"]))
+    canopy += [field_.canopy.lines(1, grid_s.size, rough.spacing, streams[f"canopy_{sensor_id}"])[0]
+               for sensor_id, _ in inner]
     # cross-slope under the tractor and under the boom (the boom is `offset` behind)
     hill = field_.slope.at
     slope_tractor = np.arctan(np.tan(hill(s)) * np.cos(kin["heading"]))
@@ -124,11 +155,13 @@ def field_drive(field_: Field, tractor: Tractor, geometry: Geometry, sensors: di
         steps[f"{name}_z"] = np.interp(s_boom, grid_s, z[i]) + lateral[i] * np.tan(slope_boom[even])
         steps[f"{name}_slope"] = slope_boom[even]
         line_y[name] = float(lateral[i])
-    for k, side in enumerate(SIDES):
+    for k, side in enumerate(geometry.sensor_ids):
         steps[f"canopy_{side}"] = np.interp(s_boom, grid_s, canopy[k]) if field_.canopy.present else np.zeros(n + 1)
     probability = field_.canopy.echo_probability if field_.canopy.present else None
     pings = {side: schedule_pings(sensors[side], n, h, streams[f"sensor_{side}"], streams["canopy_echo"], probability)
              for side in SIDES}
+    pings.update({side: schedule_pings(sensors[side], n, h, streams[f"sensor_{side}"], streams[f"canopy_echo_{side}"],
+                                       probability) for side, _ in inner})
     notes = {"tractor_roll_frequency": tractor.roll_frequency, "roughness_std": math.sqrt(rough.variance())}
     return OpenLoop(h, n, half, steps, line_y, pings, None, notes)
 
@@ -147,7 +180,8 @@ def _rig_lines(steps: dict, line_y: dict, geometry: Geometry, slope_at: np.ndarr
     """Ground lines on a plane of slope `slope_at` through (through_y, through_z) (or, for the plates,
     the plate heights), with the canopy absent."""
     for name, y in (("sensor_left", geometry.sensor_y[0]), ("sensor_right", geometry.sensor_y[1]),
-                    ("tip_left", geometry.tip_y[0]), ("tip_right", geometry.tip_y[1])):
+                    ("tip_left", geometry.tip_y[0]), ("tip_right", geometry.tip_y[1]),
+                    *((f"sensor_{sensor_id}", y) for sensor_id, y in geometry.inner)):
         line_y[name] = float(y)
         if local_slope is not None and name in local_slope:
             steps[f"{name}_z"], steps[f"{name}_slope"] = local_slope[name]
@@ -155,13 +189,16 @@ def _rig_lines(steps: dict, line_y: dict, geometry: Geometry, slope_at: np.ndarr
             steps[f"{name}_z"] = _ground_plane(slope_at, through_y, through_z, y)
             steps[f"{name}_slope"] = slope_at
     n1 = slope_at.size
-    for side in SIDES:
+    for side in geometry.sensor_ids:
         steps[f"canopy_{side}"] = np.zeros(n1)
 
 
-def _rig_pings(sensors, n, h, streams):
-    return {side: schedule_pings(sensors[side], n, h, streams[f"sensor_{side}"], streams["canopy_echo"], None)
-            for side in SIDES}
+def _rig_pings(sensors, n, h, streams, geometry: Geometry):
+    pings = {side: schedule_pings(sensors[side], n, h, streams[f"sensor_{side}"], streams["canopy_echo"], None)
+             for side in SIDES}
+    pings.update({side: schedule_pings(sensors[side], n, h, streams[f"sensor_{side}"], streams[f"canopy_echo_{side}"],
+                                       None) for side, _ in geometry.inner})
+    return pings
 
 
 def shaker(rig: Shaker, geometry: Geometry, sensors, duration: float, h: float, streams) -> OpenLoop:
@@ -178,7 +215,7 @@ def shaker(rig: Shaker, geometry: Geometry, sensors, duration: float, h: float, 
              "frequency": rig.frequency(t_half[even], duration)}
     line_y: dict[str, float] = {}
     _rig_lines(steps, line_y, geometry, p, through_y, through_z)
-    return OpenLoop(h, n, half, steps, line_y, _rig_pings(sensors, n, h, streams))
+    return OpenLoop(h, n, half, steps, line_y, _rig_pings(sensors, n, h, streams, geometry))
 
 
 def plates(rig: PlateSegments, geometry: Geometry, sensors, duration: float, h: float, streams) -> OpenLoop:
@@ -195,7 +232,7 @@ def plates(rig: PlateSegments, geometry: Geometry, sensors, duration: float, h: 
     line_y: dict[str, float] = {}
     _rig_lines(steps, line_y, geometry, slope, yr, right,
                local_slope={"sensor_left": (left, flat), "sensor_right": (right, flat)})
-    return OpenLoop(h, n, half, steps, line_y, _rig_pings(sensors, n, h, streams))
+    return OpenLoop(h, n, half, steps, line_y, _rig_pings(sensors, n, h, streams, geometry))
 
 
 def slant(rig: Slant, geometry: Geometry, sensors, duration: float, h: float, streams) -> OpenLoop:
@@ -208,4 +245,4 @@ def slant(rig: Slant, geometry: Geometry, sensors, duration: float, h: float, st
     line_y: dict[str, float] = {}
     _rig_lines(steps, line_y, geometry, slope, 0.0, 0.0)
     released = rig.slope + rig.release_roll if rig.ramp_time <= 0.0 else None
-    return OpenLoop(h, n, half, steps, line_y, _rig_pings(sensors, n, h, streams), initial_roll=released)
+    return OpenLoop(h, n, half, steps, line_y, _rig_pings(sensors, n, h, streams, geometry), initial_roll=released)
