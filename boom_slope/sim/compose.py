@@ -401,10 +401,19 @@ def settled_actuator(plant, ol: sig.OpenLoop) -> float:
 
 def make_sensors(machine: Machine, scenario: Scenario) -> dict[str, UltrasonicSensor]:
     values = dict(machine.sensor)
-    values.update(scenario.sensor_overrides)
+    overrides = scenario.sensor_overrides
+    values.update({k: v for k, v in overrides.items() if not isinstance(v, dict)})
     sensor = UltrasonicSensor.from_mapping(values, f"{scenario.name}: sensor")
-    # every height sensor the same device (their errors are drawn per sensor: signals)
-    return {side: sensor for side in geometry(machine).sensor_ids}
+    # every height sensor the same device (their errors are drawn per sensor: signals), but for a
+    # sensor the scenario gives its own values (`sensor: {<id>: {...}}`)
+    ids = geometry(machine).sensor_ids
+    own = {k: v for k, v in overrides.items() if isinstance(v, dict)}
+    unknown = sorted(set(own) - set(ids))
+    if unknown:
+        raise ParameterError(f"sensor.{unknown[0]}", f"{machine.name} has no height sensor {unknown[0]!r} "
+                             f"(its sensors: {', '.join(ids)})")
+    return {side: UltrasonicSensor.from_mapping(values | own[side], f"{scenario.name}: sensor.{side}")
+            if side in own else sensor for side in ids}
 
 
 def geometry(machine: Machine) -> sig.Geometry:

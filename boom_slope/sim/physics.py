@@ -255,10 +255,16 @@ class Physics:
         the report in whole millimetres (the device's resolution) or a REP 117 infinity."""
         where, sensor, half_angle, k_y, line_z, line_slope, canopy, outcome, noise, fraction, echo = self._sides[si]
         k = self.k
-        pose = self._pose()
         if type(where) is int:
-            p = pose[where]
+            p = self._pose()[where]
         else:  # an inner sensor, on the line through the outer two
+            # a look that leaves the plant's warm start alone where the step's pose is not known yet:
+            # the outer sensors, the truth and the plant keep the bits of a run without inner sensors
+            if self._pose_k == k:
+                pose = self._pose_at
+            else:
+                j = 2 * k
+                pose = self._peek_points(self.theta, self.act.position, self.roll[j], self.frame_y[j], self.frame_z[j])
             p = pose[1] + where * (pose[0] - pose[1])
         sy, sz = p.real, p.imag
         ls = line_slope[k]

@@ -11,7 +11,9 @@ A scenario file says what happens to the machine, not what the machine is (that 
     shaker: {...}              # shaker: boom_slope.sim.rigs.Shaker
     plates: {...}              # plates: boom_slope.sim.rigs.PlateSegments
     slant: {...}               # slant: boom_slope.sim.rigs.Slant
-    sensor: {...}              # overrides of both ultrasonic sensors (boom_slope.sim.ultrasonic)
+    sensor: {...}              # overrides of every ultrasonic sensor (boom_slope.sim.ultrasonic); a
+                               # sensor id's own mapping overrides that one only, e.g.
+                               # {noise_std: 0.004, inner2: {dropout_probability: 0.2}}
     timing: {...}              # overrides of the loop's rates and delays (boom_slope.sim.loop)
     variants: [controller, passive, dampers]   # the runs `boom-slope simulate` compares
     start: rest                # or settled: the actuator set so that the boom rests parallel to the
@@ -153,7 +155,11 @@ def _from_mapping(data: dict, name: str, source: str) -> Scenario:
     seed = _number(data, "seed", 0, 0, 2**63 - 1, integer=True)
     description = str(data.get("description", ""))
     sensor_overrides = dict(data.get("sensor") or {})
-    sensor = UltrasonicSensor.from_mapping(sensor_overrides, "sensor")
+    common = {k: v for k, v in sensor_overrides.items() if not isinstance(v, dict)}
+    sensor = UltrasonicSensor.from_mapping(common, "sensor")
+    for sensor_id, own in sensor_overrides.items():
+        if isinstance(own, dict):  # one sensor's own (its id is checked against the machine's at run time)
+            UltrasonicSensor.from_mapping(common | own, f"sensor.{sensor_id}")
     timing = LoopTiming.from_mapping(data.get("timing"), "timing")
     if data.get("imu") is not None:  # checked here (names, ranges); merged over the preset's at run time
         from boom_slope.sim.imu import ImuSpec

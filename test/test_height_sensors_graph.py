@@ -1,0 +1,80 @@
+"""Five height sensors through the graph: `suspension_sim` pinging five simulated MaxSonars (its
+`sensors.inner` override), five `ultrasonic_driver` processes on their `sim/ultrasonic/<id>/raw`
+topics, and the `roll_estimator` fitting the ground line through all five; one sensor's dropouts do
+not move the estimate."""
+from __future__ import annotations
+
+import math
+
+import pytest
+from rosgraph_harness import wait_until
+
+pytestmark = pytest.mark.slow  # a graph of seven processes
+
+TIMEOUT = 90.0  # s: seven processes on a loaded two-core machine
+INNER = "a:0.9 centre:0.0 b:-0.9"  # lab_cable's sensors at +-1.8 m, three between
+IDS = ["left", "a", "centre", "b", "right"]
+SLOPE = 0.05  # rad: the machine stands on this cross-slope from the start
+
+
+def _scenario(path, release_roll: float, dropout_on_b: float) -> str:
+    # the boom released at its own equilibrium on the slope: it stays still, its roll to ground
+    # constant; no range noise or false echoes, so that what moves the estimate is the dropouts only
+    path.write_text(
+        "description: standing on a slope, the boom at rest\n"
+        "kind: slant\nduration: 600.0\nseed: 3\nvariants: [passive]\n"
+        f"slant: {{slope: {SLOPE!r}, ramp_time: 0.0, release_roll: {release_roll!r}}}\n"
+        "sensor:\n  noise_std: 0.0\n  dropout_probability: 0.0\n  false_echo_probability: 0.0\n"
+        f"  b: {{dropout_probability: {dropout_on_b!r}}}\n")
+    return str(path)
+
+
+def _release_roll() -> float:
+    from boom_slope.sim.compose import load_machine
+    from boom_slope.sim.physics import equilibrium
+
+    plant = load_machine("lab_cable").plant
+    return equilibrium(plant, plant.rest_u, SLOPE, guess=plant.rest_state[0] + SLOPE) - SLOPE
+
+
+def test_five_simulated_sensors_through_their_drivers_give_a_five_sensor_estimate_dropouts_on_one_do_not_move_it(
+        probe, start_node, tmp_path):
+    from boom_slope_msgs.msg import BoomRoll
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Range
+
+    release = _release_roll()
+    scenario = _scenario(tmp_path / "standing.yaml", release, 0.3)
+    estimates = probe.subscribe(BoomRoll, "/boom/roll/estimate", qos_profile_sensor_data)
+    ranges = {sid: probe.subscribe(Range, f"/boom/ultrasonic/{sid}/range", qos_profile_sensor_data) for sid in IDS}
+    sim = start_node("suspension_sim", "--ros-args", "-p", "preset:=lab_cable", "-p", f"scenario:={scenario}",
+                     "-p", f"sensors.inner:={INNER}", "-p", "autostart:=true", "-p", "lockstep:=false",
+                     "-p", "rate_factor:=1.0")
+    for sid in IDS:
+        start_node("ultrasonic_driver", "--ros-args", "-p", f"sensor_id:={sid}", "-p", "backend:=sim",
+                   "-p", "use_sim_time:=true")
+    estimator = start_node("roll_estimator", "--ros-args", "-p", f"sensors.inner:={INNER}", "-p", "use_imu:=false",
+                           "-p", "use_frame_imu:=false", "-p", "use_sim_time:=true")
+    wait_until(lambda: all(len(ranges[sid]) >= 5 for sid in IDS), TIMEOUT, "ranges from all five drivers")
+    wait_until(lambda: sum(1 for m in estimates if m.valid and len(m.sensor_used) == 5 and all(m.sensor_used)) >= 5,
+               TIMEOUT, "estimates that use all five sensors")
+    # enough of them for sensor b to have dropped out (30 % of its pings at 10 Hz)
+    wait_until(lambda: sum(1 for r in ranges["b"] if math.isinf(r.range) and r.range > 0) >= 5, TIMEOUT,
+               "dropouts of sensor b")
+    wait_until(lambda: sum(1 for m in estimates if m.valid and len(m.sensor_used) == 5 and not m.sensor_used[3]) >= 3,
+               TIMEOUT, "estimates with sensor b left out")
+    assert sim.alive(), sim.stderr()
+    assert estimator.alive(), estimator.stderr()
+    valid = [m for m in estimates if m.valid and len(m.sensor_used) == 5]
+    assert list(valid[-1].sensor_ids) == IDS
+    assert list(valid[-1].sensor_y) == pytest.approx([1.8, 0.9, 0.0, -0.9, -1.8])
+    assert valid[-1].sources == BoomRoll.SOURCE_RANGES  # it says what it used: the ranges only
+    # the left and the right sensor never drop out here: every range of theirs is finite
+    assert all(math.isfinite(r.range) for sid in ("left", "right") for r in ranges[sid])
+    with_b = [m.roll_to_ground for m in valid if all(m.sensor_used)]
+    without_b = [m.roll_to_ground for m in valid if not m.sensor_used[3]]
+    # the ground line under the still boom: its roll to ground, to the sensors' millimetre resolution
+    # over the 3.6 m between the outer sensors (a few tenths of a milliradian)
+    assert all(abs(r - release) < 1e-3 for r in with_b), (min(with_b), max(with_b), release)
+    # a dropout on b leaves the fit of the four others: no step beyond the millimetres' resolution
+    assert max(without_b) - min(with_b) < 6e-4 and max(with_b) - min(without_b) < 6e-4, (with_b, without_b)
