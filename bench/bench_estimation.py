@@ -9,8 +9,17 @@ the plant's) and compared with the true roll to ground:
   (parabolic interpolation between plant steps);
 * `<set>.aligned_error_rms_mrad`: the error RMS once shifted by that delay (the estimate's noise);
 * the canopy under each echo mode (`<set>_soil`, `<set>_hybrid`; the default 'crop' is `<set>`);
+* 3 and 5 height sensors (`s3_*`, `s5_*`: the preset's left and right one and 1 or 3 evenly spaced
+  between, `boom_slope.sim.compose.with_inner_sensors`), ranges only and with both IMUs;
+* 5 sensors with 20 % dropouts on the centre one (`s5_dropouts_*`), against the same run without
+  them (same seed, same boom): `max_step_mrad` the largest change from one plant step to the next of
+  what the dropouts add to the estimate, `max_deviation_mrad` the largest of what they add, and
+  `step_to_noise` the step over the estimate's noise (`aligned_error_rms_mrad` of the run without);
+* where the error comes from (`where_*`): the same runs without canopy echoes (the soil only), and
+  the error against the canopy top instead of the soil (what a first-echo sensor over the crop sees);
 * goals as ratios against ranges-only measured in the same run: with both IMUs error RMS <= 0.5x
-  (`both_imus.error_ratio`) and delay <= 0.25x (`both_imus.delay_ratio`).
+  (`both_imus.error_ratio`) and delay <= 0.25x (`both_imus.delay_ratio`); with 5 sensors and 20 %
+  dropouts on one, no step larger than the noise (`goal.dropout_step_le_noise`).
 
     python bench/bench_estimation.py [--preset lab_cable] [--duration 120]
 
@@ -31,8 +40,12 @@ SETS = {
     "boom_imu": {"frame": False, "boom": True},
     "both_imus": {"frame": True, "boom": True},
 }
-# hill_drive's young cereal canopy under each echo mode (both IMUs; 'crop' is both_imus above)
-ECHO_SETS = {"both_imus_soil": "soil", "both_imus_hybrid": "hybrid", "ranges_only_soil": "soil"}
+# hill_drive's young cereal canopy under each echo mode ('crop', the default, is the sets above)
+ECHO_SETS = {"both_imus_soil": "soil", "both_imus_hybrid": "hybrid", "ranges_only_soil": "soil",
+             "ranges_only_hybrid": "hybrid"}
+SENSOR_COUNTS = (3, 5)
+DROPOUT_SENSOR = "inner2"  # the centre one of five
+DROPOUT_PROBABILITY = 0.2
 
 
 def delay_of(estimate: np.ndarray, truth: np.ndarray, h: float) -> float:
@@ -52,7 +65,22 @@ def delay_of(estimate: np.ndarray, truth: np.ndarray, h: float) -> float:
     return (lags[i] + shift) * h
 
 
-def measure(scenario, machine, imus: dict, **estimator_overrides) -> dict:
+def canopy_truth(scenario, machine, result) -> np.ndarray:
+    """Roll of the canopy top's line under the left and the right sensor (what a first-echo sensor
+    over the crop sees), from the same open-loop signals the run had."""
+    from boom_slope.sim.compose import make_sensors, open_loop, streams_for
+
+    ol = open_loop(scenario, machine, make_sensors(machine, scenario), result.h, streams_for(machine, result.seed))
+    s = result.series
+    n = len(s["t"])
+    y_left, y_right = machine.plant.sensor_y
+    left = s["height_left"] - ol.steps["canopy_left"][:n]
+    right = s["height_right"] - ol.steps["canopy_right"][:n]
+    return np.arctan2(left - right, y_left - y_right)
+
+
+def measure(scenario, machine, imus: dict, truth: str = "soil", keep_series: bool = False,
+            **estimator_overrides) -> dict:
     import dataclasses
 
     from boom_slope.estimation.roll import RollEstimator
@@ -64,7 +92,8 @@ def measure(scenario, machine, imus: dict, **estimator_overrides) -> dict:
     result = run_variant(scenario, machine, "passive", imus=imus, estimator=estimator)
     s = result.series
     keep = (s["t"] > LEAD_IN) & (s["estimate_valid"] > 0.5) & np.isfinite(s["estimate_roll"])
-    est, truth = s["estimate_roll"], s["roll_to_ground"]
+    est = s["estimate_roll"]
+    truth = s["roll_to_ground"] if truth == "soil" else canopy_truth(scenario, machine, result)
     error = est[keep] - truth[keep]
     h = result.h
     # the delay over the whole valid stretch (invalid samples held at their neighbours' value)
@@ -74,9 +103,48 @@ def measure(scenario, machine, imus: dict, **estimator_overrides) -> dict:
     delay = delay_of(filled[window], truth[window], h)
     lag = max(0, round(delay / h))
     aligned = filled[window][lag:] - truth[window][: len(truth[window]) - lag]
-    return {"error_rms_mrad": 1e3 * float(np.sqrt(np.mean(error ** 2))), "delay_ms": 1e3 * delay,
-            "aligned_error_rms_mrad": 1e3 * float(np.sqrt(np.mean(aligned ** 2))),
-            "valid_fraction": float(np.mean(keep[window])), "gyro_faults": estimator.fusion.faults}
+    out = {"error_rms_mrad": 1e3 * float(np.sqrt(np.mean(error ** 2))), "delay_ms": 1e3 * delay,
+           "aligned_error_rms_mrad": 1e3 * float(np.sqrt(np.mean(aligned ** 2))),
+           "valid_fraction": float(np.mean(keep[window])), "gyro_faults": estimator.fusion.faults}
+    if keep_series:
+        out["_series"] = (s["t"], np.where(keep, est, np.nan))
+    return out
+
+
+def with_sensor(scenario, sensor_id: str, **values):
+    """The scenario with one sensor's own values (`sensor: {<id>: {...}}`)."""
+    from boom_slope.sim.scenario import scenario_from_mapping
+
+    raw = dict(scenario.raw)
+    sensor = dict(raw.get("sensor") or {})
+    sensor[sensor_id] = {**(sensor.get(sensor_id) or {}), **values}
+    raw["sensor"] = sensor
+    return scenario_from_mapping(raw, scenario.name, scenario.source)
+
+
+def without_canopy_echoes(scenario):
+    from boom_slope.sim.scenario import scenario_from_mapping
+
+    raw = dict(scenario.raw)
+    field = {k: (dict(v) if isinstance(v, dict) else v) for k, v in (raw.get("field") or {}).items()}
+    field.setdefault("canopy", {})["echo_probability"] = 0.0
+    raw["field"] = field
+    return scenario_from_mapping(raw, scenario.name, scenario.source)
+
+
+def dropout_steps(clean: dict, dropping: dict) -> dict:
+    """What the dropouts add to the estimate: its largest value and its largest step between plant
+    steps (over the samples valid in both runs), and that step over the clean run's noise."""
+    _, a = clean.pop("_series")
+    _, b = dropping.pop("_series")
+    added = b - a
+    both = np.isfinite(added)
+    steps = np.abs(np.diff(added))
+    steps = steps[both[1:] & both[:-1]]
+    noise = clean["aligned_error_rms_mrad"]
+    max_step = 1e3 * float(np.max(steps)) if steps.size else float("nan")
+    return {"max_step_mrad": max_step, "max_deviation_mrad": 1e3 * float(np.nanmax(np.abs(added))),
+            "noise_mrad": noise, "step_to_noise": max_step / noise}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,14 +167,43 @@ def main(argv: list[str] | None = None) -> int:
         figures[name] = measure(scenario, machine, imus)
         for key, value in figures[name].items():
             print(f"{name}.{key}: {value:.3f}", flush=True)
+    def show(name: str) -> None:
+        for key, value in figures[name].items():
+            if not key.startswith("_"):
+                print(f"{name}.{key}: {value:.3f}", flush=True)
+
     for name, mode in ECHO_SETS.items():
         imus = SETS["ranges_only" if name.startswith("ranges_only") else "both_imus"]
         figures[name] = measure(scenario, machine, imus, echo_mode=mode)
-        for key, value in figures[name].items():
+        show(name)
+    from boom_slope.sim.compose import with_inner_sensors
+
+    for count in SENSOR_COUNTS:
+        more = with_inner_sensors(machine, count)
+        for set_name in ("ranges_only", "both_imus"):
+            name = f"s{count}_{set_name}"
+            figures[name] = measure(scenario, more, SETS[set_name], keep_series=count == 5)
+            show(name)
+    five = with_inner_sensors(machine, 5)
+    dropping = with_sensor(scenario, DROPOUT_SENSOR, dropout_probability=DROPOUT_PROBABILITY)
+    steps = {}
+    for set_name in ("ranges_only", "both_imus"):
+        name = f"s5_dropouts_{set_name}"
+        figures[name] = measure(dropping, five, SETS[set_name], keep_series=True)
+        steps[name] = dropout_steps(figures[f"s5_{set_name}"], figures[name])
+        show(name)
+        for key, value in steps[name].items():
             print(f"{name}.{key}: {value:.3f}", flush=True)
+    # where the error comes from: the soil alone (no canopy echoes), and the canopy top as the truth
+    bare = without_canopy_echoes(scenario)
+    for set_name in ("ranges_only", "both_imus"):
+        figures[f"where_no_canopy_echoes_{set_name}"] = measure(bare, machine, SETS[set_name])
+        show(f"where_no_canopy_echoes_{set_name}")
+        figures[f"where_canopy_truth_{set_name}"] = measure(scenario, machine, SETS[set_name], truth="canopy")
+        show(f"where_canopy_truth_{set_name}")
     base_fig = figures["ranges_only"]
     for name in figures:
-        if name == "ranges_only":
+        if name == "ranges_only" or name.startswith("where_"):
             continue
         f = figures[name]
         print(f"{name}.error_ratio: {f['error_rms_mrad'] / base_fig['error_rms_mrad']:.3f}")
@@ -114,6 +211,12 @@ def main(argv: list[str] | None = None) -> int:
     both = figures["both_imus"]
     print(f"goal.error_ratio_le_0.5: {both['error_rms_mrad'] / base_fig['error_rms_mrad'] <= 0.5}")
     print(f"goal.delay_ratio_le_0.25: {both['delay_ms'] / max(base_fig['delay_ms'], 1e-9) <= 0.25}")
+    for name, value in steps.items():
+        print(f"goal.dropout_step_le_noise.{name}: {value['step_to_noise'] <= 1.0}")
+    # the same ratios within each part of the error (the soil alone; the canopy top as the truth)
+    for where in ("where_no_canopy_echoes", "where_canopy_truth"):
+        a, b = figures[f"{where}_ranges_only"], figures[f"{where}_both_imus"]
+        print(f"{where}.error_ratio: {b['error_rms_mrad'] / a['error_rms_mrad']:.3f}")
     return 0
 
 

@@ -9,6 +9,7 @@ dampers: held, with a pair of dampers) unless --variants says otherwise.
 
   boom-slope simulate slanted_step --preset lab_cable --plot fig11.png
   boom-slope simulate hill_drive --preset inuma_sprayer --duration 600 --json
+  boom-slope simulate hill_drive --preset lab_cable --sensors 5     # 5 height sensors, not the preset's 2
   boom-slope simulate identification --preset lab_cable --record runs/ident/bag
 
 --record writes each run as a rosbag2 bag with the graph's topics (boom_slope.sim.record): the ground
@@ -42,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--variants", help="comma-separated variants to run (controller, passive, dampers)")
     parser.add_argument("--seed", type=int, help="seed of every random draw (default: the scenario's)")
     parser.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    parser.add_argument("--sensors", metavar="N|IDS",
+                        help="height sensors instead of the preset's: a number 2 to 6 (evenly spaced between its "
+                             "left and right one, ids inner1..) or a sensors.inner list 'id:y ...' of those between")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--series", action="store_true", help="with --json: include the recorded series")
     parser.add_argument("--plot", metavar="FILE.png", type=Path, help="draw the variants' time histories")
@@ -214,6 +218,11 @@ def run(args: argparse.Namespace) -> int:
             raise CommandError(f"--plot '{args.plot}' is a directory; name a .png file")
         _check_writable(args.plot, "--plot")
     machine = load_machine(args.preset)
+    if args.sensors is not None:  # a parameter override of the preset's sensors.inner
+        from boom_slope.sim.compose import with_inner_sensors
+
+        text = args.sensors.strip()
+        machine = with_inner_sensors(machine, int(text) if text.isdigit() else text)
     try:
         results = [run_variant(scenario, machine, v, controller_file=args.controller) for v in variants]
     except ValueError as exc:

@@ -151,7 +151,8 @@ class Physics:
         for si, side in enumerate(self.sensor_ids):
             p = ol.pings[side]
             sensor = sensors[side]
-            where = si if side in SIDES else (ol.line_y[f"sensor_{side}"] - y_right) / (y_left - y_right)
+            # True: the left sensor, False: the right one, else an inner sensor's weight w
+            where = (side == "left") if side in SIDES else (ol.line_y[f"sensor_{side}"] - y_right) / (y_left - y_right)
             self._sides.append((where, sensor, sensor.half_angle, ol.line_y[f"sensor_{side}"],
                                 self.st[f"sensor_{side}_z"], self.st[f"sensor_{side}_slope"],
                                 self.st[f"canopy_{side}"], p.outcome.tolist(), p.noise.tolist(),
@@ -255,8 +256,8 @@ class Physics:
         the report in whole millimetres (the device's resolution) or a REP 117 infinity."""
         where, sensor, half_angle, k_y, line_z, line_slope, canopy, outcome, noise, fraction, echo = self._sides[si]
         k = self.k
-        if type(where) is int:
-            p = self._pose()[where]
+        if type(where) is bool:
+            p = self._pose()[0 if where else 1]
         else:  # an inner sensor, on the line through the outer two
             # a look that leaves the plant's warm start alone where the step's pose is not known yet:
             # the outer sensors, the truth and the plant keep the bits of a run without inner sensors
