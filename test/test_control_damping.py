@@ -141,7 +141,7 @@ def test_the_controller_adds_the_damping_and_the_parameters_carry_it():
     c = SlopeController(filt, settings_from_values(values), mode=MODE_AUTO, damping=damping)
     targets = [0.0]
     for k in range(12):  # the actuator where it was told (no lead clip)
-        estimate = RollEstimate(k / 50.0, 0.0, boom_roll_rate=0.005 * min(k, 10))
+        estimate = RollEstimate(stamp=k / 50.0, roll_to_ground=0.0, boom_roll_rate=0.005 * min(k, 10))
         targets.append(c.step(k / 50.0, estimate, targets[-1]).position)
     # the rate rose by 5 mrad/s a period (within the speed limit): the target is -g times the
     # washed-out rate, the washout's backward-Euler recursion written out here

@@ -111,7 +111,8 @@ def _run(controller, frame_rolls, rolls=None, actuator=0.0):
     out = []
     for k, phi in enumerate(frame_rolls):
         r = 0.0 if rolls is None else rolls[k]
-        out.append(controller.step(k * T, RollEstimate(k * T, r, frame_roll=phi), actuator).position)
+        estimate = RollEstimate(stamp=k * T, roll_to_ground=r, frame_roll=phi)
+        out.append(controller.step(k * T, estimate, actuator).position)
     return np.array(out)
 
 
@@ -181,7 +182,7 @@ def test_preview_changes_nothing_with_the_feedforward(lab_ff):
     a, b = _controller(filt), _controller(filt)
     rng = np.random.default_rng(5)
     for k in range(300):
-        est = RollEstimate(k * T, 0.0, frame_roll=0.02 * rng.standard_normal())
+        est = RollEstimate(stamp=k * T, roll_to_ground=0.0, frame_roll=0.02 * rng.standard_normal())
         if k % 3 == 0:
             early = a.preview(k * T, est, 0.0)
             if early is not None:

@@ -62,7 +62,7 @@ def run_open_loop(filt, errors, settings=UNLIMITED, actuator=None, period=T):
     c = SlopeController(filt, settings, mode=MODE_AUTO)
     out, pos = [], 0.0
     for k, e in enumerate(errors):
-        cmd, status = both(c, k * period, RollEstimate(k * period, -e, True), pos)
+        cmd, status = both(c, k * period, RollEstimate(stamp=k * period, roll_to_ground=-e, valid=True), pos)
         out.append((cmd, status))
         pos = cmd.position if actuator is None else actuator(k, cmd)
     return out
@@ -155,7 +155,8 @@ def _naive_controller(design, settings, mode=MODE_AUTO):
             if self.u is None:
                 self.u = actuator
             self.u += self.f.step(-estimate.roll_to_ground)
-            return ActuatorCommand(estimate.stamp, COMMAND_POSITION, self.u, 0.0, settings.max_velocity)
+            return ActuatorCommand(stamp=estimate.stamp, mode=COMMAND_POSITION, position=self.u, velocity=0.0,
+                                   max_velocity=settings.max_velocity)
 
     return Naive()
 
@@ -184,24 +185,24 @@ def test_hold_on_a_stale_invalid_or_missing_estimate(lead):
     cmd, st_ = both(c, 0.0, None, 0.1)
     assert (cmd.mode, st_.mode, st_.requested_mode) == (COMMAND_HOLD, MODE_HOLD, MODE_AUTO)
     assert "no roll estimate" in st_.reason
-    cmd, st_ = both(c, 0.02, RollEstimate(0.0, 0.02, True), 0.1)
+    cmd, st_ = both(c, 0.02, RollEstimate(stamp=0.0, roll_to_ground=0.02, valid=True), 0.1)
     assert cmd.mode == COMMAND_POSITION and st_.mode == MODE_AUTO and st_.reason == ""
-    cmd, st_ = both(c, 0.30, RollEstimate(0.0, 0.02, True), 0.1)  # 0.30 s old
+    cmd, st_ = both(c, 0.30, RollEstimate(stamp=0.0, roll_to_ground=0.02, valid=True), 0.1)  # 0.30 s old
     assert cmd.mode == COMMAND_HOLD and st_.mode == MODE_HOLD and "stale" in st_.reason
     assert cmd.position == 0.1  # held where the actuator is, no jump
-    cmd, st_ = both(c, 0.32, RollEstimate(0.31, 0.02, False), 0.1)
+    cmd, st_ = both(c, 0.32, RollEstimate(stamp=0.31, roll_to_ground=0.02, valid=False), 0.1)
     assert cmd.mode == COMMAND_HOLD and "invalid" in st_.reason
-    cmd, st_ = both(c, 0.34, RollEstimate(0.33, math.nan, True), 0.1)
+    cmd, st_ = both(c, 0.34, RollEstimate(stamp=0.33, roll_to_ground=math.nan, valid=True), 0.1)
     assert cmd.mode == COMMAND_HOLD and "finite" in st_.reason
-    cmd, st_ = both(c, 0.36, RollEstimate(0.35, 0.02, True), None)
+    cmd, st_ = both(c, 0.36, RollEstimate(stamp=0.35, roll_to_ground=0.02, valid=True), None)
     assert cmd.mode == COMMAND_HOLD and "actuator" in st_.reason
 
 
 def test_resuming_after_hold_starts_from_the_actuator_and_the_boom(lead):
     s = ControllerSettings(-1.0, 1.0, 0.5, setpoint_rate=0.1)
     c = SlopeController(lead.increment_filter(), s, mode=MODE_AUTO)
-    c.step(0.0, RollEstimate(-1.0, 0.05, True), 0.2)          # stale: HOLD
-    cmd, st_ = both(c, 0.02, RollEstimate(0.02, 0.05, True), 0.2)  # fresh again
+    c.step(0.0, RollEstimate(stamp=-1.0, roll_to_ground=0.05, valid=True), 0.2)          # stale: HOLD
+    cmd, st_ = both(c, 0.02, RollEstimate(stamp=0.02, roll_to_ground=0.05, valid=True), 0.2)  # fresh again
     assert st_.mode == MODE_AUTO
     # the setpoint starts at the measured roll and moves at setpoint_rate: a tiny first error
     assert st_.setpoint == pytest.approx(0.05 - 0.1 * 0.02)
@@ -218,10 +219,10 @@ def test_mode_requests(lead):
     with pytest.raises(ValueError, match="design"):
         SlopeController(None, s, mode=MODE_AUTO)
     c = SlopeController(lead.increment_filter(), s)
-    cmd, st_ = both(c, 0.0, RollEstimate(0.0, 0.05, True), 0.1)
+    cmd, st_ = both(c, 0.0, RollEstimate(stamp=0.0, roll_to_ground=0.05, valid=True), 0.1)
     assert cmd.mode == COMMAND_HOLD and st_.mode == MODE_OFF  # OFF: the passive suspension, actuator held
     assert c.request_mode(MODE_HOLD)[0]
-    cmd, st_ = both(c, 0.02, RollEstimate(0.02, 0.05, True), 0.1)
+    cmd, st_ = both(c, 0.02, RollEstimate(stamp=0.02, roll_to_ground=0.05, valid=True), 0.1)
     assert cmd.mode == COMMAND_HOLD and st_.mode == MODE_HOLD and st_.reason == ""
 
 
@@ -230,7 +231,7 @@ def test_manual_tilt_moves_the_setpoint_at_its_rate(lead):
     c = SlopeController(lead.increment_filter(), s, mode=MODE_MANUAL)
     setpoints = []
     for k in range(60):
-        _, st_ = both(c, k * T, RollEstimate(k * T, 0.0, True), 0.0)
+        _, st_ = both(c, k * T, RollEstimate(stamp=k * T, roll_to_ground=0.0, valid=True), 0.0)
         setpoints.append(st_.setpoint)
     assert st_.mode == MODE_MANUAL
     np.testing.assert_allclose(np.diff(setpoints)[:20], 0.1 * T, rtol=1e-9)
@@ -241,8 +242,8 @@ def test_deadband_removes_small_errors_continuously(lead):
     s = ControllerSettings(-1.0, 1.0, 0.5, deadband=0.01, setpoint_rate=1e9)
     for roll, expected in ((0.005, 0.0), (-0.009, 0.0), (0.03, -0.02), (-0.05, 0.04)):
         c = SlopeController(lead.increment_filter(), s, mode=MODE_AUTO)
-        c.step(0.0, RollEstimate(0.0, 0.0, True), 0.0)
-        _, st_ = both(c, T, RollEstimate(T, roll, True), 0.0)
+        c.step(0.0, RollEstimate(stamp=0.0, roll_to_ground=0.0, valid=True), 0.0)
+        _, st_ = both(c, T, RollEstimate(stamp=T, roll_to_ground=roll, valid=True), 0.0)
         assert st_.error == pytest.approx(expected)
 
 
@@ -252,13 +253,13 @@ def test_sensitivity_change_scales_increments_without_a_bump(lead):
     twin = SlopeController(lead.increment_filter(), s, mode=MODE_AUTO)
     pos = pos_twin = 0.0
     for k in range(100):
-        cmd = c.step(k * T, RollEstimate(k * T, -0.01, True), pos)
-        cmd_t = twin.step(k * T, RollEstimate(k * T, -0.01, True), pos_twin)
+        cmd = c.step(k * T, RollEstimate(stamp=k * T, roll_to_ground=-0.01, valid=True), pos)
+        cmd_t = twin.step(k * T, RollEstimate(stamp=k * T, roll_to_ground=-0.01, valid=True), pos_twin)
         pos, pos_twin = cmd.position, cmd_t.position
     before = pos
     c.update_settings(ControllerSettings(-1.0, 1.0, 10.0, sensitivity=8.0, setpoint_rate=1e9))
-    cmd = c.step(100 * T, RollEstimate(100 * T, -0.01, True), pos)
-    cmd_t = twin.step(100 * T, RollEstimate(100 * T, -0.01, True), pos_twin)
+    cmd = c.step(100 * T, RollEstimate(stamp=100 * T, roll_to_ground=-0.01, valid=True), pos)
+    cmd_t = twin.step(100 * T, RollEstimate(stamp=100 * T, roll_to_ground=-0.01, valid=True), pos_twin)
     ratio = sensitivity_gain(8.0) / sensitivity_gain(5.0)
     assert cmd.position - before == pytest.approx(ratio * (cmd_t.position - pos_twin), rel=1e-9)
     assert abs(cmd.position - before) < 0.01  # a period's increment, not a jump
@@ -269,10 +270,10 @@ def test_design_change_starts_the_new_filter_in_steady_state(lead, lqg):
     c = SlopeController(lead.increment_filter(), s, mode=MODE_AUTO)
     pos = 0.0
     for k in range(200):
-        cmd = c.step(k * T, RollEstimate(k * T, -0.01, True), pos)
+        cmd = c.step(k * T, RollEstimate(stamp=k * T, roll_to_ground=-0.01, valid=True), pos)
         pos = cmd.position
     c.update_design(lqg.increment_filter())
-    cmd, st_ = both(c, 200 * T, RollEstimate(200 * T, -0.01, True), pos)
+    cmd, st_ = both(c, 200 * T, RollEstimate(stamp=200 * T, roll_to_ground=-0.01, valid=True), pos)
     # in steady state for a constant error the increment is the integral action alone: K(1) e
     assert cmd.position - pos == pytest.approx(lqg.increment_filter().dc_gain() * 0.01, rel=1e-9)
     assert st_.design == lqg.name
@@ -316,14 +317,15 @@ def test_preview_is_the_next_steps_command_and_changes_nothing(lead):
 
     ctl = SlopeController(lead.increment_filter(), ControllerSettings(-1.0, 1.0, 0.5), mode=MODE_AUTO)
     period = ctl.period
-    assert ctl.preview(0.0, RollEstimate(0.0, 0.02), 0.0) is None  # not running yet
+    assert ctl.preview(0.0, RollEstimate(stamp=0.0, roll_to_ground=0.02), 0.0) is None  # not running yet
     t, position = 0.0, 0.0
     for k in range(40):
         t = k * period
-        position = ctl.step(t, RollEstimate(t, 0.02 * math.cos(0.3 * t)), position).position
+        estimate = RollEstimate(stamp=t, roll_to_ground=0.02 * math.cos(0.3 * t))
+        position = ctl.step(t, estimate, position).position
     twin = copy.deepcopy(ctl)
     arrival = t + 0.4 * period
-    estimate = RollEstimate(arrival, 0.03)
+    estimate = RollEstimate(stamp=arrival, roll_to_ground=0.03)
     early = ctl.preview(arrival, estimate, position)
     assert early is not None and early.mode == COMMAND_POSITION
     assert ctl.preview(arrival, estimate, position) == early  # asking twice: the same answer
@@ -331,6 +333,7 @@ def test_preview_is_the_next_steps_command_and_changes_nothing(lead):
     assert twin.step(t + period, estimate, position) == early  # the twin never saw a preview
     assert ctl.status == twin.status
     # not running: HOLD, or an estimate that would put it in HOLD, gives no preview
-    assert ctl.preview(t + 2 * period, RollEstimate(arrival, 0.03, valid=False), position) is None
+    invalid = RollEstimate(stamp=arrival, roll_to_ground=0.03, valid=False)
+    assert ctl.preview(t + 2 * period, invalid, position) is None
     ctl.request_mode(MODE_HOLD)
     assert ctl.preview(t + 2 * period, estimate, position) is None

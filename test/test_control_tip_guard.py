@@ -81,7 +81,9 @@ def run(controller, tips, n=50, roll=0.02, actuator=0.0):
     for k in range(n):
         t = k * T
         left, right = tips(t)
-        c = controller.step(t, RollEstimate(t, roll, True, tip_height_left=left, tip_height_right=right), actuator)
+        estimate = RollEstimate(stamp=t, roll_to_ground=roll, valid=True, tip_height_left=left,
+                                tip_height_right=right)
+        c = controller.step(t, estimate, actuator)
         actuator = c.position
         commands.append(c)
         statuses.append(controller.status)
@@ -137,7 +139,8 @@ def test_preview_changes_nothing_with_the_guard_active(lead):
     act_a = act_b = 0.0
     for k in range(30):
         t = k * T
-        est = RollEstimate(t, 0.02, True, tip_height_left=0.6 - 0.02 * k, tip_height_right=1.0)
+        est = RollEstimate(stamp=t, roll_to_ground=0.02, valid=True, tip_height_left=0.6 - 0.02 * k,
+                           tip_height_right=1.0)
         if k > 2:
             a.preview(t + 0.005, est, act_a)
         act_a = a.step(t, est, act_a).position

@@ -22,6 +22,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "boom_slope"
 # counts tip strikes with its metrics, while analysis reads a preset through the simulator's one
 # Machine (sim.compose.load_machine) rather than a second reading of its own.
 LAYERS: tuple[tuple[str, ...], ...] = (
+    ("core",),  # the shared value types and message constants: imports nothing of the package
     ("params", "files", "topics", "msgdefs", "config", "graph"),
     ("models", "drivers", "estimation"),
     ("control",),
@@ -119,6 +120,13 @@ def test_control_knows_no_simulator_and_sim_no_design():
         assert not [m for _, m in imports(path) if m.startswith("boom_slope.tuning")], path
 
 
+def test_core_imports_nothing_of_the_package():
+    """The shared vocabulary is the bottom: a type there that needed another area would drag it in
+    everywhere."""
+    for path in (PACKAGE / "core").rglob("*.py"):
+        assert [m for _, m in imports(path) if m.startswith("boom_slope") and _area(m) != "core"] == [], path
+
+
 @pytest.mark.parametrize("source, line, expected", [
     ("boom_slope/control", "def f():\n    from boom_slope.sim.compose import load_machine\n", "imports a higher"),
     ("boom_slope/control", "from boom_slope.tuning import plant\n", "imports a higher"),
@@ -126,6 +134,7 @@ def test_control_knows_no_simulator_and_sim_no_design():
     ("boom_slope/sim", "from boom_slope.control import design\n", "runtime cores only"),
     ("boom_slope/estimation", "def f():\n    import rclpy\n", "imports rclpy"),
     ("boom_slope/models", "from ..sim import compose\n", "imports a higher"),
+    ("boom_slope/core", "from boom_slope.sim import compose\n", "imports a higher"),
 ])
 def test_the_check_catches_a_climbing_import(tmp_path, monkeypatch, source, line, expected):
     """The checker itself: a function-local, a relative and a plain import that climb are all found

@@ -59,7 +59,8 @@ class EndToEnd:
         self.stroke, self.max_velocity, self.period = stroke, max_velocity, period
 
     def step(self, t, estimate, actuator_position):
-        return ActuatorCommand(t, COMMAND_POSITION, self.stroke[int(t // self.period) % 2], 0.0, self.max_velocity)
+        return ActuatorCommand(stamp=t, mode=COMMAND_POSITION, position=self.stroke[int(t // self.period) % 2],
+                               velocity=0.0, max_velocity=self.max_velocity)
 
 
 def _end_to_end(machine, plant_rate: float):
@@ -330,7 +331,7 @@ def test_plug_in_estimator_and_controller_are_used():
         def estimate(self, t):
             from boom_slope.control.runtime import RollEstimate
 
-            return RollEstimate(t, math.nan, False)
+            return RollEstimate(stamp=t, roll_to_ground=math.nan, valid=False)
 
     spy = Spy()
     machine = machine_from_plant(RotaryPendulum())

@@ -37,15 +37,14 @@ import numpy as np
 
 from boom_slope.analysis import metrics as mx
 from boom_slope.analysis.rundata import SIM_TIME_LIMIT, RunData, role_topic
-from boom_slope.control.runtime import MODE_AUTO, MODE_MANUAL
-from boom_slope.control.runtime import MODE_NAMES as CONTROL_MODE_NAMES
-from boom_slope.estimation.roll import STATUS_NAMES
+from boom_slope.core.types import MODE_AUTO, MODE_MANUAL, STATUS_NAMES
+from boom_slope.core.types import MODE_NAMES as CONTROL_MODE_NAMES
 
 if TYPE_CHECKING:  # the machine is the simulator's; sim is imported only when a preset is loaded
     from boom_slope.sim.compose import Machine
 
 DEG = 180.0 / math.pi
-# the cores' own tables (ControllerStatus.mode, BoomRoll.status), not numbers copied here
+# the shared vocabulary's tables (ControllerStatus.mode, BoomRoll.status), not numbers copied here
 MODE_NAMES = dict(CONTROL_MODE_NAMES)
 ESTIMATE_STATUS = {code: name.upper().replace(" ", "_") for code, name in STATUS_NAMES.items()}
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}

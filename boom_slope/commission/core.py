@@ -22,8 +22,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from boom_slope.control.runtime import COMMAND_HOLD, COMMAND_POSITION
-from boom_slope.control.runtime import ActuatorCommand as Command
+from boom_slope.core.types import COMMAND_HOLD, COMMAND_POSITION
+from boom_slope.core.types import ActuatorCommand as Command
 
 
 @dataclass(frozen=True)
@@ -306,8 +306,9 @@ class Sequencer:
             self._enter("aborted", t, reason)
 
     def _hold(self, t: float, position: float):
-        return Command(t, COMMAND_HOLD, position if math.isfinite(position) else self.geometry.rest_position,
-                       0.0, self.plan.safe_speed)
+        return Command(stamp=t, mode=COMMAND_HOLD,
+                       position=position if math.isfinite(position) else self.geometry.rest_position,
+                       velocity=0.0, max_velocity=self.plan.safe_speed)
 
     def _ramp(self, t: float, start: float, end: float, speed: float):
         """A position ramp at `speed` from start to end begun at the phase's start."""
@@ -315,8 +316,9 @@ class Sequencer:
         tau = (t - self.t_phase) * speed
         x = end if tau >= abs(distance) else start + math.copysign(tau, distance)
         self._target = x
-        return Command(t, COMMAND_POSITION, x, 0.0 if x == end else math.copysign(speed, distance),
-                       1.5 * speed), x == end
+        return Command(stamp=t, mode=COMMAND_POSITION, position=x,
+                       velocity=0.0 if x == end else math.copysign(speed, distance),
+                       max_velocity=1.5 * speed), x == end
 
     def _smooth(self, t: float):
         """A raised-cosine move from `_from` to `_to` over `move_time` begun at the phase's start."""
@@ -325,7 +327,8 @@ class Sequencer:
         x = self._from + d * 0.5 * (1.0 - math.cos(math.pi * a))
         v = d * 0.5 * math.pi / self.move_time * math.sin(math.pi * a) if a < 1.0 else 0.0
         self._target = x
-        return Command(t, COMMAND_POSITION, x, v, max(2.0 * abs(d) / self.move_time, 0.05 * self.geometry.max_speed))
+        return Command(stamp=t, mode=COMMAND_POSITION, position=x, velocity=v,
+                       max_velocity=max(2.0 * abs(d) / self.move_time, 0.05 * self.geometry.max_speed))
 
     def _phase_rest(self, t, estimate, position, speed):
         self.rest_samples.append((t, estimate))
@@ -427,7 +430,8 @@ class Sequencer:
             self._track.append((tau, position))
         x, v = ms.value(tau), ms.rate(tau)
         self._target = x
-        return Command(t, COMMAND_POSITION, x, v, 2.0 * self.geometry.max_speed)
+        return Command(stamp=t, mode=COMMAND_POSITION, position=x, velocity=v,
+                       max_velocity=2.0 * self.geometry.max_speed)
 
     def _tracking(self) -> tuple[float, float, float]:
         """RMS of the actuator's departure from the multisine at the lag (0..0.3 s: the servo's and the

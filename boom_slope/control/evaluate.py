@@ -280,7 +280,8 @@ class LinearPlantEvaluator:
                 noise = rng.normal(0.0, plant.noise_std) if self.noise else 0.0
             pending.append((t, r_true + noise))
             stamp, measured = pending.popleft()
-            command = controller.step(t, RollEstimate(stamp, measured, True), float(X[0]))
+            estimate = RollEstimate(stamp=stamp, roll_to_ground=measured, valid=True)
+            command = controller.step(t, estimate, float(X[0]))
             if command.mode == COMMAND_HOLD:
                 if hold_target is None:
                     hold_target = float(X[0])

@@ -37,15 +37,21 @@ from dataclasses import dataclass
 
 from boom_slope.control.tip_guard import IDLE, TipGuard, TipGuardSettings
 
-MODE_OFF = 0
-MODE_AUTO = 1
-MODE_MANUAL = 2
-MODE_HOLD = 3
-MODE_NAMES = {MODE_OFF: "OFF", MODE_AUTO: "AUTO", MODE_MANUAL: "MANUAL", MODE_HOLD: "HOLD"}
-MODES_BY_NAME = {name: mode for mode, name in MODE_NAMES.items()}
-
-COMMAND_POSITION = 0  # boom_slope_msgs/ActuatorCommand.MODE_POSITION
-COMMAND_HOLD = 1      # boom_slope_msgs/ActuatorCommand.MODE_HOLD
+# the controller's inputs, outputs and modes are the package's one vocabulary (boom_slope.core.types);
+# the names stay importable from here, where much of the control code and its tests look for them
+from boom_slope.core.types import (
+    COMMAND_HOLD,
+    COMMAND_POSITION,
+    MODE_AUTO,
+    MODE_HOLD,
+    MODE_MANUAL,
+    MODE_NAMES,
+    MODE_OFF,
+    ActuatorCommand,
+    ControllerStatus,
+    RollEstimate,
+)
+from boom_slope.core.types import MODES_BY_NAME as MODES_BY_NAME
 
 SENSITIVITY_NOMINAL = 5.0
 SENSITIVITY_DB_PER_STEP = 1.5
@@ -55,61 +61,6 @@ def sensitivity_gain(sensitivity: float) -> float:
     """Operator sensitivity (1 gentle .. 10 sharp; 5 = the design) -> loop gain factor:
     1.5 dB a step, so 1 is 0.50x and 10 is 2.37x the designed gain."""
     return 10.0 ** (SENSITIVITY_DB_PER_STEP * (sensitivity - SENSITIVITY_NOMINAL) / 20.0)
-
-
-@dataclass(frozen=True)
-class RollEstimate:
-    """The fields of boom_slope_msgs/BoomRoll the controller uses."""
-
-    stamp: float            # s
-    roll_to_ground: float   # rad
-    valid: bool = True
-    frame_roll: float = math.nan        # rad, absolute frame roll (frame IMU); NaN without one
-    frame_roll_rate: float = math.nan   # rad/s
-    boom_roll_rate: float = math.nan    # rad/s, absolute boom roll rate (boom gyro); NaN without one
-    tip_height_left: float = math.nan   # m above the ground line; NaN when unknown
-    tip_height_right: float = math.nan  # m
-
-
-@dataclass(frozen=True)
-class ActuatorCommand:
-    """Mirrors boom_slope_msgs/ActuatorCommand."""
-
-    stamp: float            # stamp of the roll estimate answered (t when there is none)
-    mode: int               # COMMAND_POSITION or COMMAND_HOLD
-    position: float
-    velocity: float
-    max_velocity: float
-
-
-@dataclass(frozen=True)
-class ControllerStatus:
-    """Mirrors boom_slope_msgs/ControllerStatus."""
-
-    stamp: float
-    mode: int
-    requested_mode: int
-    reason: str
-    design: str
-    setpoint: float
-    roll_to_ground: float
-    error: float
-    command_position: float
-    command_velocity: float
-    actuator_position: float
-    saturated_position: bool
-    saturated_velocity: bool
-    sensitivity: float
-    loop_period: float
-    estimate_age: float
-    # tip protection (boom_slope.control.tip_guard): GUARD_* action, the heights it saw and predicted
-    tip_guard: int = 0
-    tip_guard_reason: str = ""
-    min_tip_height: float = math.nan
-    tip_height_left: float = math.nan
-    tip_height_right: float = math.nan
-    tip_predicted_left: float = math.nan
-    tip_predicted_right: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -432,7 +383,8 @@ class SlopeController:
             velocity = (target - self._target) / dt if dt > 0 else 0.0
             self._target = target
             self._mode = requested
-            command = ActuatorCommand(stamp, COMMAND_POSITION, target, velocity, s.max_velocity)
+            command = ActuatorCommand(stamp=stamp, mode=COMMAND_POSITION, position=target, velocity=velocity,
+                                      max_velocity=s.max_velocity)
         else:
             self._running = False
             self._tip_guard.reset()
@@ -443,7 +395,8 @@ class SlopeController:
             self._target = actuator
             self._setpoint = 0.0 if requested != MODE_MANUAL else s.manual_tilt
             self._error = 0.0
-            command = ActuatorCommand(stamp, COMMAND_HOLD, actuator, 0.0, s.max_velocity)
+            command = ActuatorCommand(stamp=stamp, mode=COMMAND_HOLD, position=actuator, velocity=0.0,
+                                      max_velocity=s.max_velocity)
         self._reason = reason
         self.status = ControllerStatus(
             stamp=t, mode=self._mode, requested_mode=requested, reason=reason,

@@ -21,12 +21,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-GUARD_NONE = 0        # boom_slope_msgs/ControllerStatus.TIP_GUARD_*
-GUARD_LIFT_LEFT = 1
-GUARD_LIFT_RIGHT = 2
-GUARD_BOTH_LOW = 3
-GUARD_NAMES = {GUARD_NONE: "none", GUARD_LIFT_LEFT: "lifting left tip", GUARD_LIFT_RIGHT: "lifting right tip",
-               GUARD_BOTH_LOW: "both tips low"}
+# the actions are ControllerStatus.tip_guard's values: one definition, in the shared vocabulary
+from boom_slope.core.types import GUARD_BOTH_LOW, GUARD_LIFT_LEFT, GUARD_LIFT_RIGHT, GUARD_NONE
+from boom_slope.core.types import GUARD_NAMES as GUARD_NAMES
 
 
 @dataclass(frozen=True)

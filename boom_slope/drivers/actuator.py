@@ -35,6 +35,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from boom_slope.core.types import COMMAND_HOLD, COMMAND_POSITION
 from boom_slope.drivers.jrk import (
     BITS_PER_BYTE,
     COUNTS_MAX,
@@ -51,8 +52,8 @@ from boom_slope.drivers.jrk_host import JrkHost
 from boom_slope.drivers.transport import LINK_PARAMS
 from boom_slope.params import ParamSpec
 
-MODE_POSITION = 0  # ActuatorCommand.MODE_POSITION
-MODE_HOLD = 1  # ActuatorCommand.MODE_HOLD
+MODE_POSITION = COMMAND_POSITION  # ActuatorCommand.MODE_POSITION
+MODE_HOLD = COMMAND_HOLD  # ActuatorCommand.MODE_HOLD
 
 
 def _two_ints(value) -> str | None:

@@ -53,15 +53,12 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
+# the estimate and its status are BoomRoll's, in the package's one vocabulary (boom_slope.core.types)
+from boom_slope.core.types import STATUS_COASTING, STATUS_NO_DATA, STATUS_OK, STATUS_STALE, RollEstimate
+from boom_slope.core.types import STATUS_NAMES as STATUS_NAMES
 from boom_slope.estimation.fusion import Handover, RollFusion
 from boom_slope.estimation.imu import IMU_SOURCES, SOURCE_BOOM_IMU, SOURCE_RANGES, InertialChannel
 from boom_slope.params import ParamSpec
-
-STATUS_OK = 0
-STATUS_COASTING = 1
-STATUS_STALE = 2
-STATUS_NO_DATA = 3
-STATUS_NAMES = {STATUS_OK: "ok", STATUS_COASTING: "coasting", STATUS_STALE: "stale", STATUS_NO_DATA: "no data"}
 
 ECHO_MODES = ("crop", "soil", "hybrid")
 MAD_TO_SIGMA = 1.4826  # MAD of a normal distribution times this = its standard deviation
@@ -308,41 +305,6 @@ def validate(values: dict[str, Any]) -> str | None:
     except (ValueError, TypeError) as exc:
         return str(exc)
     return None
-
-
-@dataclass(frozen=True)
-class RollEstimate:
-    """Mirrors boom_slope_msgs/BoomRoll (stamp in seconds)."""
-
-    stamp: float
-    valid: bool
-    status: int
-    roll_to_ground: float
-    roll_to_ground_rate: float
-    height_left: float
-    height_right: float
-    height_difference: float
-    height_mean: float
-    height_rate: float
-    age_left: float
-    age_right: float
-    rejected_left: int
-    rejected_right: int
-    imu_fused: bool
-    boom_roll: float
-    field_slope: float
-    # the sensing contract of BoomRoll's newer fields (NaN / empty where a source is absent)
-    sources: int = 1
-    boom_roll_rate: float = math.nan
-    frame_roll: float = math.nan
-    frame_roll_rate: float = math.nan
-    tip_height_left: float = math.nan
-    tip_height_right: float = math.nan
-    sensor_ids: tuple[str, ...] = ()
-    sensor_y: tuple[float, ...] = ()
-    sensor_heights: tuple[float, ...] = ()
-    sensor_used: tuple[bool, ...] = ()
-    ground_fit_residual: float = 0.0
 
 
 def _median(values: list[float]) -> float:

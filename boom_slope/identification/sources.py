@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from boom_slope.core.types import MODE_AUTO, MODE_MANUAL
+from boom_slope.estimation.imu import SOURCE_BOOM_IMU
 from boom_slope.identification.errors import IdentificationError
 from boom_slope.identification.signals import SampleComposition
 from boom_slope.topics import ACTUATOR_STATE, CONTROLLER_STATUS, DEFAULT_NAMESPACE, ROLL_ESTIMATE, SIM_STATE
@@ -35,7 +37,7 @@ def resolve(name: str) -> str:
     return f"{DEFAULT_NAMESPACE}/{name}"
 
 
-BOOM_IMU_SOURCE = 2  # boom_slope_msgs/BoomRoll.SOURCE_BOOM_IMU
+BOOM_IMU_SOURCE = SOURCE_BOOM_IMU  # boom_slope_msgs/BoomRoll.SOURCE_BOOM_IMU
 BOOM_ROLL_TYPE = "boom_slope_msgs/msg/BoomRoll"
 CONTROLLER_STATUS_TYPE = "boom_slope_msgs/msg/ControllerStatus"
 BAG_SUFFIXES = (".mcap", ".db3")
@@ -44,7 +46,7 @@ INPUT_NAMES = ("actuator_position", "position", "gamma", "input", "u", "x", "act
                "command")
 OUTPUT_NAMES = ("boom_roll", "roll", "theta", "output", "y", "roll_to_ground", "angle")
 COUNTER_NAMES = ("n", "i", "k", "index", "sample", "samples", "count", "counter", "seq", "frame")
-CLOSED_MODES = (1, 2)  # ControllerStatus MODE_AUTO, MODE_MANUAL
+CLOSED_MODES = (MODE_AUTO, MODE_MANUAL)  # ControllerStatus.mode: the loop closed
 
 
 @dataclass(frozen=True)

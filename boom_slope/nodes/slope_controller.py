@@ -29,8 +29,10 @@ from boom_slope.control.params import (
     settings_from_values,
     validate_values,
 )
-from boom_slope.control.runtime import (
+from boom_slope.control.runtime import SlopeController
+from boom_slope.core.types import (
     COMMAND_HOLD,
+    GUARD_NONE,
     MODE_AUTO,
     MODE_HOLD,
     MODE_MANUAL,
@@ -38,9 +40,7 @@ from boom_slope.control.runtime import (
     MODE_OFF,
     MODES_BY_NAME,
     RollEstimate,
-    SlopeController,
 )
-from boom_slope.control.tip_guard import GUARD_NONE
 from boom_slope.nodes.runtime import (
     ERROR,
     OK,
@@ -100,7 +100,8 @@ def estimate_from_msg(msg: BoomRoll) -> RollEstimate:
     known = msg.sources != 0
     frame = bool(msg.sources & BoomRoll.SOURCE_FRAME_IMU)
     nan = math.nan
-    return RollEstimate(stamp_to_seconds(msg.header.stamp), float(msg.roll_to_ground), bool(msg.valid),
+    return RollEstimate(stamp=stamp_to_seconds(msg.header.stamp), roll_to_ground=float(msg.roll_to_ground),
+                        valid=bool(msg.valid),
                         frame_roll=float(msg.frame_roll) if frame else nan,
                         frame_roll_rate=float(msg.frame_roll_rate) if frame else nan,
                         boom_roll_rate=float(msg.boom_roll_rate) if msg.sources & BoomRoll.SOURCE_BOOM_IMU else nan,

@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import math
 
-# the loop's command is the controller's own (one definition: boom_slope.control.runtime)
-from boom_slope.control.runtime import COMMAND_HOLD, COMMAND_POSITION, ActuatorCommand
+# the loop's command is the controller's own (one definition: boom_slope.core.types)
+from boom_slope.core.types import COMMAND_HOLD, COMMAND_POSITION, ActuatorCommand
 
 
 class PassiveController:
@@ -32,7 +32,7 @@ class PassiveController:
 
     def step(self, t: float, estimate, actuator_position):
         position = actuator_position if actuator_position is not None else math.nan
-        return ActuatorCommand(t, COMMAND_HOLD, position, 0.0, 1.0)
+        return ActuatorCommand(stamp=t, mode=COMMAND_HOLD, position=position, velocity=0.0, max_velocity=1.0)
 
 
 class IntegralSlopeController:
@@ -52,14 +52,16 @@ class IntegralSlopeController:
         if (estimate is None or not estimate.valid or t - estimate.stamp > self.timeout
                 or actuator_position is None or not math.isfinite(actuator_position)):
             self.target = None
-            return ActuatorCommand(t, COMMAND_HOLD, actuator_position if actuator_position is not None else math.nan,
-                           0.0, self.max_velocity)
+            return ActuatorCommand(stamp=t, mode=COMMAND_HOLD,
+                                   position=actuator_position if actuator_position is not None else math.nan,
+                                   velocity=0.0, max_velocity=self.max_velocity)
         if self.target is None:
             self.target = actuator_position
         velocity = -self.gain * estimate.roll_to_ground / self.dc_gain
         velocity = min(max(velocity, -self.max_velocity), self.max_velocity)
         self.target = min(max(self.target + velocity * self.period, self.stroke[0]), self.stroke[1])
-        return ActuatorCommand(estimate.stamp, COMMAND_POSITION, self.target, velocity, self.max_velocity)
+        return ActuatorCommand(stamp=estimate.stamp, mode=COMMAND_POSITION, position=self.target,
+                               velocity=velocity, max_velocity=self.max_velocity)
 
 
 class DirectRanges:
@@ -180,5 +182,6 @@ class RelativeController:
         position = None if actuator_position is None else actuator_position - self.rest_u
         out = self.controller.step(t, estimate, position)
         command = out[0] if isinstance(out, tuple) else out
-        return ActuatorCommand(command.stamp, command.mode, command.position + self.rest_u, command.velocity,
-                       command.max_velocity)
+        return ActuatorCommand(stamp=command.stamp, mode=command.mode,
+                               position=command.position + self.rest_u, velocity=command.velocity,
+                               max_velocity=command.max_velocity)
