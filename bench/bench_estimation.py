@@ -10,7 +10,9 @@ the plant's) and compared with the true roll to ground:
 * `<set>.aligned_error_rms_mrad`: the error RMS once shifted by that delay (the estimate's noise);
 * the canopy under each echo mode (`<set>_soil`, `<set>_hybrid`; the default 'crop' is `<set>`);
 * 3 and 5 height sensors (`s3_*`, `s5_*`: the preset's left and right one and 1 or 3 evenly spaced
-  between, `boom_slope.sim.compose.with_inner_sensors`), ranges only and with both IMUs;
+  between, `boom_slope.sim.compose.with_inner_sensors`), ranges only and with both IMUs, against the
+  roll to the least-squares line through the soil under every sensor (`fitted_truth`; against the
+  left and right sensors' line: `lr_error_rms_mrad`);
 * 5 sensors with 20 % dropouts on the centre one (`s5_dropouts_*`), against the same run without
   them (same seed, same boom): `max_step_mrad` the largest change from one plant step to the next of
   what the dropouts add to the estimate, `max_deviation_mrad` the largest of what they add, and
@@ -79,6 +81,30 @@ def canopy_truth(scenario, machine, result) -> np.ndarray:
     return np.arctan2(left - right, y_left - y_right)
 
 
+def fitted_truth(scenario, machine, result) -> np.ndarray:
+    """With more than two sensors: the roll to the least-squares ground line through the soil under
+    every sensor (what the estimator's fit estimates; with two it is `roll_to_ground`). A sensor
+    between the outer two is on the line through them (a rigid boom), so its height is theirs
+    interpolated, less its ground line's rise over theirs interpolated."""
+    from boom_slope.sim.compose import inner_sensors, make_sensors, open_loop, streams_for
+
+    ol = open_loop(scenario, machine, make_sensors(machine, scenario), result.h, streams_for(machine, result.seed))
+    s = result.series
+    n = len(s["t"])
+    y_left, y_right = machine.plant.sensor_y
+    ys, heights = [y_left, y_right], [s["height_left"], s["height_right"]]
+    z_left, z_right = ol.steps["sensor_left_z"][:n], ol.steps["sensor_right_z"][:n]
+    for sensor_id, y in inner_sensors(machine):
+        w = (y - y_right) / (y_left - y_right)
+        rise = ol.steps[f"sensor_{sensor_id}_z"][:n] - (z_right + w * (z_left - z_right))
+        ys.append(y)
+        heights.append(s["height_right"] + w * (s["height_left"] - s["height_right"]) - rise)
+    y = np.array(ys)
+    h = np.vstack(heights)
+    dy = y - y.mean()
+    return np.arctan((dy @ (h - h.mean(axis=0))) / (dy @ dy))
+
+
 def measure(scenario, machine, imus: dict, truth: str = "soil", keep_series: bool = False,
             **estimator_overrides) -> dict:
     import dataclasses
@@ -93,7 +119,13 @@ def measure(scenario, machine, imus: dict, truth: str = "soil", keep_series: boo
     s = result.series
     keep = (s["t"] > LEAD_IN) & (s["estimate_valid"] > 0.5) & np.isfinite(s["estimate_roll"])
     est = s["estimate_roll"]
-    truth = s["roll_to_ground"] if truth == "soil" else canopy_truth(scenario, machine, result)
+    lr_truth = s["roll_to_ground"]
+    if truth == "canopy":
+        truth = canopy_truth(scenario, machine, result)
+    elif len(result.pings) > 2:  # the ground line through every sensor
+        truth = fitted_truth(scenario, machine, result)
+    else:
+        truth = lr_truth
     error = est[keep] - truth[keep]
     h = result.h
     # the delay over the whole valid stretch (invalid samples held at their neighbours' value)
@@ -106,6 +138,8 @@ def measure(scenario, machine, imus: dict, truth: str = "soil", keep_series: boo
     out = {"error_rms_mrad": 1e3 * float(np.sqrt(np.mean(error ** 2))), "delay_ms": 1e3 * delay,
            "aligned_error_rms_mrad": 1e3 * float(np.sqrt(np.mean(aligned ** 2))),
            "valid_fraction": float(np.mean(keep[window])), "gyro_faults": estimator.fusion.faults}
+    if len(result.pings) > 2:  # against the line through the left and the right sensor's soil only
+        out["lr_error_rms_mrad"] = 1e3 * float(np.sqrt(np.mean((est[keep] - lr_truth[keep]) ** 2)))
     if keep_series:
         out["_series"] = (s["t"], np.where(keep, est, np.nan))
     return out
