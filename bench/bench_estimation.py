@@ -13,10 +13,12 @@ the plant's) and compared with the true roll to ground:
   between, `boom_slope.sim.compose.with_inner_sensors`), ranges only and with both IMUs, against the
   roll to the least-squares line through the soil under every sensor (`fitted_truth`; against the
   left and right sensors' line: `lr_error_rms_mrad`);
-* 5 sensors with 20 % dropouts on the centre one (`s5_dropouts_*`), against the same run without
+* 5 sensors with 20 % dropouts on the one at +0.9 m (`s5_dropouts_*`), against the same run without
   them (same seed, same boom): `max_step_mrad` the largest change from one plant step to the next of
   what the dropouts add to the estimate, `max_deviation_mrad` the largest of what they add, and
   `step_to_noise` the step over the estimate's noise (`aligned_error_rms_mrad` of the run without);
+  the same over the samples where every sensor sees the canopy above its minimum range (`in_range_*`;
+  the passive boom on the 8-degree slope takes its low side's sensor below it, `in_range_share`);
 * where the error comes from (`where_*`): the same runs without canopy echoes (the soil only), and
   the error against the canopy top instead of the soil (what a first-echo sensor over the crop sees);
 * goals as ratios against ranges-only measured in the same run: with both IMUs error RMS <= 0.5x
@@ -46,8 +48,9 @@ SETS = {
 ECHO_SETS = {"both_imus_soil": "soil", "both_imus_hybrid": "hybrid", "ranges_only_soil": "soil",
              "ranges_only_hybrid": "hybrid"}
 SENSOR_COUNTS = (3, 5)
-DROPOUT_SENSOR = "inner2"  # the centre one of five
+DROPOUT_SENSOR = "inner1"  # the one between the left and the centre (the centre has no leverage on the slope)
 DROPOUT_PROBABILITY = 0.2
+IN_RANGE_MARGIN = 0.05  # m above a sensor's minimum range
 
 
 def delay_of(estimate: np.ndarray, truth: np.ndarray, h: float) -> float:
@@ -141,7 +144,13 @@ def measure(scenario, machine, imus: dict, truth: str = "soil", keep_series: boo
     if len(result.pings) > 2:  # against the line through the left and the right sensor's soil only
         out["lr_error_rms_mrad"] = 1e3 * float(np.sqrt(np.mean((est[keep] - lr_truth[keep]) ** 2)))
     if keep_series:
-        out["_series"] = (s["t"], np.where(keep, est, np.nan))
+        # the samples where every sensor sees the canopy within its range (the outer two are the
+        # extremes: the inner ones are on the line between them); a passive boom on hill_drive's
+        # 8-degree slope brings its low side's sensor down to its minimum range
+        canopy = scenario.setup.canopy.height if hasattr(scenario.setup, "canopy") else 0.0
+        lowest = np.minimum(s["height_left"], s["height_right"]) - canopy
+        in_range = lowest > machine.sensor.get("min_range", 0.3) + IN_RANGE_MARGIN
+        out["_series"] = (s["t"], np.where(keep, est, np.nan), in_range)
     return out
 
 
@@ -169,16 +178,21 @@ def without_canopy_echoes(scenario):
 def dropout_steps(clean: dict, dropping: dict) -> dict:
     """What the dropouts add to the estimate: its largest value and its largest step between plant
     steps (over the samples valid in both runs), and that step over the clean run's noise."""
-    _, a = clean.pop("_series")
-    _, b = dropping.pop("_series")
+    _, a, in_range = clean.pop("_series")
+    _, b, _ = dropping.pop("_series")
     added = b - a
     both = np.isfinite(added)
-    steps = np.abs(np.diff(added))
-    steps = steps[both[1:] & both[:-1]]
     noise = clean["aligned_error_rms_mrad"]
-    max_step = 1e3 * float(np.max(steps)) if steps.size else float("nan")
-    return {"max_step_mrad": max_step, "max_deviation_mrad": 1e3 * float(np.nanmax(np.abs(added))),
-            "noise_mrad": noise, "step_to_noise": max_step / noise}
+    out = {}
+    for label, mask in (("", both), ("in_range_", both & in_range)):
+        steps = np.abs(np.diff(added))[mask[1:] & mask[:-1]]
+        max_step = 1e3 * float(np.max(steps)) if steps.size else float("nan")
+        out |= {f"{label}max_step_mrad": max_step,
+                f"{label}max_deviation_mrad": 1e3 * float(np.max(np.abs(added[mask]))) if mask.any() else float("nan"),
+                f"{label}step_to_noise": max_step / noise}
+    out["in_range_share"] = float(np.mean(in_range[both]))
+    out["noise_mrad"] = noise
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -247,6 +261,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"goal.delay_ratio_le_0.25: {both['delay_ms'] / max(base_fig['delay_ms'], 1e-9) <= 0.25}")
     for name, value in steps.items():
         print(f"goal.dropout_step_le_noise.{name}: {value['step_to_noise'] <= 1.0}")
+        print(f"goal.dropout_step_le_noise.{name}.in_range: {value['in_range_step_to_noise'] <= 1.0}")
     # the same ratios within each part of the error (the soil alone; the canopy top as the truth)
     for where in ("where_no_canopy_echoes", "where_canopy_truth"):
         a, b = figures[f"{where}_ranges_only"], figures[f"{where}_both_imus"]

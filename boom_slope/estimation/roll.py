@@ -62,6 +62,10 @@ from boom_slope.params import ParamSpec
 
 ECHO_MODES = ("crop", "soil", "hybrid")
 MAD_TO_SIGMA = 1.4826  # MAD of a normal distribution times this = its standard deviation
+# the ground fit's scale of the heights' own scatter: the residuals of the last fits (a few seconds of
+# ranges from 3 to 6 sensors), at least this many before it counts
+FIT_SCATTER_WINDOW = 200
+FIT_SCATTER_MIN = 30
 
 # Lab set-up (Deprez et al. 2003): a 4 m beam with a sensor left and right of the centre. Assumed
 # until the presets say: sensors 0.2 m in from the tips, y = +-1.8 m.
@@ -257,11 +261,15 @@ def tip_heights(config: RollEstimatorConfig, height_left: float, height_right: f
     return (height_right + slope * (w - config.y_right) + rise, height_right + slope * (-w - config.y_right) + rise)
 
 
-def ground_fit(points: dict[str, tuple[float, float]], min_deviation: float) -> tuple[float, dict, float]:
+def ground_fit(points: dict[str, tuple[float, float]], min_deviation: float,
+               scatter: float = 0.0) -> tuple[float, dict, float]:
     """Robust least-squares line h = a + b y through the sensors' (y, height) points: drop the worst
     point while it lies further from the line of the others than max(min_deviation, 3 x 1.4826 x their
-    median absolute residual) and more than three points remain (a dropout's stale height or a false echo on one
-    sensor does not move the line). Returns (slope b, {id: used}, RMS residual of the used points)."""
+    median absolute residual, 3 x `scatter`) and more than three points remain (a dropout's stale height or a false echo on one
+    sensor does not move the line). `scatter` [m]: the heights' own scatter about the ground line as
+    seen over recent fits (a crop's texture under first-echo sensors, a rough soil), so that what every
+    sensor sees all the time is not taken for one sensor's outlier. Returns (slope b, {id: used}, RMS
+    residual of the used points)."""
     used = dict.fromkeys(points, True)
 
     def fit(ids):
@@ -285,7 +293,7 @@ def ground_fit(points: dict[str, tuple[float, float]], min_deviation: float) -> 
             b, a = fit(others)
             r = abs(points[i][1] - (a + b * points[i][0]))
             spread = _median([abs(points[j][1] - (a + b * points[j][0])) for j in others])
-            ratio = r / max(min_deviation, 3.0 * MAD_TO_SIGMA * spread)
+            ratio = r / max(min_deviation, 3.0 * MAD_TO_SIGMA * spread, 3.0 * scatter)
             if worst is None or ratio > worst_ratio:
                 worst, worst_ratio = i, ratio
         if worst_ratio <= 1.0:
@@ -503,6 +511,9 @@ class RollEstimator:
         self.positions = {"left": self.config.y_left, **dict(self.config.inner_sensors), "right": self.config.y_right}
         self._fit = (math.nan, {}, 0.0)
         self._fit_version = -1
+        # the used sensors' residuals about the fitted line over the last fits: the heights' own
+        # scatter (a crop's texture), the fit's scale for what is an outlier (`ground_fit`)
+        self._fit_residuals: deque[float] = deque(maxlen=FIT_SCATTER_WINDOW)
         self.echo = {side: EchoSelector(self.config) for side in self.sides}
         self._pairs: deque[tuple[float, float, float]] = deque()  # (stamp, roll, mean height)
         self._imu: tuple[float, float] | None = None  # (stamp, boom roll)
@@ -603,7 +614,18 @@ class RollEstimator:
                   if f.height is not None and newest - f.stamp <= cfg.max_pair_age}
         if len(points) < 2:  # the outermost two, whatever their age (they exist: checked by the caller)
             points = {sid: (self.positions[sid], self.sides[sid].height) for sid in ("left", "right")}
-        slope, used, residual = ground_fit(points, cfg.gate_min_deviation)
+        scatter = 0.0
+        if len(self._fit_residuals) >= FIT_SCATTER_MIN:
+            scatter = MAD_TO_SIGMA * _median([abs(r) for r in self._fit_residuals])
+        slope, used, residual = ground_fit(points, cfg.gate_min_deviation, scatter)
+        ids = [i for i, u in used.items() if u]
+        if len(ids) > 2:
+            # residuals of n points about their own line are shrunk by about (n - 2) / n in variance
+            mean_y = sum(points[i][0] for i in ids) / len(ids)
+            mean_h = sum(points[i][1] for i in ids) / len(ids)
+            inflate = math.sqrt(len(ids) / (len(ids) - 2))
+            self._fit_residuals.extend(inflate * (points[i][1] - mean_h - slope * (points[i][0] - mean_y))
+                                       for i in ids)
         return math.atan(slope), used, residual
 
     def _fusion_update(self) -> None:
