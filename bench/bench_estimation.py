@@ -17,7 +17,8 @@ the plant's) and compared with the true roll to ground:
   them (same seed, same boom): `max_step_mrad` the largest change from one plant step to the next of
   what the dropouts add to the estimate, `max_deviation_mrad` the largest of what they add, and
   `step_to_noise` the step over the estimate's noise (`aligned_error_rms_mrad` of the run without);
-  the same over the samples where every sensor sees the canopy above its minimum range (`in_range_*`;
+  the same over the samples where every sensor has seen the canopy above its minimum range for the
+  last second (`in_range_*`;
   the passive boom on the 8-degree slope takes its low side's sensor below it, `in_range_share`);
 * where the error comes from (`where_*`): the same runs without canopy echoes (the soil only), and
   the error against the canopy top instead of the soil (what a first-echo sensor over the crop sees);
@@ -51,6 +52,7 @@ SENSOR_COUNTS = (3, 5)
 DROPOUT_SENSOR = "inner1"  # the one between the left and the centre (the centre has no leverage on the slope)
 DROPOUT_PROBABILITY = 0.2
 IN_RANGE_MARGIN = 0.05  # m above a sensor's minimum range
+IN_RANGE_HOLD = 1.0  # s
 
 
 def delay_of(estimate: np.ndarray, truth: np.ndarray, h: float) -> float:
@@ -143,13 +145,20 @@ def measure(scenario, machine, imus: dict, truth: str = "soil", keep_series: boo
            "valid_fraction": float(np.mean(keep[window])), "gyro_faults": estimator.fusion.faults}
     if len(result.pings) > 2:  # against the line through the left and the right sensor's soil only
         out["lr_error_rms_mrad"] = 1e3 * float(np.sqrt(np.mean((est[keep] - lr_truth[keep]) ** 2)))
+    # the samples where every sensor sees the canopy within its range (the outer two are the
+    # extremes: the inner ones are on the line between them) and has for IN_RANGE_HOLD (the
+    # estimator's per-sensor filters remember a clipped range): a passive boom on hill_drive's
+    # 8-degree slope brings its low side's sensor down to its minimum range, where it reports that
+    canopy = scenario.setup.canopy.height if hasattr(scenario.setup, "canopy") else 0.0
+    lowest = np.minimum(s["height_left"], s["height_right"]) - canopy
+    in_range = lowest > machine.sensor.get("min_range", 0.3) + IN_RANGE_MARGIN
+    hold = max(1, round(IN_RANGE_HOLD / result.h))
+    outside = np.concatenate([[0], np.cumsum(~in_range)])
+    in_range = outside[1:] - outside[np.maximum(np.arange(1, len(in_range) + 1) - hold, 0)] == 0
+    inside = keep & in_range
+    out["in_range_share"] = float(np.mean(in_range[window]))
+    out["in_range_error_rms_mrad"] = 1e3 * float(np.sqrt(np.mean((est[inside] - truth[inside]) ** 2)))
     if keep_series:
-        # the samples where every sensor sees the canopy within its range (the outer two are the
-        # extremes: the inner ones are on the line between them); a passive boom on hill_drive's
-        # 8-degree slope brings its low side's sensor down to its minimum range
-        canopy = scenario.setup.canopy.height if hasattr(scenario.setup, "canopy") else 0.0
-        lowest = np.minimum(s["height_left"], s["height_right"]) - canopy
-        in_range = lowest > machine.sensor.get("min_range", 0.3) + IN_RANGE_MARGIN
         out["_series"] = (s["t"], np.where(keep, est, np.nan), in_range)
     return out
 

@@ -610,8 +610,11 @@ class RollEstimator:
     def _fit_inner(self) -> tuple[float, dict, float]:
         cfg = self.config
         newest = max(f.stamp for f in self.sides.values() if f.stamp is not None)
+        # a sensor stays in the line with its last height until it times out, as the outer pair
+        # coasts through a dropout: a missing or rejected sample does not switch the set of points
+        # (each switch would step the line by the sensors' own scatter times the change of weights)
         points = {sid: (self.positions[sid], f.height) for sid, f in self.sides.items()
-                  if f.height is not None and newest - f.stamp <= cfg.max_pair_age}
+                  if f.height is not None and newest - f.stamp <= cfg.timeout}
         if len(points) < 2:  # the outermost two, whatever their age (they exist: checked by the caller)
             points = {sid: (self.positions[sid], self.sides[sid].height) for sid in ("left", "right")}
         scatter = 0.0
