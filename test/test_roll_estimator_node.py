@@ -316,9 +316,13 @@ def test_five_height_sensors_a_false_echo_on_one_does_not_move_the_estimate(prob
     assert msg.roll_to_ground == pytest.approx(math.atan(slope), abs=1e-6)
     state["faulty"] = True
     n = len(out)
-    wait_until(lambda: sum(1 for m in list(out)[n:] if m.valid and not m.sensor_used[1]) >= 10, TIMEOUT,
-               "estimates with sensor a left out")
+    # sensor a's false echoes are rejected: it is left out of the fit, or it stays in with its last
+    # good height until it times out (a dropout or a rejected sample does not switch the set of points)
+    wait_until(lambda: sum(1 for m in list(out)[n:] if m.valid) >= 60, TIMEOUT,
+               "estimates while sensor a sends false echoes")
     later = [m for m in list(out)[n:] if m.valid]
+    assert all(not m.sensor_used[1] or m.sensor_heights[1] == pytest.approx(heights["a"], abs=1e-6)
+               for m in later), "a false echo entered the ground fit"
     assert later and all(m.roll_to_ground == pytest.approx(math.atan(slope), abs=1e-6) for m in later), \
         max(abs(m.roll_to_ground - math.atan(slope)) for m in later)
 
