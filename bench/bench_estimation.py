@@ -149,7 +149,8 @@ def measure(scenario, machine, imus: dict, truth: str = "soil", keep_series: boo
     # extremes: the inner ones are on the line between them) and has for IN_RANGE_HOLD (the
     # estimator's per-sensor filters remember a clipped range): a passive boom on hill_drive's
     # 8-degree slope brings its low side's sensor down to its minimum range, where it reports that
-    canopy = scenario.setup.canopy.height if hasattr(scenario.setup, "canopy") else 0.0
+    crop = getattr(scenario.setup, "canopy", None)
+    canopy = crop.height if crop is not None and crop.present and crop.echo_probability > 0.0 else 0.0
     lowest = np.minimum(s["height_left"], s["height_right"]) - canopy
     in_range = lowest > machine.sensor.get("min_range", 0.3) + IN_RANGE_MARGIN
     hold = max(1, round(IN_RANGE_HOLD / result.h))

@@ -293,7 +293,13 @@ def ground_fit(points: dict[str, tuple[float, float]], min_deviation: float,
             b, a = fit(others)
             r = abs(points[i][1] - (a + b * points[i][0]))
             spread = _median([abs(points[j][1] - (a + b * points[j][0])) for j in others])
-            ratio = r / max(min_deviation, 3.0 * MAD_TO_SIGMA * spread, 3.0 * scatter)
+            # the others' line is itself uncertain where it is extrapolated: a point's residual
+            # against it has the heights' scatter times sqrt(1 + leverage) (an outer sensor's: 1.6x)
+            oy = [points[j][0] for j in others]
+            my = sum(oy) / len(oy)
+            leverage = 1.0 / len(oy) + (points[i][0] - my) ** 2 / sum((y - my) ** 2 for y in oy)
+            ratio = r / max(min_deviation, 3.0 * MAD_TO_SIGMA * spread,
+                            3.0 * scatter * math.sqrt(1.0 + leverage))
             if worst is None or ratio > worst_ratio:
                 worst, worst_ratio = i, ratio
         if worst_ratio <= 1.0:
