@@ -261,6 +261,7 @@ class Physics:
         else:  # an inner sensor, on the line through the outer two
             # a look that leaves the plant's warm start alone where the step's pose is not known yet:
             # the outer sensors, the truth and the plant keep the bits of a run without inner sensors
+            pose: tuple[complex, ...]
             if self._pose_k == k:
                 pose = self._pose_at
             else:
