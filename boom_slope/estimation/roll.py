@@ -53,18 +53,19 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
+# the estimate and its status are BoomRoll's, in the package's one vocabulary (boom_slope.core.types)
+from boom_slope.core.types import STATUS_COASTING, STATUS_NO_DATA, STATUS_OK, STATUS_STALE, RollEstimate
+from boom_slope.core.types import STATUS_NAMES as STATUS_NAMES
 from boom_slope.estimation.fusion import Handover, RollFusion
 from boom_slope.estimation.imu import IMU_SOURCES, SOURCE_BOOM_IMU, SOURCE_RANGES, InertialChannel
 from boom_slope.params import ParamSpec
 
-STATUS_OK = 0
-STATUS_COASTING = 1
-STATUS_STALE = 2
-STATUS_NO_DATA = 3
-STATUS_NAMES = {STATUS_OK: "ok", STATUS_COASTING: "coasting", STATUS_STALE: "stale", STATUS_NO_DATA: "no data"}
-
 ECHO_MODES = ("crop", "soil", "hybrid")
 MAD_TO_SIGMA = 1.4826  # MAD of a normal distribution times this = its standard deviation
+# the ground fit's scale of the heights' own scatter: the residuals of the last fits (a few seconds of
+# ranges from 3 to 6 sensors), at least this many before it counts
+FIT_SCATTER_WINDOW = 200
+FIT_SCATTER_MIN = 30
 
 # Lab set-up (Deprez et al. 2003): a 4 m beam with a sensor left and right of the centre. Assumed
 # until the presets say: sensors 0.2 m in from the tips, y = +-1.8 m.
@@ -260,11 +261,15 @@ def tip_heights(config: RollEstimatorConfig, height_left: float, height_right: f
     return (height_right + slope * (w - config.y_right) + rise, height_right + slope * (-w - config.y_right) + rise)
 
 
-def ground_fit(points: dict[str, tuple[float, float]], min_deviation: float) -> tuple[float, dict, float]:
+def ground_fit(points: dict[str, tuple[float, float]], min_deviation: float,
+               scatter: float = 0.0) -> tuple[float, dict, float]:
     """Robust least-squares line h = a + b y through the sensors' (y, height) points: drop the worst
     point while it lies further from the line of the others than max(min_deviation, 3 x 1.4826 x their
-    median absolute residual) and more than three points remain (a dropout's stale height or a false echo on one
-    sensor does not move the line). Returns (slope b, {id: used}, RMS residual of the used points)."""
+    median absolute residual, 3 x `scatter`) and more than three points remain (a dropout's stale height or a false echo on one
+    sensor does not move the line). `scatter` [m]: the heights' own scatter about the ground line as
+    seen over recent fits (a crop's texture under first-echo sensors, a rough soil), so that what every
+    sensor sees all the time is not taken for one sensor's outlier. Returns (slope b, {id: used}, RMS
+    residual of the used points)."""
     used = dict.fromkeys(points, True)
 
     def fit(ids):
@@ -288,7 +293,13 @@ def ground_fit(points: dict[str, tuple[float, float]], min_deviation: float) -> 
             b, a = fit(others)
             r = abs(points[i][1] - (a + b * points[i][0]))
             spread = _median([abs(points[j][1] - (a + b * points[j][0])) for j in others])
-            ratio = r / max(min_deviation, 3.0 * MAD_TO_SIGMA * spread)
+            # the others' line is itself uncertain where it is extrapolated: a point's residual
+            # against it has the heights' scatter times sqrt(1 + leverage) (an outer sensor's: 1.6x)
+            oy = [points[j][0] for j in others]
+            my = sum(oy) / len(oy)
+            leverage = 1.0 / len(oy) + (points[i][0] - my) ** 2 / sum((y - my) ** 2 for y in oy)
+            ratio = r / max(min_deviation, 3.0 * MAD_TO_SIGMA * spread,
+                            3.0 * scatter * math.sqrt(1.0 + leverage))
             if worst is None or ratio > worst_ratio:
                 worst, worst_ratio = i, ratio
         if worst_ratio <= 1.0:
@@ -308,41 +319,6 @@ def validate(values: dict[str, Any]) -> str | None:
     except (ValueError, TypeError) as exc:
         return str(exc)
     return None
-
-
-@dataclass(frozen=True)
-class RollEstimate:
-    """Mirrors boom_slope_msgs/BoomRoll (stamp in seconds)."""
-
-    stamp: float
-    valid: bool
-    status: int
-    roll_to_ground: float
-    roll_to_ground_rate: float
-    height_left: float
-    height_right: float
-    height_difference: float
-    height_mean: float
-    height_rate: float
-    age_left: float
-    age_right: float
-    rejected_left: int
-    rejected_right: int
-    imu_fused: bool
-    boom_roll: float
-    field_slope: float
-    # the sensing contract of BoomRoll's newer fields (NaN / empty where a source is absent)
-    sources: int = 1
-    boom_roll_rate: float = math.nan
-    frame_roll: float = math.nan
-    frame_roll_rate: float = math.nan
-    tip_height_left: float = math.nan
-    tip_height_right: float = math.nan
-    sensor_ids: tuple[str, ...] = ()
-    sensor_y: tuple[float, ...] = ()
-    sensor_heights: tuple[float, ...] = ()
-    sensor_used: tuple[bool, ...] = ()
-    ground_fit_residual: float = 0.0
 
 
 def _median(values: list[float]) -> float:
@@ -541,6 +517,9 @@ class RollEstimator:
         self.positions = {"left": self.config.y_left, **dict(self.config.inner_sensors), "right": self.config.y_right}
         self._fit = (math.nan, {}, 0.0)
         self._fit_version = -1
+        # the used sensors' residuals about the fitted line over the last fits: the heights' own
+        # scatter (a crop's texture), the fit's scale for what is an outlier (`ground_fit`)
+        self._fit_residuals: deque[float] = deque(maxlen=FIT_SCATTER_WINDOW)
         self.echo = {side: EchoSelector(self.config) for side in self.sides}
         self._pairs: deque[tuple[float, float, float]] = deque()  # (stamp, roll, mean height)
         self._imu: tuple[float, float] | None = None  # (stamp, boom roll)
@@ -637,11 +616,25 @@ class RollEstimator:
     def _fit_inner(self) -> tuple[float, dict, float]:
         cfg = self.config
         newest = max(f.stamp for f in self.sides.values() if f.stamp is not None)
+        # a sensor stays in the line with its last height until it times out, as the outer pair
+        # coasts through a dropout: a missing or rejected sample does not switch the set of points
+        # (each switch would step the line by the sensors' own scatter times the change of weights)
         points = {sid: (self.positions[sid], f.height) for sid, f in self.sides.items()
-                  if f.height is not None and newest - f.stamp <= cfg.max_pair_age}
+                  if f.height is not None and newest - f.stamp <= cfg.timeout}
         if len(points) < 2:  # the outermost two, whatever their age (they exist: checked by the caller)
             points = {sid: (self.positions[sid], self.sides[sid].height) for sid in ("left", "right")}
-        slope, used, residual = ground_fit(points, cfg.gate_min_deviation)
+        scatter = 0.0
+        if len(self._fit_residuals) >= FIT_SCATTER_MIN:
+            scatter = MAD_TO_SIGMA * _median([abs(r) for r in self._fit_residuals])
+        slope, used, residual = ground_fit(points, cfg.gate_min_deviation, scatter)
+        ids = [i for i, u in used.items() if u]
+        if len(ids) > 2:
+            # residuals of n points about their own line are shrunk by about (n - 2) / n in variance
+            mean_y = sum(points[i][0] for i in ids) / len(ids)
+            mean_h = sum(points[i][1] for i in ids) / len(ids)
+            inflate = math.sqrt(len(ids) / (len(ids) - 2))
+            self._fit_residuals.extend(inflate * (points[i][1] - mean_h - slope * (points[i][0] - mean_y))
+                                       for i in ids)
         return math.atan(slope), used, residual
 
     def _fusion_update(self) -> None:
