@@ -14,6 +14,11 @@ The clean ramp: the slanted step (frame and field together) of 8 degrees in 3 s,
 over 20 s, against the bound a quadratic program over the linearised plant gives with the loop's delay
 and the actuator's speed (boom_slope.control.bound, computed in this run). Goal: within 10x of it.
 
+Tip strikes: beside the controller's (count, time, deepest), whether the actuator could have kept
+both tips off the soil at all (boom_slope.control.bound.tip_bound: a linear program over the same
+linearised plant, knowing the run in advance, on the passive boom's tip heights); goal
+`strikes_where_preventable: 0`, and the runs no actuator path can save are named.
+
 Then each preset's robustness table (the chosen design's worst gain margin, phase margin and damping
 over the plant set: resonance +-15 % and +-30 %, damping x0.5 and x2, delay +50 %), its supported
 sensitivity range, and how long the design took (goal <= 30 s; the machine's load disturbs this).
@@ -133,7 +138,7 @@ def plot_runs(path: str, preset: str, scenario: str, runs: dict, metrics: dict) 
 
 def main(argv=None) -> int:
     from boom_slope.config import list_presets
-    from boom_slope.control.bound import passive_disturbance, qp_bound
+    from boom_slope.control.bound import passive_disturbance, qp_bound, tip_bound
     from boom_slope.control.evaluate import SlantedStep
     from boom_slope.control.report import supported_range
     from boom_slope.control.requirements import DesignError, DesignOptions
@@ -156,6 +161,8 @@ def main(argv=None) -> int:
     plotted = False
     presets = args.presets or list_presets()
     goals = {"peak": [], "rms": [], "qp": []}
+    strikes_where_preventable: list[str] = []
+    unpreventable: list[str] = []
     for preset in presets:
         machine = load_machine(preset)
         plant = design_plant(machine)
@@ -220,6 +227,19 @@ def main(argv=None) -> int:
                 rms = m[variant]["roll_to_ground_rms"] / p_rms
                 print(f"{preset}.{name}.{variant}_peak_over_passive: {peak:.3f}")
                 print(f"{preset}.{name}.{variant}_rms_over_passive: {rms:.3f}")
+            # could the actuator keep both tips off the soil here at all (knowing the run in advance)?
+            tips = tip_bound(plant, runs["passive"].series["t"], runs["passive"].series["tip_height_left"],
+                             runs["passive"].series["tip_height_right"], tuple(machine.plant.tip_y))
+            new_m = m["new"]
+            print(f"{preset}.{name}.passive_lowest_tip_m: {tips.passive_lowest:.3f}")
+            print(f"{preset}.{name}.tip_bound_best_lowest_tip_m: {tips.best_lowest:.3f}")
+            print(f"{preset}.{name}.tip_strikes_preventable: {'yes' if tips.preventable else 'no'}")
+            print(f"{preset}.{name}.new_tip_strike_time_s: {new_m['tip_strike_time']:.2f}")
+            print(f"{preset}.{name}.new_tip_strike_deepest_m: {new_m['tip_strike_deepest']:.3f}")
+            if not tips.preventable:
+                unpreventable.append(f"{preset}.{name}")
+            elif new_m["tip_strikes"] > 0:
+                strikes_where_preventable.append(f"{preset}.{name} ({new_m['tip_strikes']:.0f})")
             peak = m["new"]["roll_to_ground_max"] / p_peak
             rms = m["new"]["roll_to_ground_rms"] / p_rms
             goals["peak"].append(peak <= PEAK_GOAL)
@@ -261,6 +281,10 @@ def main(argv=None) -> int:
         sys.stdout.flush()
     for key, results in goals.items():
         print(f"goals_{key}_met: {sum(results)}/{len(results)}")
+    # the goal: no strike where the actuator could have prevented it (boom_slope.control.bound.tip_bound)
+    print(f"strikes_where_preventable: {len(strikes_where_preventable)}"
+          + (f" ({', '.join(strikes_where_preventable)})" if strikes_where_preventable else ""))
+    print(f"strikes_unpreventable_by_the_actuator: {', '.join(unpreventable) or 'none'}")
     return 0
 
 

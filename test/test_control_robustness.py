@@ -1,6 +1,6 @@
 """Robust by construction: the plant set is what it says (checked against the plants' poles), a
 design is refused on the variant that breaks a floor, the supported sensitivity range is the node's own
-loop check, and the QP bound is a bound (no feasible trajectory beats it)."""
+loop check, and the QP bound is a bound (no feasible trajectory beats it), as is the tip-clearance bound."""
 from __future__ import annotations
 
 import math
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from boom_slope.control.bound import passive_disturbance, qp_bound, step_response
+from boom_slope.control.bound import passive_disturbance, qp_bound, step_response, tip_bound
 from boom_slope.control.evaluate import SlantedStep
 from boom_slope.control.lqg import lqg_design
 from boom_slope.control.params import loop_check
@@ -113,3 +113,45 @@ def test_qp_bound_is_a_bound(lab):
     # speed and delay limits held
     assert np.max(np.abs(np.diff(b.target))) <= lab.actuator.max_velocity * 0.1 * (1 + 1e-9)
     assert np.all(b.target[b.t < lab.delay - 1e-9] == pytest.approx(0.0, abs=1e-12))
+
+
+TIP_Y = (1.0, -1.0)  # m: tips 1 m either side of the centre
+
+
+def _tip_heights(lab, grid, target, left, right):
+    """Tip heights with the actuator on `target` (held between samples), by an independent simulation
+    of θ/u · servo (scipy's lsim with a zero-order hold), to first order in the roll."""
+    from scipy import signal
+
+    tf = lab.actuated()
+    _, roll, _ = signal.lsim((np.asarray(tf.num, float), np.asarray(tf.den, float)), target, grid, interp=False)
+    return left + TIP_Y[0] * roll, right + TIP_Y[1] * roll
+
+
+def test_tip_bound_finds_a_slow_tilt_preventable_and_its_path_keeps_the_tips_up(lab):
+    t = np.arange(0.0, 30.0, 0.01)
+    # the passive boom's left tip sinks 0.6 m below its rest height of 0.5 m over 10 s and stays there
+    sink = 0.6 * np.clip((t - 2.0) / 10.0, 0.0, 1.0)
+    left, right = 0.5 - sink, 0.5 + sink
+    b = tip_bound(lab, t, left, right, TIP_Y)
+    assert b.converged and b.passive_lowest == pytest.approx(-0.1, abs=1e-9)
+    assert b.preventable and b.best_lowest > 0.0
+    # its path holds the actuator's limits and, simulated independently, gives the lowest tip it claims
+    period = b.t[1] - b.t[0]
+    assert np.max(np.abs(np.diff(np.concatenate([[0.0], b.target])))) <= lab.actuator.max_velocity * period * (1 + 1e-9)
+    assert lab.actuator.position_min - 1e-9 <= np.min(b.target) and np.max(b.target) <= lab.actuator.position_max + 1e-9
+    hl, hr = _tip_heights(lab, b.t, b.target, np.interp(b.t, t, left), np.interp(b.t, t, right))
+    assert min(np.min(hl), np.min(hr)) == pytest.approx(b.best_lowest, abs=2e-3)
+    # and no path does better than it: one of the best is levelling the two (tip heights symmetric)
+    assert b.best_lowest <= 0.5 + 1e-9
+
+
+def test_tip_bound_cannot_save_a_strike_inside_the_loops_delay(lab):
+    t = np.arange(0.0, 10.0, 0.01)
+    # a dip of the left tip to -0.2 m at once: before the loop's delay has passed nothing can act
+    left = np.where(t < 3.0 * lab.delay, 0.5 - 0.7 * np.minimum(t / lab.delay, 1.0), 0.5)
+    right = np.full_like(t, 0.5)
+    b = tip_bound(lab, t, left, right, TIP_Y, period=lab.delay / 4.0)
+    assert b.converged and not b.preventable
+    held = b.t < lab.delay - 1e-9
+    assert b.best_lowest <= float(np.min(np.interp(b.t[held], t, left))) + 1e-9

@@ -79,3 +79,63 @@ def passive_disturbance(plant: Plant, t: np.ndarray, slope: np.ndarray) -> np.nd
     from boom_slope.control.evaluate import _lsim
 
     return _lsim(plant.theta_phi, t, slope) - slope
+
+
+@dataclass(frozen=True)
+class TipBound:
+    """Could the actuator keep both tips off the soil through a run? The best lowest tip height any
+    target path within the actuator's speed and stroke gives (a linear program over the same
+    linearised plant, knowing the whole run in advance), against the passive boom's."""
+
+    t: np.ndarray
+    target: np.ndarray           # the path that lifts the lowest tip the most
+    passive_lowest: float        # m, the passive boom's lowest tip height over the run
+    best_lowest: float           # m, the highest lowest tip height the actuator can give
+    converged: bool
+
+    @property
+    def preventable(self) -> bool:
+        """Every strike of the passive boom can be prevented (the best lowest tip is above the soil)."""
+        return self.converged and self.best_lowest > 0.0
+
+
+def tip_bound(plant: Plant, t: np.ndarray, tip_left: np.ndarray, tip_right: np.ndarray,
+              tip_y: tuple[float, float], delay: float | None = None, period: float = 0.2) -> TipBound:
+    """TipBound for the passive boom's tip heights (m above the soil under them, the actuator held at
+    rest) over t: the actuator's path u changes the roll by G u (θ/u · servo, sampled), and a tip at
+    lateral position y (m, left positive) by y · G u, to first order. Maximise z subject to
+    h_i + y_i (S w) >= z for both tips at every sample, |w_k| <= max_velocity · T (at rest for the
+    loop's `delay` from the start), the stroke on cumsum(w). The passive heights come from a run
+    with tip contact, which holds a striking tip up: a strike it calls preventable is so in the
+    linear model only; one it calls unpreventable is unpreventable (the contact only helps the passive boom)."""
+    delay = plant.delay if delay is None else float(delay)
+    grid = np.arange(t[0], t[-1] + 0.5 * period, period)
+    left = np.interp(grid, t, np.asarray(tip_left, float))
+    right = np.interp(grid, t, np.asarray(tip_right, float))
+    n = len(grid)
+    S = linalg.toeplitz(step_response(plant, period, n), np.zeros(n))
+    act = plant.actuator
+    limit = act.max_velocity * period
+    held = min(n, math.ceil(delay / period - 1e-9))
+    lo = np.full(n, -limit)
+    hi = np.full(n, limit)
+    lo[:held] = hi[:held] = 0.0
+    # variables x = [w (n), z]; minimise -z
+    y_left, y_right = float(tip_y[0]), float(tip_y[1])
+    ones = np.ones((n, 1))
+    cumsum = np.tril(np.ones((n, n)))
+    A_ub = np.vstack([
+        np.hstack([-y_left * S, ones]),     # z - y_l S w <= h_l
+        np.hstack([-y_right * S, ones]),    # z - y_r S w <= h_r
+        np.hstack([cumsum, np.zeros((n, 1))]),      # u <= position_max
+        np.hstack([-cumsum, np.zeros((n, 1))]),     # -u <= -position_min
+    ])
+    b_ub = np.concatenate([left, right, np.full(n, act.position_max), np.full(n, -act.position_min)])
+    c = np.zeros(n + 1)
+    c[-1] = -1.0
+    bounds = [(float(a), float(b)) for a, b in zip(lo, hi)] + [(None, None)]
+    res = optimize.linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
+    passive = float(min(np.min(left), np.min(right)))
+    if not res.success:
+        return TipBound(grid, np.zeros(n), passive, passive, False)
+    return TipBound(grid, np.cumsum(res.x[:n]), passive, float(res.x[-1]), True)
