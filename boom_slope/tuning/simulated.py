@@ -62,7 +62,7 @@ class SimulatorEvaluator:
         self.seed = seed
         self.base = load_scenario(base_scenario)
         self.dampers_damping_ratio = dampers_damping_ratio
-        self.last_result = None  # the SimResult of the last run
+        self.last_result: Any = None  # the SimResult of the last run (boom_slope.sim.result)
 
     def scenario(self, step: SlantedStep, horizon: float):
         from boom_slope.sim.scenario import scenario_from_mapping
