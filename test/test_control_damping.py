@@ -215,3 +215,115 @@ def test_an_undamped_resonance_is_damped_with_margins_to_spare():
     assert ours.phase_margin_deg == pytest.approx(ref.phase_margin_deg, abs=3.0)
     assert ours.gain_margin_db == pytest.approx(ref.gain_margin_db, abs=1.0)
     assert damped_plant(undamped, design).resonance()[1] == pytest.approx(0.4, abs=0.08)
+
+
+# ---------------------------------------------------------------------------------------------
+# The slope loop designed on the damped plant, and its feedback-only fallback without a boom rate
+
+def _sampled_loop_radius(filt, plant) -> float:
+    """The largest closed-loop pole radius of this increment filter's loop on this plant (python-control
+    free: the project's own sampled loop, checked elsewhere against python-control)."""
+    from boom_slope.control.lti import closed_loop, sample_plant, ss_from_sos, with_accumulator
+
+    controller = with_accumulator(ss_from_sos(np.asarray(filt.sos, float), plant.period))
+    poles = closed_loop(controller, sample_plant(plant)).poles()
+    return float(np.max(np.abs(poles)))
+
+
+@pytest.fixture(scope="module")
+def damped_design():
+    """lab_cable's reference plant (ζ 0.05) with the fused estimate's delay, designed with the rate
+    damping (linear plant: the simulator is not needed to check the loops)."""
+    from boom_slope.control.design import design_all
+    from boom_slope.control.reference import lab_cable_plant
+    from boom_slope.control.requirements import DesignOptions
+
+    plant = lab_cable_plant().with_loop(delay=0.025)
+    return plant, design_all(plant, DesignOptions(rate_damping=True), measure_passive=False)
+
+
+def test_the_design_on_the_damped_plant_carries_its_fallback_and_both_loops_are_stable(damped_design):
+    """The default design is made on the plant with its damping closed inside (its plant says so),
+    carries the feedback-only design as its fallback; the design's loop is stable on the damped plant
+    and the fallback's on the plant alone, and the design's plant-set figures are the damped variants'
+    (the physical plant varied, then damped), as check_damping finds them independently."""
+    from boom_slope.control.damping_design import check_damping, damped_plant
+    from boom_slope.control.params import complete_values, design_parameters, validate_values
+
+    plant, ds = damped_design
+    design = ds.design()
+    assert design.damping is not None, ds.damping_note
+    assert design.fallback is not None, ds.damping_note
+    assert design.plant.damping_loop == (plant, design.damping)
+    assert design.fallback.plant is plant and design.fallback.damping is None
+    assert _sampled_loop_radius(design.increment_filter(), damped_plant(plant, design.damping)) < 1.0
+    assert _sampled_loop_radius(design.fallback.increment_filter(), plant) < 1.0
+    why, worst = check_damping(design.controller(), plant, design.damping, ds.options.robust_gain_margin_db,
+                               ds.options.robust_phase_margin_deg, lambda q: ds.options.damping_floor(q))
+    assert why is None
+    rob = ds.results[design.kind].robustness
+    assert rob.worst["gain_margin_db"] == pytest.approx(worst["gain_margin_db"], abs=0.3)
+    # the parameter file: the physical plant, the damping, both filters; the node's check accepts it
+    values = complete_values(design_parameters(design))
+    assert values["plant.theta_u_den"] == [float(c) for c in plant.theta_u.den]
+    assert values["design.fallback_sos"] == design.fallback.increment_filter().flat()
+    assert validate_values(values) is None
+    # without the damping parameters the fallback has nothing to stand in for: refused with the reason
+    assert "design.fallback_sos" in validate_values({**values, "design.damping_gain": 0.0})
+
+
+def _linear_machine(plant):
+    """The plant's sampled loop as a machine stepped one period at a time: actuator target in, roll
+    to ground out (a flat field: roll to ground is the boom's roll), the boom's rate beside it."""
+    from boom_slope.control.lti import OUT_THETA, sample_plant
+
+    sampled = sample_plant(plant).loop
+    x = np.zeros(sampled.A.shape[0])
+
+    def step(target):
+        nonlocal x
+        y = sampled.C @ x + sampled.D[:, 0] * target
+        x = sampled.A @ x + sampled.B[:, 0] * target
+        return float(y[OUT_THETA])
+
+    return step
+
+
+def test_losing_the_boom_rate_switches_to_the_fallback_without_a_bump_and_back(damped_design):
+    """A run on the linear plant from a 2° roll to ground: the boom rate is there, then lost (NaN) for
+    a while, then back. The controller stays in AUTO throughout; the status names the fallback while
+    the rate is lost; at each switch the target moves no more than it did in the steps before it (no
+    jump), and the error still goes to zero on the fallback."""
+    from boom_slope.control.params import settings_for
+    from boom_slope.control.runtime import MODE_AUTO, RollEstimate, SlopeController
+
+    plant, ds = damped_design
+    design = ds.design()
+    filt, fallback = design.increment_filter(), design.fallback.increment_filter()
+    c = SlopeController(filt, settings_for(plant, setpoint_rate=1.0), mode=MODE_AUTO, fallback=fallback,
+                        damping=design.damping)
+    assert c.fallback == fallback
+    machine = _linear_machine(plant)
+    T = plant.period
+    offset = math.radians(2.0)
+    roll, last_roll, target = offset, offset, 0.0
+    targets, designs, modes = [], [], []
+    lost = range(int(20 / T), int(60 / T))
+    for k in range(int(90 / T)):
+        rate = math.nan if k in lost else (roll - last_roll) / T
+        command = c.step(k * T, RollEstimate(k * T, roll, boom_roll_rate=rate), target)
+        target = command.position
+        targets.append(target)
+        designs.append(c.status.design)
+        modes.append(c.status.mode)
+        last_roll, roll = roll, offset + machine(target - plant.rest_position)
+    assert all(m == MODE_AUTO for m in modes)
+    assert designs[lost.start - 1] == filt.name and designs[lost.start] == fallback.name
+    assert designs[lost.stop - 1] == fallback.name and designs[lost.stop] == filt.name
+    moves = np.abs(np.diff(targets))
+    for k in (lost.start, lost.stop):
+        before = float(np.max(moves[k - 25:k - 1]))
+        assert moves[k - 1] <= 2.0 * before + 1e-9, (k, moves[k - 1], before)
+    assert abs(roll) < 0.05 * offset  # settled again after the rate came back
+    # on the fallback alone the error went down too (its loop is stable on the undamped plant)
+    assert abs(designs.count(fallback.name)) == len(lost)

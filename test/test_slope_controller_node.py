@@ -47,6 +47,7 @@ class Machine:
         n = probe.node
         self.roll, self.valid, self.running = roll, True, True
         self.tips = (math.nan, math.nan)  # tip heights the estimate carries (NaN: unknown)
+        self.boom_imu = False  # the estimate carries the boom IMU's rate (the boom held still: 0 rad/s)
         self.position = position
         self.stamps: set[tuple[int, int]] = set()
         self.lock = threading.Lock()
@@ -76,7 +77,8 @@ class Machine:
         msg.header.frame_id = "boom_link"
         msg.valid = self.valid
         msg.roll_to_ground = float(self.roll)
-        msg.sources = BoomRoll.SOURCE_RANGES
+        msg.sources = BoomRoll.SOURCE_RANGES | (BoomRoll.SOURCE_BOOM_IMU if self.boom_imu else 0)
+        msg.boom_roll_rate = 0.0
         msg.tip_height_left, msg.tip_height_right = (float(h) for h in self.tips)
         with self.lock:
             self.stamps.add((stamp.sec, stamp.nanosec))
@@ -420,3 +422,58 @@ def test_a_low_tip_is_lifted_first_and_said_in_status_and_diagnostics(probe, sta
     wait_until(lambda: latest(machine.status).tip_guard == ControllerStatus.TIP_GUARD_NONE, 20.0, "the guard released")
     assert set_param(probe, "min_tip_height", -0.5).successful is False
     assert set_param(probe, "min_tip_height", 0.5).successful is True
+
+
+def test_losing_the_boom_imu_runs_the_fallback_in_auto_and_says_so(probe, start_node, tmp_path, design_values):
+    """A design made with the rate damping inside and its feedback-only fallback: while the estimates
+    carry the boom IMU (SOURCE_BOOM_IMU and a rate) the design runs; when the boom IMU drops out of
+    them the controller stays in AUTO on the fallback, and ControllerStatus.design and /diagnostics
+    (a WARN, `loop`) say so; when it comes back the design runs again."""
+    from boom_slope.control.damping import DampingDesign, damping_gain
+    from boom_slope.control.params import validate_values
+    from boom_slope.control.reference import lab_cable_plant
+
+    lab = lab_cable_plant()
+    wp, zp = lab.resonance()
+    k = lab.theta_u.dc_gain()
+    damping = DampingDesign(damping_gain(k, wp, zp, 0.2), 0.1 * wp, 50.0, 4.0 * wp)
+    values = {**design_values, "design.damping_gain": damping.gain, "design.damping_washout": damping.washout,
+              "design.damping_lowpass": damping.lowpass,
+              # the fallback: the same lead, gentler (a different filter, so the switch shows)
+              "design.fallback_sos": [c * (0.7 if i % 6 < 3 and i < 6 else 1.0)
+                                      for i, c in enumerate(design_values["design.increment_sos"])]}
+    assert validate_values(values) is None
+    path = tmp_path / "damped.yaml"
+    write_param_file(path, values)
+    start_node("slope_controller", "--ros-args", "--params-file", str(path), "-p", "mode_on_start:=AUTO")
+    probe.wait_for_node(NODE, timeout=20.0)
+    diagnostics = probe.subscribe(DiagnosticArray, "/diagnostics")
+    machine = Machine(probe, roll=0.02)
+    machine.boom_imu = True
+    wait_until(lambda: (s := latest(machine.status)) is not None and s.mode == ControllerStatus.MODE_AUTO,
+               20.0, "AUTO with the boom IMU")
+    assert latest(machine.status).design == "test_lead"
+
+    def diag(pred):
+        for array in list(diagnostics)[-20:]:
+            for st in array.status:
+                if st.name.startswith(NODE) and pred(st):
+                    return True
+        return False
+
+    machine.boom_imu = False
+    wait_until(lambda: "fallback" in latest(machine.status).design, 20.0, "the fallback running")
+    s = latest(machine.status)
+    assert s.mode == ControllerStatus.MODE_AUTO and s.reason == "" and s.design == "test_lead fallback (no boom rate)"
+    wait_until(lambda: diag(lambda st: st.level == DiagnosticStatus.WARN and "fallback" in st.message
+                            and any(v.key == "loop" and "fallback" in v.value for v in st.values)),
+               20.0, "a /diagnostics WARN naming the fallback")
+    n = len(machine.commands)
+    wait_until(lambda: len(machine.commands) > n + 10, 20.0, "commands on the fallback")
+    assert all(c.mode == ActuatorCommand.MODE_POSITION for c in list(machine.commands)[n:])
+    machine.boom_imu = True
+    wait_until(lambda: latest(machine.status).design == "test_lead", 20.0, "the design again with the boom IMU")
+    assert latest(machine.status).mode == ControllerStatus.MODE_AUTO
+    wait_until(lambda: diag(lambda st: st.level == DiagnosticStatus.OK
+                            and any(v.key == "loop" and v.value == "design with rate damping" for v in st.values)),
+               20.0, "diagnostics back to OK")

@@ -38,6 +38,9 @@ class ControllerDesign:
     parameters: dict[str, Any] = field(default_factory=dict, compare=False)
     feedforward: Any = field(default=None, compare=False)  # FeedforwardDesign (frame roll), None: feedback only
     damping: Any = field(default=None, compare=False)      # control.damping.DampingDesign (boom gyro), None: none
+    # the feedback-only design the runtime switches to when the boom rate is lost (this one designed on
+    # the plant with `damping` closed inside: plant.damping_loop); None: this one runs there too
+    fallback: Any = field(default=None, compare=False)
 
     @property
     def loop_rate(self) -> float:

@@ -43,7 +43,10 @@ def _add(a, b) -> np.ndarray:
 def damped_plant(plant: Plant, damping: DampingDesign) -> Plant:
     """The plant the slope loop sees with the rate damping closed around it (module docstring). The
     force paths are kept (they are the actuator's load per its own position) and the delay is the
-    slope loop's."""
+    slope loop's. The result remembers both (`Plant.damping_loop`): its plant-set variants
+    (control.robustness.variant_plant) vary the physical plant and close the same damping around it."""
+    if plant.damping_loop is not None:
+        raise ValueError(f"plant '{plant.name}' already has a rate damping closed inside")
     g, ww, wl = damping.gain, damping.washout, damping.lowpass
     servo = plant.actuator.servo()
     n, d = plant.theta_u.num, plant.theta_u.den
@@ -58,7 +61,8 @@ def damped_plant(plant: Plant, damping: DampingDesign) -> Plant:
         p, q = theta_phi.num, theta_phi.den
         theta_phi = Rational(tuple(_poly(p, filters, d, ds)), tuple(_poly(q, char)))
     return replace(plant, theta_u=theta_u, theta_phi=theta_phi, theta_phi_with_dampers=None,
-                   notes=(*plant.notes, f"rate damping g={g:.4g} closed inside (washout {ww:.3g} rad/s)"))
+                   notes=(*plant.notes, f"rate damping g={g:.4g} closed inside (washout {ww:.3g} rad/s)"),
+                   damping_loop=(plant, damping))
 
 
 @dataclass(frozen=True)

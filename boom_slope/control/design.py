@@ -98,6 +98,21 @@ def better(a, b) -> bool:
     return a.key() < b.key()
 
 
+def _step_response(evaluator, plant: Plant, design: ControllerDesign, step: SlantedStep, horizon: float):
+    """A design measured on the design step with its rate damping (when it has one): on the linear
+    plant, the plant with the damping closed inside; in the simulator, the damping run by the controller."""
+    from boom_slope.control.damping_design import damped_plant
+    from boom_slope.control.evaluate import LinearPlantEvaluator
+
+    filt = design.increment_filter()
+    if design.damping is None:
+        return evaluator.slanted_step(plant, filt, None, step, horizon)
+    if isinstance(evaluator, LinearPlantEvaluator):
+        inner = design.plant if design.plant.damping_loop is not None else damped_plant(plant, design.damping)
+        return evaluator.slanted_step(inner, filt, None, step, horizon)
+    return evaluator.slanted_step(plant, filt, None, step, horizon, damping=design.damping)
+
+
 def _measure(plant: Plant, results: dict[str, DesignResult], evaluator, step: SlantedStep, horizon: float,
              measure_passive: bool) -> dict[str, Any]:
     from boom_slope.control.evaluate import LinearPlantEvaluator
@@ -109,20 +124,12 @@ def _measure(plant: Plant, results: dict[str, DesignResult], evaluator, step: Sl
         if plant.theta_phi_with_dampers is not None or not linear:
             measured["passive_with_dampers"] = evaluator.slanted_step(plant, None, None, step, horizon, dampers=True)
     for kind, result in results.items():
-        measured[kind] = evaluator.slanted_step(plant, result.design.increment_filter(), None, step, horizon)
+        measured[kind] = _step_response(evaluator, plant, result.design, step, horizon)
     return measured
 
 
-def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=None,
-               kinds: tuple[str, ...] = DESIGN_KINDS, measure_passive: bool = True) -> DesignSet:
-    """Both designs for a plant, each measured on the design step by `evaluator` (default
-    LinearPlantEvaluator; `boom_slope.tuning.simulated.SimulatorEvaluator` for a simulated machine),
-    and the better one, measured (`score`), as the default; the passive suspension (and with dampers)
-    measured beside them unless `measure_passive` is false."""
-    from boom_slope.control.evaluate import LinearPlantEvaluator
-
-    options = options or DesignOptions()
-    evaluator = evaluator or LinearPlantEvaluator()
+def _designs(plant: Plant, options: DesignOptions, kinds: tuple[str, ...]):
+    """(analyzer, results, failures) of every kind asked for, on `plant`."""
     analyzer = Analyzer(plant, options)
     results: dict[str, DesignResult] = {}
     failures: dict[str, str] = {}
@@ -133,18 +140,47 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
             results[kind] = makers[kind]()
         except DesignError as exc:
             failures[kind] = str(exc)
+    return analyzer, results, failures
+
+
+def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=None,
+               kinds: tuple[str, ...] = DESIGN_KINDS, measure_passive: bool = True) -> DesignSet:
+    """Both designs for a plant, each measured on the design step by `evaluator` (default
+    LinearPlantEvaluator; `boom_slope.tuning.simulated.SimulatorEvaluator` for a simulated machine),
+    and the better one, measured (`score`), as the default; the passive suspension (and with dampers)
+    measured beside them unless `measure_passive` is false.
+
+    With `options.rate_damping` (a boom gyro): each kind is first designed on the plant as it is (the
+    feedback-only design), the resonance's rate damping is chosen with it (`choose_damping`), and the
+    slope loop is designed again on the plant with that damping closed inside (`damped_plant`: every
+    requirement, margin and the plant-set check on it; the damping loop's own margins checked over the
+    plant set with the new loop, `check_damping`). The new loop is kept where it holds all that and
+    measures no worse on the design step than the feedback-only design with the damping added; it
+    carries the feedback-only design as its `fallback`, what the runtime runs without a boom rate."""
+    from boom_slope.control.evaluate import LinearPlantEvaluator
+
+    options = options or DesignOptions()
+    evaluator = evaluator or LinearPlantEvaluator()
+    analyzer, results, failures = _designs(plant, options, kinds)
     if not results:
         raise DesignError("; ".join(failures.values()))
+    step = analyzer.step
+    damping_note = ""
+    if options.rate_damping:
+        results, damping_note = _damp(plant, options, results, evaluator, step, analyzer.horizon)
     ff_note = ""
     if options.feedforward:
         ff, ff_note = _feedforward(plant)
         if ff is not None:
             # the feedforward goes with a design only where, in the linear model, it makes that design's
-            # design step better (peak and RMS roll to ground) than the feedback alone
+            # design step better (peak and RMS roll to ground) than the feedback alone (on the plant the
+            # design runs on: with the rate damping inside, whose θ/φ' / θ/u' is the physical plant's, so the
+            # same feedforward cancels the frame roll there)
             kept = {}
             for k, r in results.items():
                 with_ff = replace(r.design, feedforward=ff)
-                effect = feedforward_effect(analyzer, with_ff)["design_step"]
+                on = analyzer if r.design.plant is plant else Analyzer(r.design.plant, options)
+                effect = feedforward_effect(on, with_ff)["design_step"]
                 fb, both = effect["feedback"], effect["feedback_and_feedforward"]
                 if both["peak_deg"] < fb["peak_deg"] and both["rms_deg"] < fb["rms_deg"]:
                     kept[k] = replace(r, design=with_ff)
@@ -154,28 +190,6 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
                                 f"gives {both['peak_deg']:.2f}° peak, {both['rms_deg']:.2f}° RMS against the feedback's "
                                 f"{fb['peak_deg']:.2f}°, {fb['rms_deg']:.2f}° alone (linear model)")
             results = kept
-    damping_note = ""
-    if options.rate_damping:
-        # the resonance's rate damping, inside the designed slope loop (which is left as designed: it
-        # holds its own floors when the boom gyro drops out and the damping with it)
-        from boom_slope.control.damping_design import choose_damping
-
-        floor = (lambda q: options.damping_floor(q)) if options.min_damping_all is None else (
-            lambda q: float(options.min_damping_all))
-        notes = []
-        for k, r in list(results.items()):
-            choice = choose_damping(r.design.controller(), plant, options.robust_gain_margin_db,
-                                    options.robust_phase_margin_deg, floor)
-            if choice.damping is not None:
-                results[k] = replace(r, design=replace(r.design, damping=choice.damping))
-                worst = choice.worst
-                notes.append(f"{k}: {choice.note}; over the plant set the slope loop keeps GM "
-                             f"{worst['gain_margin_db']:.1f} dB, PM {worst['phase_margin_deg']:.0f}°, damping "
-                             f"{worst['min_damping']:.3f}, the damping loop GM {worst['inner_gain_margin_db']:.1f} dB")
-            else:
-                notes.append(f"{k}: {choice.note}")
-        damping_note = "; ".join(notes)
-    step = analyzer.step
     name = getattr(evaluator, "name", type(evaluator).__name__)
     try:
         measured = _measure(plant, results, evaluator, step, analyzer.horizon, measure_passive)
@@ -205,6 +219,68 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
     return DesignSet(plant, options, analyzer.horizon, results, failures, measured, default, evaluator=name,
                      step=step, step_bound=analyzer.step_bound, choice=f"measured by the {name}: {why_default}",
                      feedforward_note=ff_note, damping_note=damping_note)
+
+
+def _damp(plant: Plant, options: DesignOptions, results: dict[str, DesignResult], evaluator, step: SlantedStep,
+          horizon: float) -> tuple[dict[str, DesignResult], str]:
+    """Each design with the rate damping chosen for it, and its slope loop designed again on the damped
+    plant where that holds and measures no worse (`design_all`); the note says what was done and why."""
+    from boom_slope.control.damping_design import check_damping, choose_damping, damped_plant
+
+    floor = (lambda q: options.damping_floor(q)) if options.min_damping_all is None else (
+        lambda q: float(options.min_damping_all))
+    notes = []
+    out = dict(results)
+    damped_designs: dict[Any, tuple] = {}   # one damped-plant design per damping (kinds chosen alike share it)
+    for k, r in results.items():
+        choice = choose_damping(r.design.controller(), plant, options.robust_gain_margin_db,
+                                options.robust_phase_margin_deg, floor)
+        if choice.damping is None:
+            notes.append(f"{k}: {choice.note}")
+            continue
+        damping = choice.damping
+        if damping not in damped_designs:
+            inner = damped_plant(plant, damping)
+            damped_designs[damping] = (inner, *_designs(inner, options, tuple(results)))
+        inner, inner_analyzer, redesigned, refused = damped_designs[damping]
+        # the feedback-only loop as it runs with the damping: its figures (dominant damping, margins) on
+        # the damped plant, so that the default is chosen on what runs
+        feedback_only = replace(r, design=replace(r.design, damping=damping),
+                                analysis=inner_analyzer.analyse(r.design))
+        out[k] = feedback_only
+        worst = choice.worst
+        note = (f"{k}: {choice.note}; over the plant set the feedback-only slope loop keeps GM "
+                f"{worst['gain_margin_db']:.1f} dB, PM {worst['phase_margin_deg']:.0f}°, damping "
+                f"{worst['min_damping']:.3f}, the damping loop GM {worst['inner_gain_margin_db']:.1f} dB")
+        # the slope loop designed again with the damping closed inside
+        if k not in redesigned:
+            notes.append(f"{note}; not designed again on the damped plant: {refused.get(k, 'no design')}")
+            continue
+        new = redesigned[k]
+        why, worst_new = check_damping(new.design.controller(), plant, damping, options.robust_gain_margin_db,
+                                       options.robust_phase_margin_deg, floor)
+        if why is not None:
+            notes.append(f"{note}; the loop designed on the damped plant is not kept: {why}")
+            continue
+        candidate = replace(new, design=replace(new.design, name=f"{new.design.name}_damped", damping=damping,
+                                                fallback=r.design))
+        old_score = score(feedback_only, _step_response(evaluator, plant, feedback_only.design, step, horizon),
+                          step.tolerance)
+        new_score = score(candidate, _step_response(evaluator, plant, candidate.design, step, horizon),
+                          step.tolerance)
+        if new_score.key() > old_score.key():
+            notes.append(f"{note}; the loop designed on the damped plant is not kept: it measures worse on the "
+                         f"design step ({new_score.describe()} against {old_score.describe()})")
+            continue
+        out[k] = candidate
+        gm = new.analysis.margins.gain_margin_db if new.analysis.margins is not None else math.nan
+        notes.append(f"{note}; slope loop designed again on the damped plant: nominal GM {gm:.1f} dB, over the "
+                     f"plant set GM {worst_new['gain_margin_db']:.1f} dB, PM {worst_new['phase_margin_deg']:.0f}°, "
+                     f"damping {worst_new['min_damping']:.3f}, the damping loop GM "
+                     f"{worst_new['inner_gain_margin_db']:.1f} dB; measured {new_score.describe()} against the "
+                     f"feedback-only design's {old_score.describe()}; the feedback-only design is its fallback "
+                     "without a boom rate")
+    return out, "; ".join(notes)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -73,6 +73,11 @@ SPECS: tuple[ParamSpec, ...] = (
               "bias)", "rad/s", 1e-3, 100.0),
     ParamSpec("design.damping_lowpass", 10.0, "corner of the rate damping's low-pass (keeps the gyro's noise "
               "out of the actuator)", "rad/s", 1e-3, 1000.0),
+    ParamSpec("design.fallback_sos", NO_DESIGN,
+              "the feedback-only increment filter (as design.increment_sos) run while the boom's roll rate is "
+              "lost (BoomRoll.sources without SOURCE_BOOM_IMU, or the rate NaN) when design.increment_sos was "
+              "designed with the rate damping closed inside; the switch either way is bumpless; [0.0] = none "
+              "(design.increment_sos runs there too)"),
     ParamSpec("feedforward", True, "add the design's frame-roll feedforward when the roll estimate carries a "
               "frame roll (false: feedback only)"),
     ParamSpec("plant.name", "", "the plant the design is for"),
@@ -121,6 +126,15 @@ def feedforward_from_values(values: Mapping[str, Any]) -> IncrementFilter | None
     if _is_none(sos) and len(sos) <= 1:
         return None
     name = (str(values["design.name"]) or "unnamed design") + " feedforward"
+    return IncrementFilter.from_flat(name, float(values["loop_rate"]), sos)
+
+
+def fallback_from_values(values: Mapping[str, Any]) -> IncrementFilter | None:
+    """The feedback-only filter run without a boom rate (None: the file has none)."""
+    sos = list(values["design.fallback_sos"])
+    if _is_none(sos) and len(sos) <= 1:
+        return None
+    name = (str(values["design.name"]) or "unnamed design") + " fallback (no boom rate)"
     return IncrementFilter.from_flat(name, float(values["loop_rate"]), sos)
 
 
@@ -200,6 +214,17 @@ def validate_values(values: Mapping[str, Any]) -> str | None:
         return f"parameter 'design.feedforward_sos': {exc}"
     if ff is not None and filt is None:
         return "parameter 'design.feedforward_sos' is set without a feedback design (design.increment_sos)"
+    try:
+        fallback = fallback_from_values(values)
+    except ValueError as exc:
+        return f"parameter 'design.fallback_sos': {exc}"
+    try:
+        damping = damping_from_values(values)
+    except ValueError as exc:
+        return f"parameters 'design.damping_*': {exc}"
+    if fallback is not None and (filt is None or damping is None):
+        return ("parameter 'design.fallback_sos' is set without a design that needs it (design.increment_sos "
+                "with a rate damping, design.damping_gain != 0)")
     if filt is None:
         return None
     try:
@@ -210,10 +235,20 @@ def validate_values(values: Mapping[str, Any]) -> str | None:
         return ("parameter 'design.increment_sos' is set but 'plant.theta_u_num' is not: without the plant "
                 "the design was made for, no change could be checked")
     floors = (float(values["min_gain_margin_db"]), float(values["min_phase_margin_deg"]))
-    reason = loop_check(filt, plant, sensitivity_gain(settings.sensitivity), *floors)
-    if reason is not None:
-        return (f"with sensitivity {settings.sensitivity:g}, design '{filt.name}' on plant '{plant.name}': {reason}; "
-                f"{supported_sensitivity_text(filt, plant, *floors)}")
+    # every loop that can run is checked on the plant it runs on: the design with the rate damping closed
+    # inside when there is one; without a boom rate the fallback (or, without one, the design itself) on
+    # the plant alone
+    checks = []
+    if damping is not None:
+        from boom_slope.control.damping_design import damped_plant
+
+        checks.append((filt, damped_plant(plant, damping), " with the rate damping"))
+    checks.append((fallback or filt, plant, " without a boom rate" if damping is not None else ""))
+    for f, p, where in checks:
+        reason = loop_check(f, p, sensitivity_gain(settings.sensitivity), *floors)
+        if reason is not None:
+            return (f"with sensitivity {settings.sensitivity:g}, design '{f.name}' on plant '{plant.name}'{where}: "
+                    f"{reason}; {supported_sensitivity_text(f, p, *floors)}")
     return None
 
 
@@ -283,7 +318,7 @@ def plant_values(plant) -> dict[str, Any]:
 
 def design_parameters(design, settings_overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Flat parameter values for a ControllerDesign (boom_slope.control.controller_design)."""
-    values = plant_values(design.plant)
+    values = plant_values(design.plant.physical)  # the rate damping, when closed inside, is its own parameters
     values.update({
         "loop_rate": float(design.loop_rate),
         "design.name": design.name,
@@ -298,6 +333,9 @@ def design_parameters(design, settings_overrides: Mapping[str, Any] | None = Non
         values["design.damping_gain"] = float(damping.gain)
         values["design.damping_washout"] = float(damping.washout)
         values["design.damping_lowpass"] = float(damping.lowpass)
+    fallback = getattr(design, "fallback", None)
+    values["design.fallback_sos"] = [float(c) for c in fallback.increment_filter().flat()] \
+        if fallback is not None else list(NO_DESIGN)
     values.update(settings_overrides or {})
     return values
 

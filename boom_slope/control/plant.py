@@ -165,6 +165,8 @@ class Plant:
     noise_std: standard deviation of the roll-to-ground measurement noise (rad), a fresh draw every
                1/measurement_rate s and held in between (the sensors ping slower than the loop runs;
                measurement_rate None: a fresh draw every loop period)
+    damping_loop: (physical plant, DampingDesign) when this is the plant the slope loop sees with the
+               rate damping closed inside (its plant-set variants vary the physical plant, then close it)
     rest_position: the actuator position (its own coordinate, as its driver reports it) about which
                the linear model is taken; the stroke limits above are deviations from it
     roll_range: the largest roll to ground (rad) the two sensors measure, at rest over flat ground:
@@ -186,6 +188,9 @@ class Plant:
     roll_range: float | None = None
     source: str = ""
     notes: tuple[str, ...] = field(default=(), compare=False)
+    # (the plant without it, the control.damping.DampingDesign): this plant is that one with the boom
+    # gyro's rate damping closed inside (control.damping_design.damped_plant); None: the physical plant
+    damping_loop: tuple[Any, Any] | None = None
 
     def __post_init__(self):
         if not self.name or not isinstance(self.name, str):
@@ -271,6 +276,11 @@ class Plant:
             return float(abs(p)), 1.0
         p = min(oscillatory, key=abs)
         return float(abs(p)), float(-p.real / abs(p))
+
+    @property
+    def physical(self) -> Plant:
+        """The plant without the rate damping closed inside (itself when there is none)."""
+        return self.damping_loop[0] if self.damping_loop is not None else self
 
     def actuated(self) -> Rational:
         """Boom roll / commanded actuator target: θ/u times the servo."""

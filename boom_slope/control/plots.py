@@ -28,7 +28,7 @@ def _pyplot():
 def root_locus(ds: DesignSet, kind: str, path: Path) -> Path:
     plt = _pyplot()
     design = ds.results[kind].design
-    analyzer = Analyzer(ds.plant, ds.options)
+    analyzer = Analyzer(design.plant, ds.options)  # with the rate damping inside when designed so
     controller = design.controller()
     gains = np.geomspace(0.05, 8.0, 160)
     limit = 1.6 * analyzer.bandwidth
@@ -86,7 +86,8 @@ def bode(ds: DesignSet, path: Path) -> Path:
     f = omega / (2 * math.pi)
     fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(7.5, 8.5), sharex=True)
     for kind, result in ds.results.items():
-        L = loop_response(result.design.controller(), sampled, omega)
+        on = sampled if result.design.plant is ds.plant else sample_plant(result.design.plant)
+        L = loop_response(result.design.controller(), on, omega)
         m = result.analysis.margins
         c = COLORS[kind]
         a1.semilogx(f, 20 * np.log10(np.abs(L)), color=c, label=f"{LABELS[kind]}: GM {m.gain_margin_db:.1f} dB, "
@@ -168,7 +169,7 @@ def transmissibility_plot(ds: DesignSet, path: Path) -> Path:
             ax.loglog(f, transmissibility(None, plant, omega, dampers=True), color=COLORS["passive_with_dampers"],
                       label=LABELS["passive_with_dampers"])
         for kind, result in ds.results.items():
-            ax.loglog(f, transmissibility(result.design, plant, omega, ground_follows_frame=shaker),
+            ax.loglog(f, transmissibility(result.design, result.design.plant, omega, ground_follows_frame=shaker),
                       color=COLORS[kind], label=LABELS[kind] + (" (default)" if kind == ds.default else ""))
         ax.axvline(wp / (2 * math.pi), color="0.5", ls="--", lw=1, label="suspension resonance")
         ax.axvspan(ds.options.above_resonance * wp / (2 * math.pi), f[-1], color="0.9", zorder=0,

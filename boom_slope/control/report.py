@@ -34,7 +34,9 @@ def _transmissibility_summary(ds: DesignSet, design, ground_follows_frame: bool 
     plant = ds.plant
     wp, _ = plant.resonance()
     omega = np.geomspace(wp / 20, 0.5 * math.pi / plant.period, 1500)
-    mag = transmissibility(design, plant, omega, ground_follows_frame=ground_follows_frame)
+    # a design made with the rate damping closed inside runs on that plant (design.plant)
+    loop_plant = design.plant if design is not None else plant
+    mag = transmissibility(design, loop_plant, omega, ground_follows_frame=ground_follows_frame)
     k = int(np.argmax(mag))
     above = omega >= ds.options.above_resonance * wp
     return {"peak": float(mag[k]), "peak_hz": float(omega[k] / (2 * math.pi)),
@@ -87,16 +89,23 @@ def report(ds: DesignSet) -> dict[str, Any]:
         out["shaker_transmissibility"] = {"passive": _transmissibility_summary(ds, None)}
     for kind, result in ds.results.items():
         d = result.design
+        # a design made on the plant with the rate damping closed inside is analysed on that plant
+        on = analyzer if d.plant is plant else Analyzer(d.plant, ds.options)
         entry = {
             "name": d.name, "parameters": d.parameters, "integral_gain": integral_gain(d),
             "increment_sections": len(d.sections()), "analysis": result.analysis.as_dict(),
-            "bounds": bounds(analyzer, result), "considered": result.considered, "refused": result.refused,
+            "bounds": bounds(on, result), "considered": result.considered, "refused": result.refused,
         }
         if d.feedforward is not None:
-            entry["feedforward"] = feedforward_effect(analyzer, d)
+            entry["feedforward"] = feedforward_effect(on, d)
         if result.robustness is not None:
             entry["robustness"] = result.robustness.as_dict()
         entry["supported_sensitivity"] = supported_range(d)
+        if d.fallback is not None:
+            fb = d.fallback
+            entry["fallback"] = {"name": fb.name, "kind": fb.kind, "why": "runs when the boom rate is lost "
+                                 "(designed on the plant without the rate damping)",
+                                 "supported_sensitivity": supported_range(fb)}
         if d.continuous is not None:
             entry["continuous"] = d.continuous.as_dict()
             entry["prewarp_rad_s"] = d.prewarp

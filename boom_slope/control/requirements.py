@@ -65,7 +65,8 @@ class DesignOptions:
     def damping_floor(self, plant: Plant) -> float:
         if self.min_damping_all is not None:
             return float(self.min_damping_all)
-        return min(plant.resonance()[1], 0.3)
+        # the suspension's own damping (with a rate damping closed inside: the physical plant's)
+        return min(plant.physical.resonance()[1], 0.3)
 
     def design_step(self, plant: Plant) -> tuple[SlantedStep, str]:
         """The design step: `scenario`, made smaller where the stroke cannot reach it or the sensors
@@ -82,7 +83,7 @@ class DesignOptions:
             limits.append((abs(end / change) * asked, "the stroke reaches a {:.2f}° slope"))
         if plant.roll_range is not None:
             # before the loop can act the boom is as far from the ground as the passive one
-            swing = passive_swing(plant, step)
+            swing = passive_swing(plant.physical, step)  # the same step with a rate damping inside
             limits.append((plant.roll_range / swing, "the sensors measure {:.2f}° of slope (the "
                            f"passive boom swings {swing:.2f}x the step from the ground before the loop acts; "
                            "beyond, one sensor is inside its minimum range)"))

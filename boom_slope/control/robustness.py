@@ -71,6 +71,12 @@ def _scale_damping(tf: Rational | None, den_old: np.ndarray, den_new: np.ndarray
 
 
 def variant_plant(plant: Plant, v: Variant) -> Plant:
+    if plant.damping_loop is not None:
+        # a plant with the boom gyro's damping closed inside: the physical plant varies, the damping stays
+        from boom_slope.control.damping_design import damped_plant
+
+        physical, rate_damping = plant.damping_loop
+        return damped_plant(variant_plant(physical, v), rate_damping)
     out = plant
     if v.resonance_scale != 1.0:
         k = v.resonance_scale
@@ -149,7 +155,7 @@ def check(controller, plant: Plant, min_gain_margin_db: float, min_phase_margin_
     floor (default: its own passive damping, at most 0.3: the loop must damp no worse than the
     suspension it runs on). `stop_at_refusal`: the gated variants first, and stop at the first that
     fails (the figures are then partial)."""
-    floor_of = damping_floor or (lambda q: min(q.resonance()[1], 0.3))
+    floor_of = damping_floor or (lambda q: min(q.physical.resonance()[1], 0.3))
     figures: dict[str, LoopFigures] = {}
     refusal = None
     ordered = sorted(plant_set, key=lambda v: not v.gate) if stop_at_refusal else plant_set

@@ -21,7 +21,13 @@ increments to the actuator target. That form is what makes the limits and the tr
 - the frame-roll feedforward (boom_slope.control.feedforward), when the design has one, the setting
   allows it and the estimate carries a frame roll, adds its own increment to the feedback's before
   the limits; without a frame roll the controller runs feedback-only, and switching between the two
-  is bumpless.
+  is bumpless;
+- the boom gyro's rate damping (boom_slope.control.damping), when the design has one, adds its
+  increment too. A design made with that damping closed inside may be poor or unstable without it,
+  so it comes with a feedback-only `fallback` filter: while the estimate carries no boom rate (NaN:
+  BoomRoll.sources without SOURCE_BOOM_IMU) the fallback runs, and the design again when the rate
+  returns; each switch starts the filter taking over in the steady state of the present error and
+  keeps the target, so the command does not jump (`status.design` names the filter running).
 
 `SlopeController.preview(t, estimate, actuator_position)` is the command the next period's step
 will give with this estimate, computed now and changing nothing: the node publishes it as soon as
@@ -234,14 +240,17 @@ class SlopeController:
     """Modes OFF, AUTO, MANUAL, HOLD; HOLD whenever the estimate is stale or invalid (see module doc)."""
 
     def __init__(self, design: IncrementFilter | None, settings: ControllerSettings, mode: int = MODE_OFF,
-                 feedforward: IncrementFilter | None = None, damping=None):
+                 feedforward: IncrementFilter | None = None, damping=None,
+                 fallback: IncrementFilter | None = None):
         from boom_slope.control.damping import RateDamping
         from boom_slope.control.feedforward import FrameRollFeedforward
 
         self._feedforward = FrameRollFeedforward(feedforward)
         self._damping = RateDamping(damping)
         self._design = design
-        self._filter = SosState(design) if design is not None else None
+        self._main = SosState(design) if design is not None else None
+        self._fallback = SosState(fallback) if fallback is not None and design is not None else None
+        self._filter = self._main        # the one running: _main, or _fallback without a boom rate
         self._settings = settings
         self._gain = sensitivity_gain(settings.sensitivity)
         self._requested = MODE_OFF
@@ -262,6 +271,20 @@ class SlopeController:
     @property
     def design(self) -> IncrementFilter | None:
         return self._design
+
+    @property
+    def fallback(self) -> IncrementFilter | None:
+        """The feedback-only filter run without a boom rate (None: the design runs there too)."""
+        return self._fallback.filter if self._fallback is not None else None
+
+    @property
+    def on_fallback(self) -> bool:
+        """The last step ran the fallback filter (no boom rate)."""
+        return self._fallback is not None and self._filter is self._fallback
+
+    @property
+    def running_filter(self) -> IncrementFilter | None:
+        return self._filter.filter if self._filter is not None else None
 
     @property
     def feedforward(self) -> IncrementFilter | None:
@@ -315,10 +338,23 @@ class SlopeController:
         """Swap the filter without a bump: the new one starts in the steady state of the present error."""
         if design is None and self._requested in (MODE_AUTO, MODE_MANUAL):
             self._requested = MODE_HOLD
+        on_fallback = self.on_fallback
         self._design = design
-        self._filter = SosState(design) if design is not None else None
+        self._main = SosState(design) if design is not None else None
+        if design is None:
+            self._fallback = None
+        self._filter = self._fallback if on_fallback and self._fallback is not None else self._main
         if self._filter is not None and self._running:
             self._filter.settle(self._error)
+
+    def update_fallback(self, fallback: IncrementFilter | None) -> None:
+        """Swap the fallback filter without a bump (as `update_design`)."""
+        on_fallback = self.on_fallback
+        self._fallback = SosState(fallback) if fallback is not None and self._design is not None else None
+        if on_fallback:
+            self._filter = self._fallback if self._fallback is not None else self._main
+            if self._filter is not None and self._running:
+                self._filter.settle(self._error)
 
     def update_feedforward(self, feedforward: IncrementFilter | None) -> None:
         """Swap the frame-roll feedforward without a bump: the new one starts in the steady state of
@@ -362,8 +398,10 @@ class SlopeController:
         t_next = max(t, self._last_t + self.period)
         if self.hold_reason(t_next, estimate, actuator_position):
             return None
+        filters = [f for f in (self._main, self._fallback) if f is not None]
         saved = (self._target, self._setpoint, self._error, self._last_t, self._mode, self._reason,
-                 self.status, [list(section) for section in self._filter.state], self._tip_guard.snapshot())
+                 self.status, self._filter, [[list(section) for section in f.state] for f in filters],
+                 self._tip_guard.snapshot())
         saved_ff = self._feedforward.snapshot()
         saved_damping = self._damping.snapshot()
         try:
@@ -371,7 +409,9 @@ class SlopeController:
         finally:
             self._damping.restore(saved_damping)
             (self._target, self._setpoint, self._error, self._last_t, self._mode, self._reason,
-             self.status, self._filter.state, guard) = saved
+             self.status, self._filter, states, guard) = saved
+            for f, state in zip(filters, states):
+                f.state = state
             self._tip_guard.restore(guard)
             self._feedforward.restore(saved_ff)
 
@@ -396,6 +436,14 @@ class SlopeController:
 
         if requested in (MODE_AUTO, MODE_MANUAL) and not reason:
             goal = 0.0 if requested == MODE_AUTO else s.manual_tilt
+            boom_rate = getattr(estimate, "boom_roll_rate", math.nan)
+            wanted = self._fallback if self._fallback is not None and not math.isfinite(boom_rate) else self._main
+            if wanted is not self._filter:
+                # the boom rate lost or back: the other loop takes over from the present error, the target
+                # kept (bumpless; the damping stops or starts again from the next rate on its own)
+                self._filter = wanted
+                if self._running:
+                    self._filter.settle(self._error)
             if not self._running:
                 # bumpless entry: from where the actuator and the boom are now
                 self._running = True
@@ -415,7 +463,7 @@ class SlopeController:
             # the frame-roll feedforward (boom_slope.control.feedforward): not scaled by the sensitivity
             increment += self._feedforward.increment(estimate.frame_roll, s.feedforward)
             # the resonance's rate damping (boom_slope.control.damping): part of the design, not scaled either
-            increment += self._damping.increment(getattr(estimate, "boom_roll_rate", math.nan))
+            increment += self._damping.increment(boom_rate)
             limit = s.max_velocity * dt
             increment, guard = self._guard_tips(estimate, increment, limit)
             if abs(increment) > limit:
@@ -447,7 +495,7 @@ class SlopeController:
         self._reason = reason
         self.status = ControllerStatus(
             stamp=t, mode=self._mode, requested_mode=requested, reason=reason,
-            design=self._design.name if self._design is not None else "",
+            design=self._filter.filter.name if self._filter is not None else "",
             setpoint=self._setpoint, roll_to_ground=roll, error=self._error,
             command_position=command.position, command_velocity=velocity, actuator_position=actuator,
             saturated_position=sat_pos, saturated_velocity=sat_vel, sensitivity=s.sensitivity,

@@ -24,6 +24,7 @@ from boom_slope.control.params import (
     SPEC_NAMES,
     SPECS,
     damping_from_values,
+    fallback_from_values,
     feedforward_from_values,
     filter_from_values,
     settings_from_values,
@@ -126,9 +127,11 @@ class SlopeControllerNode(Node):
         self._design_key = (list(values["design.increment_sos"]), values["design.name"])
         self._feedforward_key = list(values["design.feedforward_sos"])
         self._damping_key = damping_from_values(values)
+        self._fallback_key = list(values["design.fallback_sos"])
         self.core = SlopeController(filter_from_values(values), settings_from_values(values),
                                     mode=MODES_BY_NAME[values["mode_on_start"]],
-                                    feedforward=feedforward_from_values(values), damping=self._damping_key)
+                                    feedforward=feedforward_from_values(values), damping=self._damping_key,
+                                    fallback=fallback_from_values(values))
         self._estimate: RollEstimate | None = None
         self._estimate_stamp = None           # the message's own stamp, echoed on the command
         self._newest_range = -math.inf        # stamp of the newest range sample an estimate brought
@@ -137,6 +140,8 @@ class SlopeControllerNode(Node):
         self._saturations = 0
         self._steps = 0
         self._tip_guard_steps = 0
+        self._fallback_steps = 0
+        self._on_fallback = False
         self._cmd_pub = self.create_publisher(ActuatorCommand, ACTUATOR_COMMAND, RELIABLE_QOS)
         self._status_pub = self.create_publisher(ControllerStatus, CONTROLLER_STATUS, RELIABLE_QOS)
         self._estimate_sub = self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
@@ -170,9 +175,13 @@ class SlopeControllerNode(Node):
     def _apply(self, values) -> None:
         self.core.update_settings(settings_from_values(values))
         design = (list(values["design.increment_sos"]), values["design.name"])
-        if design != self._design_key:
+        design_changed = design != self._design_key
+        if design_changed:
             self._design_key = design
             self.core.update_design(filter_from_values(values))
+        if design_changed or list(values["design.fallback_sos"]) != self._fallback_key:
+            self._fallback_key = list(values["design.fallback_sos"])
+            self.core.update_fallback(fallback_from_values(values))
         if list(values["design.feedforward_sos"]) != self._feedforward_key:
             self._feedforward_key = list(values["design.feedforward_sos"])
             self.core.update_feedforward(feedforward_from_values(values))
@@ -208,6 +217,13 @@ class SlopeControllerNode(Node):
         self._steps += 1
         if status.saturated_position or status.saturated_velocity:
             self._saturations += 1
+        on_fallback = self.core.on_fallback and status.mode in (MODE_AUTO, MODE_MANUAL)
+        if on_fallback:
+            self._fallback_steps += 1
+        if on_fallback != self._on_fallback:
+            self._on_fallback = on_fallback
+            self.get_logger().warn(f"boom rate lost: running the feedback-only fallback '{status.design}'" if on_fallback
+                                   else f"boom rate back: running '{status.design}' with the rate damping")
         self._publish_command(command)
         msg = ControllerStatus()
         msg.header.stamp = seconds_to_stamp(t)
@@ -250,7 +266,8 @@ class SlopeControllerNode(Node):
                   "sensitivity": s.sensitivity, "estimate_age": f"{s.estimate_age:.3f}",
                   "loop_period": f"{s.loop_period:.4f}", "saturated_steps": self._saturations, "steps": self._steps,
                   "min_tip_height": f"{s.min_tip_height:.3f}", "tip_height_left": f"{s.tip_height_left:.3f}",
-                  "tip_height_right": f"{s.tip_height_right:.3f}", "tip_guard_steps": self._tip_guard_steps}
+                  "tip_height_right": f"{s.tip_height_right:.3f}", "tip_guard_steps": self._tip_guard_steps,
+                  "loop": self._loop_text(s), "fallback_steps": self._fallback_steps}
         if s.tip_guard != GUARD_NONE:
             return WARN, f"tip protection: {s.tip_guard_reason}", values
         if s.reason:
@@ -259,7 +276,15 @@ class SlopeControllerNode(Node):
             return OK, "off (passive suspension)", values
         if s.mode in (MODE_AUTO, MODE_MANUAL) and not s.design:
             return ERROR, "running without a design", values
+        if self._on_fallback:
+            return WARN, f"{MODE_NAMES[s.mode]} on the feedback-only fallback: no boom roll rate (boom IMU)", values
         return OK, MODE_NAMES[s.mode], values
+
+    def _loop_text(self, s) -> str:
+        """Which loop runs: the design with the rate damping, its fallback without a boom rate, or the design."""
+        if self.core.fallback is None:
+            return "design" + (" with rate damping" if self.core.damping is not None else "")
+        return "fallback (no boom rate)" if self.core.on_fallback else "design with rate damping"
 
     def stop_safely(self) -> None:
         """Leave the actuator held: one HOLD command at the last known position."""

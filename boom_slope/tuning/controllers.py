@@ -39,6 +39,7 @@ def controller_from_values(values: dict[str, Any], name: str) -> NamedController
     from boom_slope.control.params import (
         complete_values,
         damping_from_values,
+        fallback_from_values,
         feedforward_from_values,
         filter_from_values,
         settings_from_values,
@@ -51,7 +52,8 @@ def controller_from_values(values: dict[str, Any], name: str) -> NamedController
         raise ParameterError("controller", f"{name} holds no controller design (design.increment_sos)")
     return NamedController(SlopeController(design, settings_from_values(values), mode=MODE_AUTO,
                                            feedforward=feedforward_from_values(values),
-                                           damping=damping_from_values(values)), name)
+                                           damping=damping_from_values(values),
+                                           fallback=fallback_from_values(values)), name)
 
 
 def default_design(machine: Machine, sensors: dict[str, UltrasonicSensor], timing: LoopTiming, imus=None):

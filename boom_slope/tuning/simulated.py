@@ -27,7 +27,8 @@ SCENARIOS = ("slanted_step", "hill_drive", "turn_on_slope", "two_plate_bench", "
 
 
 def controller_values(plant, design: IncrementFilter, settings: ControllerSettings | None = None,
-                      feedforward: IncrementFilter | None = None, damping=None) -> dict[str, Any]:
+                      feedforward: IncrementFilter | None = None, damping=None,
+                      fallback: IncrementFilter | None = None) -> dict[str, Any]:
     """The slope_controller parameters for an increment filter (and a frame-roll feedforward) on a
     plant (what `boom-slope design` writes for it), with `settings` (in the actuator's own coordinate)
     replacing the defaults."""
@@ -40,6 +41,8 @@ def controller_values(plant, design: IncrementFilter, settings: ControllerSettin
     if damping is not None:  # a boom_slope.control.damping.DampingDesign
         values.update({"design.damping_gain": float(damping.gain), "design.damping_washout": float(damping.washout),
                        "design.damping_lowpass": float(damping.lowpass)})
+    if fallback is not None:  # the feedback-only loop run without a boom rate
+        values["design.fallback_sos"] = fallback.flat()
     if settings is not None:
         values.update({"limits.position_min": settings.position_min, "limits.position_max": settings.position_max,
                        "limits.max_velocity": settings.max_velocity, "sensitivity": settings.sensitivity,
@@ -85,7 +88,7 @@ class SimulatorEvaluator:
 
     def run(self, scenario, plant, design: IncrementFilter | None, settings: ControllerSettings | None = None,
             variant: str | None = None, seed: int | None = None, feedforward: IncrementFilter | None = None,
-            estimator=None, damping=None):
+            estimator=None, damping=None, fallback: IncrementFilter | None = None):
         """One run of a scenario: the design (and its feedforward) as the node would run it (None:
         passive, or `variant`); `estimator` replaces the composed one."""
         from boom_slope.sim.compose import run_variant
@@ -96,16 +99,16 @@ class SimulatorEvaluator:
             return run_variant(scenario, self.machine, variant or "passive", seed=seed)
         if abs(design.loop_rate - plant.loop_rate) > 1e-9:
             raise ValueError(f"design runs at {design.loop_rate} Hz, the plant's loop at {plant.loop_rate} Hz")
-        controller = controller_from_values(controller_values(plant, design, settings, feedforward, damping),
+        controller = controller_from_values(controller_values(plant, design, settings, feedforward, damping, fallback),
                                             f"boom_slope.control '{design.name}'")
         return run_variant(scenario, self.machine, "controller", seed=seed,
                            timing=self.timing(scenario, design.loop_rate), controller=controller,
                            estimator=estimator)
 
     def slanted_step(self, plant, design: IncrementFilter | None, settings: ControllerSettings | None,
-                     scenario: SlantedStep, horizon: float, *, dampers: bool = False) -> StepResponse:
+                     scenario: SlantedStep, horizon: float, *, dampers: bool = False, damping=None) -> StepResponse:
         sc = self.scenario(scenario, horizon)
-        result = self.run(sc, plant, design, settings, variant="dampers" if dampers else "passive")
+        result = self.run(sc, plant, design, settings, variant="dampers" if dampers else "passive", damping=damping)
         self.last_result = result
         return step_response(result, scenario, plant.rest_position,
                              label=design.name if design is not None else result.variant)
