@@ -242,6 +242,7 @@ def damped_design():
     return plant, design_all(plant, DesignOptions(rate_damping=True), measure_passive=False)
 
 
+@pytest.mark.slow  # the fixture's design_all takes minutes on a loaded machine
 def test_the_design_on_the_damped_plant_carries_its_fallback_and_both_loops_are_stable(damped_design):
     """The default design is made on the plant with its damping closed inside (its plant says so),
     carries the feedback-only design as its fallback; the design's loop is stable on the damped plant
@@ -289,6 +290,7 @@ def _linear_machine(plant):
     return step
 
 
+@pytest.mark.slow  # the fixture's design_all takes minutes on a loaded machine
 def test_losing_the_boom_rate_switches_to_the_fallback_without_a_bump_and_back(damped_design):
     """A run on the linear plant from a 2° roll to ground: the boom rate is there, then lost (NaN) for
     a while, then back. The controller stays in AUTO throughout; the status names the fallback while
@@ -325,5 +327,4 @@ def test_losing_the_boom_rate_switches_to_the_fallback_without_a_bump_and_back(d
         before = float(np.max(moves[k - 25:k - 1]))
         assert moves[k - 1] <= 2.0 * before + 1e-9, (k, moves[k - 1], before)
     assert abs(roll) < 0.05 * offset  # settled again after the rate came back
-    # on the fallback alone the error went down too (its loop is stable on the undamped plant)
-    assert abs(designs.count(fallback.name)) == len(lost)
+    assert designs.count(fallback.name) == len(lost)

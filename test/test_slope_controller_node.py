@@ -440,7 +440,7 @@ def test_losing_the_boom_imu_runs_the_fallback_in_auto_and_says_so(probe, start_
     values = {**design_values, "design.damping_gain": damping.gain, "design.damping_washout": damping.washout,
               "design.damping_lowpass": damping.lowpass,
               # the fallback: the same lead, gentler (a different filter, so the switch shows)
-              "design.fallback_sos": [c * (0.7 if i % 6 < 3 and i < 6 else 1.0)
+              "design.fallback_sos": [c * 0.7 if i < 3 else c  # the first section's numerator
                                       for i, c in enumerate(design_values["design.increment_sos"])]}
     assert validate_values(values) is None
     path = tmp_path / "damped.yaml"
