@@ -40,7 +40,7 @@ def _add(a, b) -> np.ndarray:
     return np.polyadd(np.asarray(a, float), np.asarray(b, float))
 
 
-def damped_plant(plant: Plant, damping: DampingDesign) -> Plant:
+def damped_plant(plant: Plant, damping: DampingDesign, washout: bool = True) -> Plant:
     """The plant the slope loop sees with the rate damping closed around it (module docstring). The
     force paths are kept (they are the actuator's load per its own position) and the delay is the
     slope loop's. The result remembers both (`Plant.damping_loop`): its plant-set variants
@@ -51,9 +51,11 @@ def damped_plant(plant: Plant, damping: DampingDesign) -> Plant:
     servo = plant.actuator.servo()
     n, d = plant.theta_u.num, plant.theta_u.den
     ns, ds = servo.num, servo.den
-    # 1 + g W s G S = [(s + ww)(s + wl) d ds + g wl s^2 n ns] / [(s + ww)(s + wl) d ds]
-    filters = _poly([1.0, ww], [1.0, wl])
-    char = _add(_poly(filters, d, ds), g * wl * _poly([1.0, 0.0, 0.0], n, ns))
+    # 1 + g W s G S = [(s + ww)(s + wl) d ds + g wl s^2 n ns] / [(s + ww)(s + wl) d ds]; without the
+    # washout (`washout` false: a design model only, see design._damp) W = wl / (s + wl)
+    filters = _poly([1.0, ww], [1.0, wl]) if washout else _poly([1.0, wl])
+    rate = [1.0, 0.0, 0.0] if washout else [1.0, 0.0]
+    char = _add(_poly(filters, d, ds), g * wl * _poly(rate, n, ns))
     theta_u = Rational(tuple(_poly(n, filters, ds)), tuple(char))
     theta_phi = plant.theta_phi
     if theta_phi is not None:
@@ -62,7 +64,7 @@ def damped_plant(plant: Plant, damping: DampingDesign) -> Plant:
         theta_phi = Rational(tuple(_poly(p, filters, d, ds)), tuple(_poly(q, char)))
     return replace(plant, theta_u=theta_u, theta_phi=theta_phi, theta_phi_with_dampers=None,
                    notes=(*plant.notes, f"rate damping g={g:.4g} closed inside (washout {ww:.3g} rad/s)"),
-                   damping_loop=(plant, damping))
+                   damping_loop=(plant, damping) if washout else None)
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from boom_slope.control.analyzer import Analyzer, DesignResult, feedforward_effect
+from boom_slope.control.analyzer import (
+    Analyzer,
+    DesignResult,
+    envelope_amplitude,
+    feedforward_effect,
+    robustness,
+)
 from boom_slope.control.controller_design import ControllerDesign
 from boom_slope.control.evaluate import SlantedStep
 from boom_slope.control.lqg import design_lqg
@@ -240,8 +246,12 @@ def _damp(plant: Plant, options: DesignOptions, results: dict[str, DesignResult]
             continue
         damping = choice.damping
         if damping not in damped_designs:
+            # designed on a model of the damped plant without the washout (its slow pole, nearly cancelled
+            # by its zero, would have the LQG's prescribed decay rate move it: a high gain, the sensor
+            # noise's travel refused for every weight), then analysed on the damped plant as it is
             inner = damped_plant(plant, damping)
-            damped_designs[damping] = (inner, *_designs(inner, options, tuple(results)))
+            model = replace(damped_plant(plant, damping, washout=False), name=plant.name)
+            damped_designs[damping] = (inner, Analyzer(inner, options), *_designs(model, options, tuple(results))[1:])
         inner, inner_analyzer, redesigned, refused = damped_designs[damping]
         # the feedback-only loop as it runs with the damping: its figures (dominant damping, margins) on
         # the damped plant, so that the default is chosen on what runs
@@ -257,13 +267,18 @@ def _damp(plant: Plant, options: DesignOptions, results: dict[str, DesignResult]
             notes.append(f"{note}; not designed again on the damped plant: {refused.get(k, 'no design')}")
             continue
         new = redesigned[k]
-        why, worst_new = check_damping(new.design.controller(), plant, damping, options.robust_gain_margin_db,
-                                       options.robust_phase_margin_deg, floor)
+        new_design = replace(new.design, plant=inner, name=f"{new.design.name}_damped", damping=damping,
+                             fallback=r.design)
+        analysis = inner_analyzer.analyse(new_design)
+        why = inner_analyzer.refusal(analysis, envelope_amplitude(k, options))
+        if why is None:
+            why, worst_new = check_damping(new_design.controller(), plant, damping, options.robust_gain_margin_db,
+                                           options.robust_phase_margin_deg, floor)
         if why is not None:
             notes.append(f"{note}; the loop designed on the damped plant is not kept: {why}")
             continue
-        candidate = replace(new, design=replace(new.design, name=f"{new.design.name}_damped", damping=damping,
-                                                fallback=r.design))
+        candidate = replace(new, design=new_design, analysis=analysis,
+                            robustness=robustness(inner_analyzer, new_design))
         old_score = score(feedback_only, _step_response(evaluator, plant, feedback_only.design, step, horizon),
                           step.tolerance)
         new_score = score(candidate, _step_response(evaluator, plant, candidate.design, step, horizon),
@@ -273,7 +288,7 @@ def _damp(plant: Plant, options: DesignOptions, results: dict[str, DesignResult]
                          f"design step ({new_score.describe()} against {old_score.describe()})")
             continue
         out[k] = candidate
-        gm = new.analysis.margins.gain_margin_db if new.analysis.margins is not None else math.nan
+        gm = analysis.margins.gain_margin_db if analysis.margins is not None else math.nan
         notes.append(f"{note}; slope loop designed again on the damped plant: nominal GM {gm:.1f} dB, over the "
                      f"plant set GM {worst_new['gain_margin_db']:.1f} dB, PM {worst_new['phase_margin_deg']:.0f}°, "
                      f"damping {worst_new['min_damping']:.3f}, the damping loop GM "
