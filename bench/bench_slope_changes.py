@@ -180,6 +180,9 @@ def main(argv=None) -> int:
         print(f"{preset}.design_delay_ms: {plant.delay * 1e3:.1f} (ranges alone {old_plant.delay * 1e3:.1f})")
         print(f"{preset}.design_noise_mrad: {plant.noise_std * 1e3:.3f} (ranges alone {old_plant.noise_std * 1e3:.3f})")
         print(f"{preset}.rate_damping: {ds.damping_note or 'none asked'}")
+        print(f"{preset}.feedforward_choice: {ds.feedforward_note or 'kept as designed'}")
+        print(f"{preset}.fallback_without_boom_rate: "
+              f"{ds.design().fallback.name if ds.design().fallback is not None else 'none (the design itself)'}")
         print(f"{preset}.design_time_s: {design_time:.1f}")
         print(f"{preset}.design_cpu_s: {design_cpu:.1f}")
         print(f"{preset}.design_time_goal_30s: {'met' if design_time <= 30.0 else 'missed'} (wall; the cpu time "

@@ -149,8 +149,65 @@ def _designs(plant: Plant, options: DesignOptions, kinds: tuple[str, ...]):
     return analyzer, results, failures
 
 
+@dataclass(frozen=True)
+class RoughField:
+    """A rough field's frame roll and the ground under the boom, sampled at the loop rate (t, rad): on
+    rough ground the frame's roll is not the boom's ground (the wheels' bumps, the tractor's roll on
+    its tyres), and what of it the feedforward passes, the boom follows. boom_slope.tuning gives the
+    machine's own (the open-loop frame and ground of its simulator's hill_drive)."""
+
+    name: str
+    t: np.ndarray
+    frame_roll: np.ndarray
+    ground: np.ndarray
+
+
+FF_BAND_SCALES = (1.0, 0.7, 0.5, 0.35, 0.25)  # the feedforward's cut-off tried at these x its own on a rough field
+
+
+def rough_field_rms(analyzer: Analyzer, design: ControllerDesign, ff, field: RoughField) -> float:
+    """RMS roll to ground on `field` in the linear loop of `design` (on analyzer's plant) with the
+    feedforward `ff` (None: feedback alone): the output disturbance θ/φ φ - ground, plus the feedforward's
+    actuated target (clipped as the runtime clips it), through the closed loop."""
+    from boom_slope.control.feedforward_design import slope_response
+    from boom_slope.control.lti import LOOP_ROLL, closed_loop
+
+    plant = analyzer.plant
+    phi = field.frame_roll - field.frame_roll[0]
+    ground = field.ground - field.frame_roll[0]
+    r, _ = slope_response(plant, ff, field.t, phi)   # θ/φ φ + θ/u S u_ff - φ
+    w = r + phi - ground
+    y = closed_loop(design.controller(), analyzer.sampled).simulate(w)[:, LOOP_ROLL]
+    keep = field.t >= min(20.0, 0.2 * field.t[-1])    # after the start's transient
+    return float(np.sqrt(np.mean(np.square(y[keep]))))
+
+
+def _rough_field_feedforward(plant: Plant, analyzer: Analyzer, design: ControllerDesign, ff, field: RoughField):
+    """(feedforward or None, note): of the feedforward at its own cut-off and at FF_BAND_SCALES of it,
+    the one with the least RMS roll to ground on the rough field; none when the feedback alone does
+    better there."""
+    from boom_slope.control.feedforward_design import FeedforwardError, design_feedforward
+
+    alone = rough_field_rms(analyzer, design, None, field)
+    best, best_rms = None, alone
+    tried = []
+    for scale in FF_BAND_SCALES:
+        try:
+            candidate = ff if scale == 1.0 else design_feedforward(plant, bandwidth=scale * ff.bandwidth)
+        except (FeedforwardError, np.linalg.LinAlgError, ValueError):
+            continue
+        rms = rough_field_rms(analyzer, design, candidate, field)
+        tried.append(f"{candidate.bandwidth / (2 * math.pi):.3f} Hz {math.degrees(rms):.3f}°")
+        if rms < best_rms:
+            best, best_rms = candidate, rms
+    note = (f"on the rough field ({field.name}, linear model) RMS roll to ground {math.degrees(alone):.3f}° with "
+            f"the feedback alone; with the feedforward cut off at " + ", ".join(tried))
+    return best, note
+
+
 def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=None,
-               kinds: tuple[str, ...] = DESIGN_KINDS, measure_passive: bool = True) -> DesignSet:
+               kinds: tuple[str, ...] = DESIGN_KINDS, measure_passive: bool = True,
+               rough_field: RoughField | None = None) -> DesignSet:
     """Both designs for a plant, each measured on the design step by `evaluator` (default
     LinearPlantEvaluator; `boom_slope.tuning.simulated.SimulatorEvaluator` for a simulated machine),
     and the better one, measured (`score`), as the default; the passive suspension (and with dampers)
@@ -162,7 +219,11 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
     requirement, margin and the plant-set check on it; the damping loop's own margins checked over the
     plant set with the new loop, `check_damping`). The new loop is kept where it holds all that and
     measures no worse on the design step than the feedback-only design with the damping added; it
-    carries the feedback-only design as its `fallback`, what the runtime runs without a boom rate."""
+    carries the feedback-only design as its `fallback`, what the runtime runs without a boom rate.
+
+    With a `rough_field` the feedforward's band is chosen on it too (`_rough_field_feedforward`): the
+    cut-off of least RMS roll to ground there, or no feedforward where the feedback alone does better;
+    the design step must still gain from it."""
     from boom_slope.control.evaluate import LinearPlantEvaluator
 
     options = options or DesignOptions()
@@ -184,8 +245,17 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
             # same feedforward cancels the frame roll there)
             kept = {}
             for k, r in results.items():
-                with_ff = replace(r.design, feedforward=ff)
                 on = analyzer if r.design.plant is plant else Analyzer(r.design.plant, options)
+                chosen = ff
+                if rough_field is not None:
+                    chosen, rough_note = _rough_field_feedforward(plant, on, r.design, ff, rough_field)
+                    if chosen is None:
+                        kept[k] = r
+                        ff_note += f"{'; ' if ff_note else ''}no feedforward with the {k} design: {rough_note}"
+                        continue
+                    ff_note += (f"{'; ' if ff_note else ''}{k}: feedforward cut off at "
+                                f"{chosen.bandwidth / (2 * math.pi):.3f} Hz: {rough_note}")
+                with_ff = replace(r.design, feedforward=chosen)
                 effect = feedforward_effect(on, with_ff)["design_step"]
                 fb, both = effect["feedback"], effect["feedback_and_feedforward"]
                 if both["peak_deg"] < fb["peak_deg"] and both["rms_deg"] < fb["rms_deg"]:

@@ -135,6 +135,27 @@ def step_response(result, scenario: SlantedStep, rest: float = 0.0, label: str =
 
 
 _DESIGNS: dict = {}  # design_machine's answers in this process: a design is deterministic
+ROUGH_FIELD = "hill_drive"  # the rough field the feedforward's band is chosen on (its own seed)
+
+
+def rough_field(machine, plant, scenario: str = ROUGH_FIELD):
+    """The machine's frame roll and the ground under its boom (the line between its sensors) on a rough
+    field, open loop in its simulator, at the plant's loop rate (boom_slope.control.design.RoughField)."""
+    from boom_slope.control.design import RoughField
+    from boom_slope.sim import signals as sig
+    from boom_slope.sim.compose import make_sensors, open_loop
+    from boom_slope.sim.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    h = 0.002
+    ol = open_loop(sc, machine, make_sensors(machine, sc), h, sig.random_streams(sc.seed))
+    t_half = np.arange(len(ol.half["frame_roll"])) * (0.5 * ol.h)
+    left, right = np.asarray(ol.steps["sensor_left_z"], float), np.asarray(ol.steps["sensor_right_z"], float)
+    t_steps = np.arange(len(left)) * ol.h
+    ground = np.arctan2(left - right, ol.line_y["sensor_left"] - ol.line_y["sensor_right"])
+    t = np.arange(0.0, min(t_half[-1], t_steps[-1]), plant.period)
+    return RoughField(scenario, t, np.interp(t, t_half, np.asarray(ol.half["frame_roll"], float)),
+                      np.interp(t, t_steps, ground))
 
 
 def design_machine(machine, plant=None, options=None, seed: int | None = None, measure_passive: bool = False,
@@ -161,7 +182,9 @@ def design_machine(machine, plant=None, options=None, seed: int | None = None, m
            json.dumps(machine.shared, sort_keys=True, default=str), seed)
     evaluator = SimulatorEvaluator(machine, seed=seed)
     if key not in _DESIGNS:
-        _DESIGNS[key] = design_all(plant, options, evaluator=evaluator, measure_passive=measure_passive)
+        field = rough_field(machine, plant) if options.feedforward and plant.theta_phi is not None else None
+        _DESIGNS[key] = design_all(plant, options, evaluator=evaluator, measure_passive=measure_passive,
+                                   rough_field=field)
     ds = _DESIGNS[key]
     if measure_passive and "passive" not in ds.measured and "simulator" in ds.evaluator:
         ds.measured["passive"] = evaluator.slanted_step(plant, None, None, ds.step, ds.horizon)
