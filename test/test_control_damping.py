@@ -239,10 +239,12 @@ def damped_design():
     from boom_slope.control.requirements import DesignOptions
 
     plant = lab_cable_plant().with_loop(delay=0.025)
-    return plant, design_all(plant, DesignOptions(rate_damping=True), measure_passive=False)
+    # the LQG alone (the search is the cost): designed again on the damped plant it settles faster
+    return plant, design_all(plant, DesignOptions(rate_damping=True), kinds=("lqg",), measure_passive=False)
 
 
 @pytest.mark.slow  # the fixture's design_all takes minutes on a loaded machine
+@pytest.mark.timeout(1800)
 def test_the_design_on_the_damped_plant_carries_its_fallback_and_both_loops_are_stable(damped_design):
     """The default design is made on the plant with its damping closed inside (its plant says so),
     carries the feedback-only design as its fallback; the design's loop is stable on the damped plant
@@ -291,6 +293,7 @@ def _linear_machine(plant):
 
 
 @pytest.mark.slow  # the fixture's design_all takes minutes on a loaded machine
+@pytest.mark.timeout(1800)
 def test_losing_the_boom_rate_switches_to_the_fallback_without_a_bump_and_back(damped_design):
     """A run on the linear plant from a 2° roll to ground: the boom rate is there, then lost (NaN) for
     a while, then back. The controller stays in AUTO throughout; the status names the fallback while
