@@ -156,6 +156,7 @@ def main(argv=None) -> int:
     plotted = False
     presets = args.presets or list_presets()
     goals = {"peak": [], "rms": [], "qp": []}
+    table = []  # (preset, scenario, ratios "feedback / new_no_ff / new" of peak and RMS, tip strikes)
     for preset in presets:
         machine = load_machine(preset)
         plant = design_plant(machine)
@@ -223,6 +224,11 @@ def main(argv=None) -> int:
                 rms = m[variant]["roll_to_ground_rms"] / p_rms
                 print(f"{preset}.{name}.{variant}_peak_over_passive: {peak:.3f}")
                 print(f"{preset}.{name}.{variant}_rms_over_passive: {rms:.3f}")
+            variants = ("feedback", "new_no_ff", "new")
+            table.append((preset, name,
+                          " / ".join(f"{m[v]['roll_to_ground_max'] / p_peak:.2f}" for v in variants),
+                          " / ".join(f"{m[v]['roll_to_ground_rms'] / p_rms:.2f}" for v in variants),
+                          " / ".join(f"{m[v]['tip_strikes']:.0f}" for v in variants)))
             peak = m["new"]["roll_to_ground_max"] / p_peak
             rms = m["new"]["roll_to_ground_rms"] / p_rms
             goals["peak"].append(peak <= PEAK_GOAL)
@@ -254,6 +260,9 @@ def main(argv=None) -> int:
         goals["qp"].append(ratio <= QP_GOAL)
         print(f"{preset}.ramp_8deg_3s.qp_goal_{QP_GOAL:g}x: {'met' if ratio <= QP_GOAL else 'missed'}")
         sys.stdout.flush()
+    print("table: ratio to passive, feedback (ranges) / new without feedforward / new | peak | RMS | tip strikes")
+    for preset, name, peak, rms, strikes in table:
+        print(f"table: {preset} {name} | {peak} | {rms} | {strikes}")
     for key, results in goals.items():
         print(f"goals_{key}_met: {sum(results)}/{len(results)}")
     return 0
