@@ -160,7 +160,9 @@ def test_the_linear_evaluator_agrees_with_the_simulator(lab, lab_designs):
     limits, the sensors' held noise and the loop's delay, against the simulator, on the design step."""
     ds = lab_designs
     design = ds.design()
-    linear = LinearPlantEvaluator(seed=1).slanted_step(ds.plant, design.increment_filter(), None, ds.step,
+    # on the plant the design runs on: with the rate damping closed inside when it was designed so (the
+    # simulator runs the damping in the controller)
+    linear = LinearPlantEvaluator(seed=1).slanted_step(design.plant, design.increment_filter(), None, ds.step,
                                                       ds.horizon)
     simulated = ds.measured[ds.default]
     assert linear.metrics.settling_time == pytest.approx(simulated.metrics.settling_time, rel=0.35, abs=1.0)
