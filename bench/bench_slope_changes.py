@@ -154,6 +154,8 @@ def main(argv=None) -> int:
     parser.add_argument("--frame-imu", choices=("auto", "ideal", "estimator"), default="auto",
                         help="where the frame roll comes from (auto: the estimator's when it has one, else ideal)")
     parser.add_argument("--imu-delay", type=float, default=0.01, help="ideal frame IMU's delay, s")
+    parser.add_argument("--damped-redesign", action="store_true",
+                        help="design the slope loop again on the rate-damped plant (DesignOptions.damped_redesign)")
     parser.add_argument("--plot", help="a preset's first scenario as a figure (PNG): slope, roll to "
                         "ground of each variant, actuator")
     parser.add_argument("--plot-preset", help="the preset of the figure (default: the first)")
@@ -163,6 +165,7 @@ def main(argv=None) -> int:
     goals = {"peak": [], "rms": [], "qp": []}
     strikes_where_preventable: list[str] = []
     unpreventable: list[str] = []
+    table = []  # (preset, scenario, ratios "feedback / new_no_ff / new" of peak and RMS, tip strikes)
     for preset in presets:
         machine = load_machine(preset)
         plant = design_plant(machine)
@@ -174,7 +177,8 @@ def main(argv=None) -> int:
             continue
         t0, c0 = time.perf_counter(), time.process_time()
         try:
-            ds = design_machine(machine, plant, replace(DesignOptions(), rate_damping=bool(imu_spec(machine).boom)))
+            ds = design_machine(machine, plant, replace(DesignOptions(), rate_damping=bool(imu_spec(machine).boom),
+                                                         damped_redesign=args.damped_redesign))
         except (DesignError, ArithmeticError, ValueError) as exc:
             print(f"{preset}.design: refused: {exc}")
             continue
@@ -187,6 +191,9 @@ def main(argv=None) -> int:
         print(f"{preset}.design_delay_ms: {plant.delay * 1e3:.1f} (ranges alone {old_plant.delay * 1e3:.1f})")
         print(f"{preset}.design_noise_mrad: {plant.noise_std * 1e3:.3f} (ranges alone {old_plant.noise_std * 1e3:.3f})")
         print(f"{preset}.rate_damping: {ds.damping_note or 'none asked'}")
+        print(f"{preset}.feedforward_choice: {ds.feedforward_note or 'kept as designed'}")
+        print(f"{preset}.fallback_without_boom_rate: "
+              f"{ds.design().fallback.name if ds.design().fallback is not None else 'none (the design itself)'}")
         print(f"{preset}.design_time_s: {design_time:.1f}")
         print(f"{preset}.design_cpu_s: {design_cpu:.1f}")
         print(f"{preset}.design_time_goal_30s: {'met' if design_time <= 30.0 else 'missed'} (wall; the cpu time "
@@ -240,6 +247,11 @@ def main(argv=None) -> int:
                 unpreventable.append(f"{preset}.{name}")
             elif new_m["tip_strikes"] > 0:
                 strikes_where_preventable.append(f"{preset}.{name} ({new_m['tip_strikes']:.0f})")
+            variants = ("feedback", "new_no_ff", "new")
+            table.append((preset, name,
+                          " / ".join(f"{m[v]['roll_to_ground_max'] / p_peak:.2f}" for v in variants),
+                          " / ".join(f"{m[v]['roll_to_ground_rms'] / p_rms:.2f}" for v in variants),
+                          " / ".join(f"{m[v]['tip_strikes']:.0f}" for v in variants)))
             peak = m["new"]["roll_to_ground_max"] / p_peak
             rms = m["new"]["roll_to_ground_rms"] / p_rms
             goals["peak"].append(peak <= PEAK_GOAL)
@@ -279,6 +291,9 @@ def main(argv=None) -> int:
         goals["qp"].append(ratio <= QP_GOAL)
         print(f"{preset}.ramp_8deg_3s.qp_goal_{QP_GOAL:g}x: {'met' if ratio <= QP_GOAL else 'missed'}")
         sys.stdout.flush()
+    print("table: ratio to passive, feedback (ranges) / new without feedforward / new | peak | RMS | tip strikes")
+    for preset, name, peak, rms, strikes in table:
+        print(f"table: {preset} {name} | {peak} | {rms} | {strikes}")
     for key, results in goals.items():
         print(f"goals_{key}_met: {sum(results)}/{len(results)}")
     # the goal: no strike where the actuator could have prevented it (boom_slope.control.bound.tip_bound)

@@ -40,6 +40,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "sensors)")
     parser.add_argument("--linear", action="store_true", help="measure the designs on the linear plant with "
                         "the actuator's limits instead of the simulator (faster, less faithful)")
+    parser.add_argument("--damped-redesign", action="store_true", help="design the slope loop again on the "
+                        "plant with the boom gyro's rate damping closed inside, the feedback-only loop kept as its "
+                        "fallback for a lost gyro (off by default: with a frame IMU it measured no better, and it "
+                        "doubles the design time)")
     parser.add_argument("--step-deg", type=float, default=5.0, help="slanted design step, degrees (default 5)")
     parser.add_argument("--noise-bandwidth-hz", type=float, help="low-pass / dominant-pole bound, Hz "
                         "(default: 4x the resonance)")
@@ -105,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     options = DesignOptions(
         scenario=SlantedStep(amplitude=math.radians(args.step_deg)),
         noise_bandwidth=2 * math.pi * args.noise_bandwidth_hz if args.noise_bandwidth_hz else None,
-        rate_damping=machine is not None and _boom_gyro(machine))
+        rate_damping=machine is not None and _boom_gyro(machine), damped_redesign=args.damped_redesign)
     try:
         if machine is not None and not args.linear:
             ds = design_machine(machine, plant, options, measure_passive=True)

@@ -49,6 +49,11 @@ class DesignOptions:
     horizon: float | None = None              # s; None: default_horizon(plant)
     feedforward: bool = True                  # design the frame-roll feedforward (needs theta_phi)
     rate_damping: bool = False                # damp the resonance from the boom gyro (needs a boom IMU)
+    # design the slope loop again on the plant with the rate damping closed inside (a fallback kept for a
+    # lost gyro). Off by default: measured with the frame-roll feedforward it gave lab_cable's hill_drive
+    # 0.53x passive peak against 0.49x, for twice the design time; without a frame IMU it helps (RMS
+    # 0.35x -> 0.24x, turn_on_slope 0.23x -> 0.15x): `boom-slope design --damped-redesign`
+    damped_redesign: bool = False
     # floors every gated variant of the plant set (resonance +-15 %, damping x0.5/x2, delay +50 %) must
     # hold: by default the node's own refusal floors (min_gain_margin_db, min_phase_margin_deg), so a
     # running node never refuses its design on a plant 15 % off; the nominal plant holds the ones above.
@@ -65,7 +70,8 @@ class DesignOptions:
     def damping_floor(self, plant: Plant) -> float:
         if self.min_damping_all is not None:
             return float(self.min_damping_all)
-        return min(plant.resonance()[1], 0.3)
+        # the suspension's own damping (with a rate damping closed inside: the physical plant's)
+        return min(plant.physical.resonance()[1], 0.3)
 
     def design_step(self, plant: Plant) -> tuple[SlantedStep, str]:
         """The design step: `scenario`, made smaller where the stroke cannot reach it or the sensors
@@ -82,7 +88,7 @@ class DesignOptions:
             limits.append((abs(end / change) * asked, "the stroke reaches a {:.2f}° slope"))
         if plant.roll_range is not None:
             # before the loop can act the boom is as far from the ground as the passive one
-            swing = passive_swing(plant, step)
+            swing = passive_swing(plant.physical, step)  # the same step with a rate damping inside
             limits.append((plant.roll_range / swing, "the sensors measure {:.2f}° of slope (the "
                            f"passive boom swings {swing:.2f}x the step from the ground before the loop acts; "
                            "beyond, one sensor is inside its minimum range)"))

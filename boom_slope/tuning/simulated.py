@@ -27,7 +27,8 @@ SCENARIOS = ("slanted_step", "hill_drive", "turn_on_slope", "two_plate_bench", "
 
 
 def controller_values(plant, design: IncrementFilter, settings: ControllerSettings | None = None,
-                      feedforward: IncrementFilter | None = None, damping=None) -> dict[str, Any]:
+                      feedforward: IncrementFilter | None = None, damping=None,
+                      fallback: IncrementFilter | None = None) -> dict[str, Any]:
     """The slope_controller parameters for an increment filter (and a frame-roll feedforward) on a
     plant (what `boom-slope design` writes for it), with `settings` (in the actuator's own coordinate)
     replacing the defaults."""
@@ -40,6 +41,8 @@ def controller_values(plant, design: IncrementFilter, settings: ControllerSettin
     if damping is not None:  # a boom_slope.control.damping.DampingDesign
         values.update({"design.damping_gain": float(damping.gain), "design.damping_washout": float(damping.washout),
                        "design.damping_lowpass": float(damping.lowpass)})
+    if fallback is not None:  # the feedback-only loop run without a boom rate
+        values["design.fallback_sos"] = fallback.flat()
     if settings is not None:
         values.update({"limits.position_min": settings.position_min, "limits.position_max": settings.position_max,
                        "limits.max_velocity": settings.max_velocity, "sensitivity": settings.sensitivity,
@@ -85,7 +88,7 @@ class SimulatorEvaluator:
 
     def run(self, scenario, plant, design: IncrementFilter | None, settings: ControllerSettings | None = None,
             variant: str | None = None, seed: int | None = None, feedforward: IncrementFilter | None = None,
-            estimator=None, damping=None):
+            estimator=None, damping=None, fallback: IncrementFilter | None = None):
         """One run of a scenario: the design (and its feedforward) as the node would run it (None:
         passive, or `variant`); `estimator` replaces the composed one."""
         from boom_slope.sim.compose import run_variant
@@ -96,14 +99,14 @@ class SimulatorEvaluator:
             return run_variant(scenario, self.machine, variant or "passive", seed=seed)
         if abs(design.loop_rate - plant.loop_rate) > 1e-9:
             raise ValueError(f"design runs at {design.loop_rate} Hz, the plant's loop at {plant.loop_rate} Hz")
-        controller = controller_from_values(controller_values(plant, design, settings, feedforward, damping),
+        controller = controller_from_values(controller_values(plant, design, settings, feedforward, damping, fallback),
                                             f"boom_slope.control '{design.name}'")
         return run_variant(scenario, self.machine, "controller", seed=seed,
                            timing=self.timing(scenario, design.loop_rate), controller=controller,
                            estimator=estimator)
 
     def slanted_step(self, plant, design: IncrementFilter | None, settings: ControllerSettings | None,
-                     scenario: SlantedStep, horizon: float, *, dampers: bool = False) -> StepResponse:
+                     scenario: SlantedStep, horizon: float, *, dampers: bool = False, damping=None) -> StepResponse:
         sc = self.scenario(scenario, horizon)
         if design is None:
             # the passive machine: the motor is off and nothing reads the estimate, so the IMUs are not
@@ -114,7 +117,7 @@ class SimulatorEvaluator:
             result = run_variant(sc, self.machine, "dampers" if dampers else "passive", seed=self.seed,
                                  imus=ImuSpec())
         else:
-            result = self.run(sc, plant, design, settings)
+            result = self.run(sc, plant, design, settings, damping=damping)
         self.last_result = result
         return step_response(result, scenario, plant.rest_position,
                              label=design.name if design is not None else result.variant)
@@ -141,6 +144,27 @@ def step_response(result, scenario: SlantedStep, rest: float = 0.0, label: str =
 
 
 _DESIGNS: dict = {}  # design_machine's answers in this process: a design is deterministic
+ROUGH_FIELD = "hill_drive"  # the rough field the feedforward's band is chosen on (its own seed)
+
+
+def rough_field(machine, plant, scenario: str = ROUGH_FIELD):
+    """The machine's frame roll and the ground under its boom (the line between its sensors) on a rough
+    field, open loop in its simulator, at the plant's loop rate (boom_slope.control.design.RoughField)."""
+    from boom_slope.control.design import RoughField
+    from boom_slope.sim import signals as sig
+    from boom_slope.sim.compose import make_sensors, open_loop
+    from boom_slope.sim.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    h = 0.002
+    ol = open_loop(sc, machine, make_sensors(machine, sc), h, sig.random_streams(sc.seed))
+    t_half = np.arange(len(ol.half["frame_roll"])) * (0.5 * ol.h)
+    left, right = np.asarray(ol.steps["sensor_left_z"], float), np.asarray(ol.steps["sensor_right_z"], float)
+    t_steps = np.arange(len(left)) * ol.h
+    ground = np.arctan2(left - right, ol.line_y["sensor_left"] - ol.line_y["sensor_right"])
+    t = np.arange(0.0, min(t_half[-1], t_steps[-1]), plant.period)
+    return RoughField(scenario, t, np.interp(t, t_half, np.asarray(ol.half["frame_roll"], float)),
+                      np.interp(t, t_steps, ground))
 
 
 def design_machine(machine, plant=None, options=None, seed: int | None = None, measure_passive: bool = False,
@@ -167,7 +191,9 @@ def design_machine(machine, plant=None, options=None, seed: int | None = None, m
            json.dumps(machine.shared, sort_keys=True, default=str), seed)
     evaluator = SimulatorEvaluator(machine, seed=seed)
     if key not in _DESIGNS:
-        _DESIGNS[key] = design_all(plant, options, evaluator=evaluator, measure_passive=measure_passive)
+        field = rough_field(machine, plant) if options.feedforward and plant.theta_phi is not None else None
+        _DESIGNS[key] = design_all(plant, options, evaluator=evaluator, measure_passive=measure_passive,
+                                   rough_field=field)
     ds = _DESIGNS[key]
     if measure_passive and "passive" not in ds.measured and "simulator" in ds.evaluator:
         ds.measured["passive"] = evaluator.slanted_step(plant, None, None, ds.step, ds.horizon)
