@@ -325,7 +325,12 @@ def test_transmissibility_against_the_passive_model(tmp_path):
     scipy's lsim): the Welch estimate must find that model wherever the coherence is high."""
     import control
 
-    from boom_slope.analysis.evaluate import load_preset, natural_frequency_hz, theta_phi, transmissibility
+    from boom_slope.analysis.passive_suspension import (
+        load_preset,
+        natural_frequency_hz,
+        theta_phi,
+        transmissibility,
+    )
     from boom_slope.models import load_suspension
 
     susp = load_suspension("lab_cable")
@@ -431,7 +436,8 @@ def test_a_measured_slope_changes_where_it_moves_faster_than_min_rate():
     time, so `min_rate` (rad/s) decides on the smoothed slope: the two 2°/s ramps are found, the
     noise (0.02° per sample, a few hundredths of a degree per second once smoothed) is not."""
     from boom_slope.analysis import metrics as mx
-    from boom_slope.analysis.evaluate import IMU_SLOPE_RATE, _smooth
+    from boom_slope.analysis.sampled import moving_average
+    from boom_slope.analysis.sections.slopes import IMU_SLOPE_RATE
 
     rng = np.random.default_rng(5)
     t = np.arange(0.0, 60.0, 0.05)
@@ -439,7 +445,7 @@ def test_a_measured_slope_changes_where_it_moves_faster_than_min_rate():
     noisy = slope + math.radians(0.02) * rng.standard_normal(t.size)
     # the exact rule: one span over the whole record, whose net change is nil, so nothing is found
     assert mx.slope_changes(t, noisy) == []
-    events = mx.slope_changes(t, _smooth(t, noisy, 2.0), min_rate=IMU_SLOPE_RATE)
+    events = mx.slope_changes(t, moving_average(t, noisy, 2.0), min_rate=IMU_SLOPE_RATE)
     assert len(events) == 2
     for (t0, t1), (a, b) in zip(events, [(10.0, 12.0), (35.0, 37.0)]):
         assert a - 1.1 <= t0 <= a + 0.1 and b - 0.1 <= t1 <= b + 1.1  # the 2 s smoothing widens each by 1 s

@@ -18,8 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from boom_slope.analysis import evaluate as passive  # the passive suspension's θ/φ of a preset's machine
+from boom_slope.analysis import (
+    passive_suspension as passive,  # θ/φ and transmissibility of a preset's machine
+)
 from boom_slope.analysis.evaluate import DEG, Analysis
+from boom_slope.analysis.sampled import spans
 
 RUN_COLOURS = ("tab:blue", "tab:red")
 MODE_COLOURS = {"OFF": "tab:cyan", "HOLD": "tab:red", "MANUAL": "tab:purple"}
@@ -162,9 +165,7 @@ def timeseries(path: str | Path, analyses: list[Analysis]) -> Path | None:
         if run.has("status") and not many:
             s = run.series("status")
             sat = (s["saturated_position"] > 0.5) | (s["saturated_velocity"] > 0.5)
-            from boom_slope.analysis.evaluate import _spans
-
-            for i, (t0, t1) in enumerate(_spans(s.time, sat)):
+            for i, (t0, t1) in enumerate(spans(s.time, sat)):
                 ax_act.axvspan(t0, t1, ymin=0.0, ymax=0.07, color="tab:orange", alpha=0.9, lw=0,
                                label="saturated" if i == 0 else None)
         # power or speed

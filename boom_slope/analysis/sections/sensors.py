@@ -1,0 +1,29 @@
+"""The ultrasonic sensors: rate, dropouts (no echo, too close, invalid) and readings outside their limits."""
+from __future__ import annotations
+
+import numpy as np
+
+from boom_slope.analysis import metrics as mx
+from boom_slope.analysis.context import RunContext
+from boom_slope.analysis.sampled import message_rate
+
+
+def sensors(ctx: RunContext, out: dict) -> None:
+    section: dict = {}
+    for side in ("left", "right"):
+        role = f"range_{side}"
+        if not ctx.run.has(role):
+            ctx.skip(f"sensors.{side}", f"needs {ctx.topic(role)}")
+            continue
+        r = ctx.run.series(role)
+        x = r["range"]
+        finite = np.isfinite(x)
+        outside = finite & ((x < r["min_range"]) | (x > r["max_range"]))
+        section[side] = {"count": len(r), "rate_hz": message_rate(r.time),
+                         "dropout_rate": mx.dropout_rate(x),
+                         "no_echo": float(np.mean(np.isposinf(x))), "too_close": float(np.mean(np.isneginf(x))),
+                         "invalid": float(np.mean(np.isnan(x))), "outside_limits": float(np.mean(outside))}
+    if ctx.est is not None:
+        section["estimate_valid_share"] = float(np.mean(ctx.est["valid"] > 0.5))
+    if section:
+        out["sensors"] = section
