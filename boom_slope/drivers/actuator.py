@@ -192,8 +192,9 @@ class ActuatorConfig:
     @classmethod
     def from_params(cls, values: dict[str, Any]) -> ActuatorConfig:
         return cls(
+            # a parameter's lists, of any length: Calibration refuses one that is not two points
             calibration=Calibration(tuple(values["calibration_counts"]),
-                                    tuple(float(p) for p in values["calibration_positions"])),
+                                    tuple(float(p) for p in values["calibration_positions"])),  # type: ignore[arg-type]
             position_min=values["position_min"], position_max=values["position_max"],
             max_velocity=values["max_velocity"], command_timeout=values["command_timeout"],
             feedforward_horizon=values["feedforward_horizon"],

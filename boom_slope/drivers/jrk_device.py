@@ -79,12 +79,13 @@ def _data_length(command: int) -> int | None:
         return 1
     if Cmd.GET_VARIABLE_8 < command < Cmd.GET_VARIABLE_16 or Cmd.GET_VARIABLE_16 < command < 0xC0:
         return 0
-    return {
+    lengths: dict[int, int] = {
         Cmd.SET_TARGET_LOW_RES_REV: 1, Cmd.SET_TARGET_LOW_RES_FWD: 1,
         Cmd.FORCE_DUTY_CYCLE_TARGET: 2, Cmd.FORCE_DUTY_CYCLE: 2, Cmd.MOTOR_OFF: 0,
         Cmd.GET_EEPROM_SETTINGS: 2, Cmd.GET_VARIABLES: 2, Cmd.GET_RAM_SETTINGS: 2,
         Cmd.GET_CURRENT_CHOPPING_COUNT: 0,
-    }.get(command)
+    }
+    return lengths.get(command)
 
 
 @dataclass
@@ -138,8 +139,8 @@ class JrkDevice:
         self._data: list[int] = []
         self._for_me = True
         self._last_valid_command = 0.0
-        self._last_pid = None
-        self._last_error = None
+        self._last_pid: float | None = None  # time of the last PID step
+        self._last_error: int | None = None  # the PID's error at it (counts)
         self.time = 0.0
 
     # -- physics side ---------------------------------------------------------------------
@@ -366,9 +367,9 @@ class JrkDevice:
             if not 1 <= length <= MAX_SEGMENT:
                 self._protocol_error()
                 return
-            table = self.ram if command == Cmd.GET_RAM_SETTINGS else self.settings.eeprom(self.device_number,
-                                                                                           self.crc)
-            out += (bytes(table) + bytes(0x80))[offset:offset + length]
+            settings = self.ram if command == Cmd.GET_RAM_SETTINGS else self.settings.eeprom(self.device_number,
+                                                                                              self.crc)
+            out += (bytes(settings) + bytes(0x80))[offset:offset + length]
         elif command == Cmd.SET_RAM_SETTINGS:
             offset, length, *body = data
             msbs = body[-1]

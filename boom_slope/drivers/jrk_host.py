@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 from boom_slope.drivers.jrk import (
     COUNTS_MAX,
@@ -38,7 +39,8 @@ class Request:
 @dataclass(frozen=True)
 class Response:
     request: Request
-    values: dict[str, int]  # variable name -> value, for every variable wholly inside the read
+    # variable name -> value (int), for every variable wholly inside the read; an EEPROM read: "raw" -> its bytes
+    values: dict[str, Any]
     received_at: float
 
 
@@ -153,7 +155,7 @@ class JrkHost:
             raw = bytes(self._buffer)
             self._buffer.clear()
             if head.name == "eeprom":
-                values = {"raw": raw}  # type: ignore[dict-item]
+                values: dict[str, Any] = {"raw": raw}
             else:
                 values = decode_variables(head.offset, raw)
                 reason = implausible(values)

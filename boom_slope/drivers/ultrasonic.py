@@ -139,7 +139,7 @@ class UltrasonicCore:
         self._last_frame_t: float | None = None  # time of the last well-formed frame
         self._silent = False
         self._bytes_since_frame = 0  # bytes received after the last well-formed frame
-        self._window_start = None  # for recent rates in diagnostics
+        self._window_start: float | None = None  # for recent rates in diagnostics
         self._window_counts = (0, 0, 0)
 
     def reconfigure(self, config: UltrasonicConfig) -> None:

@@ -66,7 +66,7 @@ class CrankAnchor:
         self.sign = 1.0 if diff >= 0.0 else -1.0
         self.rest_delta = self.base + self.sign * eta0
         self.rest_u = u0
-        self._at = None  # the last u and its (A, A', A''): a pure function's memo, not state
+        self._at: float | None = None  # the last u and its (A, A', A''): a pure function's memo, not state
         self._last = (0j, 0j, 0j)
 
     def _cos_eta(self, u: float) -> float:
@@ -113,8 +113,8 @@ class CircleKernel:
             (self._n2, self._b2, self._fix2, self._crank2, self._len2) = self.cons
         self._an1, self._an2 = abs(self._n1), abs(self._n2)
         self._cyl1, self._cyl2 = self._len1 is None, self._len2 is None
-        self._u_at = None
-        self._anchors_at = ()
+        self._u_at: float | None = None
+        self._anchors_at: tuple = ()
         self.sigma = 1.0
         c = self.closure(0.0, rest_u)
         if abs(c - rest_c) > 1e-9 * (1.0 + abs(rest_c)):
@@ -253,7 +253,7 @@ class CableKernel:
         self.rest_u = float(rest_u)
         self.solves = 0  # statistics (the benchmark's): closures solved and Newton steps taken
         self.iterations = 0
-        self._eu_at = None
+        self._eu_at: float | None = None
         self._eu = 1.0 + 0j
         self.reset()
 

@@ -259,8 +259,8 @@ def linear_model_from_kinematics(kin: dict[str, np.ndarray], *, mass: float, ine
     K = m * g * float(ptt[1])
     num_u = (-m * float(pt @ pu), -c_thu, -m * g * float(ptu[1]))
     # cancellations (a pivot at the reference point) leave rounding noise: make it an exact zero
-    num_phi = tuple(_clean(x, sc) for x, sc in
-                    zip((m * (float(pt @ pt) - float(pt @ Jp)), c_th, m * g * (float(ptt[1]) - float(pt[0]))), scale))
+    raw_phi = (m * (float(pt @ pt) - float(pt @ Jp)), c_th, m * g * (float(ptt[1]) - float(pt[0])))
+    num_phi = (_clean(raw_phi[0], scale[0]), _clean(raw_phi[1], scale[1]), _clean(raw_phi[2], scale[2]))
     if centring_stiffness:
         # a torsion spring k on θr = θ - φ: k θ on the left, k φ on the right (no u: it is not in F)
         K += centring_stiffness

@@ -148,6 +148,8 @@ class Mechanism:
             oy, oz, phi = frame
         else:
             oy, oz, phi = q[3 * body], q[3 * body + 1], q[3 * body + 2]
+        c: Jet | float
+        s: Jet | float
         if isinstance(phi, Jet):
             c, s = jet.cos(phi), jet.sin(phi)
         else:
