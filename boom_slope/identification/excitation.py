@@ -274,9 +274,9 @@ def lower_crest_factor(harmonics, weight, phases, *, iterations: int = 30,
         x = _dense_signal(harmonics, weight * c.gain, ph + c.shift, n)
         peak = np.max(np.abs(x))
         ph = np.angle(np.fft.rfft(np.clip(x, -0.8 * peak, 0.8 * peak))[harmonics]) - c.shift
-        cost = worst(ph)
-        if cost < best_cost:
-            best, best_cost = ph, cost
+        clipped_cost = worst(ph)
+        if clipped_cost < best_cost:
+            best, best_cost = ph, clipped_cost
     ph = best
     for p in norms:
         # the signals within reach of binding (a signal at under half its limit will not get there

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -121,7 +122,7 @@ class FrequencyResponse:
             raise IdentificationError(
                 f"no FRF line within {lo:.4g}..{hi:.4g} Hz (lines span {self.frequency_hz[0]:.4g}.."
                 f"{self.frequency_hz[-1]:.4g} Hz)")
-        changes = {}
+        changes: dict[str, Any] = {}
         for name in ("frequency_hz", "response", "variance", "input_spectrum", "output_spectrum",
                      "input_variance", "output_variance", "cross_variance", "coherence", "harmonics"):
             value = getattr(self, name)

@@ -129,7 +129,7 @@ def model_document(fit: RationalFit, *, input_name: str = "actuator_position", o
     fit_info.update(fit_extra or {})
     fit_info["warnings"] = list(fit_info.get("warnings", [])) + [w for w in fit.warnings
                                                                 if w not in fit_info.get("warnings", [])]
-    doc = {"model": model, "fit": fit_info, "source": dict(source or {})}
+    doc: dict[str, Any] = {"model": model, "fit": fit_info, "source": dict(source or {})}
     if preset is not None:
         doc["preset"] = str(preset)
     return doc

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -144,10 +145,10 @@ def scan_orders(frf: FrequencyResponse, *, max_order: int = DEFAULT_MAX_ORDER, o
     if isinstance(delay, str):
         if delay != "scan":
             raise IdentificationError(f"delay must be 'scan', None or seconds, got {delay!r}")
-        delays = [None]  # every order with its delay estimated; the chosen one then also without
+        delays: list[float | None] = [None]  # every order with its delay estimated; the chosen one then also without
     else:
         delays = [delay]
-    extra = {} if max_delay is None else {"max_delay": max_delay}
+    extra: dict[str, Any] = {} if max_delay is None else {"max_delay": max_delay}
     fitted: dict[tuple[tuple[int, int], bool], RationalFit] = {}
     candidates: list[Candidate] = []
     errors = []

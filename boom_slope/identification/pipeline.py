@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -244,7 +244,7 @@ def estimate_frf_records(records, *, period: float | None = None, harmonics=None
     if closed and est != "lpm":
         raise IdentificationError(f"{', '.join(closed)}: closed-loop records (with a reference) need the LPM "
                                   "estimator (the indirect estimate through the reference)")
-    common = dict(max_gap=max_gap, input_delay=input_delay, output_delay=output_delay,
+    common: dict[str, Any] = dict(max_gap=max_gap, input_delay=input_delay, output_delay=output_delay,
                   input_resolution=input_resolution, output_resolution=output_resolution,
                   input_name=input_name, output_name=output_name)
     if est in ("periodic", "h1", "h2"):
@@ -265,8 +265,8 @@ def estimate_frf_records(records, *, period: float | None = None, harmonics=None
             frf, su, sy, desc = out[0]
             return frf, [(su, sy)], desc
         # several periodic records: each a steady-state experiment of its own, combined line by line
-        ref = out[0][0]
-        shared = ref.frequency_hz
+        first = out[0][0]
+        shared = first.frequency_hz
         for frf, *_ in out[1:]:
             shared = shared[np.isin(np.round(shared, 9), np.round(frf.frequency_hz, 9))]
         if shared.size == 0:
@@ -282,7 +282,7 @@ def estimate_frf_records(records, *, period: float | None = None, harmonics=None
         warnings = tuple(w for frf, *_ in out for w in frf.warnings)
         combined = FrequencyResponse(shared, total / weights, 1.0 / weights, method="periodic",
                                      averages=float(sum(f.averages or 0 for f, *_ in out)), variance_dof=dof,
-                                     resolution_hz=ref.resolution_hz, warnings=warnings, input_name=input_name,
+                                     resolution_hz=first.resolution_hz, warnings=warnings, input_name=input_name,
                                      output_name=output_name, experiments=tuple(exps))
         desc = f"{len(out)} periodic records combined ({'; '.join(d for *_, d in out)})"
         return combined, [(su, sy) for _, su, sy, _ in out], desc
@@ -306,11 +306,11 @@ def estimate_frf_records(records, *, period: float | None = None, harmonics=None
             comp_y = _composition(output_name, t_y.size, rec.output_composition, float(output_delay))
             su = resample(input_name, t_u, u, grid, max_gap=max_gap, composition=comp_u)
             sy = resample(output_name, t_y, y, grid, max_gap=max_gap, composition=comp_y)
-            ref = resample("reference", t_r, rr, grid, max_gap=max_gap).values if rec.closed_loop else None
+            reference = resample("reference", t_r, rr, grid, max_gap=max_gap).values if rec.closed_loop else None
             if np.ptp(su.values) == 0:
                 raise IdentificationError(f"input '{input_name}' is constant ({su.values[0]:.6g}): there is no "
                                           "excitation")
-            est_k = local_polynomial(su.values, sy.values, grid.sample_rate, reference=ref, degree=degree,
+            est_k = local_polynomial(su.values, sy.values, grid.sample_rate, reference=reference, degree=degree,
                                      half_width=half, frequency_range=band, name=rec.name,
                                      input_response=su.interpolation_response,
                                      output_response=sy.interpolation_response)
@@ -323,17 +323,17 @@ def estimate_frf_records(records, *, period: float | None = None, harmonics=None
     f, g, var, coh = combine_lpm(estimates)
     from boom_slope.identification.frf import LOW_COHERENCE
 
-    warnings = []
+    lpm_warnings: list[str] = []
     low = coh < LOW_COHERENCE
     if low.mean() > 0.2:
-        warnings.append(f"the output's share explained by the input (coherence) is below {LOW_COHERENCE} on "
+        lpm_warnings.append(f"the output's share explained by the input (coherence) is below {LOW_COHERENCE} on "
                         f"{int(low.sum())} of {low.size} lines ({f[low][0]:.3g}..{f[low][-1]:.3g} Hz): raise the "
                         "excitation there, or add records")
     flagged = sum(int(e.model_error.sum()) for e in estimates)
     lengths = [e_sig[0].values.size for e_sig in signals_out]
     frf = FrequencyResponse(
         f, g, var, method="LPM", averages=float(len(estimates)), variance_dof=estimates[0].dof + 1,
-        resolution_hz=rate / min(lengths), coherence=coh, warnings=tuple(warnings), input_name=input_name,
+        resolution_hz=rate / min(lengths), coherence=coh, warnings=tuple(lpm_warnings), input_name=input_name,
         output_name=output_name, experiments=tuple(e.experiment for e in estimates))
     span = ", ".join(f"{n / rate:.4g} s" for n in lengths)
     desc = (f"arbitrary excitation, local polynomial method (degree {degree}, {2 * half + 1} lines, noise "
@@ -356,7 +356,7 @@ def identify_records(records, *, orders: tuple[int, int] | None = None, delay: f
 
     frf, signals, desc = estimate_frf_records(records, **frf_options)
     scan = None
-    extra = {} if max_delay is None else {"max_delay": max_delay}
+    extra: dict[str, Any] = {} if max_delay is None else {"max_delay": max_delay}
     if orders is None:
         if method != "ml":
             raise IdentificationError("the order scan uses the ML fit; give the orders for levy or sk")
@@ -366,8 +366,9 @@ def identify_records(records, *, orders: tuple[int, int] | None = None, delay: f
     else:
         if isinstance(delay, str):
             delay = None if method == "ml" else 0.0  # 'scan' at forced orders: estimate it
-        fit = fit_rational(frf, tuple(orders), method=method, stable=stable, noise_model=noise_model,
-                           delay=delay, **extra)
+        # a caller's pair, a list too: fit_rational refuses anything but two integer orders
+        fit = fit_rational(frf, tuple(orders), method=method, stable=stable,  # type: ignore[arg-type]
+                           noise_model=noise_model, delay=delay, **extra)
     warnings = list(frf.warnings) + list(fit.warnings) + (list(scan.warnings) if scan else [])
     res = fit.resonance
     if res is not None and res.damping_std is not None and res.damping_std < 0.5 * res.damping_ratio:

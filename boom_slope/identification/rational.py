@@ -637,7 +637,7 @@ def _sk(problem: _Problem, weights, tau: float, sk_iterations: int) -> tuple[np.
         iterations += 1
         if not np.all(np.isfinite(nxt)):
             break
-        change = np.linalg.norm(nxt - prev) / max(np.linalg.norm(prev), 1e-300)
+        change = np.linalg.norm(nxt - prev) / max(float(np.linalg.norm(prev)), 1e-300)
         prev = nxt
         if change < 1e-10:
             break

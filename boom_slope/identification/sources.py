@@ -126,8 +126,8 @@ def _number(cell: str) -> float | None:
         return None
 
 
-def _rows(path: Path) -> tuple[list[list[str]], int]:
-    """The non-empty, non-comment rows split on the file's delimiter, and the first row's line number."""
+def _rows(path: Path) -> tuple[list[list[str]], list[int]]:
+    """The non-empty, non-comment rows split on the file's delimiter, and each row's line number."""
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
@@ -366,7 +366,7 @@ def read_bag(path: str | Path, selection: BagSelection = BagSelection()) -> Meas
         if not np.all(np.isfinite(ages)):
             raise IdentificationError(f"'{out_topic}' has non-finite age_left/age_right on valid samples; take each "
                                       "estimate at its stamp (no pairing correction)")
-        composition = SampleComposition(ages, [w_left, w_right], "left and right samples at their ages")
+        composition = SampleComposition(ages, np.array([w_left, w_right]), "left and right samples at their ages")
         notes["pairing"] = (f"each estimate the left and right samples at their ages (mean {1000 * ages[:, 0].mean():.0f} "
                             f"and {1000 * ages[:, 1].mean():.0f} ms), weights {w_left:.3g}/{w_right:.3g}: {how}")
     t_r = r = None
