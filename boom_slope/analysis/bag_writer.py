@@ -24,15 +24,19 @@ import threading
 import time
 from io import StringIO
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Final
 
-from rosbags.interfaces import Qos
+from rosbags.interfaces import Connection, ConnectionExtRosbag2, Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
 from ruamel.yaml import YAML
 
+if TYPE_CHECKING:  # rosbags declares it for type checkers only
+    from rosbags.rosbag2.metadata import QosDict
+
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 ROS_DISTRO = "jazzy"
-BAG_VERSION = 9
+BAG_VERSION: Final = 9
 
 
 def _yaml_text(data) -> str:
@@ -48,8 +52,9 @@ def _indent(text: str, spaces: int) -> str:
     return "".join(pad + line if line.strip() else line for line in text.splitlines(keepends=True))
 
 
-def topic_block(name: str, msgtype: str, offered_qos: str, type_hash: str) -> dict:
-    """One entry of topics_with_message_count, without its count."""
+def topic_block(name: str, msgtype: str, offered_qos: str | list[QosDict], type_hash: str) -> dict:
+    """One entry of topics_with_message_count, without its count. `offered_qos`: rosbags' QoS dicts
+    (a bag written here) or the storage's own YAML text of them (a bag recovered from its file)."""
     return {"name": name, "type": msgtype, "serialization_format": "cdr",
             "offered_qos_profiles": offered_qos, "type_description_hash": type_hash}
 
@@ -89,6 +94,12 @@ def _mcap_string(value: str) -> bytes:
     return len(raw).to_bytes(4, "little") + raw
 
 
+def _offered_qos(conn: Connection) -> list[Qos]:
+    """A rosbag2 connection's offered QoS profiles (a rosbag2 Writer makes only rosbag2 connections)."""
+    assert isinstance(conn.ext, ConnectionExtRosbag2), conn.ext
+    return conn.ext.offered_qos_profiles
+
+
 class BagWriter:
     def __init__(self, path: str | Path, typestore, storage: str = "mcap"):
         if storage not in STORAGES:
@@ -99,12 +110,18 @@ class BagWriter:
         self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
         self._writer.open()
         if storage == "mcap":
-            self._jazzy_channels(self._writer.storage)
+            self._jazzy_channels(self._storage())
         else:
-            self._writer.storage.cursor.execute("UPDATE schema SET ros_distro = ?", (ROS_DISTRO,))
-        self._connections: dict[str, object] = {}
+            self._storage().cursor.execute("UPDATE schema SET ros_distro = ?", (ROS_DISTRO,))
+        self._connections: dict[str, Connection] = {}
         self._rendered: dict[int, str] = {}  # connection id -> its topic_metadata YAML, rendered once
         self._closed = False
+
+    def _storage(self) -> Any:
+        """rosbags' concrete storage writer (MCAP or SQLite3). What this writer does beyond rosbags'
+        Writer (Jazzy's channel metadata, periodic chunks, fsync) uses its internals (chunk, bio,
+        cursor, conn), which rosbags' StorageWriter protocol does not declare."""
+        return self._writer.storage
 
     @staticmethod
     def _jazzy_channels(storage) -> None:
@@ -136,22 +153,22 @@ class BagWriter:
                                            offered_qos_profiles=offered_qos or [])
         self._connections[topic] = conn
         self._rendered[conn.id] = _yaml_text(
-            [{"topic_metadata": topic_block(topic, msgtype, dump_qos_v9(conn.ext.offered_qos_profiles),
-                                            conn.digest), "message_count": 0}])
+            [{"topic_metadata": topic_block(topic, msgtype, dump_qos_v9(_offered_qos(conn)), conn.digest),
+              "message_count": 0}])
 
     def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
         self._writer.write(self._connections[topic], int(timestamp_ns), data)
 
     def _close_chunk(self) -> None:
-        chunk = self._writer.storage.chunk
+        chunk = self._storage().chunk
         if chunk.bio.tell():
             if not chunk.msgs:  # schemas and channels only: Jazzy indexes such a chunk as 0..0
                 chunk.message_start_time = chunk.message_end_time = 0
-            self._writer.storage.close_chunk()
+            self._storage().close_chunk()
 
     def flush(self) -> None:
         """Make everything written so far durable."""
-        storage = self._writer.storage
+        storage = self._storage()
         if self.storage == "mcap":
             self._close_chunk()
             storage.bio.flush()
@@ -162,7 +179,7 @@ class BagWriter:
     def info(self) -> dict:
         """This bag's metadata (rosbag2_bagfile_information) as written so far."""
         w = self._writer
-        topics = [(topic_block(c.topic, c.msgtype, dump_qos_v9(c.ext.offered_qos_profiles), c.digest),
+        topics = [(topic_block(c.topic, c.msgtype, dump_qos_v9(_offered_qos(c)), c.digest),
                    w.counts[c.id]) for c in w.connections]
         return metadata_info(self.storage, w.storage.path.name, topics, w.min_timestamp,
                              max(0, w.max_timestamp - w.min_timestamp))

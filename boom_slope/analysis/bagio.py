@@ -189,9 +189,9 @@ def read_topics(path: str | Path, requests: Mapping[str, Sequence[str]], *, time
         # 'auto': stamps all zero were never set (simulated time may well start at 0, so one zero is fine)
         use_header = has_header and (time == "header" or (time == "auto" and any(s != 0 for s in stamps)))
         t = np.array(stamps, dtype=float) if use_header else recv
-        values = np.array([v for _, _, v in items], dtype=float).reshape(len(items), -1)
+        table = np.array([v for _, _, v in items], dtype=float).reshape(len(items), -1)
         order = np.argsort(t, kind="stable")
-        t, recv, values = t[order], recv[order], values[order]
+        t, recv, table = t[order], recv[order], table[order]
         keep = np.ones(t.size, dtype=bool)
         if start is not None:
             keep &= t >= start
@@ -200,7 +200,7 @@ def read_topics(path: str | Path, requests: Mapping[str, Sequence[str]], *, time
         if not keep.any():
             raise BagError(f"topic '{topic}' has no samples between {start} and {end} s "
                            f"(it spans {t[0]:.6g}..{t[-1]:.6g} s)")
-        columns = {f: values[keep, i] for i, (f, _) in enumerate(parsed[topic])}
+        columns = {f: table[keep, i] for i, (f, _) in enumerate(parsed[topic])}
         out[topic] = Series(topic, topics[topic].msgtype or "", t[keep], columns,
                             "header" if use_header else "receive", recv[keep])
     return out

@@ -61,7 +61,7 @@ def _line(ax, t, y, **kw):
     return ax.plot(t, y, **kw)
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig, path: str | Path) -> Path:
     path = Path(path)
     fig.savefig(path, dpi=110)
     _plt().close(fig)

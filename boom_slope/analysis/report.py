@@ -27,8 +27,10 @@ import math
 import os
 import shutil
 import tempfile
+from collections.abc import Set
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from boom_slope.analysis import figures
 from boom_slope.analysis.bagio import BagError
@@ -243,16 +245,16 @@ def table_rows(analyses: list[Analysis]) -> list[dict]:
         values = [value(a, row) for a in analyses]
         if all(v is None for v in values):
             continue
-        entry = {"key": row.key, "group": group_of(row.key), "label": row.label, "unit": _unit(row, analyses),
+        entry: dict[str, Any] = {"key": row.key, "group": group_of(row.key), "label": row.label, "unit": _unit(row, analyses),
                  "values": [_fmt(v, row) for v in values], "raw": values,
                  "why": [None if v is not None else _why(a, row.key) for a, v in zip(analyses, values)]}
         if len(analyses) == 2:
             shown = entry["values"]
             # both zero at the display's resolution: a ratio of rounding noise would mean nothing
             negligible = all(x != "—" and x.strip("-0.") == "" for x in shown)
-            r = None if negligible else ratio(*values, row)
+            r = None if negligible else ratio(values[0], values[1], row)
             entry["ratio"] = "—" if r is None else f"{r:.3g}"
-            entry["better"] = 0 if negligible or shown[0] == shown[1] else _better(row, *values)
+            entry["better"] = 0 if negligible or shown[0] == shown[1] else _better(row, values[0], values[1])
         out.append(entry)
     return out
 
@@ -323,7 +325,7 @@ def _t(x: float | None, digits: int = 2) -> str:
     return "—" if x is None else f"{x:.{digits}f}"
 
 
-def _table(head: list[str], rows: list[list[str]], numeric: set[int] = frozenset()) -> str:
+def _table(head: list[str], rows: list[list[str]], numeric: Set[int] = frozenset()) -> str:
     if not rows:
         return "<p class='nc'>none</p>"
     out = ["<table><tr>" + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr>"]

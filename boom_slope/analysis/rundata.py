@@ -27,6 +27,7 @@ import math
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -325,8 +326,9 @@ def _read(reader, path: Path, directory: Path, storage: str, recovered: str | No
     connections = [c for c in reader.connections if c.topic in wanted]
     fallback = typestore()
     rows: dict[str, list] = {role: [] for role in wanted.values() if role in EXTRACT}
-    params_raw: list[tuple[float, float, object]] = []
-    diags_raw: list[tuple[float, float, object]] = []
+    # (stamp, receive time, the deserialized message: rosbags' dataclass of its type, untyped here)
+    params_raw: list[tuple[float, float, Any]] = []
+    diags_raw: list[tuple[float, float, Any]] = []
     undecodable: dict[str, int] = {}
     for conn, log_ns, raw in reader.messages(connections=connections):
         role = wanted[conn.topic]

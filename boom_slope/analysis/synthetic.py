@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -385,7 +386,7 @@ def messages(spec: SyntheticRun) -> list[tuple[float, str, str, object]]:
     ns = spec.namespace.rstrip("/")
     for t in _times(spec.duration, 1.0, 0.5):
         warn = w0 <= t < w1
-        statuses = []
+        statuses: list[tuple[int, str, str, dict[str, str]]] = []
         if t < spec.estimator_silent_after:
             statuses.append((1 if warn else 0, f"{ns}/roll_estimator: estimator",
                              "right sensor stale" if warn else "tracking", {}))
@@ -398,7 +399,7 @@ def messages(spec: SyntheticRun) -> list[tuple[float, str, str, object]]:
 
 
 def write_run(path: str | Path, spec: SyntheticRun | None = None, storage: str = "mcap",
-              flush_period: float = 1.0, plain: bool = False, version: int = 9) -> Path:
+              flush_period: float = 1.0, plain: bool = False, version: Literal[8, 9] = 9) -> Path:
     """Write the run to a new rosbag2 directory `path` with the recorder's writer, flushed every
     `flush_period` seconds of receive time (as `boom-slope record` does), or with `plain` rosbags'
     Writer in one go (as other tools write them; `version` 8 or 9). Returns `path`."""
