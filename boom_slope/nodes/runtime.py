@@ -347,7 +347,11 @@ def take_pending(subscription, callback) -> int:
     tick: rclpy's executor serves ready timers before ready subscriptions, so a message that arrived
     just after the clock that fired the timer would otherwise reach the node only after the tick
     (on the simulated graph: an estimate sent before the clock, seen by the next tick only, as the
-    machine's load decides). The executor takes messages the same way (Subscription.handle)."""
+    machine's load decides).
+
+    rclpy (Jazzy) has no public take: this is the call its own executor and `wait_for_message` make
+    (Subscription.handle.take_message), kept here, in one place; test/test_take_pending.py fails if
+    an rclpy release changes it."""
     taken = 0
     with subscription.handle:
         while True:

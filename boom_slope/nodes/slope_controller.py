@@ -126,10 +126,10 @@ class SlopeControllerNode(Node):
                                    f"{self.get_parameter('preset').value} (design.from_preset)")
         self._design_key = (list(values["design.increment_sos"]), values["design.name"])
         self._feedforward_key = list(values["design.feedforward_sos"])
-        self._damping_key = damping_from_values(values)
+        self._damping = damping_from_values(values)
         self.core = SlopeController(filter_from_values(values), settings_from_values(values),
                                     mode=MODES_BY_NAME[values["mode_on_start"]],
-                                    feedforward=feedforward_from_values(values), damping=self._damping_key)
+                                    feedforward=feedforward_from_values(values), damping=self._damping)
         self._estimate: RollEstimate | None = None
         self._estimate_stamp = None           # the message's own stamp, echoed on the command
         self._newest_range = -math.inf        # stamp of the newest range sample an estimate brought
@@ -141,7 +141,7 @@ class SlopeControllerNode(Node):
         self._cmd_pub = self.create_publisher(ActuatorCommand, ACTUATOR_COMMAND, RELIABLE_QOS)
         self._status_pub = self.create_publisher(ControllerStatus, CONTROLLER_STATUS, RELIABLE_QOS)
         self._estimate_sub = self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
-        self._state_sub = self.create_subscription(JointState, ACTUATOR_STATE, self._on_state, SENSOR_QOS)
+        self.create_subscription(JointState, ACTUATOR_STATE, self._on_state, SENSOR_QOS)  # the node keeps it
         self.create_service(SetMode, SET_MODE_SERVICE, self._on_set_mode)
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._timer = self.create_timer(1.0 / float(values["loop_rate"]), self._step)
@@ -177,9 +177,9 @@ class SlopeControllerNode(Node):
         if list(values["design.feedforward_sos"]) != self._feedforward_key:
             self._feedforward_key = list(values["design.feedforward_sos"])
             self.core.update_feedforward(feedforward_from_values(values))
-        if damping_from_values(values) != self._damping_key:
-            self._damping_key = damping_from_values(values)
-            self.core.update_damping(self._damping_key)
+        if damping_from_values(values) != self._damping:
+            self._damping = damping_from_values(values)
+            self.core.update_damping(self._damping)
 
     def _on_set_mode(self, request, response):
         ok, message = self.core.request_mode(int(request.mode))
