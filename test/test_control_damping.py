@@ -316,7 +316,7 @@ def test_losing_the_boom_rate_switches_to_the_fallback_without_a_bump_and_back(d
     lost = range(int(20 / T), int(60 / T))
     for k in range(int(90 / T)):
         rate = math.nan if k in lost else (roll - last_roll) / T
-        command = c.step(k * T, RollEstimate(k * T, roll, boom_roll_rate=rate), target)
+        command = c.step(k * T, RollEstimate(stamp=k * T, roll_to_ground=roll, boom_roll_rate=rate), target)
         target = command.position
         targets.append(target)
         designs.append(c.status.design)
