@@ -26,6 +26,8 @@ IMU = IMU_BOOM           # the boom IMU's topic (older name of this constant)
 ACTUATOR_COMMAND = "actuator/command"
 ACTUATOR_STATE = "actuator/state"
 CONTROLLER_STATUS = "controller/status"
+# ActuatorCommand from an outside run (commissioning): relayed by the slope_controller in OFF only, while fresh
+CONTROLLER_EXTERNAL_COMMAND = "controller/external_command"
 SIM_ACTUATOR_RAW_IN = "sim/actuator/raw_in"  # bytes to the (emulated) motor controller
 SIM_ACTUATOR_RAW_OUT = "sim/actuator/raw_out"  # bytes from the (emulated) motor controller
 SIM_STATE = "sim/state"

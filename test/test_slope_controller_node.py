@@ -420,3 +420,54 @@ def test_a_low_tip_is_lifted_first_and_said_in_status_and_diagnostics(probe, sta
     wait_until(lambda: latest(machine.status).tip_guard == ControllerStatus.TIP_GUARD_NONE, 20.0, "the guard released")
     assert set_param(probe, "min_tip_height", -0.5).successful is False
     assert set_param(probe, "min_tip_height", 0.5).successful is True
+
+
+def test_in_off_an_outside_command_is_relayed_while_fresh_clipped_and_ignored_in_auto(probe, start_node,
+                                                                                      design_file, design_values):
+    """commissioning's way to the actuator (controller/external_command): relayed in OFF only, while
+    younger than EXTERNAL_COMMAND_TIMEOUT, inside the stroke and the speed limit; then HOLD again."""
+    from boom_slope.nodes.slope_controller import EXTERNAL_COMMAND_TIMEOUT
+
+    start_node("slope_controller", "--ros-args", "--params-file", str(design_file))
+    probe.wait_for_node(NODE, timeout=20.0)
+    machine = Machine(probe, roll=0.0, position=0.0)
+    wait_until(lambda: latest(machine.status) is not None, 15.0, "controller status")
+    pub = probe.node.create_publisher(ActuatorCommand, "/boom/controller/external_command", 10)
+    outside = {"position": 0.05, "velocity": 0.01, "max_velocity": 100.0, "running": True}
+
+    def send():
+        if outside["running"]:
+            msg = ActuatorCommand(mode=ActuatorCommand.MODE_POSITION, position=outside["position"],
+                                  velocity=outside["velocity"], max_velocity=outside["max_velocity"])
+            msg.header.stamp = probe.node.get_clock().now().to_msg()
+            pub.publish(msg)
+
+    probe.node.create_timer(0.02, send)
+
+    def relayed(position):
+        c = latest(machine.commands)
+        return c is not None and c.mode == ActuatorCommand.MODE_POSITION and c.position == pytest.approx(position)
+
+    wait_until(lambda: relayed(0.05), 15.0, "the outside command relayed in OFF")
+    c = latest(machine.commands)
+    assert c.velocity == pytest.approx(0.01) and c.max_velocity == pytest.approx(design_values["limits.max_velocity"])
+    # beyond the stroke: clipped to it, no velocity towards the stop
+    outside["position"] = design_values["limits.position_max"] + 1.0
+    wait_until(lambda: relayed(design_values["limits.position_max"]), 15.0, "the outside command clipped to the stroke")
+    assert latest(machine.commands).velocity == 0.0
+    # in AUTO it is ignored: the controller's own commands (the boom level: it stays near where it was)
+    outside["position"] = 0.05
+    wait_until(lambda: relayed(0.05), 15.0, "relayed again")
+    assert set_mode(probe, SetMode.Request.MODE_AUTO).success
+    wait_until(lambda: getattr(latest(machine.status), "mode", None) == ControllerStatus.MODE_AUTO, 15.0, "AUTO")
+    outside["position"] = -0.3
+    n = len(machine.commands)
+    wait_until(lambda: len(machine.commands) > n + 50, 15.0, "commands in AUTO")
+    assert all(abs(c.position - 0.05) < 0.02 for c in list(machine.commands)[n + 5:])
+    # back in OFF the outside run has the actuator; silent, the controller holds within the timeout
+    assert set_mode(probe, SetMode.Request.MODE_OFF).success
+    wait_until(lambda: relayed(-0.3), 15.0, "relayed in OFF again")
+    outside["running"] = False
+    wait_until(lambda: latest(machine.commands).mode == ActuatorCommand.MODE_HOLD, 10.0 + EXTERNAL_COMMAND_TIMEOUT,
+               "HOLD once the outside commands stop")
+    assert latest(machine.commands).position == pytest.approx(-0.3)

@@ -3,6 +3,12 @@ loop rate; modes OFF/AUTO/MANUAL/HOLD through controller/set_mode. With `command
 default) an estimate bringing a new range sample also sends the next period's command at once
 (SlopeController.preview; one published on an IMU sample waits for the tick).
 
+In OFF the controller relays an outside run's commands (controller/external_command, e.g.
+`boom-slope commission` driving the actuator open-loop) instead of its HOLD, while the newest is
+younger than EXTERNAL_COMMAND_TIMEOUT on the node's clock, clipped to the stroke and the speed
+limit: one publisher on actuator/command, and a run that dies or falls silent leaves the actuator
+held by the controller within that time. In AUTO, MANUAL and HOLD outside commands are ignored.
+
 A thin adapter around boom_slope.control.runtime.SlopeController: messages in, plain values to the
 core, messages out. Parameters (boom_slope.control.params.SPECS) are validated on every change; a
 change that is out of range or would make the loop unstable on the plant in the design file is
@@ -31,6 +37,7 @@ from boom_slope.control.params import (
 )
 from boom_slope.control.runtime import (
     COMMAND_HOLD,
+    COMMAND_POSITION,
     MODE_AUTO,
     MODE_HOLD,
     MODE_MANUAL,
@@ -40,6 +47,7 @@ from boom_slope.control.runtime import (
     RollEstimate,
     SlopeController,
 )
+from boom_slope.control.runtime import ActuatorCommand as Command
 from boom_slope.control.tip_guard import GUARD_NONE
 from boom_slope.nodes.runtime import (
     ERROR,
@@ -59,6 +67,7 @@ from boom_slope.params import ParameterError
 from boom_slope.topics import (
     ACTUATOR_COMMAND,
     ACTUATOR_STATE,
+    CONTROLLER_EXTERNAL_COMMAND,
     CONTROLLER_STATUS,
     DEFAULT_NAMESPACE,
     FRAME_BOOM,
@@ -66,6 +75,32 @@ from boom_slope.topics import (
     ROLL_ESTIMATE,
     SET_MODE_SERVICE,
 )
+
+# s: an outside command older than this is not relayed (the controller holds instead). Half the
+# actuator driver's default command_timeout (0.5 s), so the controller's HOLD comes before the
+# driver's watchdog would stop the motor; 12 ticks of a 50 Hz loop, so a loaded machine's late
+# message or two does not interrupt a commissioning run.
+EXTERNAL_COMMAND_TIMEOUT = 0.25
+
+
+def relay_external(t: float, received: float | None, msg_mode: int, position: float, velocity: float,
+                   max_velocity: float, settings) -> Command | None:
+    """The outside command to send at time t (received at `received`), clipped to the stroke and
+    the speed limit of `settings` (ControllerSettings); None when there is none, it is stale, or
+    it is not a finite position or hold."""
+    if received is None or not (0.0 <= t - received <= EXTERNAL_COMMAND_TIMEOUT):
+        return None
+    if not (math.isfinite(position) and math.isfinite(velocity) and math.isfinite(max_velocity)):
+        return None
+    limit = float(settings.max_velocity)
+    capped = min(max(max_velocity, 0.0), limit) if max_velocity > 0 else limit
+    x = min(max(position, settings.position_min), settings.position_max)
+    if msg_mode == ActuatorCommand.MODE_HOLD:
+        return Command(t, COMMAND_HOLD, x, 0.0, capped)
+    if msg_mode != ActuatorCommand.MODE_POSITION:
+        return None
+    v = 0.0 if x != position else min(max(velocity, -capped), capped)
+    return Command(t, COMMAND_POSITION, x, v, capped)
 
 
 def _complete(values) -> dict:
@@ -142,6 +177,10 @@ class SlopeControllerNode(Node):
         self._estimate_sub = self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
         self._state_sub = self.create_subscription(JointState, ACTUATOR_STATE, self._on_state, SENSOR_QOS)
         self.create_service(SetMode, SET_MODE_SERVICE, self._on_set_mode)
+        self._external: ActuatorCommand | None = None
+        self._external_received: float | None = None
+        self._external_relayed = 0
+        self.create_subscription(ActuatorCommand, CONTROLLER_EXTERNAL_COMMAND, self._on_external, RELIABLE_QOS)
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._timer = self.create_timer(1.0 / float(values["loop_rate"]), self._step)
         self.diagnostics = Diagnostics(self, hardware_id="slope_controller")
@@ -166,6 +205,9 @@ class SlopeControllerNode(Node):
     def _on_state(self, msg: JointState) -> None:
         if len(msg.position) and math.isfinite(msg.position[0]):
             self._actuator = float(msg.position[0])
+
+    def _on_external(self, msg: ActuatorCommand) -> None:
+        self._external, self._external_received = msg, now_seconds(self)
 
     def _apply(self, values) -> None:
         self.core.update_settings(settings_from_values(values))
@@ -208,6 +250,13 @@ class SlopeControllerNode(Node):
         self._steps += 1
         if status.saturated_position or status.saturated_velocity:
             self._saturations += 1
+        if self.core.requested_mode == MODE_OFF and self._external is not None:
+            e = self._external
+            relayed = relay_external(t, self._external_received, int(e.mode), float(e.position), float(e.velocity),
+                                     float(e.max_velocity), self.core.settings)
+            if relayed is not None:
+                command = relayed
+                self._external_relayed += 1
         self._publish_command(command)
         msg = ControllerStatus()
         msg.header.stamp = seconds_to_stamp(t)
@@ -250,7 +299,8 @@ class SlopeControllerNode(Node):
                   "sensitivity": s.sensitivity, "estimate_age": f"{s.estimate_age:.3f}",
                   "loop_period": f"{s.loop_period:.4f}", "saturated_steps": self._saturations, "steps": self._steps,
                   "min_tip_height": f"{s.min_tip_height:.3f}", "tip_height_left": f"{s.tip_height_left:.3f}",
-                  "tip_height_right": f"{s.tip_height_right:.3f}", "tip_guard_steps": self._tip_guard_steps}
+                  "tip_height_right": f"{s.tip_height_right:.3f}", "tip_guard_steps": self._tip_guard_steps,
+                  "external_commands_relayed": self._external_relayed}
         if s.tip_guard != GUARD_NONE:
             return WARN, f"tip protection: {s.tip_guard_reason}", values
         if s.reason:
