@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 
+import pytest
 import yaml
 from rosgraph_harness import BIN
 
@@ -67,3 +68,29 @@ def test_identified_model_needs_actuator_limits(tmp_path):
     rep = json.loads(r.stdout)
     assert rep["plant"]["actuator"]["max_velocity"] == 0.05 and rep["designs"]
     assert "transmissibility" not in rep  # an identified θ/u says nothing about frame roll
+
+
+def test_design_puts_an_identified_models_delay_in_the_loop(tmp_path):
+    """model.delay_s (what identify found beyond the sensors' known latency) is added to the loop's
+    delay the design is made for; --delay still says all."""
+    plant = paper_pendulum_plant()
+    limits = ("--stroke", "-0.15", "0.15", "--max-velocity", "0.05", "--max-power", "70", "--linear", "--json")
+
+    def design(delay_s, *extra):
+        model = tmp_path / f"identified_{delay_s}.yaml"
+        model.write_text(yaml.safe_dump({"model": {"kind": "transfer_function", "input": "actuator_position",
+                                                   "output": "boom_roll", "input_unit": "m", "delay_s": delay_s,
+                                                   "num": list(plant.theta_u.num), "den": list(plant.theta_u.den)}}))
+        r = boom_slope("design", str(model), *limits, *extra)
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout)
+
+    none, delayed = design(0.0), design(0.08)
+    assert none["model_delay_s"] == 0.0 and delayed["model_delay_s"] == 0.08
+    assert delayed["loop_delay_s"] == pytest.approx(none["loop_delay_s"] + 0.08, abs=1e-12)
+    # the design saw it: the same plant with 80 ms more delay leaves it less delay margin to spare
+    kind = none["chosen"]
+    if kind in delayed["designs"]:
+        assert delayed["designs"][kind]["analysis"]["delay_margin_s"] != none["designs"][kind]["analysis"]["delay_margin_s"]
+    explicit = design(0.08, "--delay", "0.03")
+    assert explicit["loop_delay_s"] == pytest.approx(0.03) and explicit["model_delay_s"] == 0.08

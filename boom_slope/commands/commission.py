@@ -7,10 +7,17 @@ the loop's), the new design against the current one on the preset's scenarios, a
 (--yes) the new design written as the slope_controller's parameter file. An HTML report of every
 step: DIR/index.html.
 
-Today the machine is the in-process simulator (`--sim`: the graph's own cores, the controller's
-place taken by the run), optionally with a suspension that differs from the preset
-(`--truth-resonance 0.8 --truth-damping 1.2`: what commissioning should find).
+The machine is a running graph (the default: `boom-slope sim` on a level, still scenario with the
+controller OFF, or the real machine's nodes, on this ROS_DOMAIN_ID): the run asks the slope_controller
+to OFF, drives the actuator through the controller's relay (controller/external_command), records
+the bag with `boom-slope record`, asks the controller back to its mode at the end (done, aborted,
+Ctrl-C, error), and on confirmation loads the design live through the controller's parameters
+(one atomic change, validated by the node, read back). Or the in-process simulator (`--sim`: the
+graph's own cores, the controller's place taken by the run), optionally with a suspension that
+differs from the preset (`--truth-resonance 0.8 --truth-damping 1.2`: what commissioning should find).
 
+    boom-slope sim --scenario commissioning --preset lab_cable --mode off --duration 900 &
+    boom-slope commission --preset lab_cable -o runs/commission_graph --yes
     boom-slope commission --preset lab_cable --sim --truth-resonance 0.8 --truth-damping 1.2 -o runs/commission --yes
 """
 from __future__ import annotations
@@ -31,7 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="DIR",
                         help="new directory for the bag, the model, the designs and the report")
     parser.add_argument("--sim", action="store_true",
-                        help="commission the in-process simulator of the preset (the only machine link so far)")
+                        help="commission the in-process simulator of the preset (default: the running graph)")
+    parser.add_argument("--namespace", default=None, help="the running graph's namespace (default /boom)")
+    parser.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
+                        help="wall seconds to wait for the running graph (default 30)")
     parser.add_argument("--truth-resonance", type=float, default=1.0, metavar="X",
                         help="--sim: the simulated suspension's resonance, times the preset's (default 1)")
     parser.add_argument("--truth-damping", type=float, default=1.0, metavar="X",
@@ -63,9 +73,11 @@ def run(args: argparse.Namespace) -> int:
     from boom_slope.commission.simlink import SimulatorLink, truth_machine
     from boom_slope.config import preset_path
 
-    if not args.sim:
-        raise CommandError("only the in-process simulator can be commissioned so far: give --sim "
-                           "(a graph link is not written yet)")
+    if not args.sim and (args.truth_resonance != 1.0 or args.truth_damping != 1.0):
+        raise CommandError("--truth-resonance and --truth-damping are for --sim (the in-process simulator); "
+                           "a running graph's suspension is its own (suspension_sim's preset)")
+    if not 1.0 <= args.connect_timeout <= 600.0:
+        raise CommandError(f"--connect-timeout must be within 1..600 s, got {args.connect_timeout}")
     if args.output.exists() and any(args.output.iterdir()):
         raise CommandError(f"output directory '{args.output}' is not empty: commission into a new one")
     if not (0.5 <= args.max_roll_deg <= 20):
@@ -77,27 +89,46 @@ def run(args: argparse.Namespace) -> int:
     if args.current is not None and not args.current.is_file():
         raise CommandError(f"--current '{args.current}' does not exist")
     preset = preset_path(args.preset)
-    machine, fn, zeta, _ = truth_machine(preset, args.truth_resonance, args.truth_damping)
     say = (lambda *a: None) if args.json else (lambda text: print(text, flush=True))
-    say(f"[commission] the simulated machine: resonance {fn:.4g} Hz, damping ratio {zeta:.3g}")
+    if args.sim:
+        machine, fn, zeta, _ = truth_machine(preset, args.truth_resonance, args.truth_damping)
+        say(f"[commission] the simulated machine: resonance {fn:.4g} Hz, damping ratio {zeta:.3g}")
+        link, load = SimulatorLink(machine, args.seed), None
+    else:
+        from boom_slope.commission.graphlink import GraphLink
+        from boom_slope.sim.compose import load_machine
+
+        fn = zeta = None
+        link = GraphLink(load_machine(preset), namespace=args.namespace, connect_timeout=args.connect_timeout,
+                         say=say)
+        load = link.load
     limits = Limits(max_roll=math.radians(args.max_roll_deg), min_tip_height=args.min_tip_height)
     def confirm(question: str) -> bool:
         if args.json or not sys.stdin.isatty():
             return False
         return input(f"[commission] {question} [y/N] ").strip().lower() in ("y", "yes")
 
+    from boom_slope.commission.graphlink import GraphLinkError
+
     try:
-        outcome = commission(str(preset), SimulatorLink(machine, args.seed), args.output, yes=args.yes,
+        outcome = commission(str(preset), link, args.output, yes=args.yes,
                              limits=limits, period=args.period, periods=args.periods,
                              scenarios=tuple(args.scenarios), scenario_duration=args.scenario_duration,
-                             current=args.current, confirm=confirm, say=say)
-    except CommissionError as exc:
+                             current=args.current, load=load, confirm=confirm, say=say)
+    except (CommissionError, GraphLinkError) as exc:
         raise CommandError(str(exc)) from exc
+    except KeyboardInterrupt:
+        raise CommandError("interrupted (Ctrl-C): the actuator was left held and the controller asked back "
+                           f"to its mode ({getattr(link, 'restored', None) or 'nothing to restore'}); nothing loaded") from None
+    finally:
+        if hasattr(link, "close"):
+            link.close()
     if args.json:
         summary = outcome.as_dict()
         summary["comparison"] = [{k: v for k, v in r.items() if not k.endswith("_series")}
                                  for r in outcome.comparison]
-        summary["truth"] = {"resonance_hz": fn, "damping_ratio": zeta}
+        if args.sim:
+            summary["truth"] = {"resonance_hz": fn, "damping_ratio": zeta}
         print(json.dumps(summary, indent=2, default=str))
     else:
         say(f"[commission] report: {args.output / 'index.html'}")

@@ -70,6 +70,30 @@ def load_plant(model: str, args: argparse.Namespace | None = None):
         raise CommandError(f"{model}: {exc}") from exc
 
 
+def identified_delay(model: str) -> float:
+    """model.delay_s of an identified model file (boom_slope.identification.modelfile: the model's
+    pure delay); 0 for a preset, a reference or a model without one."""
+    import math
+    from pathlib import Path
+
+    import yaml
+
+    if model.startswith("reference:") or not Path(model).is_file():
+        return 0.0
+    try:
+        doc = yaml.safe_load(Path(model).read_text())
+    except (OSError, yaml.YAMLError):
+        return 0.0  # load_plant says what is wrong with it
+    entry = doc.get("model") if isinstance(doc, dict) else None
+    if not isinstance(entry, dict) or entry.get("kind") != "transfer_function":
+        return 0.0  # a preset file: no model in it
+    delay = entry.get("delay_s", 0.0)
+    delay = 0.0 if delay is None else delay
+    if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not math.isfinite(delay) or delay < 0:
+        raise CommandError(f"model file '{model}': 'model.delay_s' must be a finite number >= 0 (s), got {delay!r}")
+    return float(delay)
+
+
 def _boom_gyro(machine) -> bool:
     """The preset fits a boom IMU whose gyro the estimator fuses: the design damps the resonance from it."""
     from boom_slope.sim.compose import estimator_values, imu_spec
@@ -95,8 +119,12 @@ def run(args: argparse.Namespace) -> int:
     if args.output is None and not args.json and args.plots is None:
         raise CommandError("nothing to do: give -o FILE.yaml, --json or --plots DIR")
     plant, machine = load_plant(args.model, args)
+    # an identified model's own pure delay (model.delay_s: what identify found beyond the sensors'
+    # known latency) is in the loop too: added to the preset's loop delay unless --delay says all
+    model_delay = identified_delay(args.model)
+    delay = args.delay if args.delay is not None else (plant.delay + model_delay if model_delay > 0 else None)
     try:
-        plant = plant.with_loop(args.loop_rate, args.delay, args.noise_std)
+        plant = plant.with_loop(args.loop_rate, delay, args.noise_std)
     except PlantError as exc:
         raise CommandError(str(exc)) from exc
     if not 0.1 <= args.step_deg <= 30.0:
@@ -138,6 +166,8 @@ def run(args: argparse.Namespace) -> int:
             f"slanted {math.degrees(abs(ds.step.amplitude)):.2f} deg step in the {ds.evaluator}: settles in "
             f"{ds.measured[chosen.kind].metrics.settling_time:.2f} s" + (f" ({ds.step_bound})" if ds.step_bound else ""),
             f"chosen: {ds.choice}",
+            f"loop delay {plant.delay * 1e3:.1f} ms" + (f" (the model's identified {model_delay * 1e3:.1f} ms included)"
+                                                     if model_delay > 0 and args.delay is None else ""),
             *_robustness_header(rep, chosen.kind),
         ])
         args.output.parent.mkdir(parents=True, exist_ok=True)
@@ -146,6 +176,8 @@ def run(args: argparse.Namespace) -> int:
         rep["chosen"] = chosen.kind
         rep["output"] = str(args.output) if args.output else None
         rep["plots"] = plots
+        rep["loop_delay_s"] = float(plant.delay)
+        rep["model_delay_s"] = model_delay
         print(json.dumps(rep, indent=2))
     else:
         print(summary(ds))

@@ -168,8 +168,15 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
     seq = Sequencer(geometry, played, limits, plan)
     say(f"[commission] {preset}: checks, then a {ms.harmonics.size}-line multisine {ms.frequencies_hz[0]:.3g}.."
         f"{ms.frequencies_hz[-1]:.3g} Hz, {settle}+{periods} periods of {period:g} s, controller OFF, on the {link.kind}")
-    link.run(seq)
-    outcome.sequencer = seq.summary()
+    bag = out_dir / "bag"
+    if bag.exists():
+        raise CommissionError(f"bag directory '{bag}' exists already: commission into a new directory")
+    try:
+        link.run(seq, bag)
+    finally:
+        outcome.sequencer = seq.summary()
+        if getattr(link, "restored", None):
+            outcome.sequencer["controller_restored"] = link.restored
     for c in seq.checks:
         step(f"check {c.name}", c.ok, c.detail)
     if seq.abort_reason is not None:
@@ -179,10 +186,6 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
     else:
         step("excitation", True, f"played {played.duration:g} s; roll stayed within ±{math.degrees(limits.max_roll):g}°, "
              f"tips above {limits.min_tip_height:g} m")
-    bag = out_dir / "bag"
-    if bag.exists():
-        raise CommissionError(f"bag directory '{bag}' exists already: commission into a new directory")
-    link.write_bag(bag)
     outcome.figures["run"] = _run_figure(link.result, seq, out_dir / "run.png", limits)
     if not outcome.ok:
         write_report(outcome)
@@ -282,7 +285,8 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
         step("switch-over", True, f"not confirmed (--yes or the prompt): nothing loaded, nothing written; the candidate is "
              f"{controller}")
     else:
-        refused = load(values) if load is not None else None
+        # live: the file's own parameters (the node has the rest already), set as one atomic change
+        refused = load(read_param_file(controller)) if load is not None else None
         if refused:
             step("switch-over", False, f"the running slope_controller refused it: {refused}")
         else:
@@ -375,7 +379,8 @@ def _run_figure(result, seq, path: Path, limits: Limits) -> Path:
     ax[0].plot(s["t"], s["command_position"], lw=0.7, label="command")
     ax[0].set_ylabel(f"actuator [{result.machine['actuator_unit']}]")
     rest = seq.rest_roll if math.isfinite(seq.rest_roll) else 0.0
-    ax[1].plot(s["t"], np.degrees(s["roll_to_ground"]), label="roll to ground (truth)")
+    if "roll_to_ground" in s:  # the simulator's truth (a machine has only its estimate)
+        ax[1].plot(s["t"], np.degrees(s["roll_to_ground"]), label="roll to ground (truth)")
     ax[1].plot(s["t"], np.degrees(s["estimate_roll"]), lw=0.7, label="estimate")
     for sign in (-1, 1):
         ax[1].axhline(math.degrees(rest + sign * limits.max_roll), color="r", ls="--", lw=0.8)

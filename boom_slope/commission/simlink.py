@@ -88,9 +88,10 @@ class SimulatorLink:
         self.seed = seed
         self.result = None
 
-    def run(self, sequencer):
+    def run(self, sequencer, bag: Path | None = None):
         """Run the whole plan (the loop stops at the plan's duration; an abort only changes what the
-        sequencer commands: back to rest, held). Returns the ExcitationResult (series and `measured`)."""
+        sequencer commands: back to rest, held), and write `bag` of it when given. Returns the
+        ExcitationResult (series and `measured`)."""
         from boom_slope.sim import compose
         from boom_slope.sim import signals as sig
         from boom_slope.sim.excitation import (
@@ -138,6 +139,8 @@ class SimulatorLink:
         values = {name: getattr(base, name) for name in SimResult.__dataclass_fields__}
         self.result = ExcitationResult(**values, measured=measured)
         self.sensor = sensors["left"]
+        if bag is not None:
+            self.write_bag(bag)
         return self.result
 
     def write_bag(self, path: Path) -> Path:
@@ -150,8 +153,14 @@ class SimulatorLink:
     def sensor_stamp_delay(self) -> float:
         """The sensor's ping -> stamp delay (its latency less the frame's transmission: the driver
         stamps the frame's first byte), what a user takes from the datasheet as identify's --output-delay."""
-        from boom_slope.drivers.ultrasonic import UltrasonicConfig
-        from boom_slope.sim import compose
+        return sensor_stamp_delay(self.machine, self.sensor)
 
-        driver = UltrasonicConfig.from_params(compose.range_driver_values(self.machine, self.sensor, "left"))
-        return self.sensor.latency - len(self.sensor.frame(1.0)) * driver.byte_time
+
+def sensor_stamp_delay(machine, sensor) -> float:
+    """A simulated sensor's ping -> stamp delay: its latency less the frame's transmission (the driver
+    stamps the frame's first byte)."""
+    from boom_slope.drivers.ultrasonic import UltrasonicConfig
+    from boom_slope.sim import compose
+
+    driver = UltrasonicConfig.from_params(compose.range_driver_values(machine, sensor, "left"))
+    return sensor.latency - len(sensor.frame(1.0)) * driver.byte_time

@@ -1,0 +1,163 @@
+"""Commissioning against the running graph (issue 20): `boom-slope sim` runs every node as its own
+process on the commissioning scenario with a suspension that differs from the preset (resonance x0.8,
+damping x1.2: a preset file of its own given to the simulated graph), and `boom-slope commission
+--preset lab_cable` (no --sim) drives it through the slope_controller's relay in OFF, records the bag,
+identifies, designs and loads the design live through the controller's parameters. And an abort: a
+boom damped far less than its preset crosses the roll limit mid-excitation; the actuator goes back to
+rest and is held, the controller is asked back to the mode it was in (AUTO), nothing is loaded, and
+the report says why."""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rosgraph_harness import BIN, wait_until
+
+from boom_slope.nodes.runtime import RELIABLE_QOS
+
+pytestmark = pytest.mark.slow  # whole graphs or long runs: deselected on CI's second Python
+
+# The excitation as short as the physics allows: one settling period and two averaged ones of 50 s
+# (lines every 0.02 Hz: the resonance's half-power band at 0.18 Hz holds about two)
+PERIOD, PERIODS = "50", "2"
+
+
+def truth_preset(tmp_path: Path, resonance: float, damping: float) -> tuple[Path, float, float]:
+    """lab_cable with the boom's inertia and damping changed (commission.simlink.scaled_machine) as a
+    preset file of its own: what the simulated graph's suspension is."""
+    from boom_slope.commission.simlink import scaled_machine
+    from boom_slope.config import preset_path
+
+    _machine, fn, zeta, changed = scaled_machine("lab_cable", resonance, damping)
+    doc = yaml.safe_load(preset_path("lab_cable").read_text())
+    doc["/**"]["ros__parameters"]["machine"].update(changed)
+    path = tmp_path / "lab_cable_truth.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path, fn, zeta
+
+
+def start_graph(tmp_path: Path, preset: Path, mode: str) -> subprocess.Popen:
+    return subprocess.Popen([str(BIN / "boom-slope"), "sim", "--scenario", "commissioning", "--preset", str(preset),
+                             "--mode", mode, "--duration", "1500", "--record", str(tmp_path / "graph_bag"),
+                             "--no-analyze"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+
+
+def stop_graph(sim: subprocess.Popen) -> str:
+    import signal
+
+    if sim.poll() is None:
+        sim.send_signal(signal.SIGINT)
+        try:
+            _out, err = sim.communicate(timeout=120)
+            return err
+        except subprocess.TimeoutExpired:
+            sim.kill()
+    return sim.communicate()[1] if sim.stderr and not sim.stderr.closed else ""
+
+
+def commission(tmp_path: Path, *extra: str) -> tuple[subprocess.CompletedProcess, dict]:
+    out = tmp_path / "commission"
+    r = subprocess.run([str(BIN / "boom-slope"), "commission", "--preset", "lab_cable", "-o", str(out),
+                        "--period", PERIOD, "--periods", PERIODS, "--connect-timeout", "120", "--json", *extra],
+                       capture_output=True, text=True, timeout=3000, cwd=tmp_path)
+    return r, json.loads(r.stdout) if r.stdout.strip().startswith("{") else {}
+
+
+def param(name: str) -> object:
+    r = subprocess.run([str(BIN / "boom-slope"), "param", "get", "slope_controller", name, "--timeout", "30"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return yaml.safe_load(r.stdout)
+
+
+def wait_for_graph(probe, what: str) -> list:
+    from boom_slope_msgs.msg import ControllerStatus
+
+    statuses = probe.subscribe(ControllerStatus, "/boom/controller/status", RELIABLE_QOS)
+    wait_until(lambda: len(statuses) > 5, 300.0, what)
+    return statuses
+
+
+def test_commissioning_the_running_graph_finds_its_machine_and_loads_the_design_live(tmp_path, probe):
+    from boom_slope.commission.run import robustness_floors
+    from boom_slope.control.params import read_param_file
+    from boom_slope.sim.compose import load_machine
+
+    preset, fn, zeta = truth_preset(tmp_path, 0.8, 1.2)
+    sim = start_graph(tmp_path, preset, "off")
+    try:
+        statuses = wait_for_graph(probe, "the graph's controller ticking")
+        before = param("design.name")
+        r, outcome = commission(tmp_path, "--yes", "--scenarios", "hill_drive", "--scenario-duration", "30")
+        assert r.returncode == 0, r.stderr[-3000:]
+        assert outcome["ok"], outcome.get("stopped")
+        ident = outcome["identification"]
+        assert ident["natural_frequency_hz"] == pytest.approx(fn, rel=0.03)
+        preset_hz = load_machine("lab_cable").linear.natural_frequency / (2 * math.pi)
+        assert abs(ident["natural_frequency_hz"] - preset_hz) > 0.15 * preset_hz  # the machine, not the preset
+        assert ident["damping_ratio"] == pytest.approx(zeta, rel=0.25)
+        gm, pm = robustness_floors()
+        gated = outcome["design"]["gated_worst"]
+        assert gated["stable"] and gated["gain_margin_db"] >= gm and gated["phase_margin_deg"] >= pm
+        # loaded live: the running controller reads back the file's design, and it was another before
+        written = read_param_file(Path(outcome["parameter_file"]))
+        assert outcome["loaded"] and param("design.name") == written["design.name"] != before
+        assert param("design.increment_sos") == pytest.approx(written["design.increment_sos"], rel=1e-12)
+        # the controller was asked back to the mode it was in (OFF here)
+        assert statuses[-1].requested_mode == 0
+        assert "controller back to OFF" in outcome["sequencer"]["controller_restored"]
+    finally:
+        stop_graph(sim)
+    # the commissioning bag is a real rosbag2 bag of the graph: the relayed commands drove the actuator
+    from boom_slope.analysis.bagio import read_topics
+
+    series = read_topics(tmp_path / "commission" / "bag",
+                         {"/boom/controller/external_command": ["header.stamp", "position"],
+                          "/boom/actuator/command": ["header.stamp", "position"]})
+    ext, cmd = series["/boom/controller/external_command"], series["/boom/actuator/command"]
+    assert len(ext.time) > 1000 and np.ptp(ext["position"]) > 0.1
+    # what the controller sent is what the run asked (one tick or two later)
+    asked = np.interp(cmd.time, ext.time, ext["position"])
+    excite = (cmd.time > ext.time[0] + 100.0) & (cmd.time < ext.time[-1] - 20.0)
+    assert np.sqrt(np.mean((cmd["position"][excite] - asked[excite]) ** 2)) < 0.1 * np.std(ext["position"][excite])
+
+
+def test_an_abort_on_the_graph_returns_to_rest_restores_the_mode_and_loads_nothing(tmp_path, probe):
+    from boom_slope.analysis.bagio import read_topics
+
+    preset, _fn, _zeta = truth_preset(tmp_path, 1.0, 0.3)
+    sim = start_graph(tmp_path, preset, "auto")
+    try:
+        statuses = wait_for_graph(probe, "the graph's controller ticking")
+        wait_until(lambda: statuses[-1].requested_mode == 1, 120.0, "the controller in AUTO")
+        before = param("design.increment_sos")
+        r, outcome = commission(tmp_path, "--yes", "--max-roll-deg", "2.5")
+        assert r.returncode == 1, r.stderr[-3000:]
+        seq = outcome["sequencer"]
+        assert seq["phase"] == "aborted" and "roll to ground" in seq["abort_reason"]
+        assert seq["excitation_start"] is not None and seq["abort_time"] > seq["excitation_start"]
+        assert not outcome["loaded"] and outcome["parameter_file"] is None
+        assert param("design.increment_sos") == before  # nothing loaded
+        # back to AUTO, as it was before the run
+        assert "controller back to AUTO" in seq["controller_restored"]
+        wait_until(lambda: statuses[-1].requested_mode == 1, 60.0, "the controller back in AUTO")
+    finally:
+        stop_graph(sim)
+    out = tmp_path / "commission"
+    assert not (out / "controller.yaml").exists() and not (out / "model.yaml").exists()
+    html = (out / "index.html").read_text()
+    assert "Stopped" in html and "roll to ground" in html and "Nothing was loaded" in html
+    # the actuator went back to rest and was held there until the run handed back (the graph's truth)
+    series = read_topics(out / "bag", {"/boom/sim/state": ["header.stamp", "actuator_position"],
+                                       "/boom/controller/external_command": ["header.stamp", "mode"]})
+    state, ext = series["/boom/sim/state"], series["/boom/controller/external_command"]
+    t_abort = seq["abort_time"]
+    last = ext.time[-1]
+    held = (state.time > last - 1.0) & (state.time <= last)
+    assert held.sum() > 10 and np.max(np.abs(state["actuator_position"][held])) < 0.01
+    assert np.any(ext.time > t_abort) and ext["mode"][-1] == 1  # the run's last commands: HOLD at rest
