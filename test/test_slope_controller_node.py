@@ -433,13 +433,14 @@ def test_in_off_an_outside_command_is_relayed_while_fresh_clipped_and_ignored_in
     machine = Machine(probe, roll=0.0, position=0.0)
     wait_until(lambda: latest(machine.status) is not None, 15.0, "controller status")
     pub = probe.node.create_publisher(ActuatorCommand, "/boom/controller/external_command", 10)
-    outside = {"position": 0.05, "velocity": 0.01, "max_velocity": 100.0, "running": True}
+    outside = {"position": 0.05, "velocity": 0.0, "max_velocity": 100.0, "running": True, "age": 0.0}
 
     def send():
         if outside["running"]:
             msg = ActuatorCommand(mode=ActuatorCommand.MODE_POSITION, position=outside["position"],
                                   velocity=outside["velocity"], max_velocity=outside["max_velocity"])
-            msg.header.stamp = probe.node.get_clock().now().to_msg()
+            now = probe.node.get_clock().now().nanoseconds * 1e-9 - outside["age"]
+            msg.header.stamp.sec, msg.header.stamp.nanosec = int(now), int((now % 1.0) * 1e9)
             pub.publish(msg)
 
     probe.node.create_timer(0.02, send)
@@ -449,8 +450,13 @@ def test_in_off_an_outside_command_is_relayed_while_fresh_clipped_and_ignored_in
         return c is not None and c.mode == ActuatorCommand.MODE_POSITION and c.position == pytest.approx(position)
 
     wait_until(lambda: relayed(0.05), 15.0, "the outside command relayed in OFF")
+    assert latest(machine.commands).max_velocity == pytest.approx(design_values["limits.max_velocity"])
+    # a command made 0.1 s before it arrives, moving at 0.2/s: carried on along its velocity to the tick
+    outside.update(velocity=0.2, age=0.1)
+    wait_until(lambda: latest(machine.commands).velocity == pytest.approx(0.2), 15.0, "the moving command relayed")
     c = latest(machine.commands)
-    assert c.velocity == pytest.approx(0.01) and c.max_velocity == pytest.approx(design_values["limits.max_velocity"])
+    assert 0.05 + 0.2 * 0.1 <= c.position <= 0.05 + 0.2 * EXTERNAL_COMMAND_TIMEOUT + 1e-9, c.position
+    outside.update(velocity=0.0, age=0.0)
     # beyond the stroke: clipped to it, no velocity towards the stop
     outside["position"] = design_values["limits.position_max"] + 1.0
     wait_until(lambda: relayed(design_values["limits.position_max"]), 15.0, "the outside command clipped to the stroke")

@@ -5,8 +5,8 @@ default) an estimate bringing a new range sample also sends the next period's co
 
 In OFF the controller relays an outside run's commands (controller/external_command, e.g.
 `boom-slope commission` driving the actuator open-loop) instead of its HOLD, while the newest is
-younger than EXTERNAL_COMMAND_TIMEOUT on the node's clock, clipped to the stroke and the speed
-limit: one publisher on actuator/command, and a run that dies or falls silent leaves the actuator
+younger than EXTERNAL_COMMAND_TIMEOUT on the node's clock, carried on along its velocity from its
+stamp to the tick, clipped to the stroke and the speed limit: one publisher on actuator/command, and a run that dies or falls silent leaves the actuator
 held by the controller within that time. In AUTO, MANUAL and HOLD outside commands are ignored.
 
 A thin adapter around boom_slope.control.runtime.SlopeController: messages in, plain values to the
@@ -84,23 +84,27 @@ EXTERNAL_COMMAND_TIMEOUT = 0.25
 
 
 def relay_external(t: float, received: float | None, msg_mode: int, position: float, velocity: float,
-                   max_velocity: float, settings) -> Command | None:
-    """The outside command to send at time t (received at `received`), clipped to the stroke and
-    the speed limit of `settings` (ControllerSettings); None when there is none, it is stale, or
-    it is not a finite position or hold."""
+                   max_velocity: float, settings, stamp: float | None = None) -> Command | None:
+    """The outside command to send at time t (received at `received`, made for `stamp`), clipped to
+    the stroke and the speed limit of `settings` (ControllerSettings); None when there is none, it
+    is stale, or it is not a finite position or hold. A position command is carried on along its
+    velocity from its stamp to t (at most the timeout), so that the tick or two it waits for the
+    relay do not make the actuator's path jitter."""
     if received is None or not (0.0 <= t - received <= EXTERNAL_COMMAND_TIMEOUT):
         return None
     if not (math.isfinite(position) and math.isfinite(velocity) and math.isfinite(max_velocity)):
         return None
     limit = float(settings.max_velocity)
     capped = min(max(max_velocity, 0.0), limit) if max_velocity > 0 else limit
-    x = min(max(position, settings.position_min), settings.position_max)
     if msg_mode == ActuatorCommand.MODE_HOLD:
-        return Command(t, COMMAND_HOLD, x, 0.0, capped)
+        return Command(t, COMMAND_HOLD, min(max(position, settings.position_min), settings.position_max), 0.0, capped)
     if msg_mode != ActuatorCommand.MODE_POSITION:
         return None
-    v = 0.0 if x != position else min(max(velocity, -capped), capped)
-    return Command(t, COMMAND_POSITION, x, v, capped)
+    v = min(max(velocity, -capped), capped)
+    if stamp is not None and math.isfinite(stamp) and 0.0 < t - stamp <= EXTERNAL_COMMAND_TIMEOUT:
+        position += v * (t - stamp)
+    x = min(max(position, settings.position_min), settings.position_max)
+    return Command(t, COMMAND_POSITION, x, 0.0 if x != position else v, capped)
 
 
 def _complete(values) -> dict:
@@ -253,7 +257,7 @@ class SlopeControllerNode(Node):
         if self.core.requested_mode == MODE_OFF and self._external is not None:
             e = self._external
             relayed = relay_external(t, self._external_received, int(e.mode), float(e.position), float(e.velocity),
-                                     float(e.max_velocity), self.core.settings)
+                                     float(e.max_velocity), self.core.settings, stamp_to_seconds(e.header.stamp))
             if relayed is not None:
                 command = relayed
                 self._external_relayed += 1
