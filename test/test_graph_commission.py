@@ -50,14 +50,16 @@ def start_graph(tmp_path: Path, preset: Path, mode: str) -> subprocess.Popen:
 def stop_graph(sim: subprocess.Popen) -> str:
     import signal
 
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if sim.poll() is None:
+            sim.send_signal(sig)
+            try:
+                return sim.communicate(timeout=60)[1]
+            except subprocess.TimeoutExpired:
+                pass
     if sim.poll() is None:
-        sim.send_signal(signal.SIGINT)
-        try:
-            _out, err = sim.communicate(timeout=120)
-            return err
-        except subprocess.TimeoutExpired:
-            sim.kill()
-    return sim.communicate()[1] if sim.stderr and not sim.stderr.closed else ""
+        sim.kill()
+    return sim.communicate()[1]
 
 
 def commission(tmp_path: Path, *extra: str) -> tuple[subprocess.CompletedProcess, dict]:

@@ -91,7 +91,8 @@ def same_value(a, b) -> bool:
 
 class GraphLink:
     """Runs a Sequencer on the running graph in `namespace`; `load(values)` puts a design live on its
-    slope_controller. `use_sim_time` None: on simulated time when /clock is published."""
+    slope_controller. `use_sim_time` (the recorder's; None: when /clock is published) says how the
+    bag is stamped; the run itself goes by the controller's status stamps."""
 
     kind = "running graph"
 
@@ -122,7 +123,6 @@ class GraphLink:
             return self._ros
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.parameter import Parameter
 
         context = rclpy.Context()
         rclpy.init(args=[], context=context)
@@ -131,12 +131,11 @@ class GraphLink:
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         if self.use_sim_time is None:
+            # the run's time is the controller's (its status stamps): /clock only tells the recorder
             deadline = time.monotonic() + min(5.0, self.connect_timeout)
             while time.monotonic() < deadline and not node.count_publishers("/clock"):
                 executor.spin_once(timeout_sec=0.1)
             self.use_sim_time = bool(node.count_publishers("/clock"))
-        if self.use_sim_time:
-            node.set_parameters([Parameter("use_sim_time", value=True)])
         self._ros = SimpleNamespace(rclpy=rclpy, context=context, node=node, executor=executor)
         return self._ros
 
@@ -198,9 +197,42 @@ class GraphLink:
             if len(msg.position) and math.isfinite(msg.position[0]):
                 latest["position"] = float(msg.position[0])
 
+        state: dict = {"active": False, "t_start": None}
+
         def on_status(msg):
             latest["statuses"].append(msg)
             latest["last_status_wall"] = time.monotonic()
+            if state["active"]:
+                answer(msg)
+
+        def answer(status):
+            """The sequencer's command for this tick, published at once (the controller relays it on its next)."""
+            if state["t_start"] is None and int(status.requested_mode) != MODE_OFF:
+                return  # a tick from before OFF took effect
+            t = stamp_to_seconds(status.header.stamp)
+            if state["t_start"] is None:
+                state["t_start"] = t
+            if t - state["t_start"] > sequencer.duration() + 30.0 and sequencer.abort_reason is None:
+                sequencer._abort(t, f"the run took longer than its plan ({sequencer.duration():.0f} s)")
+            if int(status.requested_mode) != MODE_OFF and sequencer.abort_reason is None:
+                sequencer._abort(t, f"the controller left OFF (asked for "
+                                 f"{MODE_NAMES.get(int(status.requested_mode))} by someone else)")
+            est = fresh(latest["estimate"], t, sequencer.limits.max_estimate_age)
+            command = sequencer.step(t, est, latest["position"])
+            msg = ActuatorCommand()
+            msg.header.stamp = seconds_to_stamp(t)
+            msg.header.frame_id = FRAME_BOOM
+            msg.mode = ActuatorCommand.MODE_HOLD if command.mode == COMMAND_HOLD else ActuatorCommand.MODE_POSITION
+            msg.position = float(command.position)
+            msg.velocity = float(command.velocity)
+            msg.max_velocity = float(command.max_velocity)
+            pub.publish(msg)
+            nan = math.nan
+            rows.append((t, latest["position"] if latest["position"] is not None else nan,
+                         float(command.position), 1.0 if command.mode == COMMAND_HOLD else 0.0,
+                         est.roll_to_ground if est is not None else nan,
+                         est.tip_height_left if est is not None else nan,
+                         est.tip_height_right if est is not None else nan))
 
         subs = [node.create_subscription(BoomRoll, self._name(ROLL_ESTIMATE), on_estimate, SENSOR_QOS),
                 node.create_subscription(JointState, self._name(ACTUATOR_STATE), on_state, SENSOR_QOS),
@@ -232,49 +264,21 @@ class GraphLink:
                 raise GraphLinkError(f"the slope_controller refused OFF: {message}")
             self.say(f"[commission] controller {MODE_NAMES.get(self.previous_mode, self.previous_mode)} -> OFF; "
                      f"driving the actuator through controller/external_command ({'simulated' if self.use_sim_time else 'wall'} time)")
-            latest["statuses"].clear()
             latest["last_status_wall"] = time.monotonic()
-            t_start = t_finished = None
+            state["active"] = True
+            t_finished = None
             interrupted = 0
             # until the sequencer is finished (back at rest, held) and a second more is recorded
             while t_finished is None or not rows or rows[-1][0] - t_finished < 1.0:
                 if t_finished is None and sequencer.finished and rows:
                     t_finished = rows[-1][0]
                 try:
+                    latest["statuses"].clear()
                     executor.spin_once(timeout_sec=0.1)
                     if time.monotonic() - latest["last_status_wall"] > self.silence_timeout:
                         raise GraphLinkError(f"no controller/status for {self.silence_timeout:g} s: the slope_controller "
                                              "(or the simulated clock) stopped; the actuator driver's watchdog holds "
                                              "the actuator")
-                    statuses, latest["statuses"] = latest["statuses"], []
-                    for status in statuses:
-                        if t_start is None and int(status.requested_mode) != MODE_OFF:
-                            continue  # a tick from before OFF took effect
-                        t = stamp_to_seconds(status.header.stamp)
-                        if t_start is None:
-                            t_start = t
-                        if (t - t_start > sequencer.duration() + 30.0 and sequencer.abort_reason is None):
-                            sequencer._abort(t, f"the run took longer than its plan ({sequencer.duration():.0f} s)")
-                        if int(status.requested_mode) != MODE_OFF and sequencer.abort_reason is None:
-                            sequencer._abort(t, f"the controller left OFF (asked for "
-                                             f"{MODE_NAMES.get(int(status.requested_mode))} by someone else)")
-                        est = fresh(latest["estimate"], t, sequencer.limits.max_estimate_age)
-                        command = sequencer.step(t, est, latest["position"])
-                        msg = ActuatorCommand()
-                        msg.header.stamp = seconds_to_stamp(t)
-                        msg.header.frame_id = FRAME_BOOM
-                        msg.mode = ActuatorCommand.MODE_HOLD if command.mode == COMMAND_HOLD else ActuatorCommand.MODE_POSITION
-                        msg.position = float(command.position)
-                        msg.velocity = float(command.velocity)
-                        msg.max_velocity = float(command.max_velocity)
-                        pub.publish(msg)
-                        e = latest["estimate"]
-                        nan = math.nan
-                        rows.append((t, latest["position"] if latest["position"] is not None else nan,
-                                     float(command.position), 1.0 if command.mode == COMMAND_HOLD else 0.0,
-                                     e.roll_to_ground if est is not None else nan,
-                                     e.tip_height_left if est is not None else nan,
-                                     e.tip_height_right if est is not None else nan))
                 except KeyboardInterrupt:
                     interrupted += 1
                     if interrupted > 1 or not rows:
@@ -282,6 +286,7 @@ class GraphLink:
                     self.say("[commission] Ctrl-C: back to rest at the safe speed (Ctrl-C again: hold where it is)")
                     sequencer._abort(rows[-1][0], "interrupted (Ctrl-C)")
         finally:
+            state["active"] = False
             for sub in subs:
                 node.destroy_subscription(sub)
             node.destroy_publisher(pub)
@@ -326,13 +331,20 @@ class GraphLink:
 
     @staticmethod
     def _stop_recorder(proc, bag: Path) -> None:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
+        # SIGINT as Ctrl-C would; SIGTERM (which it takes the same way) where SIGINT is ignored (a
+        # run started in the background of a shell without job control); killed last: the bag's last
+        # flush stays readable (boom-slope record --recover finishes it)
+        for sig, wait in ((signal.SIGINT, 10.0), (signal.SIGTERM, 20.0)):
+            if proc.poll() is not None:
+                break
+            proc.send_signal(sig)
             try:
-                proc.wait(30.0)
+                proc.wait(wait)
             except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+                pass
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
         proc.log.close()
 
     def _series(self, rows):
