@@ -162,8 +162,12 @@ def test_an_abort_mid_excitation_returns_to_rest_and_loads_nothing(tmp_path):
 def test_command_refuses_what_it_cannot_do(tmp_path, capsys):
     from boom_slope.cli import main
 
-    assert main(["commission", "--preset", "lab_cable", "-o", str(tmp_path / "a")]) == 2
-    assert "--sim" in capsys.readouterr().err
+    # no graph on this test's own domain: said at once, nothing written
+    assert main(["commission", "--preset", "lab_cable", "--connect-timeout", "2", "-o", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err
+    assert "no running graph" in err and "--sim" in err
+    assert main(["commission", "--preset", "lab_cable", "--truth-resonance", "0.8", "-o", str(tmp_path / "a")]) == 2
+    assert "are for --sim" in capsys.readouterr().err
     busy = tmp_path / "busy"
     busy.mkdir()
     (busy / "x").write_text("")
@@ -238,3 +242,15 @@ def test_sequencer_stops_on_a_reversed_actuator_and_on_lost_sensors():
     assert lost.phase == "aborted" and "sensors are lost" in lost.abort_reason
     assert lost.abort_time == pytest.approx(start + 5.0 + Limits().max_estimate_age, abs=0.1)
     assert position == pytest.approx(0.0, abs=1e-9) and commands[-1][1].mode == COMMAND_HOLD
+
+
+def test_driver_limits_hold_every_move_or_the_run_does_not_start():
+    from boom_slope.commission.core import check_driver_limits
+
+    driver = {"position_min": -0.9, "position_max": 0.9, "max_velocity": 3.14}
+    ok = check_driver_limits(GEOMETRY, driver, 0.09, (-0.3, 0.3))
+    assert ok.ok and "differs" not in ok.detail, ok.detail
+    narrow = check_driver_limits(GEOMETRY, {**driver, "position_max": 0.25}, 0.09, (-0.3, 0.3))
+    assert not narrow.ok and "the excitation span" in narrow.detail and "driver's stroke -0.9..0.25" in narrow.detail
+    wider = check_driver_limits(GEOMETRY, {**driver, "position_min": -1.2}, 0.09, (-0.3, 0.3))
+    assert wider.ok and "preset's stroke -0.9..0.9 differs" in wider.detail

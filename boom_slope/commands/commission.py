@@ -69,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from boom_slope.commission.core import Limits
+    from boom_slope.commission.graphlink import GraphLinkError
     from boom_slope.commission.run import CommissionError, commission
     from boom_slope.commission.simlink import SimulatorLink, truth_machine
     from boom_slope.config import preset_path
@@ -102,13 +103,16 @@ def run(args: argparse.Namespace) -> int:
         link = GraphLink(load_machine(preset), namespace=args.namespace, connect_timeout=args.connect_timeout,
                          say=say)
         load = link.load
+        try:
+            link.driver_limits()  # the graph is there (before anything is written)
+        except GraphLinkError as exc:
+            link.close()
+            raise CommandError(str(exc)) from exc
     limits = Limits(max_roll=math.radians(args.max_roll_deg), min_tip_height=args.min_tip_height)
     def confirm(question: str) -> bool:
         if args.json or not sys.stdin.isatty():
             return False
         return input(f"[commission] {question} [y/N] ").strip().lower() in ("y", "yes")
-
-    from boom_slope.commission.graphlink import GraphLinkError
 
     try:
         outcome = commission(str(preset), link, args.output, yes=args.yes,

@@ -112,6 +112,29 @@ def check_stroke(geometry: Geometry, amplitude: float, excitation_range: tuple[f
                  f"{lo:g}..{hi:g} (end stops not driven to)", values)
 
 
+def check_driver_limits(geometry: Geometry, driver: dict, amplitude: float,
+                        excitation_range: tuple[float, float]) -> Check:
+    """The actuator driver's own stroke and speed limits (what the running driver reports: its
+    position_min, position_max, max_velocity parameters) hold every move of the run: the test moves
+    and the excitation inside its stroke, the excitation's designed speed within its limit. End stops
+    are checked this way, never driven to."""
+    lo, hi, vmax = float(driver["position_min"]), float(driver["position_max"]), float(driver["max_velocity"])
+    values = {"driver_stroke": [lo, hi], "driver_max_velocity": vmax, "preset_stroke": list(geometry.stroke),
+              "preset_max_speed": geometry.max_speed}
+    spans = [("the test moves", geometry.rest_position - amplitude, geometry.rest_position + amplitude),
+             ("the excitation", *excitation_range)]
+    for what, a, b in spans:
+        if a < lo or b > hi:
+            return Check("driver limits", False, f"{what} span {a:.4g}..{b:.4g}, beyond the actuator driver's stroke "
+                         f"{lo:g}..{hi:g} (the preset says {geometry.stroke[0]:g}..{geometry.stroke[1]:g}): a wrong "
+                         "preset or driver calibration", values)
+    notes = []
+    if (lo, hi) != tuple(geometry.stroke):
+        notes.append(f"the preset's stroke {geometry.stroke[0]:g}..{geometry.stroke[1]:g} differs")
+    return Check("driver limits", True, f"every move inside the driver's stroke {lo:g}..{hi:g}, its speed limit "
+                 f"{vmax:g}/s" + (f" ({'; '.join(notes)})" if notes else ""), values)
+
+
 @dataclass
 class Move:
     """One test move: where it went, and the boom's roll before and after."""

@@ -112,6 +112,7 @@ class GraphLink:
         self.previous_mode: int | None = None
         self.restored: str | None = None
         self.loaded_names: list[str] = []
+        self._driver_limits: dict | None = None
         self._ros = None
 
     # -- ROS plumbing -------------------------------------------------------------------------
@@ -370,6 +371,28 @@ class GraphLink:
 
         sensors = compose.make_sensors(self.machine, commissioning_scenario(10.0))
         return sensor_stamp_delay(self.machine, sensors["left"])
+
+    def driver_limits(self, timeout: float | None = None) -> dict:
+        """The running actuator driver's stroke and speed limits (its parameters; asked once)."""
+        if self._driver_limits is not None:
+            return self._driver_limits
+        timeout = self.connect_timeout if timeout is None else timeout
+        from rclpy.parameter import parameter_value_to_python
+        from rclpy.parameter_client import AsyncParameterClient
+
+        from boom_slope.topics import NODE_ACTUATOR_DRIVER
+
+        ros = self._open()
+        target = self._name(NODE_ACTUATOR_DRIVER)
+        client = AsyncParameterClient(ros.node, target)
+        if not client.wait_for_services(timeout_sec=timeout):
+            raise GraphLinkError(f"no running graph: {target} has no parameter services within {timeout:g} s on "
+                                 f"ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0')} (start one: boom-slope sim "
+                                 "--scenario commissioning --mode off, or the machine's launch; or give --sim)")
+        names = ["position_min", "position_max", "max_velocity"]
+        values = self._call(client.get_parameters(names), timeout, f"{target}/get_parameters").values
+        self._driver_limits = {n: float(parameter_value_to_python(v)) for n, v in zip(names, values)}
+        return self._driver_limits
 
     # -- the switch-over ----------------------------------------------------------------------
     def load(self, values: dict, timeout: float = 10.0) -> str | None:

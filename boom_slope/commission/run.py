@@ -171,6 +171,14 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
     bag = out_dir / "bag"
     if bag.exists():
         raise CommissionError(f"bag directory '{bag}' exists already: commission into a new directory")
+    if hasattr(link, "driver_limits"):  # a running driver reports its own end stops: checked before anything moves
+        from boom_slope.commission.core import check_driver_limits
+
+        check = check_driver_limits(geometry, link.driver_limits(), plan.move_amplitude,
+                                    (ms.offset - ms.peak(0), ms.offset + ms.peak(0)))
+        if not step(f"check {check.name}", check.ok, check.detail):
+            write_report(outcome)
+            return outcome
     try:
         link.run(seq, bag)
     finally:
