@@ -232,6 +232,8 @@ class Plan:
     safe_speed: float = 0.2              # units/s back to rest after an abort
     speed_window: float = 0.2            # s over which the actuator's speed is measured (the potentiometer's
                                          # steps would dominate a per-tick difference)
+    feedback_delay: float = 0.0          # s the measurements are older than the sequencer's time (a link
+                                         # that sends its commands ahead: the graph's)
 
 
 class Sequencer:
@@ -454,7 +456,7 @@ class Sequencer:
 
     def _tracking(self) -> tuple[float, float, float]:
         """RMS of the actuator's departure from the multisine at the lag (0..0.3 s: the servo's and the
-        state's) that fits best, the multisine's RMS, that lag."""
+        state's, after the plan's feedback_delay) that fits best, the multisine's RMS, that lag."""
         if not self._track:
             return math.inf, 0.0, math.nan
         import numpy as np
@@ -465,7 +467,7 @@ class Sequencer:
         dev = float(np.sqrt(np.mean((ms.values(taus) - ms.offset) ** 2)))
         best = (math.inf, 0.0)
         for i in range(31):
-            lag = 0.01 * i
+            lag = self.plan.feedback_delay + 0.01 * i
             err = float(np.sqrt(np.mean((x - ms.values(np.maximum(taus - lag, 0.0))) ** 2)))
             best = min(best, (err, lag))
         return best[0], dev, best[1]

@@ -95,6 +95,10 @@ class GraphLink:
     bag is stamped; the run itself goes by the controller's status stamps."""
 
     kind = "running graph"
+    # s the commands are sent ahead of the controller's clock (below its EXTERNAL_COMMAND_HORIZON):
+    # more than this process lags behind the loop on a loaded 2-core machine (up to 0.3 s measured),
+    # short beside the limits' reaction (an abort starts its way back this much later)
+    LEAD = 0.5
 
     def __init__(self, machine, *, namespace: str | None = None, use_sim_time: bool | None = None,
                  connect_timeout: float = 30.0, silence_timeout: float = 10.0, record: bool = True,
@@ -104,6 +108,7 @@ class GraphLink:
         self.machine = machine
         self.namespace = (namespace or DEFAULT_NAMESPACE).rstrip("/")
         self.use_sim_time = use_sim_time
+        self.lead = self.LEAD
         self.connect_timeout = connect_timeout
         self.silence_timeout = silence_timeout
         self.record = record
@@ -214,14 +219,17 @@ class GraphLink:
             if state["t_start"] is None:
                 state["t_start"] = t
             if t - state["t_start"] > sequencer.duration() + 30.0 and sequencer.abort_reason is None:
-                sequencer._abort(t, f"the run took longer than its plan ({sequencer.duration():.0f} s)")
+                sequencer._abort(t + self.lead, f"the run took longer than its plan ({sequencer.duration():.0f} s)")
             if int(status.requested_mode) != MODE_OFF and sequencer.abort_reason is None:
-                sequencer._abort(t, f"the controller left OFF (asked for "
+                sequencer._abort(t + self.lead, f"the controller left OFF (asked for "
                                  f"{MODE_NAMES.get(int(status.requested_mode))} by someone else)")
             est = fresh(latest["estimate"], t, sequencer.limits.max_estimate_age)
-            command = sequencer.step(t, est, latest["position"])
+            # the command for `lead` s ahead, stamped so: the controller relays it when its clock gets
+            # there, however late this process is within the lead (the sequencer's time is the bag's;
+            # what it measures is `lead` older, which its tracking check allows for: Plan.feedback_delay)
+            command = sequencer.step(t + self.lead, est, latest["position"])
             msg = ActuatorCommand()
-            msg.header.stamp = seconds_to_stamp(t)
+            msg.header.stamp = seconds_to_stamp(t + self.lead)
             msg.header.frame_id = FRAME_BOOM
             msg.mode = ActuatorCommand.MODE_HOLD if command.mode == COMMAND_HOLD else ActuatorCommand.MODE_POSITION
             msg.position = float(command.position)
@@ -285,7 +293,7 @@ class GraphLink:
                     if interrupted > 1 or not rows:
                         raise
                     self.say("[commission] Ctrl-C: back to rest at the safe speed (Ctrl-C again: hold where it is)")
-                    sequencer._abort(rows[-1][0], "interrupted (Ctrl-C)")
+                    sequencer._abort(rows[-1][0] + self.lead, "interrupted (Ctrl-C)")
         finally:
             state["active"] = False
             for sub in subs:

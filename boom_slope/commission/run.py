@@ -164,7 +164,7 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
     played = Played(ms, settle, periods)
     span = geometry.stroke[1] - geometry.stroke[0]
     plan = plan or Plan(move_amplitude=0.05 * span, lead_in_speed=0.05 * geometry.max_speed,
-                        safe_speed=0.05 * geometry.max_speed)
+                        safe_speed=0.05 * geometry.max_speed, feedback_delay=float(getattr(link, "lead", 0.0)))
     seq = Sequencer(geometry, played, limits, plan)
     say(f"[commission] {preset}: checks, then a {ms.harmonics.size}-line multisine {ms.frequencies_hz[0]:.3g}.."
         f"{ms.frequencies_hz[-1]:.3g} Hz, {settle}+{periods} periods of {period:g} s, controller OFF, on the {link.kind}")

@@ -4,9 +4,10 @@ default) an estimate bringing a new range sample also sends the next period's co
 (SlopeController.preview; one published on an IMU sample waits for the tick).
 
 In OFF the controller relays an outside run's commands (controller/external_command, e.g.
-`boom-slope commission` driving the actuator open-loop) instead of its HOLD, while the newest is
-younger than EXTERNAL_COMMAND_TIMEOUT on the node's clock, carried on along its velocity from its
-stamp to the tick, clipped to the stroke and the speed limit: one publisher on actuator/command, and a run that dies or falls silent leaves the actuator
+`boom-slope commission` driving the actuator open-loop) instead of its HOLD: at each tick the newest
+whose stamp (the controller's clock) has come, while younger than EXTERNAL_COMMAND_TIMEOUT, carried
+on along its velocity from its stamp to the tick, clipped to the stroke and the speed limit (a run
+may send its plan up to EXTERNAL_COMMAND_HORIZON ahead): one publisher on actuator/command, and a run that dies or falls silent leaves the actuator
 held by the controller within that time. In AUTO, MANUAL and HOLD outside commands are ignored.
 
 A thin adapter around boom_slope.control.runtime.SlopeController: messages in, plain values to the
@@ -76,35 +77,52 @@ from boom_slope.topics import (
     SET_MODE_SERVICE,
 )
 
-# s: an outside command older than this is not relayed (the controller holds instead). Half the
-# actuator driver's default command_timeout (0.5 s), so the controller's HOLD comes before the
-# driver's watchdog would stop the motor; 12 ticks of a 50 Hz loop, so a loaded machine's late
-# message or two does not interrupt a commissioning run.
+# s: an outside command older than this (its stamp, on the controller's clock) is not relayed (the
+# controller holds instead). Half the actuator driver's default command_timeout (0.5 s), so the
+# controller's HOLD comes before the driver's watchdog would stop the motor; 12 ticks of a 50 Hz loop.
 EXTERNAL_COMMAND_TIMEOUT = 0.25
+# s: how far ahead of the controller's clock an outside command may be stamped (a run that sends
+# its plan ahead, so that its process lagging a moment behind a loaded machine's clock does not make
+# the actuator's path jitter); one stamped further ahead is dropped.
+EXTERNAL_COMMAND_HORIZON = 2.0
 
 
-def relay_external(t: float, received: float | None, msg_mode: int, position: float, velocity: float,
-                   max_velocity: float, settings, stamp: float | None = None) -> Command | None:
-    """The outside command to send at time t (received at `received`, made for `stamp`), clipped to
-    the stroke and the speed limit of `settings` (ControllerSettings); None when there is none, it
-    is stale, or it is not a finite position or hold. A position command is carried on along its
-    velocity from its stamp to t (at most the timeout), so that the tick or two it waits for the
-    relay do not make the actuator's path jitter."""
-    if received is None or not (0.0 <= t - received <= EXTERNAL_COMMAND_TIMEOUT):
-        return None
-    if not (math.isfinite(position) and math.isfinite(velocity) and math.isfinite(max_velocity)):
-        return None
-    limit = float(settings.max_velocity)
-    capped = min(max(max_velocity, 0.0), limit) if max_velocity > 0 else limit
-    if msg_mode == ActuatorCommand.MODE_HOLD:
-        return Command(t, COMMAND_HOLD, min(max(position, settings.position_min), settings.position_max), 0.0, capped)
-    if msg_mode != ActuatorCommand.MODE_POSITION:
-        return None
-    v = min(max(velocity, -capped), capped)
-    if stamp is not None and math.isfinite(stamp) and 0.0 < t - stamp <= EXTERNAL_COMMAND_TIMEOUT:
+class ExternalCommands:
+    """The outside run's commands by their stamps (the controller's clock): at each tick the newest
+    whose stamp has come, carried on along its velocity from its stamp to the tick, clipped to the
+    stroke and the speed limit; none when there is none yet or the newest due is older than
+    EXTERNAL_COMMAND_TIMEOUT. A command replaces every one stamped at or after it (a new plan from
+    that moment: an abort, say)."""
+
+    def __init__(self):
+        self.buffer: list[tuple[float, int, float, float, float]] = []  # (stamp, mode, position, velocity, max)
+
+    def add(self, t: float, stamp: float, mode: int, position: float, velocity: float, max_velocity: float) -> bool:
+        if not all(math.isfinite(x) for x in (stamp, position, velocity, max_velocity)) or \
+                stamp > t + EXTERNAL_COMMAND_HORIZON or mode not in (ActuatorCommand.MODE_HOLD, ActuatorCommand.MODE_POSITION):
+            return False
+        while self.buffer and self.buffer[-1][0] >= stamp:
+            self.buffer.pop()
+        self.buffer.append((stamp, int(mode), position, velocity, max_velocity))
+        return True
+
+    def at(self, t: float, settings) -> Command | None:
+        due = 0
+        while due + 1 < len(self.buffer) and self.buffer[due + 1][0] <= t:
+            due += 1
+        del self.buffer[:due]  # the older ones are past
+        if not self.buffer or self.buffer[0][0] > t or t - self.buffer[0][0] > EXTERNAL_COMMAND_TIMEOUT:
+            return None
+        stamp, mode, position, velocity, max_velocity = self.buffer[0]
+        limit = float(settings.max_velocity)
+        capped = min(max_velocity, limit) if max_velocity > 0 else limit
+        lo, hi = settings.position_min, settings.position_max
+        if mode == ActuatorCommand.MODE_HOLD:
+            return Command(t, COMMAND_HOLD, min(max(position, lo), hi), 0.0, capped)
+        v = min(max(velocity, -capped), capped)
         position += v * (t - stamp)
-    x = min(max(position, settings.position_min), settings.position_max)
-    return Command(t, COMMAND_POSITION, x, 0.0 if x != position else v, capped)
+        x = min(max(position, lo), hi)
+        return Command(t, COMMAND_POSITION, x, 0.0 if x != position else v, capped)
 
 
 def _complete(values) -> dict:
@@ -181,8 +199,7 @@ class SlopeControllerNode(Node):
         self._estimate_sub = self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
         self._state_sub = self.create_subscription(JointState, ACTUATOR_STATE, self._on_state, SENSOR_QOS)
         self.create_service(SetMode, SET_MODE_SERVICE, self._on_set_mode)
-        self._external: ActuatorCommand | None = None
-        self._external_received: float | None = None
+        self._external = ExternalCommands()
         self._external_relayed = 0
         self.create_subscription(ActuatorCommand, CONTROLLER_EXTERNAL_COMMAND, self._on_external, RELIABLE_QOS)
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
@@ -211,7 +228,8 @@ class SlopeControllerNode(Node):
             self._actuator = float(msg.position[0])
 
     def _on_external(self, msg: ActuatorCommand) -> None:
-        self._external, self._external_received = msg, now_seconds(self)
+        self._external.add(now_seconds(self), stamp_to_seconds(msg.header.stamp), int(msg.mode), float(msg.position),
+                           float(msg.velocity), float(msg.max_velocity))
 
     def _apply(self, values) -> None:
         self.core.update_settings(settings_from_values(values))
@@ -254,13 +272,10 @@ class SlopeControllerNode(Node):
         self._steps += 1
         if status.saturated_position or status.saturated_velocity:
             self._saturations += 1
-        if self.core.requested_mode == MODE_OFF and self._external is not None:
-            e = self._external
-            relayed = relay_external(t, self._external_received, int(e.mode), float(e.position), float(e.velocity),
-                                     float(e.max_velocity), self.core.settings, stamp_to_seconds(e.header.stamp))
-            if relayed is not None:
-                command = relayed
-                self._external_relayed += 1
+        relayed = self._external.at(t, self.core.settings)
+        if relayed is not None and self.core.requested_mode == MODE_OFF:
+            command = relayed
+            self._external_relayed += 1
         self._publish_command(command)
         msg = ControllerStatus()
         msg.header.stamp = seconds_to_stamp(t)
