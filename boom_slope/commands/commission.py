@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+from typing import Any
 
 from boom_slope.commands import CommandError
 
@@ -94,20 +95,21 @@ def run(args: argparse.Namespace) -> int:
     if args.sim:
         machine, fn, zeta, _ = truth_machine(preset, args.truth_resonance, args.truth_damping)
         say(f"[commission] the simulated machine: resonance {fn:.4g} Hz, damping ratio {zeta:.3g}")
-        link, load = SimulatorLink(machine, args.seed), None
+        link: Any = SimulatorLink(machine, args.seed)
+        load = None
     else:
         from boom_slope.commission.graphlink import GraphLink
         from boom_slope.sim.compose import load_machine
 
         fn = zeta = None
-        link = GraphLink(load_machine(preset), namespace=args.namespace, connect_timeout=args.connect_timeout,
-                         say=say)
-        load = link.load
+        graph = GraphLink(load_machine(preset), namespace=args.namespace, connect_timeout=args.connect_timeout,
+                          say=say)
         try:
-            link.driver_limits()  # the graph is there (before anything is written)
+            graph.driver_limits()  # the graph is there (before anything is written)
         except GraphLinkError as exc:
-            link.close()
+            graph.close()
             raise CommandError(str(exc)) from exc
+        link, load = graph, graph.load
     limits = Limits(max_roll=math.radians(args.max_roll_deg), min_tip_height=args.min_tip_height)
     def confirm(question: str) -> bool:
         if args.json or not sys.stdin.isatty():

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -86,7 +87,7 @@ class SimulatorLink:
     def __init__(self, machine, seed: int = 6):
         self.machine = machine
         self.seed = seed
-        self.result = None
+        self.result: Any = None
 
     def run(self, sequencer, bag: Path | None = None):
         """Run the whole plan (the loop stops at the plan's duration; an abort only changes what the
