@@ -129,9 +129,12 @@ class GraphLink:
             return self._ros
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
 
         context = rclpy.Context()
-        rclpy.init(args=[], context=context)
+        # no rclpy signal handlers: a Ctrl-C is Python's KeyboardInterrupt, the context stays up to
+        # bring the actuator back to rest and the controller back to its mode
+        rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("boom_slope_commission", context=context, start_parameter_services=False,
                                  enable_rosout=False)
         executor = SingleThreadedExecutor(context=context)
