@@ -163,3 +163,43 @@ def test_an_abort_on_the_graph_returns_to_rest_restores_the_mode_and_loads_nothi
     held = (state.time > last - 1.0) & (state.time <= last)
     assert held.sum() > 10 and np.max(np.abs(state["actuator_position"][held])) < 0.01
     assert np.any(ext.time > t_abort) and ext["mode"][-1] == 1  # the run's last commands: HOLD at rest
+
+
+def test_ctrl_c_mid_run_returns_to_rest_and_restores_the_mode(tmp_path, probe):
+    """A Ctrl-C during the test moves: the run aborts (the actuator back to rest at the safe speed,
+    held), the controller back to AUTO as it was, nothing loaded, exit 1 with the reason."""
+    import signal
+
+    from boom_slope_msgs.msg import ActuatorCommand, SuspensionState
+
+    from boom_slope.nodes.runtime import SENSOR_QOS
+
+    sim = start_graph(tmp_path, Path("lab_cable"), "auto")
+    try:
+        statuses = wait_for_graph(probe, "the graph's controller ticking")
+        wait_until(lambda: statuses[-1].requested_mode == 1, 120.0, "the controller in AUTO")
+        outside = probe.subscribe(ActuatorCommand, "/boom/controller/external_command", RELIABLE_QOS)
+        states = probe.subscribe(SuspensionState, "/boom/sim/state", SENSOR_QOS)
+        out = tmp_path / "commission"
+        run = subprocess.Popen([str(BIN / "boom-slope"), "commission", "--preset", "lab_cable", "-o", str(out),
+                                "--period", PERIOD, "--periods", PERIODS, "--connect-timeout", "120", "--yes"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        try:
+            # interrupted half-way through the first test move (5 % of the stroke: 0.09)
+            wait_until(lambda: bool(outside) and outside[-1].position > 0.04, 600.0, "the first test move")
+            run.send_signal(signal.SIGINT)
+            stdout, stderr = run.communicate(timeout=300)
+        finally:
+            if run.poll() is None:
+                run.kill()
+        assert run.returncode == 1, stderr[-3000:]
+        assert "interrupted (Ctrl-C)" in stderr and "nothing loaded" in stderr
+        assert "back to rest" in stdout and "controller back to AUTO" in stdout
+        wait_until(lambda: statuses[-1].requested_mode == 1, 60.0, "the controller back in AUTO")
+        # the run's last commands held the actuator at rest
+        assert outside[-1].mode == ActuatorCommand.MODE_HOLD and abs(outside[-1].position) < 0.01
+        assert abs(states[-1].actuator_position) < 0.02
+        assert not (out / "controller.yaml").exists()
+    finally:
+        stop_graph(sim)
