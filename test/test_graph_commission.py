@@ -3,8 +3,8 @@ process on the commissioning scenario with a suspension that differs from the pr
 damping x1.2: a preset file of its own given to the simulated graph), and `boom-slope commission
 --preset lab_cable` (no --sim) drives it through the slope_controller's relay in OFF, records the bag,
 identifies, designs and loads the design live through the controller's parameters. And an abort: a
-boom damped far less than its preset crosses the roll limit mid-excitation; the actuator goes back to
-rest and is held, the controller is asked back to the mode it was in (AUTO), nothing is loaded, and
+boom damped far less than its preset crosses the roll limit while the run drives it; the actuator goes
+back to rest and is held, the controller is asked back to the mode it was in (AUTO), nothing is loaded, and
 the report says why."""
 from __future__ import annotations
 
@@ -150,7 +150,10 @@ def test_an_abort_on_the_graph_returns_to_rest_restores_the_mode_and_loads_nothi
         assert r.returncode == 1, r.stderr[-3000:]
         seq = outcome["sequencer"]
         assert seq["phase"] == "aborted" and "roll to ground" in seq["abort_reason"]
-        assert seq["excitation_start"] is not None and seq["abort_time"] > seq["excitation_start"]
+        # crossed while the run drove the actuator: on the graph the boom damped x0.3 rings past 2.5 deg
+        # already in the test moves (in-process, in the excitation: test_commission.py)
+        first_move = next(e["t"] for e in seq["events"] if e["event"].startswith("move_plus"))
+        assert seq["abort_time"] > first_move and seq["checks"][0]["ok"]
         assert not outcome["loaded"] and outcome["parameter_file"] is None
         assert param("design.increment_sos") == before  # nothing loaded
         # back to AUTO, as it was before the run
