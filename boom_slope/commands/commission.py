@@ -70,10 +70,10 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from boom_slope.commission.core import Limits
-    from boom_slope.commission.graphlink import GraphLinkError
     from boom_slope.commission.run import CommissionError, commission
     from boom_slope.commission.simlink import SimulatorLink, truth_machine
     from boom_slope.config import preset_path
+    from boom_slope.nodes.commission_link import GraphLinkError
 
     if not args.sim and (args.truth_resonance != 1.0 or args.truth_damping != 1.0):
         raise CommandError("--truth-resonance and --truth-damping are for --sim (the in-process simulator); "
@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         link: Any = SimulatorLink(machine, args.seed)
         load = None
     else:
-        from boom_slope.commission.graphlink import GraphLink
+        from boom_slope.nodes.commission_link import GraphLink
         from boom_slope.sim.compose import load_machine
 
         fn = zeta = None

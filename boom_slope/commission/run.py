@@ -200,13 +200,21 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
         return outcome
 
     # -- 3. identification ---------------------------------------------------------------------
+    # the sensors' ping -> stamp delay: the link's own (the simulator's sensor), else the preset's
+    # sensor as the simulator models it (what a user takes from the datasheet)
+    if hasattr(link, "sensor_stamp_delay"):
+        output_delay = link.sensor_stamp_delay()
+    else:
+        from boom_slope.commission.simlink import preset_sensor_stamp_delay
+
+        output_delay = preset_sensor_stamp_delay(machine)
     ms_file = out_dir / "excitation.yaml"
     ms.write(str(ms_file))
     model = out_dir / "model.yaml"
     start, end = seq.excitation_start, seq.excitation_start + played.duration - 0.5 * Played.TAIL
     try:
         ident = _cli_json(["identify", str(bag), "--excitation", str(ms_file), "--preset", str(preset_file),
-                           "--output-delay", f"{link.sensor_stamp_delay():.6g}", "--start", f"{start:.6f}",
+                           "--output-delay", f"{output_delay:.6g}", "--start", f"{start:.6f}",
                            "--end", f"{end:.6f}", "--skip-periods", str(settle), "-o", str(model)])
     except CommissionError as exc_:
         step("identification", False, str(exc_))

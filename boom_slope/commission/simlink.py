@@ -157,6 +157,14 @@ class SimulatorLink:
         return sensor_stamp_delay(self.machine, self.sensor)
 
 
+def preset_sensor_stamp_delay(machine) -> float:
+    """The ping -> stamp delay of the preset's sensor as the simulator models it."""
+    from boom_slope.sim import compose
+
+    sensors = compose.make_sensors(machine, commissioning_scenario(10.0))
+    return sensor_stamp_delay(machine, sensors["left"])
+
+
 def sensor_stamp_delay(machine, sensor) -> float:
     """A simulated sensor's ping -> stamp delay: its latency less the frame's transmission (the driver
     stamps the frame's first byte)."""

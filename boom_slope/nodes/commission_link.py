@@ -1,4 +1,5 @@
-"""Commissioning against a running graph (`boom-slope sim`, i.e. suspension_sim and the nodes, or the
+"""Commissioning against a running graph (the ROS shell of boom_slope.commission; here beside
+graph_probe because rclpy lives only in nodes and commands) (`boom-slope sim`, i.e. suspension_sim and the nodes, or the
 real machine): the thin shell that puts the same `Sequencer` (boom_slope.commission.core) the
 in-process link drives on the graph's topics.
 
@@ -373,15 +374,6 @@ class GraphLink:
         if not Path(path).exists():
             raise GraphLinkError(f"no bag was recorded at {path}")
         return Path(path)
-
-    def sensor_stamp_delay(self) -> float:
-        """The preset's sensor latency from its ping to the stamp its driver gives (identify's --output-delay):
-        the same as the in-process link's for the preset's sensor."""
-        from boom_slope.commission.simlink import commissioning_scenario, sensor_stamp_delay
-        from boom_slope.sim import compose
-
-        sensors = compose.make_sensors(self.machine, commissioning_scenario(10.0))
-        return sensor_stamp_delay(self.machine, sensors["left"])
 
     def driver_limits(self, timeout: float | None = None) -> dict:
         """The running actuator driver's stroke and speed limits (its parameters; asked once)."""
