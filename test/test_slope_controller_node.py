@@ -510,3 +510,39 @@ def test_outside_commands_play_by_their_stamps_and_a_new_plan_replaces_the_rest(
     assert not ext.add(3.0, 3.0 + EXTERNAL_COMMAND_HORIZON + 0.1, P, 0.0, 0.0, 1.0)
     assert not ext.add(3.0, 3.0, P, math.nan, 0.0, 1.0)
     assert not ext.add(3.0, 3.0, 7, 0.0, 0.0, 1.0)
+
+
+def test_commissioning_loads_a_design_live_atomically_and_reads_it_back(probe, start_node, design_file,
+                                                                        design_values, tmp_path):
+    """The switch-over (nodes.commission_link.GraphLink.load): a design file's parameters set in one
+    atomic SetParameters on the running controller and read back; one the node refuses loads nothing."""
+    from boom_slope.control.params import read_param_file
+    from boom_slope.nodes.commission_link import GraphLink
+
+    start_node("slope_controller", "--ros-args", "--params-file", str(design_file), "-p", "mode_on_start:=AUTO")
+    probe.wait_for_node(NODE, timeout=20.0)
+    machine = Machine(probe, roll=0.01)
+    wait_until(lambda: getattr(latest(machine.status), "mode", None) == ControllerStatus.MODE_AUTO, 15.0, "AUTO")
+    lab = lab_cable_plant()
+    wp, _ = lab.resonance()
+    new = tmp_path / "new.yaml"
+    write_param_file(new, complete_values(design_parameters(
+        paper_lead_design(lab, 15.0, 0.3 * wp, 0.5, 8 * wp, 4 * wp, name="test_lead_new"))))
+    link = GraphLink(None, connect_timeout=20.0, say=lambda *_: None)
+    try:
+        values = read_param_file(new)
+        assert link.load(values, timeout=30.0) is None
+        assert get_param(probe, "design.name") == "test_lead_new"
+        assert get_param(probe, "design.increment_sos") == pytest.approx(values["design.increment_sos"])
+        wait_until(lambda: latest(machine.status).design == "test_lead_new", 15.0, "the new design running")
+        # refused as a whole: a value out of range with the old design's filter -> nothing changes
+        bad = dict(read_param_file(design_file), sensitivity=42.0)
+        reason = link.load(bad, timeout=30.0)
+        assert reason and "sensitivity" in reason
+        assert get_param(probe, "design.name") == "test_lead_new"
+        assert get_param(probe, "design.increment_sos") == pytest.approx(values["design.increment_sos"])
+        # a read-only parameter that differs needs a restart: said, nothing set
+        ro = link.load(dict(read_param_file(design_file), loop_rate=100.0), timeout=30.0)
+        assert ro and "read-only" in ro and get_param(probe, "design.name") == "test_lead_new"
+    finally:
+        link.close()

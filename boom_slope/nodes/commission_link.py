@@ -419,11 +419,14 @@ class GraphLink:
         names = sorted(values)
         before = self._call(client.get_parameters(names), timeout, f"{target}/get_parameters").values
         current = {n: parameter_value_to_python(v) for n, v in zip(names, before)}
-        fixed = [n for n in names if n in read_only and not same_value(current[n], values[n])]
+        # design.from_preset and design.scenario only choose a design at start-up when none is given:
+        # with the file's design set they change nothing, and stay as they are; loop_rate must match
+        startup_only = {"design.from_preset", "design.scenario"}
+        fixed = [n for n in names if n in read_only - startup_only and not same_value(current[n], values[n])]
         if fixed:
             return "read-only parameters differ (a restart with the file is needed): " + ", ".join(
                 f"{n} {current[n]!r} -> {values[n]!r}" for n in fixed)
-        settable = [n for n in names if n not in read_only]
+        settable = [n for n in names if n not in read_only]  # the start-up-only ones kept as they are
         result = self._call(client.set_parameters_atomically([Parameter(n, value=values[n]) for n in settable]),
                             timeout, f"{target}/set_parameters_atomically").result
         if not result.successful:
