@@ -22,7 +22,7 @@ STAMP_MSGS := $(VENV)/.stamp-msgs
 STAMP_PKG := $(VENV)/.stamp-package
 MSG_FILES := $(wildcard msg_defs/msg/*.msg msg_defs/srv/*.srv) msg_defs/CMakeLists.txt msg_defs/package.xml
 
-.PHONY: setup test demo commission-demo bench lint colcon ros2-check clean
+.PHONY: setup test test-acceptance demo commission-demo bench lint colcon ros2-check clean
 
 setup: $(STAMP_PKG)
 
@@ -41,6 +41,10 @@ $(STAMP_PKG): $(STAMP_MSGS) setup.py setup.cfg pyproject.toml package.xml
 
 test: $(STAMP_PKG)
 	$(VPY) -m pytest $(PYTEST_ARGS)
+
+# the long end-to-end acceptance runs (commissioning a running graph), left out of `make test`
+test-acceptance: $(STAMP_PKG)
+	$(VPY) -m pytest -m acceptance $(PYTEST_ARGS)
 
 lint: $(STAMP_PKG)
 	$(VENV)/bin/ruff check boom_slope test bench tools

@@ -39,3 +39,13 @@ def start_node(tmp_path):
     yield start
     for proc in started:
         proc.stop()
+
+
+def pytest_collection_modifyitems(config, items):
+    """`acceptance` runs only when asked for by name (-m acceptance: `make test-acceptance`)."""
+    if "acceptance" in (config.getoption("markexpr") or ""):
+        return
+    keep = [item for item in items if item.get_closest_marker("acceptance") is None]
+    if len(keep) != len(items):
+        config.hook.pytest_deselected(items=[item for item in items if item not in keep])
+        items[:] = keep

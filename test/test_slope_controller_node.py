@@ -482,3 +482,96 @@ def test_losing_the_boom_imu_runs_the_fallback_in_auto_and_says_so(probe, start_
     wait_until(lambda: diag(lambda st: st.level == DiagnosticStatus.OK
                             and any(v.key == "loop" and v.value == "design with rate damping" for v in st.values)),
                20.0, "diagnostics back to OK")
+
+
+def test_in_off_an_outside_command_is_relayed_while_fresh_clipped_and_ignored_in_auto(probe, start_node,
+                                                                                      design_file, design_values):
+    """commissioning's way to the actuator (controller/external_command): relayed in OFF only, while
+    younger than EXTERNAL_COMMAND_TIMEOUT, inside the stroke and the speed limit; then HOLD again."""
+    from boom_slope.control.external import EXTERNAL_COMMAND_TIMEOUT
+
+    start_node("slope_controller", "--ros-args", "--params-file", str(design_file))
+    probe.wait_for_node(NODE, timeout=20.0)
+    machine = Machine(probe, roll=0.0, position=0.0)
+    wait_until(lambda: latest(machine.status) is not None, 15.0, "controller status")
+    pub = probe.node.create_publisher(ActuatorCommand, "/boom/controller/external_command", 10)
+    outside = {"position": 0.05, "velocity": 0.0, "max_velocity": 100.0, "running": True, "age": 0.0}
+
+    def send():
+        if outside["running"]:
+            msg = ActuatorCommand(mode=ActuatorCommand.MODE_POSITION, position=outside["position"],
+                                  velocity=outside["velocity"], max_velocity=outside["max_velocity"])
+            now = probe.node.get_clock().now().nanoseconds * 1e-9 - outside["age"]
+            msg.header.stamp.sec, msg.header.stamp.nanosec = int(now), int((now % 1.0) * 1e9)
+            pub.publish(msg)
+
+    probe.node.create_timer(0.02, send)
+
+    def relayed(position):
+        c = latest(machine.commands)
+        return c is not None and c.mode == ActuatorCommand.MODE_POSITION and c.position == pytest.approx(position)
+
+    wait_until(lambda: relayed(0.05), 15.0, "the outside command relayed in OFF")
+    assert latest(machine.commands).max_velocity == pytest.approx(design_values["limits.max_velocity"])
+    # a command made 0.1 s before it arrives, moving at 0.2/s: carried on along its velocity to the tick
+    outside.update(velocity=0.2, age=0.1)
+    wait_until(lambda: latest(machine.commands).velocity == pytest.approx(0.2), 15.0, "the moving command relayed")
+    c = latest(machine.commands)
+    assert 0.05 + 0.2 * 0.1 <= c.position <= 0.05 + 0.2 * EXTERNAL_COMMAND_TIMEOUT + 1e-9, c.position
+    outside.update(velocity=0.0, age=0.0)
+    # beyond the stroke: clipped to it, no velocity towards the stop
+    outside["position"] = design_values["limits.position_max"] + 1.0
+    wait_until(lambda: relayed(design_values["limits.position_max"]), 15.0, "the outside command clipped to the stroke")
+    assert latest(machine.commands).velocity == 0.0
+    # in AUTO it is ignored: the controller's own commands (the boom level: it stays near where it was)
+    outside["position"] = 0.05
+    wait_until(lambda: relayed(0.05), 15.0, "relayed again")
+    assert set_mode(probe, SetMode.Request.MODE_AUTO).success
+    wait_until(lambda: getattr(latest(machine.status), "mode", None) == ControllerStatus.MODE_AUTO, 15.0, "AUTO")
+    outside["position"] = -0.3
+    n = len(machine.commands)
+    wait_until(lambda: len(machine.commands) > n + 50, 15.0, "commands in AUTO")
+    assert all(abs(c.position - 0.05) < 0.02 for c in list(machine.commands)[n + 5:])
+    # back in OFF the outside run has the actuator; silent, the controller holds within the timeout
+    assert set_mode(probe, SetMode.Request.MODE_OFF).success
+    wait_until(lambda: relayed(-0.3), 15.0, "relayed in OFF again")
+    outside["running"] = False
+    wait_until(lambda: latest(machine.commands).mode == ActuatorCommand.MODE_HOLD, 10.0 + EXTERNAL_COMMAND_TIMEOUT,
+               "HOLD once the outside commands stop")
+    assert latest(machine.commands).position == pytest.approx(-0.3)
+
+
+def test_commissioning_loads_a_design_live_atomically_and_reads_it_back(probe, start_node, design_file,
+                                                                        design_values, tmp_path):
+    """The switch-over (nodes.commission_link.GraphLink.load): a design file's parameters set in one
+    atomic SetParameters on the running controller and read back; one the node refuses loads nothing."""
+    from boom_slope.control.params import read_param_file
+    from boom_slope.nodes.commission_link import GraphLink
+
+    start_node("slope_controller", "--ros-args", "--params-file", str(design_file), "-p", "mode_on_start:=AUTO")
+    probe.wait_for_node(NODE, timeout=20.0)
+    machine = Machine(probe, roll=0.01)
+    wait_until(lambda: getattr(latest(machine.status), "mode", None) == ControllerStatus.MODE_AUTO, 15.0, "AUTO")
+    lab = lab_cable_plant()
+    wp, _ = lab.resonance()
+    new = tmp_path / "new.yaml"
+    write_param_file(new, complete_values(design_parameters(
+        paper_lead_design(lab, 15.0, 0.3 * wp, 0.5, 8 * wp, 4 * wp, name="test_lead_new"))))
+    link = GraphLink(None, connect_timeout=20.0, say=lambda *_: None)
+    try:
+        values = read_param_file(new)
+        assert link.load(values, timeout=30.0) is None
+        assert get_param(probe, "design.name") == "test_lead_new"
+        assert get_param(probe, "design.increment_sos") == pytest.approx(values["design.increment_sos"])
+        wait_until(lambda: latest(machine.status).design == "test_lead_new", 15.0, "the new design running")
+        # refused as a whole: a value out of range with the old design's filter -> nothing changes
+        bad = dict(read_param_file(design_file), sensitivity=42.0)
+        reason = link.load(bad, timeout=30.0)
+        assert reason and "sensitivity" in reason
+        assert get_param(probe, "design.name") == "test_lead_new"
+        assert get_param(probe, "design.increment_sos") == pytest.approx(values["design.increment_sos"])
+        # a read-only parameter that differs needs a restart: said, nothing set
+        ro = link.load(dict(read_param_file(design_file), loop_rate=100.0), timeout=30.0)
+        assert ro and "read-only" in ro and get_param(probe, "design.name") == "test_lead_new"
+    finally:
+        link.close()

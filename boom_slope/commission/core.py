@@ -112,6 +112,29 @@ def check_stroke(geometry: Geometry, amplitude: float, excitation_range: tuple[f
                  f"{lo:g}..{hi:g} (end stops not driven to)", values)
 
 
+def check_driver_limits(geometry: Geometry, driver: dict, amplitude: float,
+                        excitation_range: tuple[float, float]) -> Check:
+    """The actuator driver's own stroke and speed limits (what the running driver reports: its
+    position_min, position_max, max_velocity parameters) hold every move of the run: the test moves
+    and the excitation inside its stroke, the excitation's designed speed within its limit. End stops
+    are checked this way, never driven to."""
+    lo, hi, vmax = float(driver["position_min"]), float(driver["position_max"]), float(driver["max_velocity"])
+    values = {"driver_stroke": [lo, hi], "driver_max_velocity": vmax, "preset_stroke": list(geometry.stroke),
+              "preset_max_speed": geometry.max_speed}
+    spans = [("the test moves", geometry.rest_position - amplitude, geometry.rest_position + amplitude),
+             ("the excitation", *excitation_range)]
+    for what, a, b in spans:
+        if a < lo or b > hi:
+            return Check("driver limits", False, f"{what} span {a:.4g}..{b:.4g}, beyond the actuator driver's stroke "
+                         f"{lo:g}..{hi:g} (the preset says {geometry.stroke[0]:g}..{geometry.stroke[1]:g}): a wrong "
+                         "preset or driver calibration", values)
+    notes = []
+    if (lo, hi) != tuple(geometry.stroke):
+        notes.append(f"the preset's stroke {geometry.stroke[0]:g}..{geometry.stroke[1]:g} differs")
+    return Check("driver limits", True, f"every move inside the driver's stroke {lo:g}..{hi:g}, its speed limit "
+                 f"{vmax:g}/s" + (f" ({'; '.join(notes)})" if notes else ""), values)
+
+
 @dataclass
 class Move:
     """One test move: where it went, and the boom's roll before and after."""
@@ -209,6 +232,8 @@ class Plan:
     safe_speed: float = 0.2              # units/s back to rest after an abort
     speed_window: float = 0.2            # s over which the actuator's speed is measured (the potentiometer's
                                          # steps would dominate a per-tick difference)
+    feedback_delay: float = 0.0          # s the measurements are older than the sequencer's time (a link
+                                         # that sends its commands ahead: the graph's)
 
 
 class Sequencer:
@@ -435,7 +460,7 @@ class Sequencer:
 
     def _tracking(self) -> tuple[float, float, float]:
         """RMS of the actuator's departure from the multisine at the lag (0..0.3 s: the servo's and the
-        state's) that fits best, the multisine's RMS, that lag."""
+        state's, after the plan's feedback_delay) that fits best, the multisine's RMS, that lag."""
         if not self._track:
             return math.inf, 0.0, math.nan
         import numpy as np
@@ -446,7 +471,7 @@ class Sequencer:
         dev = float(np.sqrt(np.mean((ms.values(taus) - ms.offset) ** 2)))
         best = (math.inf, 0.0)
         for i in range(31):
-            lag = 0.01 * i
+            lag = self.plan.feedback_delay + 0.01 * i
             err = float(np.sqrt(np.mean((x - ms.values(np.maximum(taus - lag, 0.0))) ** 2)))
             best = min(best, (err, lag))
         return best[0], dev, best[1]

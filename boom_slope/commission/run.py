@@ -164,12 +164,27 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
     played = Played(ms, settle, periods)
     span = geometry.stroke[1] - geometry.stroke[0]
     plan = plan or Plan(move_amplitude=0.05 * span, lead_in_speed=0.05 * geometry.max_speed,
-                        safe_speed=0.05 * geometry.max_speed)
+                        safe_speed=0.05 * geometry.max_speed, feedback_delay=float(getattr(link, "lead", 0.0)))
     seq = Sequencer(geometry, played, limits, plan)
     say(f"[commission] {preset}: checks, then a {ms.harmonics.size}-line multisine {ms.frequencies_hz[0]:.3g}.."
         f"{ms.frequencies_hz[-1]:.3g} Hz, {settle}+{periods} periods of {period:g} s, controller OFF, on the {link.kind}")
-    link.run(seq)
-    outcome.sequencer = seq.summary()
+    bag = out_dir / "bag"
+    if bag.exists():
+        raise CommissionError(f"bag directory '{bag}' exists already: commission into a new directory")
+    if hasattr(link, "driver_limits"):  # a running driver reports its own end stops: checked before anything moves
+        from boom_slope.commission.core import check_driver_limits
+
+        check = check_driver_limits(geometry, link.driver_limits(), plan.move_amplitude,
+                                    (ms.offset - ms.peak(0), ms.offset + ms.peak(0)))
+        if not step(f"check {check.name}", check.ok, check.detail):
+            write_report(outcome)
+            return outcome
+    try:
+        link.run(seq, bag)
+    finally:
+        outcome.sequencer = seq.summary()
+        if getattr(link, "restored", None):
+            outcome.sequencer["controller_restored"] = link.restored
     for c in seq.checks:
         step(f"check {c.name}", c.ok, c.detail)
     if seq.abort_reason is not None:
@@ -179,23 +194,27 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
     else:
         step("excitation", True, f"played {played.duration:g} s; roll stayed within ±{math.degrees(limits.max_roll):g}°, "
              f"tips above {limits.min_tip_height:g} m")
-    bag = out_dir / "bag"
-    if bag.exists():
-        raise CommissionError(f"bag directory '{bag}' exists already: commission into a new directory")
-    link.write_bag(bag)
     outcome.figures["run"] = _run_figure(link.result, seq, out_dir / "run.png", limits)
     if not outcome.ok:
         write_report(outcome)
         return outcome
 
     # -- 3. identification ---------------------------------------------------------------------
+    # the sensors' ping -> stamp delay: the link's own (the simulator's sensor), else the preset's
+    # sensor as the simulator models it (what a user takes from the datasheet)
+    if hasattr(link, "sensor_stamp_delay"):
+        output_delay = link.sensor_stamp_delay()
+    else:
+        from boom_slope.commission.simlink import preset_sensor_stamp_delay
+
+        output_delay = preset_sensor_stamp_delay(machine)
     ms_file = out_dir / "excitation.yaml"
     ms.write(str(ms_file))
     model = out_dir / "model.yaml"
     start, end = seq.excitation_start, seq.excitation_start + played.duration - 0.5 * Played.TAIL
     try:
         ident = _cli_json(["identify", str(bag), "--excitation", str(ms_file), "--preset", str(preset_file),
-                           "--output-delay", f"{link.sensor_stamp_delay():.6g}", "--start", f"{start:.6f}",
+                           "--output-delay", f"{output_delay:.6g}", "--start", f"{start:.6f}",
                            "--end", f"{end:.6f}", "--skip-periods", str(settle), "-o", str(model)])
     except CommissionError as exc_:
         step("identification", False, str(exc_))
@@ -282,7 +301,8 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
         step("switch-over", True, f"not confirmed (--yes or the prompt): nothing loaded, nothing written; the candidate is "
              f"{controller}")
     else:
-        refused = load(values) if load is not None else None
+        # live: the file's own parameters (the node has the rest already), set as one atomic change
+        refused = load(read_param_file(controller)) if load is not None else None
         if refused:
             step("switch-over", False, f"the running slope_controller refused it: {refused}")
         else:
@@ -375,7 +395,8 @@ def _run_figure(result, seq, path: Path, limits: Limits) -> Path:
     ax[0].plot(s["t"], s["command_position"], lw=0.7, label="command")
     ax[0].set_ylabel(f"actuator [{result.machine['actuator_unit']}]")
     rest = seq.rest_roll if math.isfinite(seq.rest_roll) else 0.0
-    ax[1].plot(s["t"], np.degrees(s["roll_to_ground"]), label="roll to ground (truth)")
+    if "roll_to_ground" in s:  # the simulator's truth (a machine has only its estimate)
+        ax[1].plot(s["t"], np.degrees(s["roll_to_ground"]), label="roll to ground (truth)")
     ax[1].plot(s["t"], np.degrees(s["estimate_roll"]), lw=0.7, label="estimate")
     for sign in (-1, 1):
         ax[1].axhline(math.degrees(rest + sign * limits.max_roll), color="r", ls="--", lw=0.8)

@@ -3,6 +3,12 @@ loop rate; modes OFF/AUTO/MANUAL/HOLD through controller/set_mode. With `command
 default) an estimate bringing a new range sample also sends the next period's command at once
 (SlopeController.preview; one published on an IMU sample waits for the tick).
 
+In OFF the controller relays an outside run's commands (controller/external_command, e.g.
+`boom-slope commission` driving the actuator open-loop) instead of its HOLD, by their stamps, fresh,
+clipped to the stroke and the speed limit (boom_slope.control.external): one publisher on
+actuator/command, and a run that dies or falls silent leaves the actuator held by the controller.
+In AUTO, MANUAL and HOLD outside commands are ignored.
+
 A thin adapter around boom_slope.control.runtime.SlopeController: messages in, plain values to the
 core, messages out. Parameters (boom_slope.control.params.SPECS) are validated on every change; a
 change that is out of range or would make the loop unstable on the plant in the design file is
@@ -20,6 +26,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from boom_slope.config import ConfigError
+from boom_slope.control.external import ExternalCommands
 from boom_slope.control.params import (
     SPEC_NAMES,
     SPECS,
@@ -60,6 +67,7 @@ from boom_slope.params import ParameterError
 from boom_slope.topics import (
     ACTUATOR_COMMAND,
     ACTUATOR_STATE,
+    CONTROLLER_EXTERNAL_COMMAND,
     CONTROLLER_STATUS,
     DEFAULT_NAMESPACE,
     FRAME_BOOM,
@@ -148,6 +156,9 @@ class SlopeControllerNode(Node):
         self._estimate_sub = self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
         self.create_subscription(JointState, ACTUATOR_STATE, self._on_state, SENSOR_QOS)  # the node keeps it
         self.create_service(SetMode, SET_MODE_SERVICE, self._on_set_mode)
+        self._external = ExternalCommands()
+        self._external_relayed = 0
+        self.create_subscription(ActuatorCommand, CONTROLLER_EXTERNAL_COMMAND, self._on_external, RELIABLE_QOS)
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._timer = self.create_timer(1.0 / float(values["loop_rate"]), self._step)
         self.diagnostics = Diagnostics(self, hardware_id="slope_controller")
@@ -172,6 +183,10 @@ class SlopeControllerNode(Node):
     def _on_state(self, msg: JointState) -> None:
         if len(msg.position) and math.isfinite(msg.position[0]):
             self._actuator = float(msg.position[0])
+
+    def _on_external(self, msg: ActuatorCommand) -> None:
+        self._external.add(now_seconds(self), stamp_to_seconds(msg.header.stamp), int(msg.mode), float(msg.position),
+                           float(msg.velocity), float(msg.max_velocity))
 
     def _apply(self, values) -> None:
         self.core.update_settings(settings_from_values(values))
@@ -225,6 +240,10 @@ class SlopeControllerNode(Node):
             self._on_fallback = on_fallback
             self.get_logger().warn(f"boom rate lost: running the feedback-only fallback '{status.design}'" if on_fallback
                                    else f"boom rate back: running '{status.design}' with the rate damping")
+        relayed = self._external.at(t, self.core.settings)
+        if relayed is not None and self.core.requested_mode == MODE_OFF:
+            command = relayed
+            self._external_relayed += 1
         self._publish_command(command)
         msg = ControllerStatus()
         msg.header.stamp = seconds_to_stamp(t)
@@ -268,7 +287,8 @@ class SlopeControllerNode(Node):
                   "loop_period": f"{s.loop_period:.4f}", "saturated_steps": self._saturations, "steps": self._steps,
                   "min_tip_height": f"{s.min_tip_height:.3f}", "tip_height_left": f"{s.tip_height_left:.3f}",
                   "tip_height_right": f"{s.tip_height_right:.3f}", "tip_guard_steps": self._tip_guard_steps,
-                  "loop": self._loop_text(s), "fallback_steps": self._fallback_steps}
+                  "loop": self._loop_text(s), "fallback_steps": self._fallback_steps,
+                  "external_commands_relayed": self._external_relayed}
         if s.tip_guard != GUARD_NONE:
             return WARN, f"tip protection: {s.tip_guard_reason}", values
         if s.reason:
