@@ -34,7 +34,8 @@ def transmissibility(ctx: RunContext, out: dict) -> None:
     t = ctx.sim.time
     m = ctx.in_window(t)
     t, phi, theta = t[m], ctx.sim["frame_roll"][m], ctx.sim["boom_roll"][m]
-    last = np.append(np.diff(t) > 0, True)  # a repeated time: its last message (the grid needs steps)
+    # a repeated time: its last message (the grid needs steps); an empty window has none
+    last = np.append(np.diff(t) > 0, True) if t.size else np.zeros(0, bool)
     t, phi, theta = t[last], phi[last], theta[last]
     if t.size < 64 or np.ptp(phi) == 0:
         ctx.skip("transmissibility", "the frame did not roll in the metrics window: nothing to transmit")
