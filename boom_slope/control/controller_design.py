@@ -20,7 +20,7 @@ from boom_slope.control.lti import (
     with_accumulator,
 )
 from boom_slope.control.plant import Plant, Rational
-from boom_slope.control.runtime import IncrementFilter
+from boom_slope.control.runtime import IncrementFilter, sections_from_rows
 
 
 @dataclass(frozen=True)
@@ -57,9 +57,7 @@ class ControllerDesign:
         return self.sos
 
     def increment_filter(self) -> IncrementFilter:
-        sections = tuple((float(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[4]), float(r[5]))
-                         for r in self.sections())
-        return IncrementFilter(self.name, self.loop_rate, sections)
+        return IncrementFilter(self.name, self.loop_rate, sections_from_rows(self.sections()))
 
     def scaled(self, gain: float, name: str | None = None) -> ControllerDesign:
         inc = self.increment

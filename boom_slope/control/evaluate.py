@@ -321,10 +321,9 @@ class LinearPlantEvaluator:
                     X[0] = min(max(X[0], act.position_min), act.position_max)
                     X[1] = 0.0  # end stop
                 k_fine += 1
-        t = rec_t
-        slope = scenario.angle(t)
+        slope = scenario.angle(rec_t)
         power = rec_p if has_force else None
-        metrics = step_metrics(t, rec_theta, slope, scenario, scenario.amplitude, rec_u, rec_v, power,
+        metrics = step_metrics(rec_t, rec_theta, slope, scenario, scenario.amplitude, rec_u, rec_v, power,
                                peak_power=peak_power if has_force else math.nan)
-        return StepResponse(t, rec_theta, slope, rec_theta - slope, rec_u, rec_v, power, metrics,
+        return StepResponse(rec_t, rec_theta, slope, rec_theta - slope, rec_u, rec_v, power, metrics,
                             label=design.name, extra={"force_envelope_ratio": worst_force if stall else math.nan})

@@ -28,7 +28,7 @@ import numpy as np
 from scipy import signal
 
 from boom_slope.control.plant import Plant, Rational
-from boom_slope.control.runtime import IncrementFilter
+from boom_slope.control.runtime import IncrementFilter, sections_from_rows
 
 TRACTOR_ROLL_FREQUENCY = 2 * math.pi * 1.0  # rad/s: a tractor's roll on its tyres is 1-3 Hz
 ZERO_DAMPING = 0.7                            # θ/u zeros damped less than this are inverted damped this
@@ -56,7 +56,7 @@ class FeedforwardDesign:
 
     def increment_filter(self, name: str) -> IncrementFilter:
         return IncrementFilter(f"{name} feedforward", self.loop_rate,
-                               tuple(tuple(float(c) for c in row) for row in self.sos))
+                               sections_from_rows(self.sos))
 
     def dc_gain(self) -> float:
         """Actuator target per rad of frame roll at standstill."""

@@ -27,15 +27,15 @@ def _arr(p) -> np.ndarray:
 
 def trim_zinv(b: Sequence[float] | np.ndarray, a: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Normalise a0 = 1 and drop trailing zero coefficients."""
-    b, a = _arr(b), _arr(a)
-    if a[0] == 0.0:
+    num, den = _arr(b), _arr(a)
+    if den[0] == 0.0:
         raise ValueError("a discrete transfer function needs a[0] != 0")
-    b, a = b / a[0], a / a[0]
-    while len(b) > 1 and b[-1] == 0.0:
-        b = b[:-1]
-    while len(a) > 1 and a[-1] == 0.0:
-        a = a[:-1]
-    return b, a
+    num, den = num / den[0], den / den[0]
+    while len(num) > 1 and num[-1] == 0.0:
+        num = num[:-1]
+    while len(den) > 1 and den[-1] == 0.0:
+        den = den[:-1]
+    return num, den
 
 
 def tustin_factor(period: float, prewarp: float | None = None) -> float:

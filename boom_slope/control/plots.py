@@ -38,8 +38,8 @@ def root_locus(ds: DesignSet, kind: str, path: Path) -> Path:
         _, ps, _ = analyzer.poles(controller, g)
         ps = ps[np.isfinite(ps.real) & (np.abs(ps) < 3 * limit)]
         pts.append(np.column_stack([np.full(len(ps), g), ps.real, ps.imag]))
-    pts = np.vstack(pts)
-    sc = ax.scatter(pts[:, 1], pts[:, 2], c=np.log10(pts[:, 0]), s=4, cmap="viridis", vmin=math.log10(gains[0]),
+    locus = np.vstack(pts)
+    sc = ax.scatter(locus[:, 1], locus[:, 2], c=np.log10(locus[:, 0]), s=4, cmap="viridis", vmin=math.log10(gains[0]),
                     vmax=math.log10(gains[-1]))
     cbar = fig.colorbar(sc, ax=ax)
     cbar.set_label("log10 of the loop gain / designed gain")

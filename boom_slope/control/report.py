@@ -26,7 +26,7 @@ def _clean(obj: Any) -> Any:
     if isinstance(obj, (int, np.integer)):
         return int(obj)
     if isinstance(obj, (float, np.floating)):
-        return _finite(obj)
+        return _finite(float(obj))
     return obj
 
 

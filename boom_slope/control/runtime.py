@@ -38,7 +38,7 @@ then sends the same command again, and the loop's dynamics are the sampled desig
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from boom_slope.control.tip_guard import IDLE, TipGuard, TipGuardSettings
@@ -67,6 +67,15 @@ def sensitivity_gain(sensitivity: float) -> float:
     """Operator sensitivity (1 gentle .. 10 sharp; 5 = the design) -> loop gain factor:
     1.5 dB a step, so 1 is 0.50x and 10 is 2.37x the designed gain."""
     return 10.0 ** (SENSITIVITY_DB_PER_STEP * (sensitivity - SENSITIVITY_NOMINAL) / 20.0)
+
+
+def sections_from_rows(rows: Iterable[Sequence[float]]) -> tuple[tuple[float, float, float, float, float, float], ...]:
+    """Second-order sections (b0 b1 b2 a0 a1 a2 each) as plain floats, from any rows of six numbers."""
+    out = []
+    for row in rows:
+        b0, b1, b2, a0, a1, a2 = (float(c) for c in row)
+        out.append((b0, b1, b2, a0, a1, a2))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -107,7 +116,7 @@ class IncrementFilter:
         if len(flat) == 0 or len(flat) % 6:
             raise ValueError(f"increment filter: {len(flat)} coefficients is not a multiple of 6 "
                              "(b0 b1 b2 a0 a1 a2 per section)")
-        return cls(name, loop_rate, tuple(tuple(flat[i:i + 6]) for i in range(0, len(flat), 6)))
+        return cls(name, loop_rate, sections_from_rows(flat[i:i + 6] for i in range(0, len(flat), 6)))
 
     def flat(self) -> list[float]:
         return [c for section in self.sos for c in section]

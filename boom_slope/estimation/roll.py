@@ -515,7 +515,7 @@ class RollEstimator:
         self.inner = {sensor_id: SideFilter(self.config, 0.0) for sensor_id, _ in self.config.inner_sensors}
         self.sides.update(self.inner)
         self.positions = {"left": self.config.y_left, **dict(self.config.inner_sensors), "right": self.config.y_right}
-        self._fit = (math.nan, {}, 0.0)
+        self._fit: tuple[float, dict[str, bool], float] = (math.nan, {}, 0.0)  # slope, used, residual
         self._fit_version = -1
         # the used sensors' residuals about the fitted line over the last fits: the heights' own
         # scatter (a crop's texture), the fit's scale for what is an outlier (`ground_fit`)
@@ -657,7 +657,7 @@ class RollEstimator:
         nan = math.nan
         timeout = self.config.imu_timeout
         boom, frame = self.inertial["boom"], self.inertial["frame"]
-        out = {"sources": 0, "boom_roll_rate": nan, "frame_roll": nan, "frame_roll_rate": nan,
+        out: dict[str, Any] = {"sources": 0, "boom_roll_rate": nan, "frame_roll": nan, "frame_roll_rate": nan,
                "inertial_boom_roll": nan}
         if boom.fresh(t, timeout):
             out["sources"] |= IMU_SOURCES["boom"]

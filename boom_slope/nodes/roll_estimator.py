@@ -25,6 +25,7 @@ converts messages.
 """
 from __future__ import annotations
 
+import functools
 import math
 import sys
 
@@ -112,7 +113,7 @@ class RollEstimatorNode(Node):
             sub = self._imu_subs.get(name)
             if enabled and sub is None:
                 self._imu_subs[name] = self.create_subscription(
-                    Imu, IMU_TOPICS[name], lambda msg, n=name: self._on_imu(n, msg), SENSOR_QOS)
+                    Imu, IMU_TOPICS[name], functools.partial(self._on_imu, name), SENSOR_QOS)
             elif not enabled and sub is not None:
                 self.destroy_subscription(sub)
                 del self._imu_subs[name]

@@ -14,6 +14,7 @@ back-off; nothing is published that the sensor did not send. The bytes go throug
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from boom_slope_msgs.msg import ByteFrame
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -69,8 +70,8 @@ class UltrasonicDriverNode(LifecycleNode):
         self._frame_id = sonar_frame(self.side)
         self._transport_values: tuple | None = None
         self._publisher = None
-        self._subscription = None
-        self._timer = None
+        self._subscription: Any = None   # the simulated sensor's frames (backend sim)
+        self._timer: Any = None          # the serial poll or the sim watchdog
         self._active = False
         self.diagnostics = Diagnostics(self, hardware_id=f"ultrasonic_{self.side}")
         self.diagnostics.add("sensor", self._diagnose)
