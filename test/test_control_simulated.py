@@ -162,10 +162,14 @@ def test_the_linear_evaluator_agrees_with_the_simulator(lab, lab_designs):
     limits, the sensors' held noise and the loop's delay, against the simulator, on the design step."""
     ds = lab_designs
     design = ds.design()
-    # on the plant the design runs on: with the rate damping closed inside when it was designed so (the
-    # simulator runs the damping in the controller)
-    linear = LinearPlantEvaluator(seed=1).slanted_step(design.plant, design.increment_filter(), None, ds.step,
-                                                      ds.horizon)
+    # on the plant the design runs on, with its rate damping closed inside (the simulator runs the
+    # damping in the controller): the design's own plant when it was designed so, else damped here
+    from boom_slope.control.damping_design import damped_plant
+
+    plant = design.plant
+    if design.damping is not None and plant.damping_loop is None:
+        plant = damped_plant(plant, design.damping)
+    linear = LinearPlantEvaluator(seed=1).slanted_step(plant, design.increment_filter(), None, ds.step, ds.horizon)
     simulated = ds.measured[ds.default]
     assert linear.metrics.settling_time == pytest.approx(simulated.metrics.settling_time, rel=0.35, abs=1.0)
     t = simulated.t
