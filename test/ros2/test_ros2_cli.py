@@ -116,9 +116,13 @@ def test_param_set_get_with_refusals_that_name_the_parameter(tool):
         assert param_get(tool, CONTROLLER, name) == expected
     out = said(tool("ros2", "param", "set", CONTROLLER, "sensitivity", "11"))
     assert "failed" in out and "sensitivity" in out and "10" in out, out
+    # at the designed sensitivity: the rate-damped loop would hold a 1.5 s delay, the loop that runs
+    # when the boom gyro is lost would not (every loop that can run is checked)
+    out = said(tool("ros2", "param", "set", CONTROLLER, "sensitivity", "5"))
+    assert "Set parameter successful" in out, out
     out = said(tool("ros2", "param", "set", CONTROLLER, "plant.delay", "1.5"))
     assert "failed" in out and "'plant.delay' = 1.5 refused" in out, out
-    assert "holds no sensitivity at all" in out, out
+    assert "without a boom rate" in out and "holds no sensitivity at all" in out, out
     out = said(tool("ros2", "param", "set", CONTROLLER, "sensitivity", "10"))
     if "successful" not in out:  # a design that does not hold all of 1..10 says what it holds
         assert "'sensitivity' = 10.0 refused" in out, out
