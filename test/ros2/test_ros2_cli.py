@@ -123,6 +123,7 @@ def test_param_set_get_with_refusals_that_name_the_parameter(tool):
     out = said(tool("ros2", "param", "set", CONTROLLER, "plant.delay", "1.5"))
     assert "failed" in out and "'plant.delay' = 1.5 refused" in out, out
     assert "without a boom rate" in out and "holds no sensitivity at all" in out, out
+    assert "Set parameter successful" in said(tool("ros2", "param", "set", CONTROLLER, "sensitivity", "6"))
     out = said(tool("ros2", "param", "set", CONTROLLER, "sensitivity", "10"))
     if "successful" not in out:  # a design that does not hold all of 1..10 says what it holds
         assert "'sensitivity' = 10.0 refused" in out, out
