@@ -15,6 +15,12 @@ TIMEOUT = 90.0  # s: seven processes on a loaded two-core machine
 INNER = "a:0.9 centre:0.0 b:-0.9"  # lab_cable's sensors at +-1.8 m, three between
 IDS = ["left", "a", "centre", "b", "right"]
 SLOPE = 0.05  # rad: the machine stands on this cross-slope from the start
+# A sensor leaves the ground fit only when it has been silent for the estimator's `timeout` (it
+# coasts through shorter dropouts with its last height). At 10 Hz pings, a 0.25 s timeout needs three
+# dropouts in a row: 22 % of the time at a 60 % dropout rate, against 0.2 % for the five in a row the
+# default 0.5 s needs at 30 % (about one a minute, which a 90 s wait could miss).
+DROPOUT_ON_B = 0.6
+ESTIMATOR_TIMEOUT = 0.25  # s
 
 
 def _scenario(path, release_roll: float, dropout_on_b: float) -> str:
@@ -44,7 +50,7 @@ def test_five_simulated_sensors_through_their_drivers_give_a_five_sensor_estimat
     from sensor_msgs.msg import Range
 
     release = _release_roll()
-    scenario = _scenario(tmp_path / "standing.yaml", release, 0.3)
+    scenario = _scenario(tmp_path / "standing.yaml", release, DROPOUT_ON_B)
     estimates = probe.subscribe(BoomRoll, "/boom/roll/estimate", qos_profile_sensor_data)
     ranges = {sid: probe.subscribe(Range, f"/boom/ultrasonic/{sid}/range", qos_profile_sensor_data) for sid in IDS}
     sim = start_node("suspension_sim", "--ros-args", "-p", "preset:=lab_cable", "-p", f"scenario:={scenario}",
@@ -54,11 +60,12 @@ def test_five_simulated_sensors_through_their_drivers_give_a_five_sensor_estimat
         start_node("ultrasonic_driver", "--ros-args", "-p", f"sensor_id:={sid}", "-p", "backend:=sim",
                    "-p", "use_sim_time:=true")
     estimator = start_node("roll_estimator", "--ros-args", "-p", f"sensors.inner:={INNER}", "-p", "use_imu:=false",
-                           "-p", "use_frame_imu:=false", "-p", "use_sim_time:=true")
+                           "-p", "use_frame_imu:=false", "-p", "use_sim_time:=true",
+                           "-p", f"timeout:={ESTIMATOR_TIMEOUT}")
     wait_until(lambda: all(len(ranges[sid]) >= 5 for sid in IDS), TIMEOUT, "ranges from all five drivers")
     wait_until(lambda: sum(1 for m in estimates if m.valid and len(m.sensor_used) == 5 and all(m.sensor_used)) >= 5,
                TIMEOUT, "estimates that use all five sensors")
-    # enough of them for sensor b to have dropped out (30 % of its pings at 10 Hz)
+    # enough of them for sensor b to have dropped out (60 % of its pings at 10 Hz)
     wait_until(lambda: sum(1 for r in ranges["b"] if math.isinf(r.range) and r.range > 0) >= 5, TIMEOUT,
                "dropouts of sensor b")
     wait_until(lambda: sum(1 for m in estimates if m.valid and len(m.sensor_used) == 5 and not m.sensor_used[3]) >= 3,
