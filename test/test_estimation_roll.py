@@ -442,6 +442,34 @@ def test_the_ground_fit_drops_a_false_echo_and_keeps_the_line():
     assert ground_fit(noisy, 0.03)[0] == pytest.approx(expected, abs=1e-12)
 
 
+def test_the_ground_fit_fades_a_sensor_out_of_the_line_without_a_step():
+    """A sensor whose residual grows through the tolerance (a crop's texture does that all the time)
+    leaves the line continuously: the slope never moves by more than a few times that sensor's own
+    least-squares influence per millimetre, where a hard rejection would jump by its influence times
+    the whole tolerance; past twice the tolerance the line is the others' exactly."""
+    from boom_slope.estimation.roll import ground_fit, ground_fit_weights, outlier_weight
+
+    ys = [6.0, 3.0, 0.0, -3.0, -6.0]
+    base = {f"s{i}": (y, 0.8 + 0.05 * y + d) for i, (y, d) in enumerate(zip(ys, [0.004, 0.0, -0.003, 0.002, -0.001]))}
+    others = {k: v for k, v in base.items() if k != "s1"}
+    others_slope = np.polyfit([p[0] for p in others.values()], [p[1] for p in others.values()], 1)[0]
+    influence = (3.0 - np.mean(ys)) / sum((y - np.mean(ys)) ** 2 for y in ys)  # d slope / d h_s1, all in
+    step = 0.001
+    slopes, weights = [], []
+    for k in range(301):  # s1 from on the line to 0.3 m above it, 1 mm at a time
+        points = dict(base, s1=(3.0, base["s1"][1] + k * step))
+        slope, w, _ = ground_fit_weights(points, 0.03)
+        slopes.append(slope)
+        weights.append(w["s1"])
+        assert ground_fit(points, 0.03)[0] == slope
+    jumps = np.abs(np.diff(slopes))
+    assert weights[0] == 1.0 and weights[-1] == 0.0 and 0.0 < min(w for w in weights if w > 0.0)
+    assert any(0.0 < w < 1.0 for w in weights)  # it fades: weights between 0 and 1 on the way out
+    assert np.max(jumps) <= 5.0 * influence * step, (np.max(jumps), influence * step)
+    assert slopes[-1] == pytest.approx(others_slope, abs=1e-12)
+    assert [outlier_weight(r) for r in (0.0, 1.0, 1.5, 2.0, 3.0)] == [1.0, 1.0, pytest.approx(0.5625), 0.0, 0.0]
+
+
 def _five_sensor_run(dropout_probability, seed=3):
     from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
 

@@ -263,53 +263,81 @@ def tip_heights(config: RollEstimatorConfig, height_left: float, height_right: f
 
 def ground_fit(points: dict[str, tuple[float, float]], min_deviation: float,
                scatter: float = 0.0) -> tuple[float, dict, float]:
-    """Robust least-squares line h = a + b y through the sensors' (y, height) points: drop the worst
-    point while it lies further from the line of the others than max(min_deviation, 3 x 1.4826 x their
-    median absolute residual, 3 x `scatter`) and more than three points remain (a dropout's stale height or a false echo on one
-    sensor does not move the line). `scatter` [m]: the heights' own scatter about the ground line as
-    seen over recent fits (a crop's texture under first-echo sensors, a rough soil), so that what every
-    sensor sees all the time is not taken for one sensor's outlier. Returns (slope b, {id: used}, RMS
-    residual of the used points)."""
-    used = dict.fromkeys(points, True)
+    """Robust weighted least-squares line h = a + b y through the sensors' (y, height) points.
 
-    def fit(ids):
-        ys = [points[i][0] for i in ids]
-        hs = [points[i][1] for i in ids]
-        n = len(ids)
-        my, mh = sum(ys) / n, sum(hs) / n
-        syy = sum((y - my) ** 2 for y in ys)
-        b = sum((y - my) * (h - mh) for y, h in zip(ys, hs)) / syy
-        return b, mh - b * my
+    Worst first, while more than three points' worth of weight remains: each point not yet judged is
+    measured against the weighted line of the others (leave one out: an outlier cannot hide by pulling
+    the line towards itself), its residual over the tolerance max(min_deviation, 3 x 1.4826 x the
+    others' median absolute residual, 3 x `scatter` x sqrt(1 + leverage)); the worst with a ratio above
+    1 is judged: its weight falls from 1 at ratio 1 to 0 at ratio 2 (`outlier_weight`) and the others
+    are measured again. A false echo on one sensor (far beyond the tolerance) leaves the line exactly;
+    a sensor whose residual wanders about the tolerance, as a crop's texture makes them do, fades in
+    and out of the line instead of stepping it by its whole weight. `scatter` [m]: the heights' own
+    scatter about the ground line as seen over recent fits (a crop's texture under first-echo sensors,
+    a rough soil), so that what every sensor sees all the time is not taken for one sensor's outlier.
+    Returns (slope b, {id: in the line (weight > 0)}, RMS residual of the points in the line); the
+    weights themselves: `ground_fit_weights`."""
+    slope, weights, rms = ground_fit_weights(points, min_deviation, scatter)
+    return slope, {i: w > 0.0 for i, w in weights.items()}, rms
 
-    while True:
-        ids = [i for i, u in used.items() if u]
-        if len(ids) <= 3:
-            break
-        # each point against the line of the others (leave one out: an outlier cannot hide by
-        # pulling the line towards itself); the worst goes if it is beyond the others' scatter
-        worst, worst_ratio = None, 0.0
-        for i in ids:
-            others = [j for j in ids if j != i]
-            b, a = fit(others)
+
+def outlier_weight(ratio: float) -> float:
+    """A point's weight in the ground line from its residual over the tolerance: 1 up to 1, a
+    biweight-shaped fall to 0 at 2 (continuous with a continuous derivative at both ends)."""
+    if ratio <= 1.0:
+        return 1.0
+    if ratio >= 2.0:
+        return 0.0
+    x = ratio - 1.0
+    return (1.0 - x * x) ** 2
+
+
+def _weighted_line(points: dict[str, tuple[float, float]], weights: dict[str, float]) -> tuple[float, float]:
+    """Weighted least-squares (slope, intercept) through the points with weight > 0."""
+    total = sum(weights.values())
+    my = sum(w * points[i][0] for i, w in weights.items()) / total
+    mh = sum(w * points[i][1] for i, w in weights.items()) / total
+    syy = sum(w * (points[i][0] - my) ** 2 for i, w in weights.items())
+    b = sum(w * (points[i][0] - my) * (points[i][1] - mh) for i, w in weights.items()) / syy
+    return b, mh - b * my
+
+
+def ground_fit_weights(points: dict[str, tuple[float, float]], min_deviation: float,
+                       scatter: float = 0.0) -> tuple[float, dict[str, float], float]:
+    """`ground_fit` with each point's weight in the line (0 to 1): (slope, {id: weight}, RMS
+    residual of the points with weight > 0)."""
+    weights = dict.fromkeys(points, 1.0)
+    judged: set[str] = set()
+    while sum(weights.values()) > 3.0 + 1e-12:
+        worst, worst_ratio = None, 1.0
+        for i in points:
+            if i in judged:
+                continue
+            others = {j: w for j, w in weights.items() if j != i and w > 0.0}
+            b, a = _weighted_line(points, others)
             r = abs(points[i][1] - (a + b * points[i][0]))
             spread = _median([abs(points[j][1] - (a + b * points[j][0])) for j in others])
             # the others' line is itself uncertain where it is extrapolated: a point's residual
             # against it has the heights' scatter times sqrt(1 + leverage) (an outer sensor's: 1.6x)
-            oy = [points[j][0] for j in others]
-            my = sum(oy) / len(oy)
-            leverage = 1.0 / len(oy) + (points[i][0] - my) ** 2 / sum((y - my) ** 2 for y in oy)
+            total = sum(others.values())
+            my = sum(w * points[j][0] for j, w in others.items()) / total
+            leverage = 1.0 / total + (points[i][0] - my) ** 2 / sum(
+                w * (points[j][0] - my) ** 2 for j, w in others.items())
             ratio = r / max(min_deviation, 3.0 * MAD_TO_SIGMA * spread,
                             3.0 * scatter * math.sqrt(1.0 + leverage))
-            if worst is None or ratio > worst_ratio:
+            if ratio > worst_ratio:
                 worst, worst_ratio = i, ratio
-        if worst_ratio <= 1.0:
+        if worst is None:
             break
-        used[worst] = False
-    ids = [i for i, u in used.items() if u]
-    b, a = fit(ids)
-    residuals = {i: points[i][1] - (a + b * points[i][0]) for i in ids}
-    rms = math.sqrt(sum(r * r for r in residuals.values()) / len(residuals))
-    return b, used, rms
+        judged.add(worst)
+        # never below three points' worth of weight (a line through fewer is no robust fit)
+        rest = sum(w for j, w in weights.items() if j != worst)
+        weights[worst] = max(outlier_weight(worst_ratio), min(1.0, 3.0 - rest))
+    inside = {i: w for i, w in weights.items() if w > 0.0}
+    b, a = _weighted_line(points, inside)
+    residuals = [points[i][1] - (a + b * points[i][0]) for i in inside]
+    rms = math.sqrt(sum(r * r for r in residuals) / len(residuals))
+    return b, weights, rms
 
 
 def validate(values: dict[str, Any]) -> str | None:
@@ -626,8 +654,10 @@ class RollEstimator:
         scatter = 0.0
         if len(self._fit_residuals) >= FIT_SCATTER_MIN:
             scatter = MAD_TO_SIGMA * _median([abs(r) for r in self._fit_residuals])
-        slope, used, residual = ground_fit(points, cfg.gate_min_deviation, scatter)
-        ids = [i for i, u in used.items() if u]
+        slope, weights, residual = ground_fit_weights(points, cfg.gate_min_deviation, scatter)
+        used = {i: w > 0.0 for i, w in weights.items()}
+        # the scatter's record: the points not judged outliers (within their tolerance: weight 1)
+        ids = [i for i, w in weights.items() if w == 1.0]
         if len(ids) > 2:
             # residuals of n points about their own line are shrunk by about (n - 2) / n in variance
             mean_y = sum(points[i][0] for i in ids) / len(ids)
