@@ -20,11 +20,23 @@ the plant's) and compared with the true roll to ground:
   the same over the samples where every sensor has seen the canopy above its minimum range for the
   last second (`in_range_*`;
   the passive boom on the 8-degree slope takes its low side's sensor below it, `in_range_share`);
+  `own_max_step_mrad` the run without dropouts' own largest step (each new range moves the fit: the
+  steps the estimate makes anyway) and `step_to_own_step` the dropouts' largest over it;
+* the same with that sensor's false echoes off in both runs (`s5_dropouts_isolated_*`): the
+  simulator draws one uniform number per ping (a dropout below `dropout_probability`, a false echo
+  in the next `false_echo_probability`), so raising one sensor's dropout probability from the
+  default 0.01 to 0.2 moves its false echoes from the pings drawn in [0.01, 0.015) to those in
+  [0.2, 0.205): the plain comparison's difference holds false echoes the run without dropouts does
+  not have, next to what the dropouts add. With them off in both runs, the runs differ by the
+  dropouts alone (a superset of pings lost), which is what "a dropout makes no step" asks;
 * where the error comes from (`where_*`): the same runs without canopy echoes (the soil only), and
   the error against the canopy top instead of the soil (what a first-echo sensor over the crop sees);
 * goals as ratios against ranges-only measured in the same run: with both IMUs error RMS <= 0.5x
   (`both_imus.error_ratio`) and delay <= 0.25x (`both_imus.delay_ratio`); with 5 sensors and 20 %
-  dropouts on one, no step larger than the noise (`goal.dropout_step_le_noise`).
+  dropouts on one, no step larger than the noise (`goal.dropout_step_le_noise.s5_dropouts_<sources>`
+  the plain comparison, `.in_range` where every sensor is in range, and
+  `goal.dropout_step_le_noise.s5_dropouts_isolated_<sources>` the dropouts alone); beside it
+  `goal.dropout_step_le_own_step.*`: no step larger than the estimate's own largest without them.
 
     python bench/bench_estimation.py [--preset lab_cable] [--duration 120]
 
@@ -193,6 +205,8 @@ def dropout_steps(clean: dict, dropping: dict) -> dict:
     added = b - a
     both = np.isfinite(added)
     noise = clean["aligned_error_rms_mrad"]
+    own = np.abs(np.diff(a))
+    own = own[np.isfinite(own)]
     out = {}
     for label, mask in (("", both), ("in_range_", both & in_range)):
         steps = np.abs(np.diff(added))[mask[1:] & mask[:-1]]
@@ -202,6 +216,8 @@ def dropout_steps(clean: dict, dropping: dict) -> dict:
                 f"{label}step_to_noise": max_step / noise}
     out["in_range_share"] = float(np.mean(in_range[both]))
     out["noise_mrad"] = noise
+    out["own_max_step_mrad"] = 1e3 * float(np.max(own)) if own.size else float("nan")
+    out["step_to_own_step"] = out["max_step_mrad"] / out["own_max_step_mrad"]
     return out
 
 
@@ -252,6 +268,17 @@ def main(argv: list[str] | None = None) -> int:
         show(name)
         for key, value in steps[name].items():
             print(f"{name}.{key}: {value:.3f}", flush=True)
+    # the dropouts alone: the sensor's false echoes off in both runs (see the docstring)
+    quiet = with_sensor(scenario, DROPOUT_SENSOR, false_echo_probability=0.0)
+    quiet_dropping = with_sensor(quiet, DROPOUT_SENSOR, dropout_probability=DROPOUT_PROBABILITY)
+    for set_name in ("ranges_only", "both_imus"):
+        name = f"s5_dropouts_isolated_{set_name}"
+        reference = measure(quiet, five, SETS[set_name], keep_series=True)
+        figures[name] = measure(quiet_dropping, five, SETS[set_name], keep_series=True)
+        steps[name] = dropout_steps(reference, figures[name])
+        show(name)
+        for key, value in steps[name].items():
+            print(f"{name}.{key}: {value:.3f}", flush=True)
     # where the error comes from: the soil alone (no canopy echoes), and the canopy top as the truth
     bare = without_canopy_echoes(scenario)
     for set_name in ("ranges_only", "both_imus"):
@@ -272,6 +299,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, value in steps.items():
         print(f"goal.dropout_step_le_noise.{name}: {value['step_to_noise'] <= 1.0}")
         print(f"goal.dropout_step_le_noise.{name}.in_range: {value['in_range_step_to_noise'] <= 1.0}")
+        print(f"goal.dropout_step_le_own_step.{name}: {value['step_to_own_step'] <= 1.0}")
     # the same ratios within each part of the error (the soil alone; the canopy top as the truth)
     for where in ("where_no_canopy_echoes", "where_canopy_truth"):
         a, b = figures[f"{where}_ranges_only"], figures[f"{where}_both_imus"]
