@@ -468,6 +468,11 @@ def test_the_ground_fit_fades_a_sensor_out_of_the_line_without_a_step():
     assert np.max(jumps) <= 5.0 * influence * step, (np.max(jumps), influence * step)
     assert slopes[-1] == pytest.approx(others_slope, abs=1e-12)
     assert [outlier_weight(r) for r in (0.0, 1.0, 1.5, 2.0, 3.0)] == [1.0, 1.0, pytest.approx(0.5625), 0.0, 0.0]
+    # a prior weight scales a point's part in the line: halving one is its weighted least squares
+    half = ground_fit_weights(base, 0.03, prior={"s1": 0.5})
+    w = np.array([0.5 if k == "s1" else 1.0 for k in base])
+    expected = np.polyfit([p[0] for p in base.values()], [p[1] for p in base.values()], 1, w=np.sqrt(w))[0]
+    assert half[0] == pytest.approx(expected, abs=1e-12) and half[1]["s1"] == 0.5
 
 
 def _five_sensor_run(dropout_probability, seed=3):

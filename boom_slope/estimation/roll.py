@@ -303,12 +303,17 @@ def _weighted_line(points: dict[str, tuple[float, float]], weights: dict[str, fl
 
 
 def ground_fit_weights(points: dict[str, tuple[float, float]], min_deviation: float,
-                       scatter: float = 0.0) -> tuple[float, dict[str, float], float]:
+                       scatter: float = 0.0, prior: dict[str, float] | None = None
+                       ) -> tuple[float, dict[str, float], float]:
     """`ground_fit` with each point's weight in the line (0 to 1): (slope, {id: weight}, RMS
-    residual of the points with weight > 0)."""
-    weights = dict.fromkeys(points, 1.0)
+    residual of the points with weight > 0). `prior` (0 to 1, default 1): each point's weight
+    before the outlier test (e.g. less for an older height; bench/study_estimation.py tries that),
+    multiplied by what the test leaves of it."""
+    prior = prior or {}
+    factors = dict.fromkeys(points, 1.0)  # what the outlier test leaves of each point
+    weights = {i: prior.get(i, 1.0) for i in points}
     judged: set[str] = set()
-    while sum(weights.values()) > 3.0 + 1e-12:
+    while sum(factors.values()) > 3.0 + 1e-12:
         worst, worst_ratio = None, 1.0
         for i in points:
             if i in judged:
@@ -331,8 +336,9 @@ def ground_fit_weights(points: dict[str, tuple[float, float]], min_deviation: fl
             break
         judged.add(worst)
         # never below three points' worth of weight (a line through fewer is no robust fit)
-        rest = sum(w for j, w in weights.items() if j != worst)
-        weights[worst] = max(outlier_weight(worst_ratio), min(1.0, 3.0 - rest))
+        rest = sum(f for j, f in factors.items() if j != worst)
+        factors[worst] = max(outlier_weight(worst_ratio), min(1.0, 3.0 - rest))
+        weights[worst] = prior.get(worst, 1.0) * factors[worst]
     inside = {i: w for i, w in weights.items() if w > 0.0}
     b, a = _weighted_line(points, inside)
     residuals = [points[i][1] - (a + b * points[i][0]) for i in inside]
