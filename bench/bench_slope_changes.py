@@ -104,6 +104,18 @@ def ramp_rms(result, window: float) -> float:
     return float(np.sqrt(np.mean(np.square(s["roll_to_ground"][keep]))))
 
 
+def strike_entries(series) -> list[float]:
+    """Times (s) a tip enters the soil (its true height comes to 0 or below), either tip, as
+    analysis.metrics.tip_strikes counts them."""
+    t = np.asarray(series["t"], float)
+    out = []
+    for key in ("tip_height_left", "tip_height_right"):
+        down = np.nan_to_num(np.asarray(series[key], float), nan=np.inf) <= 0.0
+        starts = np.flatnonzero(down & ~np.concatenate([[False], down[:-1]]))
+        out.extend(float(t[k]) for k in starts)
+    return sorted(out)
+
+
 def plot_runs(path: str, preset: str, scenario: str, runs: dict, metrics: dict) -> None:
     import matplotlib
 
@@ -138,7 +150,7 @@ def plot_runs(path: str, preset: str, scenario: str, runs: dict, metrics: dict) 
 
 def main(argv=None) -> int:
     from boom_slope.config import list_presets
-    from boom_slope.control.bound import passive_disturbance, qp_bound, tip_bound
+    from boom_slope.control.bound import passive_disturbance, qp_bound, slope_change_bounds, tip_bound
     from boom_slope.control.evaluate import SlantedStep
     from boom_slope.control.report import supported_range
     from boom_slope.control.requirements import DesignError, DesignOptions
@@ -165,6 +177,8 @@ def main(argv=None) -> int:
     goals = {"peak": [], "rms": [], "qp": []}
     strikes_where_preventable: list[str] = []
     unpreventable: list[str] = []
+    strikes_causal: list[str] = []
+    unpreventable_causal: list[str] = []
     table = []  # (preset, scenario, ratios "feedback / new_no_ff / new" of peak and RMS, tip strikes)
     for preset in presets:
         machine = load_machine(preset)
@@ -247,6 +261,26 @@ def main(argv=None) -> int:
                 unpreventable.append(f"{preset}.{name}")
             elif new_m["tip_strikes"] > 0:
                 strikes_where_preventable.append(f"{preset}.{name} ({new_m['tip_strikes']:.0f})")
+            # the same question without preview: per slope change, from the boom settled before it, the
+            # actuator held for the loop's delay after it starts (no controller sees a change coming)
+            ps = runs["passive"].series
+            rest = (float(np.median(ps["tip_height_left"])), float(np.median(ps["tip_height_right"])))
+            changes = slope_change_bounds(plant, ps["t"], ps["field_slope"], rest, tuple(machine.plant.tip_y))
+            lost = [c for c in changes if not c.preventable]
+            print(f"{preset}.{name}.slope_changes: {len(changes)}, unpreventable without preview {len(lost)}"
+                  + "".join(f"; {c.start:.1f}-{c.end:.1f} s ({math.degrees(c.change):+.1f} deg): best lowest tip "
+                            f"{c.best_lowest:.3f} m, clear from {c.clear_from:.1f} s" for c in lost))
+            entries = strike_entries(runs["new"].series)
+            excused = [te for te in entries if any(c.start <= te < c.clear_from for c in lost)]
+            print(f"{preset}.{name}.new_tip_strikes_unpreventable_without_preview: {len(excused)}"
+                  + (f" (at {', '.join(f'{te:.1f}' for te in excused)} s)" if excused else ""))
+            left_over = len(entries) - len(excused)
+            print(f"{preset}.{name}.new_tip_strikes_preventable_without_preview: {left_over}"
+                  + (f" (at {', '.join(f'{te:.1f}' for te in entries if te not in excused)} s)" if left_over else ""))
+            if left_over:
+                strikes_causal.append(f"{preset}.{name} ({left_over})")
+            if excused:
+                unpreventable_causal.append(f"{preset}.{name} ({len(excused)})")
             variants = ("feedback", "new_no_ff", "new")
             table.append((preset, name,
                           " / ".join(f"{m[v]['roll_to_ground_max'] / p_peak:.2f}" for v in variants),
@@ -300,6 +334,10 @@ def main(argv=None) -> int:
     print(f"strikes_where_preventable: {len(strikes_where_preventable)}"
           + (f" ({', '.join(strikes_where_preventable)})" if strikes_where_preventable else ""))
     print(f"strikes_unpreventable_by_the_actuator: {', '.join(unpreventable) or 'none'}")
+    # and without preview (boom_slope.control.bound.slope_change_bounds): the strikes no causal controller avoids
+    print(f"strikes_where_preventable_without_preview: {len(strikes_causal)}"
+          + (f" ({', '.join(strikes_causal)})" if strikes_causal else ""))
+    print(f"strikes_unpreventable_without_preview: {', '.join(unpreventable_causal) or 'none'}")
     return 0
 
 

@@ -100,12 +100,14 @@ class TipBound:
 
 
 def tip_bound(plant: Plant, t: np.ndarray, tip_left: np.ndarray, tip_right: np.ndarray,
-              tip_y: tuple[float, float], delay: float | None = None, period: float = 0.2) -> TipBound:
+              tip_y: tuple[float, float], delay: float | None = None, period: float = 0.2,
+              judged_from: float | None = None) -> TipBound:
     """TipBound for the passive boom's tip heights (m above the soil under them, the actuator held at
     rest) over t: the actuator's path u changes the roll by G u (θ/u · servo, sampled), and a tip at
     lateral position y (m, left positive) by y · G u, to first order. Maximise z subject to
     h_i + y_i (S w) >= z for both tips at every sample, |w_k| <= max_velocity · T (at rest for the
-    loop's `delay` from the start), the stroke on cumsum(w). The passive heights come from a run
+    loop's `delay` from the start), the stroke on cumsum(w); with `judged_from` (s) the tips count
+    only from that time on (what a path can still save after a strike it could not). The passive heights come from a run
     with tip contact, which holds a striking tip up: a strike it calls preventable is so in the
     linear model only; one it calls unpreventable is unpreventable (the contact only helps the passive boom)."""
     delay = plant.delay if delay is None else float(delay)
@@ -124,18 +126,104 @@ def tip_bound(plant: Plant, t: np.ndarray, tip_left: np.ndarray, tip_right: np.n
     y_left, y_right = float(tip_y[0]), float(tip_y[1])
     ones = np.ones((n, 1))
     cumsum = np.tril(np.ones((n, n)))
+    judged = grid >= judged_from - 1e-9 if judged_from is not None else np.ones(n, bool)
+    if not judged.any():
+        judged[-1] = True
     A_ub = np.vstack([
-        np.hstack([-y_left * S, ones]),     # z - y_l S w <= h_l
-        np.hstack([-y_right * S, ones]),    # z - y_r S w <= h_r
+        np.hstack([-y_left * S, ones])[judged],     # z - y_l S w <= h_l
+        np.hstack([-y_right * S, ones])[judged],    # z - y_r S w <= h_r
         np.hstack([cumsum, np.zeros((n, 1))]),      # u <= position_max
         np.hstack([-cumsum, np.zeros((n, 1))]),     # -u <= -position_min
     ])
-    b_ub = np.concatenate([left, right, np.full(n, act.position_max), np.full(n, -act.position_min)])
+    b_ub = np.concatenate([left[judged], right[judged], np.full(n, act.position_max), np.full(n, -act.position_min)])
     c = np.zeros(n + 1)
     c[-1] = -1.0
     bounds = [(float(a), float(b)) for a, b in zip(lo, hi)] + [(None, None)]
     res = optimize.linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
-    passive = float(min(np.min(left), np.min(right)))
+    passive = float(min(np.min(left[judged]), np.min(right[judged])))
     if not res.success:
         return TipBound(grid, np.zeros(n), passive, passive, False)
     return TipBound(grid, np.cumsum(res.x[:n]), passive, float(res.x[-1]), True)
+
+
+@dataclass(frozen=True)
+class SlopeChange:
+    """A stretch of the run over which the field's cross-slope moves (a hillside's slope change, a
+    turn onto the opposite slope), and what the best actuator path that cannot see it coming does."""
+
+    start: float                 # s, the slope starts moving
+    end: float                   # s, it has stopped
+    change: float                # rad, slope at `end` minus slope at `start`
+    window_end: float            # s, end of the stretch judged (the boom's settling after `end`)
+    best_lowest: float           # m, the highest lowest tip any such path gives over [start, window_end]
+    converged: bool
+    clear_from: float            # s, from here on some such path keeps both tips off the soil (start when preventable)
+
+    @property
+    def preventable(self) -> bool:
+        return self.converged and self.best_lowest > 0.0
+
+
+def slope_changes(t: np.ndarray, slope: np.ndarray, min_rate: float = 1e-3,
+                  merge: float = 1.0) -> list[tuple[float, float]]:
+    """(start, end) of each stretch where the slope moves faster than `min_rate` (rad/s), stretches
+    less than `merge` s apart joined (a ramp's numerical corners are not two changes)."""
+    t = np.asarray(t, float)
+    slope = np.asarray(slope, float)
+    if t.size < 2:
+        return []
+    rate = np.abs(np.diff(slope) / np.diff(t))
+    moving = rate > min_rate
+    out: list[list[float]] = []
+    for k in np.flatnonzero(moving):
+        a, b = float(t[k]), float(t[k + 1])
+        if out and a - out[-1][1] <= merge:
+            out[-1][1] = b
+        else:
+            out.append([a, b])
+    return [(a, b) for a, b in out]
+
+
+def slope_change_bounds(plant: Plant, t: np.ndarray, slope: np.ndarray, tip_rest: tuple[float, float],
+                        tip_y: tuple[float, float], settle: float | None = None, min_rate: float = 1e-3,
+                        period: float = 0.2) -> list[SlopeChange]:
+    """Without preview: for each slope change of the field's cross-slope `slope(t)` (rad), the boom
+    settled on the slope before it (tips `tip_rest` m above the soil, left and right; no roughness),
+    `tip_bound` over the change and the boom's settling after it (`settle` s, default three periods
+    of the plant's resonance), the actuator held at rest until the loop's delay after the change
+    starts: no controller can answer a slope change before it has measured it. A change it calls
+    unpreventable strikes a tip under every causal controller (to first order, on this linear plant;
+    later changes inside the window are foreseen, which only helps). The field's roughness comes on
+    top; the verdict is the slope's alone. For an unpreventable change, `clear_from` is the earliest
+    time (to a grid step) from which some such path keeps both tips up to the window's end: a strike
+    before it is the change's, one after it the controller's."""
+    t = np.asarray(t, float)
+    slope = np.asarray(slope, float)
+    if settle is None:
+        wn, _ = plant.resonance()
+        settle = 3.0 * 2.0 * math.pi / wn if wn > 0 else 30.0
+    out = []
+    for start, end in slope_changes(t, slope, min_rate):
+        keep = (t >= start) & (t <= min(end + settle, t[-1]))
+        tt = t[keep]
+        if tt.size < 2:
+            continue
+        d = passive_disturbance(plant, tt - tt[0], slope[keep] - slope[keep][0])
+        left = tip_rest[0] + tip_y[0] * d
+        right = tip_rest[1] + tip_y[1] * d
+        b = tip_bound(plant, tt, left, right, tip_y, period=period)
+        clear = float(tt[0])
+        if b.converged and b.best_lowest <= 0.0:
+            # bisect on the grid for the first time from which the tips can be kept up
+            lo, hi = 0, int(np.rint((tt[-1] - tt[0]) / period))
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                m = tip_bound(plant, tt, left, right, tip_y, period=period, judged_from=tt[0] + mid * period)
+                if m.converged and m.best_lowest > 0.0:
+                    hi = mid
+                else:
+                    lo = mid
+            clear = float(tt[0] + hi * period)
+        out.append(SlopeChange(float(start), float(end), float(np.interp(end, t, slope) - np.interp(start, t, slope)),
+                               float(tt[-1]), b.best_lowest, b.converged, clear))
+    return out
