@@ -156,3 +156,32 @@ def test_lifting_increments_pass_while_a_tip_is_low(lead):
                          roll=-0.02)
     assert all(b.position >= a.position for a, b in itertools.pairwise(guarded))
     assert guarded[-1].position >= free[-1].position > 0.0 and stats[-1].tip_guard == GUARD_LIFT_LEFT
+
+
+def test_the_horizon_is_a_sixth_of_the_resonance_period_within_its_limits():
+    from boom_slope.control.tip_guard import HORIZON_MAX, HORIZON_MIN, horizon_for_frequency
+
+    # 0.1 Hz: a 10 s period, a sixth of it
+    assert horizon_for_frequency(2 * math.pi * 0.1) == pytest.approx(10.0 / 6.0, rel=1e-12)
+    assert horizon_for_frequency(2 * math.pi * 1.0) == HORIZON_MIN == 0.5      # 1/6 s, below the floor
+    assert horizon_for_frequency(2 * math.pi * 0.01) == HORIZON_MAX == 5.0     # 16.7 s, above the ceiling
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        assert horizon_for_frequency(bad) == HORIZON_MIN
+
+
+def test_the_design_file_sets_the_horizon_from_the_plant_and_the_controller_uses_it():
+    import numpy as np
+
+    from boom_slope.control.params import complete_values, plant_values, settings_from_values
+
+    lab = lab_cable_plant()
+    # independently: the slowest oscillatory root of θ/u's denominator
+    roots = [r for r in np.roots(np.asarray(lab.theta_u.den, float)) if r.imag > 1e-9]
+    period = 2 * math.pi / min(abs(r) for r in roots)
+    values = complete_values(plant_values(lab))
+    assert values["tip_horizon"] == pytest.approx(max(period / 6.0, 0.5), rel=1e-9)
+    settings = settings_from_values(values)
+    assert settings.tip_horizon == values["tip_horizon"]
+    guard = TipGuard(TipGuardSettings(min_tip_height=0.3, horizon=settings.tip_horizon))
+    state = guard.update(0.0, 0.2, 1.0)
+    assert state.action == GUARD_LIFT_LEFT and f"in {settings.tip_horizon:.2f} s" in state.reason

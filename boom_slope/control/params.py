@@ -46,7 +46,8 @@ SPECS: tuple[ParamSpec, ...] = (
               "from its falling rate, is below this, the slope loop never lowers that tip (priority over "
               "following the slope)", "m", 0.0, 3.0),
     ParamSpec("tip_horizon", 0.5, "how far ahead a falling tip's height is predicted for min_tip_height "
-              "(about the loop's delay plus the boom's response to the actuator)", "s", 0.0, 5.0),
+              "(the boom's response to the actuator: the design file sets a sixth of the roll resonance's "
+              "period, 0.5..5 s)", "s", 0.0, 5.0),
     ParamSpec("limits.position_min", -1.0, "actuator stroke, lower end, in the position the actuator driver "
               "reports (the design file sets it from the machine's end stops)", "rad or m", -10.0, 10.0),
     ParamSpec("limits.position_max", 1.0, "actuator stroke, upper end (the design file sets it from the "
@@ -299,7 +300,10 @@ def supported_sensitivity_text(filt: IncrementFilter, plant, min_gain_margin_db:
 
 def plant_values(plant) -> dict[str, Any]:
     """The parameters that describe the plant a design is for and the actuator's limits (in the
-    position the actuator driver reports: the plant's deviations plus its rest position)."""
+    position the actuator driver reports: the plant's deviations plus its rest position), and the
+    tip guard's horizon for its resonance."""
+    from boom_slope.control.tip_guard import horizon_for
+
     act = plant.actuator
     return {
         "loop_rate": float(plant.loop_rate),
@@ -313,6 +317,8 @@ def plant_values(plant) -> dict[str, Any]:
         "limits.position_min": float(plant.rest_position + act.position_min),
         "limits.position_max": float(plant.rest_position + act.position_max),
         "limits.max_velocity": float(act.max_velocity),
+        # the tip guard looks ahead a sixth of the roll resonance's period (control.tip_guard.horizon_for)
+        "tip_horizon": horizon_for(plant),
     }
 
 

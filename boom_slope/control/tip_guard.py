@@ -4,15 +4,25 @@ slope (DESIGN.md, Safety). Pure Python, time passed in.
 `TipGuard.update(t, tip_height_left, tip_height_right) -> TipGuardState` looks at each tip's height
 above the ground (the estimator's tip heights, NaN when unknown) and its rate (a first-order filtered
 derivative, time constant `rate_time_constant`), and predicts the height `horizon` seconds ahead,
-counting only a falling rate (a rising tip is not trusted to keep rising). A tip whose predicted
+counting only a falling rate (a rising tip is not trusted to keep rising). The horizon `boom-slope
+design` writes is `horizon_for(plant)`: a sixth of the roll resonance's period (0.5..5 s). A tip on a
+slow boom (0.06-0.1 Hz) falls for seconds, and what the guard holds back acts on the tip only through
+that resonance: a fixed 0.5 s saw it too late (measured as bench_slope_changes runs its `new`
+variant: inuma_sprayer hill_drive 3 strikes at 0.5 s, none at its 1.93 s, RMS roll to ground 0.59x ->
+0.42x passive, turn_on_slope 1 -> 0 at 2 s; paper_pendulum hill_drive 8 -> 5 at its 3.0 s, 4 at 2 s;
+trailed_36m hill_drive 1 either way). A tip whose predicted
 height is below `min_tip_height` is *low*; it stays low until its prediction is back above
 `min_tip_height + release` (hysteresis, so the guard does not chatter on sensor noise).
 
 What the controller does with it (`SlopeController.step`): while one tip is low, no increment of the
 slope loop that would lower it further is applied (the ones that lift it are). An active lift of its
 own (the actuator at `lift_fraction(deficit)` of its speed limit) was measured in the simulator and
-rang the suspension's resonance (lab_cable: 17 deg RMS), so it is not used; `lift_fraction` stays for
-a lift designed with the loop. Both tips low means the whole boom is too low: rolling lifts one tip
+rang the suspension's resonance (lab_cable: 17 deg RMS; again with the rate damping in, paper_pendulum
+hill_drive: 48 strikes against 8), so it is not used; `lift_fraction` stays for a lift designed with
+the loop. A lift through the loop (the slope loop's error shifted by the roll that lifts the low tip by
+its deficit, deficit / half-width, times 1 or 5) was measured too and gave 8 and 32 strikes against 8:
+the guard switches on the estimated tip heights, which carry the roll to ground's scatter times the
+half-width (paper_pendulum: 0.12 m above 0.5 Hz), and each switch is a step into a lightly damped loop. Both tips low means the whole boom is too low: rolling lifts one tip
 only by lowering the other, so the guard says so and leaves the roll to the slope loop (the boom's
 height is the sprayer's height control's to fix).
 """
@@ -29,7 +39,7 @@ from boom_slope.core.types import GUARD_NAMES as GUARD_NAMES
 @dataclass(frozen=True)
 class TipGuardSettings:
     min_tip_height: float            # m above the ground; a tip predicted below it is lifted
-    horizon: float = 0.5             # s ahead the tip's height is predicted from its falling rate
+    horizon: float = 0.5             # s ahead the tip's height is predicted from its falling rate (horizon_for)
     release: float = 0.05            # m of hysteresis above min_tip_height before a low tip is released
     rate_time_constant: float = 0.1  # s, the tip-height rate's first-order filter
 
@@ -43,6 +53,29 @@ class TipGuardSettings:
             raise ValueError(f"tip guard: release must be > 0 m, got {self.release!r}")
         if self.rate_time_constant <= 0:
             raise ValueError(f"tip guard: rate_time_constant must be > 0 s, got {self.rate_time_constant!r}")
+
+
+HORIZON_PERIOD_FRACTION = 1.0 / 6.0   # of the roll resonance's period (see the module's doc)
+HORIZON_MIN = 0.5                     # s: the guard's horizon before it was tied to the plant
+HORIZON_MAX = 5.0                     # s: the tip_horizon parameter's upper end
+
+
+def horizon_for_frequency(natural_frequency: float) -> float:
+    """The guard's horizon (s) for a roll resonance at `natural_frequency` (rad/s): a sixth of its
+    period, within [HORIZON_MIN, HORIZON_MAX] (HORIZON_MIN when the frequency is not positive)."""
+    if not (math.isfinite(natural_frequency) and natural_frequency > 0.0):
+        return HORIZON_MIN
+    return min(max(HORIZON_PERIOD_FRACTION * 2.0 * math.pi / natural_frequency, HORIZON_MIN), HORIZON_MAX)
+
+
+def horizon_for(plant) -> float:
+    """`horizon_for_frequency` of the plant's roll resonance (boom_slope.control.plant.Plant.resonance;
+    HORIZON_MIN for a model without poles)."""
+    try:
+        natural_frequency = plant.resonance()[0]
+    except ValueError:  # no poles at all: nothing to tie the horizon to
+        return HORIZON_MIN
+    return horizon_for_frequency(natural_frequency)
 
 
 @dataclass(frozen=True)
