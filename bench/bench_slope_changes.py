@@ -104,6 +104,14 @@ def ramp_rms(result, window: float) -> float:
     return float(np.sqrt(np.mean(np.square(s["roll_to_ground"][keep]))))
 
 
+def rest_tip_heights(machine) -> tuple[float, float]:
+    """The tips' heights (m) over level ground with the machine at rest, from its geometry (a run's
+    median would count the passive boom's lasting tilt on a hillside as its rest)."""
+    p = machine.plant
+    pose = p.boom_pose(p.rest_state[0], p.rest_u, 0.0, (0.0, p.frame_height))
+    return float(pose.tip_left[1]), float(pose.tip_right[1])
+
+
 def strike_entries(series) -> list[float]:
     """Times (s) a tip enters the soil (its true height comes to 0 or below), either tip, as
     analysis.metrics.tip_strikes counts them."""
@@ -264,8 +272,8 @@ def main(argv=None) -> int:
             # the same question without preview: per slope change, from the boom settled before it, the
             # actuator held for the loop's delay after it starts (no controller sees a change coming)
             ps = runs["passive"].series
-            rest = (float(np.median(ps["tip_height_left"])), float(np.median(ps["tip_height_right"])))
-            changes = slope_change_bounds(plant, ps["t"], ps["field_slope"], rest, tuple(machine.plant.tip_y))
+            changes = slope_change_bounds(plant, ps["t"], ps["field_slope"], rest_tip_heights(machine),
+                                          tuple(machine.plant.tip_y))
             lost = [c for c in changes if not c.preventable]
             print(f"{preset}.{name}.slope_changes: {len(changes)}, unpreventable without preview {len(lost)}"
                   + "".join(f"; {c.start:.1f}-{c.end:.1f} s ({math.degrees(c.change):+.1f} deg): best lowest tip "
