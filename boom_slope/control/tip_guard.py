@@ -22,9 +22,10 @@ hill_drive: 48 strikes against 8), so it is not used; `lift_fraction` stays for 
 the loop. A lift through the loop (the slope loop's error shifted by the roll that lifts the low tip by
 its deficit, deficit / half-width, times 1 or 5) was measured too and gave 8 and 32 strikes against 8:
 the guard switches on the estimated tip heights, which carry the roll to ground's scatter times the
-half-width (paper_pendulum: 0.12 m above 0.5 Hz), and each switch is a step into a lightly damped loop. Both tips low means the whole boom is too low: rolling lifts one tip
-only by lowering the other, so the guard says so and leaves the roll to the slope loop (the boom's
-height is the sprayer's height control's to fix).
+half-width (paper_pendulum: 0.12 m above 0.5 Hz), and each switch is a step into a lightly damped loop.
+Both tips low means the whole boom is too low: rolling lifts one tip only by lowering the other, so
+the guard says so and leaves the roll to the slope loop (the boom's height is the sprayer's height
+control's to fix).
 """
 from __future__ import annotations
 
