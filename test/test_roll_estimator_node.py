@@ -247,14 +247,19 @@ def test_estimates_come_at_the_imu_rate_stamped_with_the_newest_sample_and_fall_
 
     imu = RawImu(probe, "boom", roll=0.02, rate=0.0)
     wait_until(lambda: any(m.valid and m.sources & BoomRoll.SOURCE_BOOM_IMU for m in out), TIMEOUT, "a fused estimate")
+    ranges0, imu0 = sensors.published, imu.published
     ratio, fused = answers_per_input(lambda: sensors.published + imu.published, wanted=150)
     assert ratio >= 0.8, ratio  # one per input, the IMU's samples included
     valid = [m for m in fused if m.valid]
     stamps = [_stamp(m) for m in valid]
     assert all(b >= a for a, b in itertools.pairwise(stamps)), "stamps went back"
-    # most estimates are answers to an IMU sample: stamped with it (newer than the newest range)
+    # the answers to an IMU sample are stamped with it (newer than the newest range): as many as the
+    # IMU's share of the inputs (5 of 7 at 100 Hz against 2 x 20 Hz; less when a loaded machine starves
+    # the probe's 10 ms timer), less the few IMU samples a range overtakes on the way
+    imu_share = (imu.published - imu0) / (imu.published - imu0 + sensors.published - ranges0)
     newer = [m for m in valid if min(m.age_left, m.age_right) > 1e-4]
-    assert len(newer) >= 0.5 * len(valid), (len(newer), len(valid))
+    assert imu_share > 0.2, imu_share  # the IMU did run through the window
+    assert len(newer) >= 0.7 * imu_share * len(valid), (len(newer), len(valid), imu_share)
 
     # a rough ground: each left range 1 cm off its mean, alternately up and down. The fused roll is the
     # mean (the gyro says the boom is still), the ranges' own roll of a sample ~2.8 mrad away from it:
