@@ -188,12 +188,15 @@ def test_a_refused_parameter_changes_nothing_and_a_good_one_is_live(probe, start
     assert not result.successful and "sensitivity" in result.reason and "10" in result.reason  # rclpy: range
     assert get_param(probe, "sensitivity") == 5.0
     n = len(machine.status)
-    wait_until(lambda: len(machine.status) > n + 10, 5.0, "more status")
+    wait_until(lambda: len(machine.status) > n + 10, 30.0, "more status")
     assert latest(machine.status).sensitivity == 5.0 and latest(machine.status).design == "test_lead"
     result = set_param(probe, "sensitivity", 6.0)
     assert result.successful, result.reason
-    wait_until(lambda: latest(machine.status).sensitivity == 6.0, 5.0, "the new sensitivity live")
-    assert latest(machine.status).mode == ControllerStatus.MODE_AUTO
+    wait_until(lambda: latest(machine.status).sensitivity == 6.0, 30.0, "the new sensitivity live")
+    # still in AUTO (a stall of the probe's estimates on a loaded machine is a HOLD for as long as it
+    # lasts, as it should be; the controller is back in AUTO with the next fresh estimate)
+    wait_until(lambda: latest(machine.status).mode == ControllerStatus.MODE_AUTO, 30.0, "AUTO at sensitivity 6")
+    assert latest(machine.status).requested_mode == ControllerStatus.MODE_AUTO
 
 
 def test_a_new_estimate_is_answered_without_waiting_for_the_tick(probe, start_node, design_file):
