@@ -223,3 +223,42 @@ def test_bad_lpm_input_is_refused_clearly():
     with pytest.raises(IdentificationError, match=r"causal|≥ 0"):
         fit_rational(local_polynomial_frf([(u, y0 + 1e-6 * np.sin(t))], FS, frequency_range=BAND), (2, 2), delay=-1e-3)
     assert modal_values(DEN) is not None
+
+
+def test_with_two_periods_the_powerless_cost_test_gives_way_to_mdl(monkeypatch):
+    """Variances from 2 periods (each line's cost term F(2, 2): no finite mean) make the misfit test
+    pass nearly anything, so 'the fewest parameters that pass' took a model short of a pole (the
+    commissioning graph run's 5 % resonance error): the scan then chooses by MDL, and says so. With 4
+    periods the cost test keeps its say."""
+    from boom_slope.identification import order
+
+    assert order.misfit_test_power(80, 2) > order.POWERLESS_RATIO > order.misfit_test_power(80, 3)
+    assert order.misfit_test_power(80, None) < 2.0
+    fn = 0.18
+    den = np.polymul(second_order(fn, 0.05), [1.0, 2 * np.pi * 1.5])  # the resonance and a lag in the band
+    num = -0.4 * 2 * np.pi * 1.5 * (fn / 0.6) ** 2 * second_order(0.6, 0.1)  # and a zero pair: (2, 3)
+    f = np.arange(2, 82) * 0.02
+    g = frequency_response(num, den, f)
+
+    def measured(periods, seed):
+        rng = np.random.default_rng(seed)
+        noise = (rng.standard_normal((periods, f.size)) + 1j * rng.standard_normal((periods, f.size))) / np.sqrt(2)
+        draws = g + 0.05 * np.abs(g) * noise
+        mean = draws.mean(axis=0)
+        var = np.sum(np.abs(draws - mean) ** 2, axis=0) / ((periods - 1) * periods)
+        return FrequencyResponse(f, mean, var, method="periodic", averages=periods, variance_dof=periods)
+
+    old_errors = []
+    for seed in range(4):
+        frf = measured(2, seed)
+        scan = scan_orders(frf, max_order=3)
+        assert abs(scan.fit.resonance.frequency_hz / fn - 1) < 0.005, (seed, scan.summary)
+        assert "MDL" in scan.summary and any("passes nearly any model" in w for w in scan.warnings)
+        with monkeypatch.context() as m:  # the rule as it was: the fewest parameters that pass
+            m.setattr(order, "POWERLESS_RATIO", math.inf)
+            old = scan_orders(frf, max_order=3)
+        assert old.fit.free_parameters <= scan.fit.free_parameters
+        old_errors.append(abs(old.fit.resonance.frequency_hz / fn - 1))
+        four = scan_orders(measured(4, seed), max_order=3)
+        assert four.fit.orders == (2, 3) and "cost test (fewest" in four.summary and not four.warnings
+    assert max(old_errors) > 0.02  # the old rule's bias, which the test would otherwise not see

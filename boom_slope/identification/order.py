@@ -23,6 +23,14 @@ records' transient terms):
   the lowest among the candidates that pass the misfit test.
 
 If none passes, the lowest MDL (or AIC) overall wins, and the fit's own misfit warning says so.
+
+The cost test needs a test that can fail. With variances from only M = 2 periods each line's term is
+F(2, 2)-distributed (no finite mean): the 99.9 % quantile of a correct model's cost is about 150x its
+median at 80 lines, so a model missing a pole or a zero, ten or thirty times the correct one's cost,
+still passes, and the fewest parameters that pass would be a biased model (measured on a commissioning
+bag of 2 periods of 50 s: (0, 2) at cost 6432 chosen over (2, 2) at 237, its resonance 5.6 % low,
+the (2, 2) one's 0.2 % high). Where the quantile is more than `POWERLESS_RATIO` times the median
+the test is said to have no power, and `cost` chooses as `mdl` does, with a warning.
 """
 from __future__ import annotations
 
@@ -43,6 +51,17 @@ from boom_slope.identification.rational import (
 
 CRITERIA = ("cost", "mdl", "aic")
 DEFAULT_MAX_ORDER = 4
+# the misfit test's 99.9 % quantile over its median beyond which it cannot reject a missing pole or zero:
+# about 150 with 2 periods, 5 with 3, 2.5 with 4, 1.4 with known variances (80 lines)
+POWERLESS_RATIO = 20.0
+
+
+def misfit_test_power(lines: int, dof: int | None) -> float:
+    """The misfit test's 99.9 % quantile of a correct model's cost over its median (F lines, variances
+    from `dof` periods or known): near 1 a test that rejects a misfit a few times the noise, large one
+    that passes nearly anything."""
+    n = min(6, 2 * lines - 1)  # a second-order model with a delay: the ratio hardly depends on it
+    return cost_quantile(lines, n, dof) / max(cost_quantile(lines, n, dof, 0.5), 1e-300)
 
 
 @dataclass(frozen=True)
@@ -138,6 +157,15 @@ def scan_orders(frf: FrequencyResponse, *, max_order: int = DEFAULT_MAX_ORDER, o
         raise IdentificationError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
     parsimony = criterion == "cost"
     penalty = "aic" if criterion == "aic" else "mdl"
+    scan_warnings = []
+    if parsimony:
+        ratio = misfit_test_power(frf.lines, frf.variance_dof)
+        if ratio > POWERLESS_RATIO:
+            parsimony = False
+            scan_warnings.append(f"with variances from {frf.variance_dof} periods the misfit test passes nearly "
+                                 f"any model (its 99.9 % quantile is {ratio:.0f}x a correct model's median cost): "
+                                 "the order is chosen by MDL instead of the fewest parameters that pass; record "
+                                 "at least 4 periods")
     if orders is None:
         if not (isinstance(max_order, int) and 1 <= max_order <= 8):
             raise IdentificationError(f"max_order must be 1..8, got {max_order!r}")
@@ -192,11 +220,12 @@ def scan_orders(frf: FrequencyResponse, *, max_order: int = DEFAULT_MAX_ORDER, o
                                   + "; ".join(f"{c.label}: {c.note}" for c in candidates[:4]) + ")")
     passing = [c for c in usable if c.passes]
     best = _choose(usable, parsimony)
-    name = {"cost": "the cost test (fewest parameters that pass, then MDL)"}.get(criterion, criterion.upper())
+    name = {"cost": "the cost test (fewest parameters that pass, then MDL)" if parsimony else
+            "MDL (the cost test has no power with these periods)"}.get(criterion, criterion.upper())
     summary = (f"orders {best.label} chosen by {name} among {len(candidates)} candidates"
                f" ({len(candidates) - len(usable)} set aside as degenerate"
                f"{', none passes the misfit test' if not passing else ''})")
-    warnings = []
+    warnings = scan_warnings
     if not passing:
         warnings.append(f"no candidate order explains the data to the noise level; {best.label} has the lowest {penalty.upper()}")
     return OrderScan(best.fit, tuple(candidates), name, summary, tuple(warnings))
