@@ -22,9 +22,12 @@ from boom_slope.nodes.runtime import RELIABLE_QOS
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]  # whole graphs, long runs: deselected on CI's second Python
 
-# The excitation as short as the physics allows: one settling period and two averaged ones of 50 s
-# (lines every 0.02 Hz: the resonance's half-power band at 0.18 Hz holds about two)
-PERIOD, PERIODS = "50", "2"
+# The excitation as short as the identification allows: one settling period and four averaged ones of
+# 50 s (lines every 0.02 Hz). Four, not two: with variances from 2 periods the order scan's misfit test
+# passes nearly any model, and the graph's bag of 2 periods was fitted short of its zeros, its resonance
+# 5.6 % low (it now gives way to MDL: that bag's resonance +0.2 %, but its uncertainty still rests on 1
+# degree of freedom); 4 periods give the cost test and the uncertainty their say
+PERIOD, PERIODS = "50", "4"
 
 
 def truth_preset(tmp_path: Path, resonance: float, damping: float) -> tuple[Path, float, float]:
@@ -90,9 +93,7 @@ def wait_for_graph(probe, what: str) -> list:
     return statuses
 
 
-# an acceptance run of 15 minutes (`make test-acceptance`), not in `make test`: open at this stop, the
-# identification on the graph misses the resonance by about 5 % (0.186 and 0.168 Hz for 0.178; the
-# in-process link of the same machine and excitation finds 0.175 Hz), so it fails at its last check
+# an acceptance run of about 20 minutes (`make test-acceptance`), not in `make test`
 @pytest.mark.acceptance
 def test_commissioning_the_running_graph_finds_its_machine_and_loads_the_design_live(tmp_path, probe):
     from boom_slope.commission.run import robustness_floors
@@ -117,6 +118,11 @@ def test_commissioning_the_running_graph_finds_its_machine_and_loads_the_design_
         written = read_param_file(Path(outcome["parameter_file"]))
         assert outcome["loaded"] and param("design.name") == written["design.name"] != before
         assert param("design.increment_sos") == pytest.approx(written["design.increment_sos"], rel=1e-12)
+        # and the report says so: the switch-over step names what was read back from the running node
+        switch = outcome["steps"][-1]
+        assert switch["step"] == "switch-over" and switch["ok"] and "design.increment_sos" in switch["read_back"]
+        assert "read back equal from the running slope_controller" in switch["detail"]
+        assert "loaded live on the running slope_controller" in (tmp_path / "commission" / "index.html").read_text()
         # the controller was asked back to the mode it was in (OFF here)
         assert statuses[-1].requested_mode == 0
         assert "controller back to OFF" in outcome["sequencer"]["controller_restored"]
@@ -135,11 +141,10 @@ def test_commissioning_the_running_graph_finds_its_machine_and_loads_the_design_
     asked = np.interp(cmd.time, ext.time, ext["position"])
     excite = (cmd.time > ext.time[0] + 100.0) & (cmd.time < ext.time[-1] - 20.0)
     assert np.sqrt(np.mean((cmd["position"][excite] - asked[excite]) ** 2)) < 0.1 * np.std(ext["position"][excite])
-    # the resonance within 3 % of the graph's suspension (last: an open defect, not hidden). On the
-    # graph the identification misses (measured: 0.186 Hz and damping 0.085, then 0.168 Hz and 0.059,
-    # for 0.178 and 0.057) where the in-process run of the same machine and excitation finds 0.175 Hz
-    # and 0.056: the suspension's own truth (sim/state) gives the same FRF in both, so the measured
-    # pair (actuator/state, roll/estimate) differs between the graph and the in-process link
+    # the resonance within 3 % of the graph's suspension, identified from what was measured (actuator/state
+    # and roll/estimate in the bag), over 4 periods: the order scan's cost test had its say
+    assert "4 periods averaged" in ident["excitation"], ident["excitation"]
+    assert not any("passes nearly any model" in w for w in ident["warnings"]), ident["warnings"]
     error = ident["natural_frequency_hz"] / fn - 1.0
     assert abs(error) <= 0.03, (f"resonance {ident['natural_frequency_hz']:.4g} Hz for {fn:.4g} ({100 * error:+.1f} %), "
                                 f"damping {ident['damping_ratio']:.3g} for {zeta:.3g}")

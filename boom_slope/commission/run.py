@@ -309,8 +309,15 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
             final = out_dir / "controller.yaml"
             final.write_text(controller.read_text())
             outcome.parameter_file, outcome.loaded = final, load is not None
-            step("switch-over", True, ("loaded live through the parameters and " if load is not None else "")
-                 + f"written as {final}")
+            # what the link read back from the running controller after the atomic set (GraphLink.load
+            # refuses a value that reads back different): the report names it
+            read_back = list(getattr(link, "loaded_names", None) or [])
+            live = ""
+            if load is not None:
+                live = "loaded live through the parameters" + (
+                    f" ({len(read_back)} set as one atomic change and read back equal from the running "
+                    f"slope_controller, design.name '{values.get('design.name')}')" if read_back else "") + " and "
+            step("switch-over", True, live + f"written as {final}", read_back=read_back)
     write_report(outcome)
     return outcome
 
@@ -458,9 +465,14 @@ def write_report(outcome: Outcome) -> Path:
     if outcome.stopped:
         parts.append(f"<p class='stop'>Stopped: {html.escape(outcome.stopped)}. Nothing was loaded.</p>")
     else:
-        parts.append("<p class='ok'>Every step passed" + (f"; the design is loaded and written as "
-                     f"{html.escape(str(outcome.parameter_file))}" if outcome.parameter_file else
-                     "; nothing loaded (not confirmed)") + ".</p>")
+        if outcome.loaded:
+            done = ("; the design is loaded live on the running slope_controller (its parameters read back) and "
+                    f"written as {html.escape(str(outcome.parameter_file))}")
+        elif outcome.parameter_file:
+            done = f"; the design is written as {html.escape(str(outcome.parameter_file))}"
+        else:
+            done = "; nothing loaded (not confirmed)"
+        parts.append(f"<p class='ok'>Every step passed{done}.</p>")
     parts.append("<h2>Steps</h2><table><tr><th>#</th><th>step</th><th>result</th><th>detail</th></tr>")
     for i, s in enumerate(outcome.steps, 1):
         parts.append(f"<tr><td>{i}</td><td>{html.escape(s['step'])}</td><td class='{'ok' if s['ok'] else 'stop'}'>"
