@@ -254,3 +254,21 @@ def test_driver_limits_hold_every_move_or_the_run_does_not_start():
     assert not narrow.ok and "the excitation span" in narrow.detail and "driver's stroke -0.9..0.25" in narrow.detail
     wider = check_driver_limits(GEOMETRY, {**driver, "position_min": -1.2}, 0.09, (-0.3, 0.3))
     assert wider.ok and "preset's stroke -0.9..0.9 differs" in wider.detail
+
+
+def test_repeatability_measures_how_far_the_path_departs_from_periodic():
+    from boom_slope.commission.core import repeatability
+
+    t = np.arange(0.0, 50.01, 0.02)
+    path = np.sin(2 * np.pi * t / 10.0) + 0.3 * np.sin(2 * np.pi * 3 * t / 10.0)
+    assert repeatability(t, path, 0.0, 10.0, 1, 4) < 1e-3
+    # the actuator held for 0.5 s in the second of four periods: of the three period-to-period
+    # differences two carry that departure d, one is zero
+    held = path.copy()
+    late = (t >= 22.0) & (t < 22.5)
+    held[late] = held[np.flatnonzero(late)[0]]
+    d = (held - path)[late]
+    samples = round(10.0 / 0.02)
+    expected = math.sqrt(2 * np.sum(d ** 2) / (3 * samples)) / np.std(held[(t >= 10.0) & (t < 49.999)])
+    assert repeatability(t, held, 0.0, 10.0, 1, 4) == pytest.approx(expected, rel=0.02) and expected > 0.01
+    assert math.isnan(repeatability(t, path, 0.0, 10.0, 4, 4))  # fewer than two whole periods recorded

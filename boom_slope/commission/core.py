@@ -495,3 +495,26 @@ class Sequencer:
                 "rest_roll_deg": math.degrees(self.rest_roll) if math.isfinite(self.rest_roll) else None,
                 "final_position": self._last_position,
                 "events": [{"t": t, "event": e} for t, e in self.events]}
+
+
+def repeatability(t, x, start: float, period: float, first: int, count: int, step: float = 0.02) -> float:
+    """How far the measured path x(t) departs from periodic: the RMS of the difference between each
+    averaged period and the next (periods `first` .. `first + count - 1` of `period` s from `start`)
+    over the RMS of x about its mean, both on a grid of `step` s; NaN when fewer than two periods are
+    there. A periodic FRF takes the actuator's motion as periodic: what departs from it (relayed
+    commands late or dropped on a loaded machine, the potentiometer's noise) is input noise to it."""
+    import numpy as np
+
+    t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
+    keep = np.isfinite(t) & np.isfinite(x)
+    t, x = t[keep], x[keep]
+    grid = np.arange(0.0, period, step)
+    paths = [np.interp(start + k * period + grid, t, x) for k in range(first, first + count)
+             if t.size and t[0] <= start + k * period and start + (k + 1) * period <= t[-1]]
+    if len(paths) < 2:
+        return math.nan
+    scale = float(np.std(np.concatenate(paths)))
+    if scale == 0.0:
+        return math.nan
+    diffs = np.diff(np.array(paths), axis=0)
+    return float(np.sqrt(np.mean(diffs ** 2))) / scale
