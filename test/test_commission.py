@@ -272,3 +272,17 @@ def test_repeatability_measures_how_far_the_path_departs_from_periodic():
     expected = math.sqrt(2 * np.sum(d ** 2) / (3 * samples)) / np.std(held[(t >= 10.0) & (t < 49.999)])
     assert repeatability(t, held, 0.0, 10.0, 1, 4) == pytest.approx(expected, rel=0.02) and expected > 0.01
     assert math.isnan(repeatability(t, path, 0.0, 10.0, 4, 4))  # fewer than two whole periods recorded
+
+
+def test_the_report_lists_the_identifications_warnings_and_says_what_was_loaded(tmp_path):
+    from pathlib import Path
+
+    from boom_slope.commission.run import Outcome, write_report
+
+    outcome = Outcome("lab_cable", tmp_path, identification={"warnings": ["only 2 periods: <few>"]},
+                      loaded=True, parameter_file=Path(tmp_path / "controller.yaml"))
+    html = write_report(outcome).read_text()
+    assert "Identification's warnings" in html and "only 2 periods: &lt;few&gt;" in html
+    assert "loaded live on the running slope_controller (its parameters read back)" in html
+    written = write_report(Outcome("lab_cable", tmp_path, parameter_file=Path(tmp_path / "controller.yaml")))
+    assert "loaded live" not in written.read_text() and "the design is written as" in written.read_text()

@@ -496,6 +496,10 @@ def write_report(outcome: Outcome) -> Path:
         p = outcome.figures.get(key)
         if p is not None and Path(p).exists():
             parts.append(f"<h2>{title}</h2><img src='{rel(p)}' style='max-width:100%'>")
+    said = (outcome.identification or {}).get("warnings") or []
+    if said:
+        parts.append("<h2>Identification's warnings</h2><ul>" + "".join(f"<li>{html.escape(w)}</li>" for w in said)
+                     + "</ul>")
     if outcome.design:
         parts.append("<h2>Design</h2><pre>" + html.escape(json.dumps(
             {k: v for k, v in outcome.design.items() if k != "plots"}, indent=1, default=str)[:6000]) + "</pre>")
