@@ -140,7 +140,7 @@ def test_commissioning_the_running_graph_finds_its_machine_and_loads_the_design_
     # the velocity, the relay adds no lag)
     asked = np.interp(cmd.time, ext.time, ext["position"])
     excite = (cmd.time > ext.time[0] + 100.0) & (cmd.time < ext.time[-1] - 20.0)
-    assert np.sqrt(np.mean((cmd["position"][excite] - asked[excite]) ** 2)) < 0.1 * np.std(ext["position"][excite])
+    assert np.sqrt(np.mean((cmd["position"][excite] - asked[excite]) ** 2)) < 0.1 * np.std(asked[excite])
     # the resonance within 3 % of the graph's suspension, identified from what was measured (actuator/state
     # and roll/estimate in the bag), over 4 periods: the order scan's cost test had its say
     assert "4 periods averaged" in ident["excitation"], ident["excitation"]

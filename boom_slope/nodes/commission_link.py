@@ -100,6 +100,14 @@ class GraphLink:
     # more than this process lags behind the loop on a loaded 2-core machine (up to 0.3 s measured),
     # short beside the limits' reaction (an abort starts its way back this much later)
     LEAD = 0.5
+    # controller/status and controller/external_command queued this deep (ticks), not the graph's usual
+    # 10: the sequencer must answer every tick. With 10, a stall of this process longer than 10 ticks of
+    # a 50 Hz loop lost the oldest statuses, so no command was stamped for them: on a graph run at load
+    # 14 the run answered 12268 of 12600 ticks, gaps up to 0.3 s that the relay bridged along the last
+    # velocity (and past 0.25 s held), 11 % RMS of the excitation off its plan. Queued, the ticks of a
+    # stall are answered when it ends, still ahead of the controller's clock while the stall is shorter
+    # than LEAD. 2 s of ticks
+    QUEUE_DEPTH = 100
 
     def __init__(self, machine, *, namespace: str | None = None, use_sim_time: bool | None = None,
                  connect_timeout: float = 30.0, silence_timeout: float = 10.0, record: bool = True,
@@ -184,6 +192,7 @@ class GraphLink:
     def run(self, sequencer, bag: Path | None = None):
         """Run the whole plan on the graph (recording `bag`); returns the series it kept."""
         from boom_slope_msgs.msg import ActuatorCommand, BoomRoll, ControllerStatus
+        from rclpy.qos import QoSProfile
         from sensor_msgs.msg import JointState
 
         from boom_slope.control.runtime import COMMAND_HOLD, MODE_NAMES, MODE_OFF
@@ -199,6 +208,8 @@ class GraphLink:
         ros = self._open()
         node, executor = ros.node, ros.executor
         latest: dict = {"estimate": None, "position": None, "statuses": []}
+        every_tick = QoSProfile(depth=self.QUEUE_DEPTH, history=RELIABLE_QOS.history,
+                                reliability=RELIABLE_QOS.reliability, durability=RELIABLE_QOS.durability)
 
         def on_estimate(msg):
             latest["estimate"] = estimate_of(msg)
@@ -249,8 +260,8 @@ class GraphLink:
 
         subs = [node.create_subscription(BoomRoll, self._name(ROLL_ESTIMATE), on_estimate, SENSOR_QOS),
                 node.create_subscription(JointState, self._name(ACTUATOR_STATE), on_state, SENSOR_QOS),
-                node.create_subscription(ControllerStatus, self._name(CONTROLLER_STATUS), on_status, RELIABLE_QOS)]
-        pub = node.create_publisher(ActuatorCommand, self._name(CONTROLLER_EXTERNAL_COMMAND), RELIABLE_QOS)
+                node.create_subscription(ControllerStatus, self._name(CONTROLLER_STATUS), on_status, every_tick)]
+        pub = node.create_publisher(ActuatorCommand, self._name(CONTROLLER_EXTERNAL_COMMAND), every_tick)
         recorder = None
         rows: list[tuple] = []
         try:
