@@ -97,9 +97,12 @@ class GraphLink:
 
     kind = "running graph"
     # s the commands are sent ahead of the controller's clock (below its EXTERNAL_COMMAND_HORIZON):
-    # more than this process lags behind the loop on a loaded 2-core machine (up to 0.3 s measured),
-    # short beside the limits' reaction (an abort starts its way back this much later)
-    LEAD = 0.5
+    # more than this process lags behind the loop on a loaded 2-core machine. 0.3 s measured at one
+    # stop; at load 14 a commissioning run's commands reached the relay up to 0.8 s after their stamps
+    # (0.5 s ahead was too little: 68 ticks held mid-excitation, the boom rang past the 6 deg limit and
+    # the run aborted). An abort does not wait for the lead: it holds at once (a HOLD stamped now
+    # replaces the plan sent ahead) and starts its way back to rest a lead later
+    LEAD = 1.0
     # controller/status and controller/external_command queued this deep (ticks), not the graph's usual
     # 10: the sequencer must answer every tick. With 10, a stall of this process longer than 10 ticks of
     # a 50 Hz loop lost the oldest statuses, so no command was stamped for them: on a graph run at load
@@ -218,7 +221,7 @@ class GraphLink:
             if len(msg.position) and math.isfinite(msg.position[0]):
                 latest["position"] = float(msg.position[0])
 
-        state: dict = {"active": False, "t_start": None}
+        state: dict = {"active": False, "t_start": None, "abort_sent": False}
 
         def on_status(msg):
             latest["statuses"].append(msg)
@@ -250,6 +253,17 @@ class GraphLink:
             msg.position = float(command.position)
             msg.velocity = float(command.velocity)
             msg.max_velocity = float(command.max_velocity)
+            if sequencer.abort_reason is not None and not state["abort_sent"]:
+                # the plan already sent ahead is dropped at once: a HOLD where the actuator is, stamped
+                # now, replaces every command stamped at or after it; the way back follows a lead later
+                state["abort_sent"] = True
+                hold = ActuatorCommand()
+                hold.header.stamp = seconds_to_stamp(t)
+                hold.header.frame_id = FRAME_BOOM
+                hold.mode = ActuatorCommand.MODE_HOLD
+                hold.position = float(latest["position"] if latest["position"] is not None else command.position)
+                hold.max_velocity = float(command.max_velocity)
+                pub.publish(hold)
             pub.publish(msg)
             nan = math.nan
             rows.append((t, latest["position"] if latest["position"] is not None else nan,
