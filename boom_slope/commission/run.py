@@ -195,13 +195,13 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
         from boom_slope.commission.core import repeatability
 
         s = link.result.series
-        rep = repeatability(s["t"], s["actuator_position"], seq.excitation_start, ms.period_s, settle, periods)
-        said = "" if not math.isfinite(rep) else (
-            f"; the actuator repeated its path period to period within {100 * rep:.2g} % RMS"
+        repeat = repeatability(s["t"], s["actuator_position"], seq.excitation_start, ms.period_s, settle, periods)
+        said = "" if not math.isfinite(repeat) else (
+            f"; the actuator repeated its path period to period within {100 * repeat:.2g} % RMS"
             + (" (much more than a potentiometer's noise: commands relayed late or dropped, a loaded machine? "
-               "identification takes the measured motion, but its uncertainty grows)" if rep > 0.2 else ""))  # a fifth of the motion
+               "identification takes the measured motion, but its uncertainty grows)" if repeat > 0.2 else ""))  # a fifth of the motion
         step("excitation", True, f"played {played.duration:g} s; roll stayed within ±{math.degrees(limits.max_roll):g}°, "
-             f"tips above {limits.min_tip_height:g} m{said}", actuator_repeatability=rep)
+             f"tips above {limits.min_tip_height:g} m{said}", actuator_repeatability=repeat)
     outcome.figures["run"] = _run_figure(link.result, seq, out_dir / "run.png", limits)
     if not outcome.ok:
         write_report(outcome)
