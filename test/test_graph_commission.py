@@ -182,8 +182,10 @@ def test_an_abort_on_the_graph_returns_to_rest_restores_the_mode_and_loads_nothi
     series = read_topics(out / "bag", {"/boom/sim/state": ["header.stamp", "actuator_position"],
                                        "/boom/controller/external_command": ["header.stamp", "mode"]})
     state, ext = series["/boom/sim/state"], series["/boom/controller/external_command"]
+    from boom_slope.nodes.commission_link import GraphLink
+
     t_abort = seq["abort_time"]
-    last = ext.time[-1]
+    last = ext.time[-1] - GraphLink.LEAD  # the last tick the run answered (its commands are stamped a lead ahead)
     held = (state.time > last - 1.0) & (state.time <= last)
     assert held.sum() > 10 and np.max(np.abs(state["actuator_position"][held])) < 0.01
     assert np.any(ext.time > t_abort) and ext["mode"][-1] == 1  # the run's last commands: HOLD at rest

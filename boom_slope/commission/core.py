@@ -468,12 +468,17 @@ class Sequencer:
         ms = self.multisine
         taus = np.array([tau for tau, _ in self._track])
         x = np.array([p for _, p in self._track])
-        dev = float(np.sqrt(np.mean((ms.values(taus) - ms.offset) ** 2)))
+        # the multisine once on a 5 ms grid, interpolated at each lag (to 0.05 % of its amplitude at
+        # 2 Hz): evaluated at every sample for each of the 31 lags it cost seconds of CPU at the end of
+        # a 4-period excitation, and a graph link on a loaded machine sent no command meanwhile
+        lags = self.plan.feedback_delay + 0.01 * np.arange(31)
+        grid = np.arange(max(float(taus.min()) - float(lags[-1]), 0.0) - 0.01, float(taus.max()) + 0.01, 0.005)
+        reference = ms.values(np.maximum(grid, 0.0))
+        dev = float(np.sqrt(np.mean((np.interp(taus, grid, reference) - ms.offset) ** 2)))
         best = (math.inf, 0.0)
-        for i in range(31):
-            lag = self.plan.feedback_delay + 0.01 * i
-            err = float(np.sqrt(np.mean((x - ms.values(np.maximum(taus - lag, 0.0))) ** 2)))
-            best = min(best, (err, lag))
+        for lag in lags:
+            err = float(np.sqrt(np.mean((x - np.interp(np.maximum(taus - lag, 0.0), grid, reference)) ** 2)))
+            best = min(best, (err, float(lag)))
         return best[0], dev, best[1]
 
     def _phase_done(self, t, estimate, position, speed):
