@@ -217,9 +217,22 @@ class GraphLink:
         def on_estimate(msg):
             latest["estimate"] = estimate_of(msg)
 
+        history: list[tuple[float, float]] = []  # (stamp, position) of actuator/state, the last 2 s
+
         def on_state(msg):
             if len(msg.position) and math.isfinite(msg.position[0]):
                 latest["position"] = float(msg.position[0])
+                history.append((stamp_to_seconds(msg.header.stamp), latest["position"]))
+                if len(history) > 200 and history[-1][0] - history[0][0] > 2.0:
+                    del history[:100]
+
+        def position_at(t: float):
+            """The actuator's position as of the tick at t (the newest stamped at or before it): a tick
+            answered late, from the queue after a stall, is not paired with a newer position."""
+            for stamp, position in reversed(history):
+                if stamp <= t:
+                    return position
+            return latest["position"]
 
         state: dict = {"active": False, "t_start": None, "abort_sent": False}
 
@@ -245,7 +258,8 @@ class GraphLink:
             # the command for `lead` s ahead, stamped so: the controller relays it when its clock gets
             # there, however late this process is within the lead (the sequencer's time is the bag's;
             # what it measures is `lead` older, which its tracking check allows for: Plan.feedback_delay)
-            command = sequencer.step(t + self.lead, est, latest["position"])
+            position = position_at(t)
+            command = sequencer.step(t + self.lead, est, position)
             msg = ActuatorCommand()
             msg.header.stamp = seconds_to_stamp(t + self.lead)
             msg.header.frame_id = FRAME_BOOM
@@ -266,7 +280,7 @@ class GraphLink:
                 pub.publish(hold)
             pub.publish(msg)
             nan = math.nan
-            rows.append((t, latest["position"] if latest["position"] is not None else nan,
+            rows.append((t, position if position is not None else nan,
                          float(command.position), 1.0 if command.mode == COMMAND_HOLD else 0.0,
                          est.roll_to_ground if est is not None else nan,
                          est.tip_height_left if est is not None else nan,
