@@ -468,12 +468,17 @@ class Sequencer:
         ms = self.multisine
         taus = np.array([tau for tau, _ in self._track])
         x = np.array([p for _, p in self._track])
-        dev = float(np.sqrt(np.mean((ms.values(taus) - ms.offset) ** 2)))
+        # the multisine once on a 5 ms grid, interpolated at each lag (to 0.05 % of its amplitude at
+        # 2 Hz): evaluated at every sample for each of the 31 lags it cost seconds of CPU at the end of
+        # a 4-period excitation, and a graph link on a loaded machine sent no command meanwhile
+        lags = self.plan.feedback_delay + 0.01 * np.arange(31)
+        grid = np.arange(max(float(taus.min()) - float(lags[-1]), 0.0) - 0.01, float(taus.max()) + 0.01, 0.005)
+        reference = ms.values(np.maximum(grid, 0.0))
+        dev = float(np.sqrt(np.mean((np.interp(taus, grid, reference) - ms.offset) ** 2)))
         best = (math.inf, 0.0)
-        for i in range(31):
-            lag = self.plan.feedback_delay + 0.01 * i
-            err = float(np.sqrt(np.mean((x - ms.values(np.maximum(taus - lag, 0.0))) ** 2)))
-            best = min(best, (err, lag))
+        for lag in lags:
+            err = float(np.sqrt(np.mean((x - np.interp(np.maximum(taus - lag, 0.0), grid, reference)) ** 2)))
+            best = min(best, (err, float(lag)))
         return best[0], dev, best[1]
 
     def _phase_done(self, t, estimate, position, speed):
@@ -495,3 +500,26 @@ class Sequencer:
                 "rest_roll_deg": math.degrees(self.rest_roll) if math.isfinite(self.rest_roll) else None,
                 "final_position": self._last_position,
                 "events": [{"t": t, "event": e} for t, e in self.events]}
+
+
+def repeatability(t, x, start: float, period: float, first: int, count: int, step: float = 0.02) -> float:
+    """How far the measured path x(t) departs from periodic: the RMS of the difference between each
+    averaged period and the next (periods `first` .. `first + count - 1` of `period` s from `start`)
+    over the RMS of x about its mean, both on a grid of `step` s; NaN when fewer than two periods are
+    there. A periodic FRF takes the actuator's motion as periodic: what departs from it (relayed
+    commands late or dropped on a loaded machine, the potentiometer's noise) is input noise to it."""
+    import numpy as np
+
+    t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
+    keep = np.isfinite(t) & np.isfinite(x)
+    t, x = t[keep], x[keep]
+    grid = np.arange(0.0, period, step)
+    paths = [np.interp(start + k * period + grid, t, x) for k in range(first, first + count)
+             if t.size and t[0] <= start + k * period and start + (k + 1) * period <= t[-1]]
+    if len(paths) < 2:
+        return math.nan
+    scale = float(np.std(np.concatenate(paths)))
+    if scale == 0.0:
+        return math.nan
+    diffs = np.diff(np.array(paths), axis=0)
+    return float(np.sqrt(np.mean(diffs ** 2))) / scale

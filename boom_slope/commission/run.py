@@ -192,8 +192,16 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
         step("excitation", False, f"aborted {where}: {seq.abort_reason}; the actuator returned to rest "
              f"{geometry.rest_position:.4g} and was held, nothing loaded")
     else:
+        from boom_slope.commission.core import repeatability
+
+        s = link.result.series
+        repeat = repeatability(s["t"], s["actuator_position"], seq.excitation_start, ms.period_s, settle, periods)
+        said = "" if not math.isfinite(repeat) else (
+            f"; the actuator repeated its path period to period within {100 * repeat:.2g} % RMS"
+            + (" (much more than a potentiometer's noise: commands relayed late or dropped, a loaded machine? "
+               "identification takes the measured motion, but its uncertainty grows)" if repeat > 0.2 else ""))  # a fifth of the motion
         step("excitation", True, f"played {played.duration:g} s; roll stayed within ±{math.degrees(limits.max_roll):g}°, "
-             f"tips above {limits.min_tip_height:g} m")
+             f"tips above {limits.min_tip_height:g} m{said}", actuator_repeatability=repeat)
     outcome.figures["run"] = _run_figure(link.result, seq, out_dir / "run.png", limits)
     if not outcome.ok:
         write_report(outcome)
@@ -309,8 +317,15 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
             final = out_dir / "controller.yaml"
             final.write_text(controller.read_text())
             outcome.parameter_file, outcome.loaded = final, load is not None
-            step("switch-over", True, ("loaded live through the parameters and " if load is not None else "")
-                 + f"written as {final}")
+            # what the link read back from the running controller after the atomic set (GraphLink.load
+            # refuses a value that reads back different): the report names it
+            read_back = list(getattr(link, "loaded_names", None) or [])
+            live = ""
+            if load is not None:
+                live = "loaded live through the parameters" + (
+                    f" ({len(read_back)} set as one atomic change and read back equal from the running "
+                    f"slope_controller, design.name '{values.get('design.name')}')" if read_back else "") + " and "
+            step("switch-over", True, live + f"written as {final}", read_back=read_back)
     write_report(outcome)
     return outcome
 
@@ -458,9 +473,14 @@ def write_report(outcome: Outcome) -> Path:
     if outcome.stopped:
         parts.append(f"<p class='stop'>Stopped: {html.escape(outcome.stopped)}. Nothing was loaded.</p>")
     else:
-        parts.append("<p class='ok'>Every step passed" + (f"; the design is loaded and written as "
-                     f"{html.escape(str(outcome.parameter_file))}" if outcome.parameter_file else
-                     "; nothing loaded (not confirmed)") + ".</p>")
+        if outcome.loaded:
+            done = ("; the design is loaded live on the running slope_controller (its parameters read back) and "
+                    f"written as {html.escape(str(outcome.parameter_file))}")
+        elif outcome.parameter_file:
+            done = f"; the design is written as {html.escape(str(outcome.parameter_file))}"
+        else:
+            done = "; nothing loaded (not confirmed)"
+        parts.append(f"<p class='ok'>Every step passed{done}.</p>")
     parts.append("<h2>Steps</h2><table><tr><th>#</th><th>step</th><th>result</th><th>detail</th></tr>")
     for i, s in enumerate(outcome.steps, 1):
         parts.append(f"<tr><td>{i}</td><td>{html.escape(s['step'])}</td><td class='{'ok' if s['ok'] else 'stop'}'>"
@@ -476,6 +496,10 @@ def write_report(outcome: Outcome) -> Path:
         p = outcome.figures.get(key)
         if p is not None and Path(p).exists():
             parts.append(f"<h2>{title}</h2><img src='{rel(p)}' style='max-width:100%'>")
+    said = (outcome.identification or {}).get("warnings") or []
+    if said:
+        parts.append("<h2>Identification's warnings</h2><ul>" + "".join(f"<li>{html.escape(w)}</li>" for w in said)
+                     + "</ul>")
     if outcome.design:
         parts.append("<h2>Design</h2><pre>" + html.escape(json.dumps(
             {k: v for k, v in outcome.design.items() if k != "plots"}, indent=1, default=str)[:6000]) + "</pre>")

@@ -97,9 +97,20 @@ class GraphLink:
 
     kind = "running graph"
     # s the commands are sent ahead of the controller's clock (below its EXTERNAL_COMMAND_HORIZON):
-    # more than this process lags behind the loop on a loaded 2-core machine (up to 0.3 s measured),
-    # short beside the limits' reaction (an abort starts its way back this much later)
-    LEAD = 0.5
+    # more than this process lags behind the loop on a loaded 2-core machine. 0.3 s measured at one
+    # stop; at load 14 a commissioning run's commands reached the relay up to 0.8 s after their stamps
+    # (0.5 s ahead was too little: 68 ticks held mid-excitation, the boom rang past the 6 deg limit and
+    # the run aborted). An abort does not wait for the lead: it holds at once (a HOLD stamped now
+    # replaces the plan sent ahead) and starts its way back to rest a lead later
+    LEAD = 1.0
+    # controller/status and controller/external_command queued this deep (ticks), not the graph's usual
+    # 10: the sequencer must answer every tick. With 10, a stall of this process longer than 10 ticks of
+    # a 50 Hz loop lost the oldest statuses, so no command was stamped for them: on a graph run at load
+    # 14 the run answered 12268 of 12600 ticks, gaps up to 0.3 s that the relay bridged along the last
+    # velocity (and past 0.25 s held), 11 % RMS of the excitation off its plan. Queued, the ticks of a
+    # stall are answered when it ends, still ahead of the controller's clock while the stall is shorter
+    # than LEAD. 2 s of ticks
+    QUEUE_DEPTH = 100
 
     def __init__(self, machine, *, namespace: str | None = None, use_sim_time: bool | None = None,
                  connect_timeout: float = 30.0, silence_timeout: float = 10.0, record: bool = True,
@@ -184,6 +195,7 @@ class GraphLink:
     def run(self, sequencer, bag: Path | None = None):
         """Run the whole plan on the graph (recording `bag`); returns the series it kept."""
         from boom_slope_msgs.msg import ActuatorCommand, BoomRoll, ControllerStatus
+        from rclpy.qos import QoSProfile
         from sensor_msgs.msg import JointState
 
         from boom_slope.control.runtime import COMMAND_HOLD, MODE_NAMES, MODE_OFF
@@ -199,15 +211,30 @@ class GraphLink:
         ros = self._open()
         node, executor = ros.node, ros.executor
         latest: dict = {"estimate": None, "position": None, "statuses": []}
+        every_tick = QoSProfile(depth=self.QUEUE_DEPTH, history=RELIABLE_QOS.history,
+                                reliability=RELIABLE_QOS.reliability, durability=RELIABLE_QOS.durability)
 
         def on_estimate(msg):
             latest["estimate"] = estimate_of(msg)
 
+        history: list[tuple[float, float]] = []  # (stamp, position) of actuator/state, the last 2 s
+
         def on_state(msg):
             if len(msg.position) and math.isfinite(msg.position[0]):
                 latest["position"] = float(msg.position[0])
+                history.append((stamp_to_seconds(msg.header.stamp), latest["position"]))
+                if len(history) > 200 and history[-1][0] - history[0][0] > 2.0:
+                    del history[:100]
 
-        state: dict = {"active": False, "t_start": None}
+        def position_at(t: float):
+            """The actuator's position as of the tick at t (the newest stamped at or before it): a tick
+            answered late, from the queue after a stall, is not paired with a newer position."""
+            for stamp, position in reversed(history):
+                if stamp <= t:
+                    return position
+            return latest["position"]
+
+        state: dict = {"active": False, "t_start": None, "abort_sent": False}
 
         def on_status(msg):
             latest["statuses"].append(msg)
@@ -231,7 +258,8 @@ class GraphLink:
             # the command for `lead` s ahead, stamped so: the controller relays it when its clock gets
             # there, however late this process is within the lead (the sequencer's time is the bag's;
             # what it measures is `lead` older, which its tracking check allows for: Plan.feedback_delay)
-            command = sequencer.step(t + self.lead, est, latest["position"])
+            position = position_at(t)
+            command = sequencer.step(t + self.lead, est, position)
             msg = ActuatorCommand()
             msg.header.stamp = seconds_to_stamp(t + self.lead)
             msg.header.frame_id = FRAME_BOOM
@@ -239,9 +267,20 @@ class GraphLink:
             msg.position = float(command.position)
             msg.velocity = float(command.velocity)
             msg.max_velocity = float(command.max_velocity)
+            if sequencer.abort_reason is not None and not state["abort_sent"]:
+                # the plan already sent ahead is dropped at once: a HOLD where the actuator is, stamped
+                # now, replaces every command stamped at or after it; the way back follows a lead later
+                state["abort_sent"] = True
+                hold = ActuatorCommand()
+                hold.header.stamp = seconds_to_stamp(t)
+                hold.header.frame_id = FRAME_BOOM
+                hold.mode = ActuatorCommand.MODE_HOLD
+                hold.position = float(latest["position"] if latest["position"] is not None else command.position)
+                hold.max_velocity = float(command.max_velocity)
+                pub.publish(hold)
             pub.publish(msg)
             nan = math.nan
-            rows.append((t, latest["position"] if latest["position"] is not None else nan,
+            rows.append((t, position if position is not None else nan,
                          float(command.position), 1.0 if command.mode == COMMAND_HOLD else 0.0,
                          est.roll_to_ground if est is not None else nan,
                          est.tip_height_left if est is not None else nan,
@@ -249,8 +288,8 @@ class GraphLink:
 
         subs = [node.create_subscription(BoomRoll, self._name(ROLL_ESTIMATE), on_estimate, SENSOR_QOS),
                 node.create_subscription(JointState, self._name(ACTUATOR_STATE), on_state, SENSOR_QOS),
-                node.create_subscription(ControllerStatus, self._name(CONTROLLER_STATUS), on_status, RELIABLE_QOS)]
-        pub = node.create_publisher(ActuatorCommand, self._name(CONTROLLER_EXTERNAL_COMMAND), RELIABLE_QOS)
+                node.create_subscription(ControllerStatus, self._name(CONTROLLER_STATUS), on_status, every_tick)]
+        pub = node.create_publisher(ActuatorCommand, self._name(CONTROLLER_EXTERNAL_COMMAND), every_tick)
         recorder = None
         rows: list[tuple] = []
         try:
