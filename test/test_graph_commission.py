@@ -136,11 +136,6 @@ def test_commissioning_the_running_graph_finds_its_machine_and_loads_the_design_
                           "/boom/actuator/command": ["header.stamp", "position"]})
     ext, cmd = series["/boom/controller/external_command"], series["/boom/actuator/command"]
     assert len(ext.time) > 1000 and np.ptp(ext["position"]) > 0.1
-    # what the controller sent is what the run asked for that tick (by the stamps: carried on along
-    # the velocity, the relay adds no lag)
-    asked = np.interp(cmd.time, ext.time, ext["position"])
-    excite = (cmd.time > ext.time[0] + 100.0) & (cmd.time < ext.time[-1] - 20.0)
-    assert np.sqrt(np.mean((cmd["position"][excite] - asked[excite]) ** 2)) < 0.1 * np.std(asked[excite])
     # the resonance within 3 % of the graph's suspension, identified from what was measured (actuator/state
     # and roll/estimate in the bag), over 4 periods: the order scan's cost test had its say
     assert "4 periods averaged" in ident["excitation"], ident["excitation"]
@@ -148,6 +143,12 @@ def test_commissioning_the_running_graph_finds_its_machine_and_loads_the_design_
     error = ident["natural_frequency_hz"] / fn - 1.0
     assert abs(error) <= 0.03, (f"resonance {ident['natural_frequency_hz']:.4g} Hz for {fn:.4g} ({100 * error:+.1f} %), "
                                 f"damping {ident['damping_ratio']:.3g} for {zeta:.3g}")
+    # what the controller sent is what the run asked for that tick (by the stamps: carried on along
+    # the velocity, the relay adds no lag)
+    asked = np.interp(cmd.time, ext.time, ext["position"])
+    excite = (cmd.time > ext.time[0] + 100.0) & (cmd.time < ext.time[-1] - 20.0)
+    relay_error = np.sqrt(np.mean((cmd["position"][excite] - asked[excite]) ** 2)) / np.std(asked[excite])
+    assert relay_error < 0.1, f"the relayed commands off the run's by {100 * relay_error:.1f} % RMS"
 
 
 def test_an_abort_on_the_graph_returns_to_rest_restores_the_mode_and_loads_nothing(tmp_path, probe):

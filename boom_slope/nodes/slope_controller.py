@@ -23,6 +23,7 @@ import sys
 from boom_slope_msgs.msg import ActuatorCommand, BoomRoll, ControllerStatus
 from boom_slope_msgs.srv import SetMode
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 
 from boom_slope.config import ConfigError
@@ -75,6 +76,9 @@ from boom_slope.topics import (
     ROLL_ESTIMATE,
     SET_MODE_SERVICE,
 )
+
+# outside commands kept queued for the relay: EXTERNAL_COMMAND_HORIZON (2 s) of a 50 Hz sender
+EXTERNAL_QUEUE_DEPTH = 100
 
 
 def _complete(values) -> dict:
@@ -158,7 +162,12 @@ class SlopeControllerNode(Node):
         self.create_service(SetMode, SET_MODE_SERVICE, self._on_set_mode)
         self._external = ExternalCommands()
         self._external_relayed = 0
-        self.create_subscription(ActuatorCommand, CONTROLLER_EXTERNAL_COMMAND, self._on_external, RELIABLE_QOS)
+        # an outside run sends its commands ahead (commissioning: 1 s at 50 Hz), so a stall of this
+        # node's executor finds them queued: keep the 2 s the relay takes (KEEP_LAST 10 kept only the
+        # newest 0.2 s, all in the future, and the ticks of the stall held)
+        external_qos = QoSProfile(depth=EXTERNAL_QUEUE_DEPTH, history=RELIABLE_QOS.history,
+                                  reliability=RELIABLE_QOS.reliability, durability=RELIABLE_QOS.durability)
+        self.create_subscription(ActuatorCommand, CONTROLLER_EXTERNAL_COMMAND, self._on_external, external_qos)
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._timer = self.create_timer(1.0 / float(values["loop_rate"]), self._step)
         self.diagnostics = Diagnostics(self, hardware_id="slope_controller")
