@@ -286,3 +286,40 @@ def test_the_report_lists_the_identifications_warnings_and_says_what_was_loaded(
     assert "loaded live on the running slope_controller (its parameters read back)" in html
     written = write_report(Outcome("lab_cable", tmp_path, parameter_file=Path(tmp_path / "controller.yaml")))
     assert "loaded live" not in written.read_text() and "the design is written as" in written.read_text()
+
+
+def test_an_abort_on_a_link_a_lead_behind_holds_only_once_the_actuator_is_measured_still_at_rest():
+    """The graph's link steps the sequencer a lead ahead of what it measures (Plan.feedback_delay): an
+    abort just as the measured position passes through rest, mid-excitation, finds the actuator a lead
+    further along its path. The way back starts from where it was sent, and the run is finished (held)
+    only once the actuator is measured at rest and still: the hold is at rest, not where the actuator
+    happened to be (a HOLD holds where it is)."""
+    from boom_slope.commission.core import COMMAND_HOLD, Plan, Sequencer
+
+    lead, h = 1.0, 0.02
+    ticks_ahead = round(lead / h)
+    seq = Sequencer(GEOMETRY, _Sine(), Limits(),
+                    Plan(move_amplitude=0.05, lead_in_speed=0.1, safe_speed=0.1, feedback_delay=lead))
+    actual = [0.0] * ticks_ahead  # actual[j]: the actuator's position at tick j of the sequencer's clock
+    abort_tick = finished_tick = None
+    for k in range(round((seq.duration() + 60.0) / h)):
+        measured = actual[k]  # what the link sees now: a lead behind the sequencer's time
+        command = seq.step((k + ticks_ahead) * h, Est(roll_to_ground=-0.37 * measured), measured)
+        # the actuator follows each command at its stamp (the relay), holding where it is on a HOLD
+        actual.append(actual[-1] if command.mode == COMMAND_HOLD else command.position)
+        if abort_tick is None and seq.phase == "excite" and k > 0 and actual[k - 1] * measured < 0.0:
+            assert abs(actual[-1]) > 0.02  # the actuator is well away from rest when the run sees rest
+            abort_tick = k
+            seq._abort((k + ticks_ahead) * h, "a limit crossed (test)")
+        if seq.finished:
+            finished_tick = k
+            break
+    assert abort_tick is not None and seq.abort_reason == "a limit crossed (test)"
+    assert finished_tick is not None, "never finished"
+    # held only after the actuator came back and was measured there (the way back: over 0.02 at the
+    # safe speed of 0.1 units/s is more than 0.2 s; the measurement a lead behind it)
+    assert (finished_tick - abort_tick) * h > lead + 0.2
+    assert abs(actual[-1]) <= 2e-3 * 1.8 and abs(actual[finished_tick]) <= 2e-3 * 1.8
+    # and from the speed window the run measured it still over to the hold sent a lead ahead, at rest
+    window = round(seq.plan.speed_window / h)
+    assert max(abs(x) for x in actual[finished_tick - window:]) <= 2e-3 * 1.8

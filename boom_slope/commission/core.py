@@ -268,6 +268,7 @@ class Sequencer:
         self._window: list[float] = []
         self._lead = geometry.rest_position
         self._rest_sent = False
+        self._rest_sent_time = math.inf
         self._held = False
         self._peak_speed = 0.0
         self._track: list[tuple[float, float]] = []   # (tau, actuator position) during the excitation
@@ -276,7 +277,8 @@ class Sequencer:
     # -- what the report reads ----------------------------------------------------------------
     @property
     def finished(self) -> bool:
-        return self.phase in ("done", "aborted") and self._at_rest()
+        """Back at rest and held: decided on what was measured (`_phase_done`)."""
+        return self.phase in ("done", "aborted") and self._held
 
     @property
     def ok(self) -> bool:
@@ -327,7 +329,11 @@ class Sequencer:
             self.abort_reason, self.abort_time = reason, t
             if self.phase == "excite":
                 self.excitation_end = t
-            self._from = self._last_position if math.isfinite(self._last_position) else self._target
+            # the way back starts where the actuator is. On a link whose measurements are older than
+            # its commands (the graph's, a lead behind), that is where it was last sent, not where it
+            # was last seen: mid-excitation the two differ by the path of a whole lead
+            measured = self._last_position if math.isfinite(self._last_position) else self._target
+            self._from = self._target if self.plan.feedback_delay > 0 else measured
             self._enter("aborted", t, reason)
 
     def _hold(self, t: float, position: float):
@@ -482,13 +488,24 @@ class Sequencer:
         return best[0], dev, best[1]
 
     def _phase_done(self, t, estimate, position, speed):
-        # rest commanded on an earlier tick and reached: held there (a HOLD holds where it is)
-        if self._held or (self._rest_sent and self._at_rest()):
+        # rest commanded on an earlier tick, and the actuator measured there and still: held there (a
+        # HOLD holds where it is). Measured still, and over the link's feedback delay after rest was
+        # commanded: a moving actuator passing through rest, or a measurement older than the way
+        # back, is not "at rest"
+        if not self._held and self._rest_sent and self._at_rest() and speed <= self._still_speed() \
+                and t - self._rest_sent_time >= self.plan.feedback_delay + self.plan.speed_window:
             self._held = True  # and stays held: the potentiometer's noise must not restart the move
+        if self._held:
             return self._hold(t, self.geometry.rest_position)
         command, arrived = self._ramp(t, self._from, self.geometry.rest_position, self.plan.safe_speed)
-        self._rest_sent = arrived
+        if arrived and not self._rest_sent:
+            self._rest_sent, self._rest_sent_time = True, t
         return command
+
+    def _still_speed(self) -> float:
+        """Units/s below which the actuator counts as still: the at-rest band over the speed window."""
+        lo, hi = self.geometry.stroke
+        return 2e-3 * (hi - lo) / self.plan.speed_window
 
     def _phase_aborted(self, t, estimate, position, speed):
         return self._phase_done(t, estimate, position, speed)
