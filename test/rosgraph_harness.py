@@ -112,8 +112,15 @@ class ProbeNode:
                 raise
 
     def close(self) -> None:
+        # the spin thread must be out of its wait set before the node goes: destroying a node that
+        # another thread is waiting on crashes rclpy (a segfault in destroy_node, seen on Python 3.12
+        # when a loaded machine kept the thread past a 2 s join)
         self._stop.set()
-        self._thread.join(2.0)
+        self._thread.join(60.0)
+        if self._thread.is_alive():
+            raise RuntimeError("the probe's spin thread did not stop within 60 s; not destroying its node under it")
+        self.executor.remove_node(self.node)
+        self.executor.shutdown()
         self.node.destroy_node()
         self._rclpy.shutdown(context=self.context)
 
