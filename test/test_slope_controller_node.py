@@ -43,7 +43,7 @@ class Machine:
     """The probe's stand-in for the estimator and the actuator driver: publishes roll estimates at 50 Hz
     (while `running`) and an actuator that is where it was last told to be."""
 
-    def __init__(self, probe, roll=0.02, position=0.0):
+    def __init__(self, probe, roll=0.02, position=0.0, period=0.02):
         n = probe.node
         self.roll, self.valid, self.running = roll, True, True
         self.tips = (math.nan, math.nan)  # tip heights the estimate carries (NaN: unknown)
@@ -57,7 +57,7 @@ class Machine:
         self._state = n.create_publisher(JointState, "/boom/actuator/state", 10)
         n.create_subscription(ActuatorCommand, "/boom/actuator/command", self._follow, 10)
         self._clock = n.get_clock()
-        n.create_timer(0.02, self._tick)
+        n.create_timer(period, self._tick)
 
     def _follow(self, msg):
         if msg.mode == ActuatorCommand.MODE_POSITION:
@@ -206,7 +206,10 @@ def test_a_new_estimate_is_answered_without_waiting_for_the_tick(probe, start_no
 
     start_node("slope_controller", "--ros-args", "--params-file", str(design_file), "-p", "mode_on_start:=AUTO")
     probe.wait_for_node(NODE, timeout=20.0)
-    machine = Machine(probe, roll=0.005)
+    # estimates every 23 ms against the controller's 20 ms tick: at the same 50 Hz the two clocks keep
+    # one phase, and a run whose ticks happened to fall 2 ms after each estimate waited 2 ms, not half
+    # a period (seen once); off the tick's rate the wait walks through the whole period
+    machine = Machine(probe, roll=0.005, period=0.023)
     arrivals: list[tuple[float, ActuatorCommand]] = []
     probe.node.create_subscription(ActuatorCommand, "/boom/actuator/command",
                                    lambda m: arrivals.append((time.time(), m)), 100)
