@@ -173,6 +173,34 @@ def test_a_sensor_silent_for_a_while_is_a_gap_in_the_ranges_roll(tmp_path):
     assert m["tip_height"]["rmsd"] == pytest.approx(tip_rmsd(W), rel=3e-3)
 
 
+def test_a_recorder_that_joined_late_is_said_and_the_window_is_what_was_recorded(tmp_path):
+    """The simulator's truth recorded only from t = 6 s (a recorder that subscribed late): the roll is
+    judged over what the bag holds (the steady roll's RMS all the same) and the note says what was
+    left out; a bag recorded from the start has no such note."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from boom_slope.analysis.synthetic import messages
+    from boom_slope.msgdefs import typestore
+
+    spec = SyntheticRun(duration=42.0, slope_changes=(), roll_amplitude=A, roll_frequency=0.5, state_rate=200.0)
+    store = typestore()
+    state = spec.topic(SIM_STATE)
+    with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {}
+        for recv, topic, msgtype, msg in messages(spec):
+            if topic == state and recv < 6.0:
+                continue
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            writer.write(conns[topic], round(recv * 1e9), store.serialize_cdr(msg, msgtype))
+    m = analyze(tmp_path / "bag").metrics
+    assert m["roll_to_ground"]["rms"] == pytest.approx(A / math.sqrt(2), rel=3e-3)
+    late = [n for n in m["notes"] if "joined late" in n]
+    assert len(late) == 1 and f"{state} begins at t = 6" in late[0] and "(2 s)" in late[0], m["notes"]
+    whole = analyze(write_run(tmp_path / "whole", spec)).metrics
+    assert not [n for n in whole["notes"] if "joined late" in n], whole["notes"]
+
+
 def test_without_preset_or_target_the_sensor_heights_are_judged_against_their_median(machine_bag):
     path, _ = machine_bag
     a = analyze(path)

@@ -63,6 +63,12 @@ class RunContext:
             raise AnalysisError(f"the metrics window {start:.6g}..{end:.6g} s lies outside the record "
                                 f"{first:.6g}..{last:.6g} s")
         self.window = (float(start), float(end))
+        judged = self.sim if self.sim is not None else self.est
+        if judged is not None and len(judged.time) and judged.time[0] > self.window[0] + 0.5:
+            # t = 0 is the scenario's start: a recorder that joined late leaves its transient out
+            self.notes.append(f"{self.topic('sim_state' if self.sim is not None else 'estimate')} begins at "
+                              f"t = {judged.time[0]:.3g} s, after the metrics window's start ({self.window[0]:.3g} s): "
+                              "the recorder joined late, and what happened before is not judged")
 
     def topic(self, role: str) -> str:
         return role_topic(role, self.run.namespace)

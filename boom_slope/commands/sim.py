@@ -26,6 +26,8 @@ EDGES = (
     *(t.sim_ultrasonic_raw_topic(side) for side in t.SIDES), *(t.range_topic(side) for side in t.SIDES),
     t.ROLL_ESTIMATE, t.ACTUATOR_COMMAND, t.ACTUATOR_STATE, t.SIM_ACTUATOR_RAW_IN, t.SIM_ACTUATOR_RAW_OUT,
 )
+# Read by the recorder alone, and what the run is judged on: recorded from the scenario's start.
+RECORDED_ONLY = (t.SIM_STATE, t.CONTROLLER_STATUS)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -118,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
         say(f"started {len(nodes)} nodes and the recorder on ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0')}"
             f"{'' if args.network else ' (this host only)'}; logs in {logs}")
         failure = probe.wait_connected([n.fqn for n in nodes], [t.absolute(e) for e in EDGES],
-                                       procs, timeout=args.connect_timeout)
+                                       procs, timeout=args.connect_timeout,
+                                       recorded=tuple(t.absolute(e) for e in RECORDED_ONLY))
         if failure is None and args.mode == "auto":
             say("graph connected; controller to AUTO")
             failure = probe.set_mode(t.absolute(t.SET_MODE_SERVICE), "AUTO", procs)

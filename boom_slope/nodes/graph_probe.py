@@ -39,9 +39,11 @@ class GraphProbe:
         return (f"{p.launch.fqn if p.launch.executable != 'boom-slope' else 'the recorder'} died with exit code "
                 f"{p.exit_code()}; the end of its log ({p.log}):\n{p.log_tail()}")
 
-    def wait_connected(self, node_fqns: list[str], topics: list[str], procs, timeout: float) -> str | None:
-        """None once every node is in the graph and every topic has a publisher and a subscriber
-        (and the recorder subscribed); else the reason."""
+    def wait_connected(self, node_fqns: list[str], topics: list[str], procs, timeout: float,
+                       recorded: tuple[str, ...] = ()) -> str | None:
+        """None once every node is in the graph, every one of `topics` has a publisher and a
+        subscriber, and the recorder has subscribed to these and to each of `recorded` (topics that
+        only the recorder reads, such as the simulator's truth); else the reason."""
         deadline = time.monotonic() + timeout
         missing: list[str] = []
         while time.monotonic() < deadline:
@@ -52,17 +54,18 @@ class GraphProbe:
             missing = [f"node {n}" for n in node_fqns if n not in names]
             if "/boom_slope_recorder" not in names:
                 missing.append("the recorder")
-            for topic in topics:
+            for topic in (*topics, *recorded):
                 pubs = self.node.get_publishers_info_by_topic(topic)
-                subs = [s for s in self.node.get_subscriptions_info_by_topic(topic)
-                        if s.node_name != "boom_slope_recorder"]
-                recorded = any(s.node_name == "boom_slope_recorder"
-                               for s in self.node.get_subscriptions_info_by_topic(topic))
-                if not pubs or not subs or not recorded:
-                    missing.append(f"topic {topic} ({len(pubs)} publishers, {len(subs)} subscribers"
-                                   f"{'' if recorded else ', not recorded yet'})")
+                all_subs = self.node.get_subscriptions_info_by_topic(topic)
+                subs = [s for s in all_subs if s.node_name != "boom_slope_recorder"]
+                is_recorded = len(subs) < len(all_subs)
+                if not pubs or (topic in topics and not subs) or not is_recorded:
+                    counts = f"{len(pubs)} publishers" + (f", {len(subs)} subscribers" if topic in topics else "")
+                    missing.append(f"topic {topic} ({counts}{'' if is_recorded else ', not recorded yet'})")
             if not missing:
-                self.spin_for(0.5)  # let the publishers' side see the matches too
+                # let the publishers' side see the matches too: a bag that misses the first seconds
+                # of the run misses the transient the run is judged on
+                self.spin_for(0.5)
                 return None
             self.spin_for(0.2)
         return f"the graph did not connect within {timeout:g} s; still missing: " + "; ".join(missing)

@@ -55,7 +55,9 @@ def test_sim_launch_closes_the_loop_in_auto_like_boom_slope_sim(tool, tmp_path):
     recorder = tool.start("boom-slope", "record", "-o", str(bag), "--use-sim-time")
     poll(lambda: "AUTO" in tool("ros2", "param", "get", "/boom/slope_controller", "mode_on_start").stdout, 30,
          "mode_on_start AUTO")
-    poll(lambda: "/boom/sim/state" in tool("ros2", "topic", "list").stdout, 30, "sim/state")
+    # the recorder on the simulator's truth (nothing else reads it): the bag holds the run from its start
+    poll(lambda: re.search(r"Subscription count: [1-9]", tool("ros2", "topic", "info", "/boom/sim/state").stdout),
+         60, "the recorder subscribed to /boom/sim/state")
     time.sleep(2.0)  # the recorder's subscriptions matched (it records what it sees from here on)
     # echo and hz subscribed before the run (they take seconds to start on a loaded machine)
     echo = tool.start("ros2", "topic", "echo", "--once", "/boom/controller/status")
@@ -77,12 +79,18 @@ def test_sim_launch_closes_the_loop_in_auto_like_boom_slope_sim(tool, tmp_path):
     log = launch.output()
     assert "design '" in log and "(design.from_preset)" in log, log[-3000:]
 
-    analyzed = tool("boom-slope", "analyze", str(bag), "--json", "--preset", "lab_cable", check=True, timeout=300)
-    launched = roll_to_ground_rms(json.loads(analyzed.stdout))
-    reference = tool("boom-slope", "sim", "--scenario", SCENARIO, "--duration", str(DURATION), "--rate-factor",
-                     str(RATE), "--record", str(tmp_path / "sim" / "bag"), "--json", check=True, timeout=600)
-    expected = roll_to_ground_rms(json.loads(reference.stdout))
+    analyzed = json.loads(tool("boom-slope", "analyze", str(bag), "--json", "--preset", "lab_cable", check=True,
+                               timeout=300).stdout)
+    launched = roll_to_ground_rms(analyzed)
+    reference = json.loads(tool("boom-slope", "sim", "--scenario", SCENARIO, "--duration", str(DURATION),
+                                "--rate-factor", str(RATE), "--record", str(tmp_path / "sim" / "bag"), "--json",
+                                check=True, timeout=600).stdout)
+    expected = roll_to_ground_rms(reference)
     print(f"roll to ground RMS: ros2 launch {launched:.5f} rad, boom-slope sim {expected:.5f} rad")
+    # Both bags hold the step: a recorder that joined late leaves the transient out (0.027 -> 0.019 rad
+    # with the first 4 s missing), and boom-slope sim starts the scenario only once it records the truth.
+    for name, metrics in (("ros2 launch", analyzed), ("boom-slope sim", reference)):
+        assert not [n for n in metrics["notes"] if "joined late" in n], (name, metrics["notes"])
     # Two runs of the same graph on a loaded machine differ by their timing only.
     assert abs(launched - expected) <= 0.2 * expected + 2e-4, (launched, expected)
 
