@@ -62,17 +62,8 @@ def _instant_variants():
             cfg = self.config
             newest = max(f.stamp for f in self.sides.values() if f.stamp is not None)
             points, prior = self.heights(newest)
-            scatter = 0.0
-            if len(self._fit_residuals) >= r.FIT_SCATTER_MIN:
-                scatter = r.MAD_TO_SIGMA * r._median([abs(x) for x in self._fit_residuals])
-            slope, weights, residual = r.ground_fit_weights(points, cfg.gate_min_deviation, scatter, prior)
-            ids = [i for i, w in weights.items() if w == (prior or {}).get(i, 1.0)]
-            if len(ids) > 2:
-                mean_y = sum(points[i][0] for i in ids) / len(ids)
-                mean_h = sum(points[i][1] for i in ids) / len(ids)
-                inflate = math.sqrt(len(ids) / (len(ids) - 2))
-                self._fit_residuals.extend(inflate * (points[i][1] - mean_h - slope * (points[i][0] - mean_y))
-                                           for i in ids)
+            slope, weights, residual = r.ground_fit_weights(points, cfg.gate_min_deviation, self._fit_scatter(), prior)
+            self._record_fit_residuals(points, [i for i, w in weights.items() if w == (prior or {}).get(i, 1.0)], slope)
             return math.atan(slope), {i: w > 0.0 for i, w in weights.items()}, residual
 
         def fresh(self, newest: float):

@@ -657,13 +657,20 @@ class RollEstimator:
                   if f.height is not None and newest - f.stamp <= cfg.timeout}
         if len(points) < 2:  # the outermost two, whatever their age (they exist: checked by the caller)
             points = {sid: (self.positions[sid], self.sides[sid].height) for sid in ("left", "right")}
-        scatter = 0.0
-        if len(self._fit_residuals) >= FIT_SCATTER_MIN:
-            scatter = MAD_TO_SIGMA * _median([abs(r) for r in self._fit_residuals])
-        slope, weights, residual = ground_fit_weights(points, cfg.gate_min_deviation, scatter)
+        slope, weights, residual = ground_fit_weights(points, cfg.gate_min_deviation, self._fit_scatter())
         used = {i: w > 0.0 for i, w in weights.items()}
         # the scatter's record: the points not judged outliers (within their tolerance: weight 1)
-        ids = [i for i, w in weights.items() if w == 1.0]
+        self._record_fit_residuals(points, [i for i, w in weights.items() if w == 1.0], slope)
+        return math.atan(slope), used, residual
+
+    def _fit_scatter(self) -> float:
+        """The sensors' scatter about the ground line (m, robust), 0 until enough fits are recorded."""
+        if len(self._fit_residuals) < FIT_SCATTER_MIN:
+            return 0.0
+        return MAD_TO_SIGMA * _median([abs(r) for r in self._fit_residuals])
+
+    def _record_fit_residuals(self, points: dict, ids: list, slope: float) -> None:
+        """Record the residuals of the points `ids` (sensor -> (y, height)) about their line of `slope`."""
         if len(ids) > 2:
             # residuals of n points about their own line are shrunk by about (n - 2) / n in variance
             mean_y = sum(points[i][0] for i in ids) / len(ids)
@@ -671,7 +678,6 @@ class RollEstimator:
             inflate = math.sqrt(len(ids) / (len(ids) - 2))
             self._fit_residuals.extend(inflate * (points[i][1] - mean_h - slope * (points[i][0] - mean_y))
                                        for i in ids)
-        return math.atan(slope), used, residual
 
     def _fusion_update(self) -> None:
         """A new pair of ranges corrects the fused roll (measured at the mean of its two stamps)."""
