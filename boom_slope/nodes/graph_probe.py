@@ -9,6 +9,8 @@ from rclpy.executors import SingleThreadedExecutor
 
 from boom_slope.nodes.runtime import SENSOR_QOS, stamp_to_seconds
 
+CALL_ATTEMPTS = 3  # a service request asked again when its reply does not come (see GraphProbe._call)
+
 
 class GraphProbe:
     def __init__(self):
@@ -70,6 +72,19 @@ class GraphProbe:
             self.spin_for(0.2)
         return f"the graph did not connect within {timeout:g} s; still missing: " + "; ".join(missing)
 
+    def _call(self, client, request, timeout: float):
+        """The done future of `request`, asked up to CALL_ATTEMPTS times (`timeout` s each), or None.
+        A server can write its reply before it has matched this client's reader, and Fast DDS then
+        drops it (ros2/rmw_fastrtps#842, on a loaded machine); every request asked here (a mode, a
+        start, a parameter) is idempotent, so asking again is safe."""
+        for _ in range(CALL_ATTEMPTS):
+            future = client.call_async(request)
+            self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+            if future.done():
+                return future
+            client.remove_pending_request(future)
+        return None
+
     def start_simulation(self, sim_fqn: str, procs, timeout: float = 10.0) -> str | None:
         from std_srvs.srv import Trigger
 
@@ -80,10 +95,9 @@ class GraphProbe:
                 return self._dead(procs)
             if time.monotonic() > deadline:
                 return f"service {sim_fqn}/start did not appear within {timeout:g} s"
-        future = client.call_async(Trigger.Request())
-        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
-        if not future.done():
-            return f"{sim_fqn}/start did not answer within {timeout:g} s"
+        future = self._call(client, Trigger.Request(), timeout)
+        if future is None:
+            return f"{sim_fqn}/start did not answer within {timeout:g} s, asked {CALL_ATTEMPTS} times"
         if not future.result().success:
             return f"the simulator refused to start: {future.result().message}"
         return None
@@ -97,10 +111,9 @@ class GraphProbe:
         if not client.wait_for_service(timeout_sec=timeout):
             return f"service {node_fqn}/set_parameters did not appear within {timeout:g} s"
         param = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value))
-        future = client.call_async(SetParameters.Request(parameters=[param]))
-        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
-        if not future.done():
-            return f"{node_fqn}/set_parameters did not answer within {timeout:g} s"
+        future = self._call(client, SetParameters.Request(parameters=[param]), timeout)
+        if future is None:
+            return f"{node_fqn}/set_parameters did not answer within {timeout:g} s, asked {CALL_ATTEMPTS} times"
         result = future.result().results[0]
         return None if result.successful else f"{node_fqn} refused {name}={value}: {result.reason}"
 
@@ -114,10 +127,9 @@ class GraphProbe:
                 return self._dead(procs)
             if time.monotonic() > deadline:
                 return f"service {service} did not appear within {timeout:g} s"
-        future = client.call_async(SetMode.Request(mode=getattr(SetMode.Request, f"MODE_{mode}")))
-        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
-        if not future.done():
-            return f"{service} did not answer within {timeout:g} s"
+        future = self._call(client, SetMode.Request(mode=getattr(SetMode.Request, f"MODE_{mode}")), timeout)
+        if future is None:
+            return f"{service} did not answer within {timeout:g} s, asked {CALL_ATTEMPTS} times"
         if not future.result().success:
             return f"the controller refused {mode}: {future.result().message}"
         return None

@@ -7,6 +7,11 @@ import subprocess
 import time
 from pathlib import Path
 
+# `ros2 <verb> <sub-verb>` calls that answer through a node's services and may be asked twice (see
+# Tool.__call__; a lifecycle transition may not: the second would be refused after a lost reply)
+RETRIED_VERBS = {("ros2", "param", verb) for verb in ("get", "set", "load", "dump", "list", "describe")} | {
+    ("ros2", "service", "call"), ("ros2", "lifecycle", "get"), ("ros2", "lifecycle", "list")}
+
 
 class Tool:
     """Runs `ros2 ...` (and the install's other commands) to completion or in the background."""
@@ -17,8 +22,22 @@ class Tool:
         self.background: list[Background] = []
 
     def __call__(self, *args: str, timeout: float = 120.0, check: bool = False) -> subprocess.CompletedProcess:
-        out = subprocess.run(list(args), capture_output=True, text=True, env=self.env, timeout=timeout,
-                             cwd=self.tmp)
+        # The ros2 verbs that call a node's services wait for the reply without a timeout, and on a loaded
+        # machine Fast DDS can drop a reply the server wrote before it matched the client's reader
+        # (ros2/rmw_fastrtps#842: "failed to send response (timeout)"): such a call hangs forever. They
+        # are asked again, as a user would press Ctrl-C and retype; each of those calls is idempotent,
+        # and a node that really hangs hangs every attempt.
+        attempts = 3 if tuple(args[:3]) in RETRIED_VERBS else 1
+        for attempt in range(1, attempts + 1):
+            try:
+                out = subprocess.run(list(args), capture_output=True, text=True, env=self.env, timeout=timeout,
+                                     cwd=self.tmp)
+                break
+            except subprocess.TimeoutExpired:
+                if attempt == attempts:
+                    raise
+                print(f"[ros2_harness] {' '.join(args)} timed out after {timeout:g} s (attempt {attempt} of "
+                      f"{attempts}: a lost service reply, ros2/rmw_fastrtps#842); asked again", flush=True)
         if check and out.returncode != 0:
             raise AssertionError(f"{' '.join(args)} exited {out.returncode}:\n{out.stdout}\n{out.stderr}")
         return out
