@@ -14,6 +14,15 @@ The clean ramp: the slanted step (frame and field together) of 8 degrees in 3 s,
 over 20 s, against the bound a quadratic program over the linearised plant gives with the loop's delay
 and the actuator's speed (boom_slope.control.bound, computed in this run). Goal: within 10x of it.
 
+The peak goal's own limit: for each slope change, from the boom settled before it, the least peak
+roll to ground any actuator path gives that cannot see the change coming (held for the loop's delay;
+within the actuator's speed and stroke; boom_slope.control.bound.peak_bound, a linear program; the
+slope alone, no roughness, no tip contact), over the simulated passive boom's peak in the run (the
+goal's yardstick, which a tip striking the soil holds down): `peak_bound_without_preview_over_passive`
+(the worst change); on the clean ramp, over the linear passive boom's, `ramp_8deg_3s.peak_bound_over_passive`.
+Where it exceeds the goal, no causal controller with this actuator meets it, to first order
+(`peak_goal_out_of_reach_without_preview`).
+
 Tip strikes: beside the controller's (count, time, deepest), whether the actuator could have kept
 both tips off the soil at all (boom_slope.control.bound.tip_bound: a linear program over the same
 linearised plant, knowing the run in advance, on the passive boom's tip heights); goal
@@ -158,7 +167,13 @@ def plot_runs(path: str, preset: str, scenario: str, runs: dict, metrics: dict) 
 
 def main(argv=None) -> int:
     from boom_slope.config import list_presets
-    from boom_slope.control.bound import passive_disturbance, qp_bound, slope_change_bounds, tip_bound
+    from boom_slope.control.bound import (
+        passive_disturbance,
+        peak_bound,
+        qp_bound,
+        slope_change_bounds,
+        tip_bound,
+    )
     from boom_slope.control.evaluate import SlantedStep
     from boom_slope.control.report import supported_range
     from boom_slope.control.requirements import DesignError, DesignOptions
@@ -183,6 +198,7 @@ def main(argv=None) -> int:
     plotted = False
     presets = args.presets or list_presets()
     goals = {"peak": [], "rms": [], "qp": []}
+    peak_out_of_reach: list[str] = []  # runs whose peak goal no causal controller can meet (peak_bound)
     strikes_where_preventable: list[str] = []
     unpreventable: list[str] = []
     strikes_causal: list[str] = []
@@ -289,6 +305,20 @@ def main(argv=None) -> int:
                 strikes_causal.append(f"{preset}.{name} ({left_over})")
             if excused:
                 unpreventable_causal.append(f"{preset}.{name} ({len(excused)})")
+            # the least peak any causal path leaves on each change (the slope alone, the contact-free
+            # linear plant), against the goal's own yardstick: the simulated passive boom's peak over the run
+            # (which a tip striking the soil can hold down)
+            worst = max((c for c in changes if math.isfinite(c.best_peak)), key=lambda c: c.best_peak, default=None)
+            reach = math.nan
+            if worst is not None:
+                reach = worst.best_peak / p_peak
+                print(f"{preset}.{name}.peak_bound_without_preview_over_passive: {reach:.3f} (the change at "
+                      f"{worst.start:.1f}-{worst.end:.1f} s, {math.degrees(worst.change):+.1f} deg: at best "
+                      f"{math.degrees(worst.best_peak):.2f} deg, the actuator held "
+                      f"{math.degrees(worst.passive_peak):.2f} deg; the simulated passive boom's peak "
+                      f"{math.degrees(p_peak):.2f} deg)")
+                if reach > PEAK_GOAL:
+                    peak_out_of_reach.append(f"{preset}.{name} ({reach:.2f}x)")
             variants = ("feedback", "new_no_ff", "new")
             table.append((preset, name,
                           " / ".join(f"{m[v]['roll_to_ground_max'] / p_peak:.2f}" for v in variants),
@@ -298,7 +328,9 @@ def main(argv=None) -> int:
             rms = m["new"]["roll_to_ground_rms"] / p_rms
             goals["peak"].append(peak <= PEAK_GOAL)
             goals["rms"].append(rms <= RMS_GOAL)
-            print(f"{preset}.{name}.peak_goal_{PEAK_GOAL:g}x: {'met' if peak <= PEAK_GOAL else 'missed'}")
+            out_of_reach = peak > PEAK_GOAL and reach > PEAK_GOAL
+            why = f" (out of reach without preview: {reach:.2f}x at best)" if out_of_reach else ""
+            print(f"{preset}.{name}.peak_goal_{PEAK_GOAL:g}x: {'met' if peak <= PEAK_GOAL else 'missed'}{why}")
             print(f"{preset}.{name}.rms_goal_{RMS_GOAL:g}x: {'met' if rms <= RMS_GOAL else 'missed'}")
         # the clean ramp against the QP bound
         step = SlantedStep(amplitude=RAMP[0], ramp_time=RAMP[1])
@@ -316,6 +348,12 @@ def main(argv=None) -> int:
         print(f"{preset}.ramp_8deg_3s.frame_roll_source: {source}")
         print(f"{preset}.ramp_8deg_3s.qp_bound_rms_deg: {math.degrees(bound.rms):.4f}")
         print(f"{preset}.ramp_8deg_3s.qp_bound_stroke_ratio: {bound.stroke_ratio:.2f}")
+        # the least peak without preview (the delay, the speed, the stroke): the peak goal's own limit
+        least = peak_bound(plant, t, passive_disturbance(plant, t, step.angle(t)))
+        passive_peak = float(np.max(np.abs(passive_disturbance(plant, t, step.angle(t)))))
+        print(f"{preset}.ramp_8deg_3s.peak_bound_over_passive: {least.peak / passive_peak:.3f} "
+              f"({math.degrees(least.peak):.2f} of {math.degrees(passive_peak):.2f} deg; actuator at most "
+              f"{plant.actuator.max_velocity:g}/s)")
         for variant, r in ramp.items():
             print(f"{preset}.ramp_8deg_3s.{variant}_rms_deg: {math.degrees(ramp_rms(r, RAMP_WINDOW)):.4f}")
         if chosen.feedforward is not None:
@@ -346,6 +384,9 @@ def main(argv=None) -> int:
     print(f"strikes_where_preventable_without_preview: {len(strikes_causal)}"
           + (f" ({', '.join(strikes_causal)})" if strikes_causal else ""))
     print(f"strikes_unpreventable_without_preview: {', '.join(unpreventable_causal) or 'none'}")
+    # the runs whose peak goal is beyond every causal controller with this actuator (peak_bound)
+    print(f"peak_goal_out_of_reach_without_preview: {len(peak_out_of_reach)}"
+          + (f" ({', '.join(peak_out_of_reach)})" if peak_out_of_reach else ""))
     return 0
 
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from boom_slope.control.bound import passive_disturbance, qp_bound, step_response, tip_bound
+from boom_slope.control.bound import passive_disturbance, peak_bound, qp_bound, step_response, tip_bound
 from boom_slope.control.evaluate import SlantedStep
 from boom_slope.control.lqg import lqg_design
 from boom_slope.control.params import loop_check
@@ -113,6 +113,44 @@ def test_qp_bound_is_a_bound(lab):
     # speed and delay limits held
     assert np.max(np.abs(np.diff(b.target))) <= lab.actuator.max_velocity * 0.1 * (1 + 1e-9)
     assert np.all(b.target[b.t < lab.delay - 1e-9] == pytest.approx(0.0, abs=1e-12))
+
+
+def test_peak_bound_of_a_still_actuator_is_the_passive_peak(lab):
+    """Held at rest over the whole window (the delay longer than it), no path changes anything."""
+    step = SlantedStep(math.radians(8.0), ramp_time=3.0)
+    t = np.arange(0.0, 20.0, lab.period)
+    d = passive_disturbance(lab, t, step.angle(t))
+    b = peak_bound(lab, t, d, delay=60.0)
+    assert b.converged and b.peak == pytest.approx(float(np.max(np.abs(np.interp(b.t, t, d)))), rel=1e-9)
+    assert np.all(b.target == 0.0)
+
+
+@pytest.mark.parametrize("max_velocity", [3.14, 0.05])  # lab_cable's motor; a slow screw jack
+def test_peak_bound_is_a_bound_and_its_path_gives_its_peak(lab, max_velocity):
+    from dataclasses import replace
+
+    from scipy import signal
+
+    plant = replace(lab, actuator=replace(lab.actuator, max_velocity=max_velocity))
+    step = SlantedStep(math.radians(8.0), ramp_time=3.0)
+    t = np.arange(0.0, 20.0, plant.period)
+    d = passive_disturbance(plant, t, step.angle(t))
+    b = peak_bound(plant, t, d)
+    assert b.converged
+    dd = np.interp(b.t, t, d)
+    # its path, simulated independently (scipy's lsim of θ/u · servo, zero-order hold), gives its peak
+    tf = plant.actuated()
+    _, moved, _ = signal.lsim((np.asarray(tf.num, float), np.asarray(tf.den, float)), b.target, b.t, interp=False)
+    assert np.max(np.abs(dd + moved)) == pytest.approx(b.peak, rel=1e-3, abs=1e-6)
+    # within the actuator's speed, at rest for the loop's delay: the peak until then is the passive one
+    assert np.max(np.abs(np.diff(b.target))) <= max_velocity * 0.1 * (1 + 1e-9)
+    assert np.all(b.target[b.t < plant.delay - 1e-9] == 0.0)
+    assert b.peak >= np.max(np.abs(dd[b.t <= plant.delay + 1e-9])) - 1e-12
+    # no lower than the least-squares optimum's peak (a path the program could also take)
+    q = qp_bound(plant, t, d)
+    assert b.peak <= q.peak + 1e-9
+    if max_velocity < 1.0:  # too slow to follow 8 degrees in 3 s: a real share of the passive peak is left
+        assert 0.1 * np.max(np.abs(dd)) < b.peak < np.max(np.abs(dd))
 
 
 TIP_Y = (1.0, -1.0)  # m: tips 1 m either side of the centre

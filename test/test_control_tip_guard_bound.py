@@ -45,6 +45,10 @@ def test_a_slope_step_is_unpreventable_and_clears_once_the_boom_can_follow(lab):
     # the millimetre or two the boom moves over the sample the step is linear on)
     assert REST[0] - TIP_Y[0] * step < 0.0
     assert not c.preventable and c.best_lowest <= REST[0] - TIP_Y[0] * step + 5e-3
+    # likewise the roll to ground: the whole step at once, for the passive boom (which then swings
+    # further, the cable's first answer to the frame being the wrong way) and for every path
+    assert c.passive_peak >= step * (1 - 5e-3) and step * (1 - 5e-3) <= c.best_peak <= c.passive_peak + 1e-12
+    assert c.peak_ratio >= step / c.passive_peak * (1 - 5e-3)
     # after clear_from some path keeps both tips up to the window's end; a grid step before, none does
     assert c.start < c.clear_from <= c.window_end
     keep = (t >= c.start) & (t <= c.window_end)
@@ -84,3 +88,7 @@ def test_a_slow_slope_change_is_preventable_by_a_path_that_follows_it(lab):
     assert lowest > 0.0
     # the bound is at least what that path gives (on its coarser grid, to a few mm)
     assert c.best_lowest >= lowest - 5e-3
+    # and its peak roll to ground no more than that path's (to 0.05 degrees), far below the passive boom's
+    assert c.passive_peak == pytest.approx(float(np.max(np.abs(lsim(lab.theta_phi, phi) - phi))), rel=1e-2)
+    assert c.best_peak <= float(np.max(np.abs(roll))) + math.radians(0.05)
+    assert c.peak_ratio < 0.1

@@ -10,6 +10,8 @@ is the actuated path θ/u · servo sampled with a zero-order hold, subject to
 With the increments w as the variables, u = cumsum(w) and G u = S w with S the Toeplitz matrix of the
 sampled step response, a bounded least-squares problem (scipy.optimize.lsq_linear). The force-speed
 line is not modelled, so this is a bound: no controller on this linear plant does better.
+`peak_bound` minimises the peak instead (a linear program); `tip_bound` maximises the lowest tip;
+`slope_change_bounds` asks both of each slope change without preview.
 """
 from __future__ import annotations
 
@@ -72,6 +74,45 @@ def qp_bound(plant: Plant, t: np.ndarray, disturbance: np.ndarray, delay: float 
                  float(np.min(u)) / act.position_min if act.position_min < 0 else 0.0)
     return Bound(grid, r, u, float(np.sqrt(np.mean(r ** 2))), float(np.max(np.abs(r))), stroke,
                  bool(res.success))
+
+
+def peak_bound(plant: Plant, t: np.ndarray, disturbance: np.ndarray, delay: float | None = None,
+               period: float = 0.1) -> Bound:
+    """The least peak roll to ground any actuator path gives for the disturbance d(t) (rad, the roll
+    to ground with the actuator held, from rest at t[0]), resampled at `period`: a linear program,
+    minimise z subject to |d + S w| <= z at every sample, |w_k| <= max_velocity · T, the actuator
+    at rest until `delay` (default: the plant's loop delay) after d starts moving, and the stroke on
+    u = cumsum(w). Knowing d in advance once it has started, it bounds every causal controller's
+    peak on a slope change it did not see coming (qp_bound minimises the RMS instead)."""
+    delay = plant.delay if delay is None else float(delay)
+    grid = np.arange(t[0], t[-1] + 0.5 * period, period)
+    d = np.interp(grid, t, disturbance)
+    n = len(grid)
+    S = linalg.toeplitz(step_response(plant, period, n), np.zeros(n))
+    act = plant.actuator
+    limit = act.max_velocity * period
+    moving = np.flatnonzero(np.abs(d - d[0]) > 1e-6 * max(np.max(np.abs(d - d[0])), 1e-12))
+    held = min(n, (int(moving[0]) if moving.size else 0) + math.ceil(delay / period - 1e-9))
+    bounds = [(0.0, 0.0)] * held + [(-limit, limit)] * (n - held) + [(None, None)]
+    ones = np.ones((n, 1))
+    cumsum = np.tril(np.ones((n, n)))
+    none = np.zeros((n, 1))
+    A_ub = np.vstack([np.hstack([S, -ones]),       # d + S w <= z
+                      np.hstack([-S, -ones]),      # -(d + S w) <= z
+                      np.hstack([cumsum, none]),   # u <= position_max
+                      np.hstack([-cumsum, none])])  # -u <= -position_min
+    b_ub = np.concatenate([-d, d, np.full(n, act.position_max), np.full(n, -act.position_min)])
+    c = np.zeros(n + 1)
+    c[-1] = 1.0
+    res = optimize.linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
+    if not res.success:
+        return Bound(grid, d, np.zeros(n), float(np.sqrt(np.mean(d ** 2))), float(np.max(np.abs(d))), 0.0, False)
+    w = res.x[:n]
+    u = np.cumsum(w)
+    r = d + S @ w
+    stroke = max(float(np.max(u)) / act.position_max if act.position_max > 0 else 0.0,
+                 float(np.min(u)) / act.position_min if act.position_min < 0 else 0.0)
+    return Bound(grid, r, u, float(np.sqrt(np.mean(r ** 2))), float(np.max(np.abs(r))), stroke, True)
 
 
 def passive_disturbance(plant: Plant, t: np.ndarray, slope: np.ndarray) -> np.ndarray:
@@ -158,6 +199,14 @@ class SlopeChange:
     best_lowest: float           # m, the highest lowest tip any such path gives over [start, window_end]
     converged: bool
     clear_from: float            # s, from here on some such path keeps both tips off the soil (start when preventable)
+    passive_peak: float = math.nan  # rad, the passive boom's peak roll to ground over the stretch (the slope alone)
+    best_peak: float = math.nan     # rad, the least peak any such path gives (peak_bound)
+
+    @property
+    def peak_ratio(self) -> float:
+        """best_peak / passive_peak: the share of the passive boom's peak no causal controller can
+        take off this change (the actuator's speed and stroke, the loop's delay)."""
+        return self.best_peak / self.passive_peak if self.passive_peak > 0 else math.nan
 
     @property
     def preventable(self) -> bool:
@@ -196,7 +245,9 @@ def slope_change_bounds(plant: Plant, t: np.ndarray, slope: np.ndarray, tip_rest
     later changes inside the window are foreseen, which only helps). The field's roughness comes on
     top; the verdict is the slope's alone. For an unpreventable change, `clear_from` is the earliest
     time (to a grid step) from which some such path keeps both tips up to the window's end: a strike
-    before it is the change's, one after it the controller's."""
+    before it is the change's, one after it the controller's. Each change also gets the least peak
+    roll to ground such a path gives (`best_peak`, by `peak_bound`) beside the passive boom's
+    (`passive_peak`): a peak no causal controller can bring lower."""
     t = np.asarray(t, float)
     slope = np.asarray(slope, float)
     if settle is None:
@@ -224,6 +275,8 @@ def slope_change_bounds(plant: Plant, t: np.ndarray, slope: np.ndarray, tip_rest
                 else:
                     lo = mid
             clear = float(tt[0] + hi * period)
+        peak = peak_bound(plant, tt, d, period=period)
         out.append(SlopeChange(float(start), float(end), float(np.interp(end, t, slope) - np.interp(start, t, slope)),
-                               float(tt[-1]), b.best_lowest, b.converged, clear))
+                               float(tt[-1]), b.best_lowest, b.converged, clear, float(np.max(np.abs(d))),
+                               peak.peak if peak.converged else math.nan))
     return out
