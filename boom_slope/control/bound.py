@@ -199,12 +199,12 @@ class SlopeChange:
     best_lowest: float           # m, the highest lowest tip any such path gives over [start, window_end]
     converged: bool
     clear_from: float            # s, from here on some such path keeps both tips off the soil (start when preventable)
-    passive_peak: float = math.nan  # rad, the passive boom's peak roll to ground over the stretch (the slope alone)
+    passive_peak: float = math.nan  # rad, the peak roll to ground over the stretch, the actuator held (slope alone)
     best_peak: float = math.nan     # rad, the least peak any such path gives (peak_bound)
 
     @property
     def peak_ratio(self) -> float:
-        """best_peak / passive_peak: the share of the passive boom's peak no causal controller can
+        """best_peak / passive_peak: the share of the held actuator's peak no causal controller can
         take off this change (the actuator's speed and stroke, the loop's delay)."""
         return self.best_peak / self.passive_peak if self.passive_peak > 0 else math.nan
 
@@ -246,8 +246,8 @@ def slope_change_bounds(plant: Plant, t: np.ndarray, slope: np.ndarray, tip_rest
     top; the verdict is the slope's alone. For an unpreventable change, `clear_from` is the earliest
     time (to a grid step) from which some such path keeps both tips up to the window's end: a strike
     before it is the change's, one after it the controller's. Each change also gets the least peak
-    roll to ground such a path gives (`best_peak`, by `peak_bound`) beside the passive boom's
-    (`passive_peak`): a peak no causal controller can bring lower."""
+    roll to ground such a path gives (`best_peak`, by `peak_bound`) beside the one with the actuator
+    held (`passive_peak`): a peak no causal controller can bring lower."""
     t = np.asarray(t, float)
     slope = np.asarray(slope, float)
     if settle is None:
