@@ -344,13 +344,14 @@ def main(argv=None) -> int:
                 "new_no_ff": evaluator.run(sc, plant, fb, damping=damping),
                 "new": evaluator.run(sc, plant, fb, feedforward=ff, estimator=estimator, damping=damping)}
         t = np.arange(0.0, RAMP_WINDOW, plant.period)
-        bound = qp_bound(plant, t, passive_disturbance(plant, t, step.angle(t)))
+        ramp_held = passive_disturbance(plant, t, step.angle(t))  # the ramp's roll to ground, actuator held
+        bound = qp_bound(plant, t, ramp_held)
         print(f"{preset}.ramp_8deg_3s.frame_roll_source: {source}")
         print(f"{preset}.ramp_8deg_3s.qp_bound_rms_deg: {math.degrees(bound.rms):.4f}")
         print(f"{preset}.ramp_8deg_3s.qp_bound_stroke_ratio: {bound.stroke_ratio:.2f}")
         # the least peak without preview (the delay, the speed, the stroke): the peak goal's own limit
-        least = peak_bound(plant, t, passive_disturbance(plant, t, step.angle(t)))
-        passive_peak = float(np.max(np.abs(passive_disturbance(plant, t, step.angle(t)))))
+        least = peak_bound(plant, t, ramp_held)
+        passive_peak = float(np.max(np.abs(ramp_held)))
         print(f"{preset}.ramp_8deg_3s.peak_bound_over_passive: {least.peak / passive_peak:.3f} "
               f"({math.degrees(least.peak):.2f} of {math.degrees(passive_peak):.2f} deg; actuator at most "
               f"{plant.actuator.max_velocity:g}/s)")

@@ -35,6 +35,18 @@ class Bound:
     converged: bool
 
 
+def _first_moving(d: np.ndarray) -> int:
+    """The disturbance's start: the first sample it leaves its first value by 1e-6 of its peak (0 if never)."""
+    moving = np.flatnonzero(np.abs(d - d[0]) > 1e-6 * max(np.max(np.abs(d - d[0])), 1e-12))
+    return int(moving[0]) if moving.size else 0
+
+
+def _stroke_ratio(act, u: np.ndarray) -> float:
+    """Peak |target| over the stroke's end on its side (1: the whole stroke used)."""
+    return max(float(np.max(u)) / act.position_max if act.position_max > 0 else 0.0,
+               float(np.min(u)) / act.position_min if act.position_min < 0 else 0.0)
+
+
 def step_response(plant: Plant, period: float, n: int) -> np.ndarray:
     """The ZOH-sampled unit step response of θ/u · servo, n samples (s_0 = D)."""
     tf = plant.actuated()
@@ -59,21 +71,15 @@ def qp_bound(plant: Plant, t: np.ndarray, disturbance: np.ndarray, delay: float 
     s = step_response(plant, period, n)
     S = linalg.toeplitz(s, np.zeros(n))
     limit = plant.actuator.max_velocity * period
-    # the disturbance's start: the first sample it leaves rest by 1e-6 of its peak
-    moving = np.flatnonzero(np.abs(d - d[0]) > 1e-6 * max(np.max(np.abs(d - d[0])), 1e-12))
-    start = int(moving[0]) if moving.size else 0
-    free = np.arange(n) >= start + math.ceil(delay / period - 1e-9)
+    free = np.arange(n) >= _first_moving(d) + math.ceil(delay / period - 1e-9)
     lo = np.where(free, -limit, -1e-15)
     hi = np.where(free, limit, 1e-15)
     res = optimize.lsq_linear(S, -d, bounds=(lo, hi), method="trf", lsmr_tol="auto", max_iter=500)
     w = res.x
     u = np.cumsum(w)
     r = d + S @ w
-    act = plant.actuator
-    stroke = max(float(np.max(u)) / act.position_max if act.position_max > 0 else 0.0,
-                 float(np.min(u)) / act.position_min if act.position_min < 0 else 0.0)
-    return Bound(grid, r, u, float(np.sqrt(np.mean(r ** 2))), float(np.max(np.abs(r))), stroke,
-                 bool(res.success))
+    return Bound(grid, r, u, float(np.sqrt(np.mean(r ** 2))), float(np.max(np.abs(r))),
+                 _stroke_ratio(plant.actuator, u), bool(res.success))
 
 
 def peak_bound(plant: Plant, t: np.ndarray, disturbance: np.ndarray, delay: float | None = None,
@@ -91,8 +97,7 @@ def peak_bound(plant: Plant, t: np.ndarray, disturbance: np.ndarray, delay: floa
     S = linalg.toeplitz(step_response(plant, period, n), np.zeros(n))
     act = plant.actuator
     limit = act.max_velocity * period
-    moving = np.flatnonzero(np.abs(d - d[0]) > 1e-6 * max(np.max(np.abs(d - d[0])), 1e-12))
-    held = min(n, (int(moving[0]) if moving.size else 0) + math.ceil(delay / period - 1e-9))
+    held = min(n, _first_moving(d) + math.ceil(delay / period - 1e-9))
     bounds = [(0.0, 0.0)] * held + [(-limit, limit)] * (n - held) + [(None, None)]
     ones = np.ones((n, 1))
     cumsum = np.tril(np.ones((n, n)))
@@ -110,9 +115,7 @@ def peak_bound(plant: Plant, t: np.ndarray, disturbance: np.ndarray, delay: floa
     w = res.x[:n]
     u = np.cumsum(w)
     r = d + S @ w
-    stroke = max(float(np.max(u)) / act.position_max if act.position_max > 0 else 0.0,
-                 float(np.min(u)) / act.position_min if act.position_min < 0 else 0.0)
-    return Bound(grid, r, u, float(np.sqrt(np.mean(r ** 2))), float(np.max(np.abs(r))), stroke, True)
+    return Bound(grid, r, u, float(np.sqrt(np.mean(r ** 2))), float(np.max(np.abs(r))), _stroke_ratio(act, u), True)
 
 
 def passive_disturbance(plant: Plant, t: np.ndarray, slope: np.ndarray) -> np.ndarray:
