@@ -17,7 +17,13 @@ The rate is the boom's absolute one ("skyhook" damping): it holds the boom still
 the tractor's roll, which the suspension passes through at its resonance. A rate relative to the
 frame (boom gyro minus frame gyro) was tried and measured: on hill_drive it tied the boom to the
 frame's bouncing (curved_profile_example RMS 0.81 -> 1.13x passive, 6 -> 27 tip strikes); following
-a slope change is the slope loop's and the feedforward's job, the washout lets it through. Like
+a slope change is the slope loop's and the feedforward's job, the washout lets it through.
+The absolute rate also resists the motion the frame-roll feedforward asks for. A rate relative to
+that motion (boom rate minus d/dt L φ, L the feedforward's low-pass) was measured in the simulator
+too: lab_cable follows the 8°-in-3 s ramp with 2.09° RMS instead of 2.69°, and its hill_drive peak
+goes from 0.48x to 0.39x passive; but inuma_sprayer's hill_drive peak goes from 0.81x to 1.01x (0 -> 4
+tip strikes) and paper_pendulum's RMS from 0.68x to 0.73x (5 -> 7 strikes). Where the frame's roll is
+not the ground under a wide boom, that motion is the frame's, so the damping stays absolute. Like
 the feedforward it runs in increments (u_d(k) - u_d(k-1)) added before the controller's speed,
 stroke and lead limits. Without a boom rate (NaN) its increment is 0 and it starts again, bumpless,
 from the next rate (the target keeps what it had put in; the slope loop's integrator takes it over).

@@ -240,9 +240,12 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
         ff, ff_note = _feedforward(plant)
         if ff is not None:
             # the feedforward goes with a design only where, in the linear model, it makes that design's
-            # design step better (peak and RMS roll to ground) than the feedback alone (on the plant the
-            # design runs on: with the rate damping inside, whose θ/φ' / θ/u' is the physical plant's, so the
-            # same feedforward cancels the frame roll there)
+            # design step better (peak and RMS roll to ground) than the feedback alone, on the plant the
+            # design runs on: with the rate damping inside. The feedforward is the physical plant's
+            # F = (1 - θ/φ) / θ/u; on the damped plant (θ/φ' = θ/φ / Δ, θ/u' = θ/u / Δ) exact cancellation
+            # would take (Δ - θ/φ) / θ/u, since the skyhook damping also resists the motion the feedforward
+            # asks for. That share is left out on purpose (boom_slope.control.damping: measured), and
+            # this check and the rough-field choice measure the feedforward as it runs, damping included.
             kept = {}
             for k, r in results.items():
                 on = analyzer if r.design.plant is plant else Analyzer(r.design.plant, options)
