@@ -67,6 +67,14 @@ def damped_plant(plant: Plant, damping: DampingDesign, washout: bool = True) -> 
                    damping_loop=(plant, damping) if washout else None)
 
 
+def running_plant(plant: Plant, damping: DampingDesign | None) -> Plant:
+    """The plant as the runtime runs a design on it: with the design's rate damping closed inside.
+    Itself without an active damping, or when it already has one inside (a design made on it)."""
+    if damping is None or not damping.active or plant.damping_loop is not None:
+        return plant
+    return damped_plant(plant, damping)
+
+
 @dataclass(frozen=True)
 class InnerMargins:
     gain_margin_db: float

@@ -20,6 +20,7 @@ from boom_slope.control.analyzer import (
     robustness,
 )
 from boom_slope.control.controller_design import ControllerDesign
+from boom_slope.control.damping_design import running_plant
 from boom_slope.control.evaluate import SlantedStep
 from boom_slope.control.lqg import design_lqg
 from boom_slope.control.paper_lead import design_paper_lead
@@ -107,14 +108,13 @@ def better(a, b) -> bool:
 def _step_response(evaluator, plant: Plant, design: ControllerDesign, step: SlantedStep, horizon: float):
     """A design measured on the design step with its rate damping (when it has one): on the linear
     plant, the plant with the damping closed inside; in the simulator, the damping run by the controller."""
-    from boom_slope.control.damping_design import damped_plant
     from boom_slope.control.evaluate import LinearPlantEvaluator
 
     filt = design.increment_filter()
     if design.damping is None:
         return evaluator.slanted_step(plant, filt, None, step, horizon)
     if isinstance(evaluator, LinearPlantEvaluator):
-        inner = design.plant if design.plant.damping_loop is not None else damped_plant(plant, design.damping)
+        inner = design.plant if design.plant.damping_loop is not None else running_plant(plant, design.damping)
         return evaluator.slanted_step(inner, filt, None, step, horizon)
     return evaluator.slanted_step(plant, filt, None, step, horizon, damping=design.damping)
 
@@ -240,15 +240,17 @@ def design_all(plant: Plant, options: DesignOptions | None = None, evaluator=Non
         ff, ff_note = _feedforward(plant)
         if ff is not None:
             # the feedforward goes with a design only where, in the linear model, it makes that design's
-            # design step better (peak and RMS roll to ground) than the feedback alone, on the plant the
-            # design runs on: with the rate damping inside. The feedforward is the physical plant's
-            # F = (1 - θ/φ) / θ/u; on the damped plant (θ/φ' = θ/φ / Δ, θ/u' = θ/u / Δ) exact cancellation
-            # would take (Δ - θ/φ) / θ/u, since the skyhook damping also resists the motion the feedforward
-            # asks for. That share is left out on purpose (boom_slope.control.damping: measured), and
-            # this check and the rough-field choice measure the feedforward as it runs, damping included.
+            # design step better (peak and RMS roll to ground) than the feedback alone, on the plant as the
+            # design runs on it: with its rate damping closed inside (running_plant), also for a feedback
+            # designed without it. The feedforward is the physical plant's F = (1 - θ/φ) / θ/u; on the
+            # damped plant (θ/φ' = θ/φ / Δ, θ/u' = θ/u / Δ) exact cancellation would take (Δ - θ/φ) / θ/u,
+            # since the skyhook damping also resists the motion the feedforward asks for. That share is
+            # left out on purpose (boom_slope.control.damping: measured); this check and the rough-field
+            # choice measure the feedforward as it runs, the damping's resistance included.
             kept = {}
             for k, r in results.items():
-                on = analyzer if r.design.plant is plant else Analyzer(r.design.plant, options)
+                runs_on = running_plant(r.design.plant, r.design.damping)
+                on = analyzer if runs_on is plant else Analyzer(runs_on, options)
                 chosen = ff
                 if rough_field is not None:
                     chosen, rough_note = _rough_field_feedforward(plant, on, r.design, ff, rough_field)

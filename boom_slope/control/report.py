@@ -8,6 +8,7 @@ import numpy as np
 
 from boom_slope.control.analyzer import Analyzer, bounds, feedforward_effect, transmissibility
 from boom_slope.control.controller_design import integral_gain
+from boom_slope.control.damping_design import running_plant
 from boom_slope.control.design import DesignSet
 
 
@@ -97,7 +98,9 @@ def report(ds: DesignSet) -> dict[str, Any]:
             "bounds": bounds(on, result), "considered": result.considered, "refused": result.refused,
         }
         if d.feedforward is not None:
-            entry["feedforward"] = feedforward_effect(on, d)
+            # measured as it runs: with the design's rate damping closed inside (design._feedforward's check)
+            runs_on = running_plant(d.plant, d.damping)
+            entry["feedforward"] = feedforward_effect(on if runs_on is d.plant else Analyzer(runs_on, ds.options), d)
         if result.robustness is not None:
             entry["robustness"] = result.robustness.as_dict()
         entry["supported_sensitivity"] = supported_range(d)
