@@ -82,15 +82,14 @@ class TrueFrameRoll:
 
 def estimator_for(evaluator, scenario, design, seed, mode: str, delay: float):
     """(estimator or None, frame_roll_source) for a run of `scenario`."""
-    from boom_slope.sim import signals as sig
-    from boom_slope.sim.compose import make_estimator, make_sensors, open_loop
+    from boom_slope.sim.compose import make_estimator, make_sensors, open_loop, streams_for
 
     machine = evaluator.machine
     sensors = make_sensors(machine, scenario)
     estimator = make_estimator(machine, sensors)
     timing = evaluator.timing(scenario, design.loop_rate)
     seed = scenario.seed if seed is None else seed
-    ol = open_loop(scenario, machine, sensors, timing.h, sig.random_streams(seed))
+    ol = open_loop(scenario, machine, sensors, timing.h, streams_for(machine, seed))
     if mode == "none":
         return None, "none"
     if mode == "ideal":

@@ -160,3 +160,65 @@ def test_one_sensor_dropping_out_a_fifth_of_its_pings_does_not_step_the_five_sen
     error = five.series["estimate_roll"][keep] - five.series["roll_to_ground"][keep]
     change = dropping.series["estimate_roll"][keep] - five.series["estimate_roll"][keep]
     assert math.sqrt(np.mean(change ** 2)) < 0.5 * math.sqrt(np.mean(error ** 2))
+
+
+def test_the_toolchain_runs_a_machine_with_inner_sensors(tmp_path):
+    """Every open-loop run takes the inner sensors' random streams (compose.streams_for): the design's
+    rough field (tuning.simulated.rough_field, the feedforward's band) and the commissioning link ran
+    the field without them and failed with a KeyError on a three-sensor machine."""
+    from boom_slope.commission.core import Limits, Plan, Sequencer
+    from boom_slope.commission.run import geometry_of
+    from boom_slope.commission.simlink import SimulatorLink
+    from boom_slope.sim.compose import load_machine, with_inner_sensors
+    from boom_slope.tuning.plant import design_plant
+    from boom_slope.tuning.simulated import rough_field
+
+    machine = with_inner_sensors(load_machine("lab_cable"), "centre:0.0")
+    plant = design_plant(machine)
+    field = rough_field(machine, plant)
+    two = rough_field(load_machine("lab_cable"), plant)
+    # the ground under the boom is the outer sensors' line, and the inner sensor's draws are its own
+    # (signals.random_streams: spawned after the shared ones), so the field is the two-sensor one
+    assert len(field.t) == len(two.t) > 1000
+    np.testing.assert_array_equal(field.frame_roll, two.frame_roll)
+    np.testing.assert_array_equal(field.ground, two.ground)
+    link = SimulatorLink(machine)
+    seq = Sequencer(geometry_of(machine), _ShortSine(), Limits(), Plan(move_amplitude=0.05, lead_in_speed=0.1,
+                                                                      safe_speed=0.1))
+    result = link.run(seq)
+    assert {"range_left", "range_right", "range_centre"} <= set(result.measured)
+    assert len(result.measured["range_centre"]["t"]) > 0.5 * 10.0 * seq.duration()  # it pinged at ~10 Hz
+    # and its bag carries the inner sensor's ranges beside the outer two
+    from boom_slope.analysis.bagio import list_topics
+    from boom_slope.analysis.report import analyze, table_rows
+
+    bag = link.write_bag(tmp_path / "commissioning")
+    topics = list_topics(bag)
+    assert topics["/boom/ultrasonic/centre/range"].count == len(result.measured["range_centre"]["t"])
+    # boom-slope analyze reports every sensor the bag carries: the inner one beside the outer pair
+    analysis = analyze(bag)
+    sensors = analysis.metrics["sensors"]
+    assert sensors["centre"]["count"] == len(result.measured["range_centre"]["t"])
+    assert sensors["centre"]["rate_hz"] == pytest.approx(10.0, rel=0.05)
+    keys = [row["key"] for row in table_rows([analysis])]
+    assert keys.index("sensors.centre.dropout_rate") == keys.index("sensors.right.dropout_rate") + 1
+
+
+class _ShortSine:
+    """A ten-second sine about rest for the commissioning sequencer."""
+
+    period_s = 5.0
+    offset = 0.0
+    duration = 10.0
+
+    def value(self, tau):
+        return 0.02 * math.sin(2 * math.pi * tau / self.period_s)
+
+    def values(self, taus):
+        return 0.02 * np.sin(2 * np.pi * np.asarray(taus) / self.period_s)
+
+    def rate(self, tau):
+        return 0.02 * 2 * math.pi / self.period_s * math.cos(2 * math.pi * tau / self.period_s)
+
+    def peak(self, derivative=0):
+        return 0.02 * (2 * math.pi / self.period_s) ** derivative

@@ -188,9 +188,20 @@ def ratio(a: float | None, b: float | None, row: Row | None = None) -> float | N
     return abs(b) / abs(a)
 
 
+def rows_for(analyses: list[Analysis]) -> tuple[Row, ...]:
+    """ROWS, with an inner height sensor's dropout row beside the outer pair's for every inner sensor
+    (sensors.inner) a run has."""
+    inner = sorted({sid for a in analyses for sid in (a.metrics.get("sensors") or {})
+                    if isinstance(a.metrics["sensors"][sid], dict) and sid not in ("left", "right")})
+    extra = tuple(Row(f"sensors.{sid}.dropout_rate", f"Sensor {sid}: samples without a distance", "%", 100.0, "lower")
+                  for sid in inner)
+    at = next(i for i, row in enumerate(ROWS) if row.key == "sensors.right.dropout_rate") + 1
+    return ROWS[:at] + extra + ROWS[at:]
+
+
 def comparison(a: Analysis, b: Analysis) -> dict:
     """Both runs' metrics and, per summary row, |B|/|A| (none for a time instant: see `Row.compare`)."""
-    ratios = {row.key: ratio(value(a, row), value(b, row), row) for row in ROWS
+    ratios = {row.key: ratio(value(a, row), value(b, row), row) for row in rows_for([a, b])
               if value(a, row) is not None or value(b, row) is not None}
     return {"runs": [a.metrics, b.metrics], "ratio": ratios}
 
@@ -241,7 +252,7 @@ def _why(a: Analysis, key: str) -> str | None:
 
 def table_rows(analyses: list[Analysis]) -> list[dict]:
     out = []
-    for row in ROWS:
+    for row in rows_for(analyses):
         values = [value(a, row) for a in analyses]
         if all(v is None for v in values):
             continue

@@ -314,6 +314,20 @@ def _read(reader, path: Path, directory: Path, storage: str, recovered: str | No
             missing[role] = topic
         else:
             wanted[topic] = role
+    # an inner height sensor's ranges (the preset's sensors.inner: ultrasonic/<id>/range) under a role
+    # of its own, range_<id>, read as the outer pair's
+    extract = dict(EXTRACT)
+    inner_topics: dict[str, str] = {}  # role -> topic
+    prefix, suffix = f"{namespace.rstrip('/')}/ultrasonic/", "/range"
+    for name, (msgtype, _) in topics.items():
+        sensor_id = name[len(prefix):-len(suffix)] if name.startswith(prefix) and name.endswith(suffix) else ""
+        role = f"range_{sensor_id}"
+        if sensor_id and "/" not in sensor_id and role not in ROLES and msgtype == ROLES["range_left"][1]:
+            wanted[name], inner_topics[role], extract[role] = role, name, EXTRACT["range_left"]
+
+    def topic_of(role: str) -> str:
+        return inner_topics.get(role) or role_topic(role, namespace)
+
     if not any(role in EXTRACT for role in wanted.values()):
         have = ", ".join(f"{n} ({t}, {c} msgs)" for n, (t, c) in topics.items()) or "(no topics)"
         hint = ""
@@ -325,7 +339,7 @@ def _read(reader, path: Path, directory: Path, storage: str, recovered: str | No
                        f"({', '.join(role_topic(r, namespace) for r in EXTRACT)}){hint}; it has: {have}")
     connections = [c for c in reader.connections if c.topic in wanted]
     fallback = typestore()
-    rows: dict[str, list] = {role: [] for role in wanted.values() if role in EXTRACT}
+    rows: dict[str, list] = {role: [] for role in wanted.values() if role in extract}
     # (stamp, receive time, the deserialized message: rosbags' dataclass of its type, untyped here)
     params_raw: list[tuple[float, float, Any]] = []
     diags_raw: list[tuple[float, float, Any]] = []
@@ -346,7 +360,7 @@ def _read(reader, path: Path, directory: Path, storage: str, recovered: str | No
         elif role == "diagnostics":
             diags_raw.append((_stamp(msg.header.stamp), recv, msg))
         else:
-            values, labels = EXTRACT[role][2](msg)
+            values, labels = extract[role][2](msg)
             rows[role].append((_stamp(msg.header.stamp), recv, values, labels))
     for topic, count in undecodable.items():
         notes.append(f"{topic}: {count} message(s) could not be decoded and were left out")
@@ -355,20 +369,21 @@ def _read(reader, path: Path, directory: Path, storage: str, recovered: str | No
     for role, items in rows.items():
         if not items:
             continue
-        names, label_names, _ = EXTRACT[role]
+        names, label_names, _ = extract[role]
         stamp = np.array([r[0] for r in items], dtype=float)
         recv = np.array([r[1] for r in items], dtype=float)
         values = np.array([r[2] for r in items], dtype=float).reshape(len(items), len(names))
         labels = {n: [r[3][i] for r in items] for i, n in enumerate(label_names)}
-        series[role] = Series(role, role_topic(role, namespace), ROLES[role][1], stamp.copy(), stamp, recv,
+        msgtype = ROLES[role][1] if role in ROLES else ROLES["range_left"][1]
+        series[role] = Series(role, topic_of(role), msgtype, stamp.copy(), stamp, recv,
                               {n: values[:, i] for i, n in enumerate(names)}, labels)
     for role in ("parameter_events", "diagnostics"):
         if role in wanted and not (params_raw if role == "parameter_events" else diags_raw):
             missing.setdefault(role, role_topic(role, namespace))
     for role in list(wanted.values()):
-        if role in EXTRACT and role not in series:
-            notes.append(f"{role_topic(role, namespace)} is in the bag but holds no messages")
-            missing.setdefault(role, role_topic(role, namespace))
+        if role in extract and role not in series:
+            notes.append(f"{topic_of(role)} is in the bag but holds no messages")
+            missing.setdefault(role, topic_of(role))
 
     # one clock: the reference topic's; topics on another (or none) are placed by receive time
     ref_role = next((r for r in REFERENCE_ORDER if r in series), None)

@@ -94,7 +94,6 @@ class SimulatorLink:
         sequencer commands: back to rest, held), and write `bag` of it when given. Returns the
         ExcitationResult (series and `measured`)."""
         from boom_slope.sim import compose
-        from boom_slope.sim import signals as sig
         from boom_slope.sim.excitation import (
             ESTIMATE_FIELDS,
             ExcitationResult,
@@ -110,7 +109,7 @@ class SimulatorLink:
         timing = compose.loop_timing(machine, scenario)
         machine.reset()
         sensors = compose.make_sensors(machine, scenario)
-        streams = sig.random_streams(scenario.seed)
+        streams = compose.streams_for(machine, scenario.seed)
         ol = compose.open_loop(scenario, machine, sensors, timing.h, streams)
         device = compose.make_device(machine)
         driver = RecordingDriver(compose.make_driver(machine), device)

@@ -310,11 +310,12 @@ class RecordingEstimator:
         self.estimator = estimator
         self.name = getattr(estimator, "name", type(estimator).__name__)
         self.estimates: list[tuple] = []
+        # the outer pair always (the bag's range topics), an inner sensor from its first range
         self.ranges: dict[str, list[tuple[float, float]]] = {"left": [], "right": []}
 
     def update(self, side: str, range_m: float, stamp: float, min_range: float | None = None):
         accepted = self.estimator.update(side, range_m, stamp, min_range)
-        self.ranges[side].append((float(stamp), float(range_m)))
+        self.ranges.setdefault(side, []).append((float(stamp), float(range_m)))
         e = self.estimator.estimate(stamp)
         self.estimates.append(tuple(float(getattr(e, name)) for name in ESTIMATE_FIELDS))
         return accepted

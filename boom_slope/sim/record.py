@@ -5,7 +5,8 @@ and `boom-slope analyze` read it as they read a bag of `boom-slope sim` or of th
     /boom/sim/state               SuspensionState, the ground truth, at the loop's record rate
     /boom/actuator/state          JointState, the actuator driver's feedback        } when the run
     /boom/roll/estimate           BoomRoll, after every range, as the node publishes } kept them
-    /boom/ultrasonic/<side>/range Range, the drivers' samples (REP 117 codes)       } (ExcitationResult)
+    /boom/ultrasonic/<id>/range   Range, the drivers' samples (REP 117 codes),      } (ExcitationResult)
+                                  every height sensor's, the inner ones' too
 
 Receive times are the stamps (simulated time from 0): nothing crossed a process boundary.
 """
@@ -101,7 +102,10 @@ def write_bag(result, path: str | Path, *, namespace: str = DEFAULT_NAMESPACE, s
                 sensor_used=np.array([e["age_left"][k] == 0.0, e["age_right"][k] == 0.0], dtype=bool),
                 **{name: float(e[name][k]) for name in ESTIMATE_FLOATS})))
     sensor = dict(sensor or {})
-    for side in ("left", "right"):
+    # every height sensor's ranges on its own topic, the inner ones' too (BoomRoll's sensor arrays
+    # above carry the outer pair: the estimate's recorded fields)
+    inner = [key[len("range_"):] for key in measured if key.startswith("range_")]
+    for side in ("left", "right", *(i for i in inner if i not in ("left", "right"))):
         rows = measured.get(f"range_{side}")
         if rows is None:
             continue

@@ -151,13 +151,12 @@ def rough_field(machine, plant, scenario: str = ROUGH_FIELD):
     """The machine's frame roll and the ground under its boom (the line between its sensors) on a rough
     field, open loop in its simulator, at the plant's loop rate (boom_slope.control.design.RoughField)."""
     from boom_slope.control.design import RoughField
-    from boom_slope.sim import signals as sig
-    from boom_slope.sim.compose import make_sensors, open_loop
+    from boom_slope.sim.compose import make_sensors, open_loop, streams_for
     from boom_slope.sim.scenario import load_scenario
 
     sc = load_scenario(scenario)
     h = 0.002
-    ol = open_loop(sc, machine, make_sensors(machine, sc), h, sig.random_streams(sc.seed))
+    ol = open_loop(sc, machine, make_sensors(machine, sc), h, streams_for(machine, sc.seed))
     t_half = np.arange(len(ol.half["frame_roll"])) * (0.5 * ol.h)
     left, right = np.asarray(ol.steps["sensor_left_z"], float), np.asarray(ol.steps["sensor_right_z"], float)
     t_steps = np.arange(len(left)) * ol.h

@@ -1,4 +1,5 @@
-"""The ultrasonic sensors: rate, dropouts (no echo, too close, invalid) and readings outside their limits."""
+"""The ultrasonic sensors (the outer pair and any inner ones): rate, dropouts (no echo, too close,
+invalid) and readings outside their limits."""
 from __future__ import annotations
 
 import numpy as np
@@ -10,7 +11,10 @@ from boom_slope.analysis.sampled import message_rate
 
 def sensors(ctx: RunContext, out: dict) -> None:
     section: dict = {}
-    for side in ("left", "right"):
+    # the outer pair, then every inner height sensor the bag carries (range_<id>, sensors.inner)
+    inner = sorted(role[len("range_"):] for role in ctx.run.series_by_role
+                   if role.startswith("range_") and role not in ("range_left", "range_right"))
+    for side in ("left", "right", *inner):
         role = f"range_{side}"
         if not ctx.run.has(role):
             ctx.skip(f"sensors.{side}", f"needs {ctx.topic(role)}")
