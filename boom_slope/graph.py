@@ -72,6 +72,9 @@ def sim_graph(preset_file: str | Path, scenario: str, duration: float | None = N
     for side in ("left", "right"):
         nodes.append(NodeLaunch("ultrasonic_driver", NODE_ULTRASONIC[side], files,
                                 {**sim_time, "side": side, "backend": "sim"}))
+    for sensor_id in inner_sensor_ids(preset_file):  # one driver per height sensor
+        nodes.append(NodeLaunch("ultrasonic_driver", f"ultrasonic_{sensor_id}", files,
+                                {**sim_time, "sensor_id": sensor_id, "backend": "sim"}))
     nodes.append(NodeLaunch("actuator_driver", "actuator_driver", files, {**sim_time, "backend": "sim"}))
     nodes.append(NodeLaunch("roll_estimator", "roll_estimator", files, dict(sim_time)))
     nodes.append(NodeLaunch("slope_controller", "slope_controller", files, dict(sim_time)))
@@ -81,17 +84,34 @@ def sim_graph(preset_file: str | Path, scenario: str, duration: float | None = N
 def machine_graph(preset_file: str | Path, devices: dict[str, str],
                   extra_params_files: Iterable[str | Path] = ()) -> list[NodeLaunch]:
     """Every node of the graph on the real machine: serial devices, wall-clock time, no simulator.
-    `devices` maps 'left', 'right' and 'actuator' to serial device paths."""
+    `devices` maps 'left', 'right', each inner height sensor's id and 'actuator' to serial device
+    paths (a missing one is refused, named)."""
     files = (str(preset_file), *map(str, extra_params_files))
     preset = {"preset": str(preset_file)}
+    inner = inner_sensor_ids(preset_file)
+    missing = [name for name in ("left", "right", *inner, "actuator") if not devices.get(name)]
+    if missing:
+        raise ValueError(f"no serial device for {', '.join(missing)} (the preset '{preset_file}' has the height "
+                         f"sensors left, {''.join(f'{i}, ' for i in inner)}right and the actuator)")
     nodes = [NodeLaunch("ultrasonic_driver", NODE_ULTRASONIC[side], files,
                         {**preset, "side": side, "backend": "serial", "device": devices[side]})
              for side in ("left", "right")]
+    nodes += [NodeLaunch("ultrasonic_driver", f"ultrasonic_{sensor_id}", files,
+                         {**preset, "sensor_id": sensor_id, "backend": "serial", "device": devices[sensor_id]})
+              for sensor_id in inner]
     nodes.append(NodeLaunch("actuator_driver", "actuator_driver", files,
                             {**preset, "backend": "serial", "device": devices["actuator"]}))
     nodes.append(NodeLaunch("roll_estimator", "roll_estimator", files, dict(preset)))
     nodes.append(NodeLaunch("slope_controller", "slope_controller", files, {**preset, "design.from_preset": True}))
     return nodes
+
+
+def inner_sensor_ids(preset_file: str | Path) -> list[str]:
+    """The ids of the preset's height sensors between the left and the right one (`sensors.inner`),
+    left to right: each gets its own ultrasonic driver."""
+    from boom_slope.sim.compose import inner_sensors, load_machine
+
+    return [sensor_id for sensor_id, _ in inner_sensors(load_machine(preset_file))]
 
 
 def executable_path(executable: str) -> str:

@@ -6,7 +6,10 @@
      The controller designs the preset's default at start-up unless controller:=FILE gives a design
      (from `boom-slope design -o FILE`); it starts in mode:=OFF (the passive suspension) until asked
      for AUTO through /boom/controller/set_mode. Every node's errors (a missing device, an unknown
-     preset) are on the console. -->
+     preset) are on the console.
+     A preset with height sensors between the outer two (sensors.inner) needs one more
+     ultrasonic_driver per inner sensor (name ultrasonic_<id>, sensor_id:=<id>, device:=PORT), as
+     boom_slope.graph.machine_graph lists them; the shipped presets have none. -->
 <launch>
   <arg name="preset" default="lab_cable" description="machine preset (config/PRESET.yaml)"/>
   <arg name="left" default="/dev/ttyUSB0" description="serial device of the left ultrasonic sensor"/>

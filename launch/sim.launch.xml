@@ -6,7 +6,10 @@
      Record with `ros2 bag record -a` or `boom-slope record` (each with its use-sim-time option);
      `boom-slope sim` also records and analyses. The simulator waits for a call of
      /boom/suspension_sim/start when autostart:=false. When the simulator ends (or dies) the whole
-     launch shuts down; a node that refuses its parameters (an unknown preset) says why on the console. -->
+     launch shuts down; a node that refuses its parameters (an unknown preset) says why on the console.
+     A preset with height sensors between the outer two (sensors.inner) needs one more
+     ultrasonic_driver per inner sensor (name ultrasonic_<id>, sensor_id:=<id>, backend:=sim), as
+     `boom-slope sim` starts them (boom_slope.graph); the shipped presets have none. -->
 <launch>
   <arg name="preset" default="lab_cable" description="machine preset (config/PRESET.yaml)"/>
   <arg name="scenario" default="hill_drive" description="scenario name (config/scenarios/)"/>

@@ -95,6 +95,29 @@ def test_machine_launch_starts_the_machine_graph():
         assert "use_sim_time" not in params
 
 
+def _with_inner_sensor(tmp_path) -> Path:
+    """lab_cable's preset with a third height sensor at the centre (sensors.inner)."""
+    text = (REPO / "config" / "lab_cable.yaml").read_text()
+    marker = "      left_y:"
+    assert text.count(marker) == 1
+    path = tmp_path / "lab_three.yaml"
+    path.write_text(text.replace(marker, '      inner: "centre:0.0"\n' + marker))
+    return path
+
+
+def test_boom_slope_sim_starts_a_driver_per_height_sensor(tmp_path):
+    preset = _with_inner_sensor(tmp_path)
+    drivers = {n.name: n.parameters for n in sim_graph(preset, "hill_drive") if n.executable == "ultrasonic_driver"}
+    assert set(drivers) == {"ultrasonic_left", "ultrasonic_right", "ultrasonic_centre"}
+    assert drivers["ultrasonic_centre"]["sensor_id"] == "centre" and drivers["ultrasonic_centre"]["backend"] == "sim"
+    # on the machine every sensor needs its device; a missing one is refused by name
+    with pytest.raises(ValueError, match="no serial device for centre"):
+        machine_graph(preset, {"left": "/dev/a", "right": "/dev/b", "actuator": "/dev/c"})
+    graph = machine_graph(preset, {"left": "/dev/a", "right": "/dev/b", "centre": "/dev/d", "actuator": "/dev/c"})
+    centre = next(n for n in graph if n.name == "ultrasonic_centre")
+    assert centre.parameters["device"] == "/dev/d" and centre.parameters["sensor_id"] == "centre"
+
+
 def _controller_params(path: Path):
     root = ET.parse(path).getroot()
     node = next(n for n in root.iter("node") if n.get("exec") == "slope_controller")
