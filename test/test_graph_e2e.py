@@ -77,3 +77,28 @@ def test_metrics_agree_with_the_in_process_loop(graph_run):
             assert abs(a - b) <= tol, f"{name}: graph {a:.4g}, in-process {b:.4g}"
         else:
             assert abs(a - b) <= tol * abs(b), f"{name}: graph {a:.4g}, in-process {b:.4g}"
+
+
+def test_a_preset_with_an_inner_sensor_runs_a_driver_for_it_and_the_estimate_uses_all_three(tmp_path):
+    """`boom-slope sim` on lab_cable with a third height sensor at the centre (sensors.inner): the
+    graph starts its driver, the estimator fits the three, and the analysis reports the third."""
+    from boom_slope.config import preset_path
+
+    text = preset_path("lab_cable").read_text()
+    assert text.count("      left_y:") == 1
+    preset = tmp_path / "lab_three.yaml"
+    preset.write_text(text.replace("      left_y:", '      inner: "centre:0.0"\n      left_y:', 1))
+    out = run_group([str(BIN / "boom-slope"), "sim", "--scenario", "slanted_step", "--preset", str(preset),
+                     "--duration", "12", "--record", str(tmp_path / "bag"), "--json"], timeout=300, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    metrics = json.loads(out.stdout)
+    assert metrics["sensors"]["centre"]["rate_hz"] == pytest.approx(10.0, rel=0.1), metrics["sensors"]
+    used = []
+    with AnyReader([tmp_path / "bag"], default_typestore=typestore()) as reader:
+        conns = [c for c in reader.connections if c.topic == "/boom/roll/estimate"]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            if msg.valid:
+                used.append((list(msg.sensor_ids), [bool(u) for u in msg.sensor_used]))
+    assert used and all(ids == ["left", "centre", "right"] for ids, _ in used)
+    assert sum(all(u) for _, u in used) > 0.9 * len(used)  # all three in the fit, dropouts aside
