@@ -56,9 +56,10 @@ STOP_ORDER = ("slope_controller", "roll_estimator", "ultrasonic_driver", "actuat
 
 def sim_graph(preset_file: str | Path, scenario: str, duration: float | None = None, seed: int | None = None,
               rate_factor: float = 1.0, extra_params_files: Iterable[str | Path] = (),
-              lockstep: bool = True) -> list[NodeLaunch]:
+              lockstep: bool = True, inner_sensors: Iterable[str] = ()) -> list[NodeLaunch]:
     """Every node of the graph against the simulator, on simulated time (the simulator in lockstep
-    with the loop unless `lockstep` is false)."""
+    with the loop unless `lockstep` is false); `inner_sensors`: the ids of the preset's height sensors
+    between the outer two (sim.compose.preset_inner_sensor_ids), each with its own driver."""
     files = (str(preset_file), *map(str, extra_params_files))
     sim_params: dict = {"preset": str(preset_file), "scenario": scenario, "rate_factor": float(rate_factor),
                         "lockstep": bool(lockstep)}
@@ -72,7 +73,7 @@ def sim_graph(preset_file: str | Path, scenario: str, duration: float | None = N
     for side in ("left", "right"):
         nodes.append(NodeLaunch("ultrasonic_driver", NODE_ULTRASONIC[side], files,
                                 {**sim_time, "side": side, "backend": "sim"}))
-    for sensor_id in inner_sensor_ids(preset_file):  # one driver per height sensor
+    for sensor_id in inner_sensors:  # one driver per height sensor
         nodes.append(NodeLaunch("ultrasonic_driver", f"ultrasonic_{sensor_id}", files,
                                 {**sim_time, "sensor_id": sensor_id, "backend": "sim"}))
     nodes.append(NodeLaunch("actuator_driver", "actuator_driver", files, {**sim_time, "backend": "sim"}))
@@ -82,13 +83,13 @@ def sim_graph(preset_file: str | Path, scenario: str, duration: float | None = N
 
 
 def machine_graph(preset_file: str | Path, devices: dict[str, str],
-                  extra_params_files: Iterable[str | Path] = ()) -> list[NodeLaunch]:
+                  extra_params_files: Iterable[str | Path] = (), inner_sensors: Iterable[str] = ()) -> list[NodeLaunch]:
     """Every node of the graph on the real machine: serial devices, wall-clock time, no simulator.
-    `devices` maps 'left', 'right', each inner height sensor's id and 'actuator' to serial device
-    paths (a missing one is refused, named)."""
+    `devices` maps 'left', 'right', each inner height sensor's id (`inner_sensors`, as for sim_graph)
+    and 'actuator' to serial device paths (a missing one is refused, named)."""
     files = (str(preset_file), *map(str, extra_params_files))
     preset = {"preset": str(preset_file)}
-    inner = inner_sensor_ids(preset_file)
+    inner = list(inner_sensors)
     missing = [name for name in ("left", "right", *inner, "actuator") if not devices.get(name)]
     if missing:
         raise ValueError(f"no serial device for {', '.join(missing)} (the preset '{preset_file}' has the height "
@@ -104,14 +105,6 @@ def machine_graph(preset_file: str | Path, devices: dict[str, str],
     nodes.append(NodeLaunch("roll_estimator", "roll_estimator", files, dict(preset)))
     nodes.append(NodeLaunch("slope_controller", "slope_controller", files, {**preset, "design.from_preset": True}))
     return nodes
-
-
-def inner_sensor_ids(preset_file: str | Path) -> list[str]:
-    """The ids of the preset's height sensors between the left and the right one (`sensors.inner`),
-    left to right: each gets its own ultrasonic driver."""
-    from boom_slope.sim.compose import inner_sensors, load_machine
-
-    return [sensor_id for sensor_id, _ in inner_sensors(load_machine(preset_file))]
 
 
 def executable_path(executable: str) -> str:

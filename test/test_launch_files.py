@@ -106,14 +106,20 @@ def _with_inner_sensor(tmp_path) -> Path:
 
 
 def test_boom_slope_sim_starts_a_driver_per_height_sensor(tmp_path):
+    from boom_slope.sim.compose import preset_inner_sensor_ids
+
     preset = _with_inner_sensor(tmp_path)
-    drivers = {n.name: n.parameters for n in sim_graph(preset, "hill_drive") if n.executable == "ultrasonic_driver"}
+    inner = preset_inner_sensor_ids(preset)
+    assert inner == ["centre"] and preset_inner_sensor_ids("lab_cable") == []
+    drivers = {n.name: n.parameters for n in sim_graph(preset, "hill_drive", inner_sensors=inner)
+               if n.executable == "ultrasonic_driver"}
     assert set(drivers) == {"ultrasonic_left", "ultrasonic_right", "ultrasonic_centre"}
     assert drivers["ultrasonic_centre"]["sensor_id"] == "centre" and drivers["ultrasonic_centre"]["backend"] == "sim"
     # on the machine every sensor needs its device; a missing one is refused by name
     with pytest.raises(ValueError, match="no serial device for centre"):
-        machine_graph(preset, {"left": "/dev/a", "right": "/dev/b", "actuator": "/dev/c"})
-    graph = machine_graph(preset, {"left": "/dev/a", "right": "/dev/b", "centre": "/dev/d", "actuator": "/dev/c"})
+        machine_graph(preset, {"left": "/dev/a", "right": "/dev/b", "actuator": "/dev/c"}, inner_sensors=inner)
+    graph = machine_graph(preset, {"left": "/dev/a", "right": "/dev/b", "centre": "/dev/d", "actuator": "/dev/c"},
+                          inner_sensors=inner)
     centre = next(n for n in graph if n.name == "ultrasonic_centre")
     assert centre.parameters["device"] == "/dev/d" and centre.parameters["sensor_id"] == "centre"
 

@@ -105,9 +105,12 @@ def run(args: argparse.Namespace) -> int:
         # The design the in-process simulator uses for this machine and loop, as the node's file.
         controller_files = [default_controller_file(preset, scenario, bag.parent / "controller.yaml")]
         say(f"controller: {controller_files[0]}")
+    from boom_slope.sim.compose import preset_inner_sensor_ids
+
     nodes = sim_graph(preset, scenario.name if not Path(args.scenario).exists() else args.scenario,
                       duration=duration, seed=args.seed, rate_factor=args.rate_factor,
-                      extra_params_files=controller_files, lockstep=args.lockstep)
+                      extra_params_files=controller_files, lockstep=args.lockstep,
+                      inner_sensors=preset_inner_sensor_ids(preset))
     logs = bag.parent / "logs"
     procs = GraphProcesses(logs)
     probe = GraphProbe()

@@ -140,6 +140,12 @@ def inner_sensors(machine: Machine) -> tuple[tuple[str, float], ...]:
     return inner
 
 
+def preset_inner_sensor_ids(preset: str | Path) -> list[str]:
+    """The ids of a preset's height sensors between the left and the right one, left to right (each
+    runs its own ultrasonic driver in the graph: boom_slope.graph)."""
+    return [sensor_id for sensor_id, _ in inner_sensors(load_machine(preset))]
+
+
 def evenly_spaced_inner(machine: Machine, count: int) -> str:
     """`sensors.inner` for `count` height sensors in all (2 to 6), evenly spaced between the left and
     the right one: ids `inner1`.. left to right ('' for two)."""
