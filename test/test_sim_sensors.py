@@ -166,6 +166,8 @@ def test_the_toolchain_runs_a_machine_with_inner_sensors(tmp_path):
     """Every open-loop run takes the inner sensors' random streams (compose.streams_for): the design's
     rough field (tuning.simulated.rough_field, the feedforward's band) and the commissioning link ran
     the field without them and failed with a KeyError on a three-sensor machine."""
+    from test_commission import _Sine  # the sequencer tests' one-line excitation
+
     from boom_slope.commission.core import Limits, Plan, Sequencer
     from boom_slope.commission.run import geometry_of
     from boom_slope.commission.simlink import SimulatorLink
@@ -183,7 +185,7 @@ def test_the_toolchain_runs_a_machine_with_inner_sensors(tmp_path):
     np.testing.assert_array_equal(field.frame_roll, two.frame_roll)
     np.testing.assert_array_equal(field.ground, two.ground)
     link = SimulatorLink(machine)
-    seq = Sequencer(geometry_of(machine), _ShortSine(), Limits(), Plan(move_amplitude=0.05, lead_in_speed=0.1,
+    seq = Sequencer(geometry_of(machine), _Sine(), Limits(), Plan(move_amplitude=0.05, lead_in_speed=0.1,
                                                                       safe_speed=0.1))
     result = link.run(seq)
     assert {"range_left", "range_right", "range_centre"} <= set(result.measured)
@@ -202,23 +204,3 @@ def test_the_toolchain_runs_a_machine_with_inner_sensors(tmp_path):
     assert sensors["centre"]["rate_hz"] == pytest.approx(10.0, rel=0.05)
     keys = [row["key"] for row in table_rows([analysis])]
     assert keys.index("sensors.centre.dropout_rate") == keys.index("sensors.right.dropout_rate") + 1
-
-
-class _ShortSine:
-    """A ten-second sine about rest for the commissioning sequencer."""
-
-    period_s = 5.0
-    offset = 0.0
-    duration = 10.0
-
-    def value(self, tau):
-        return 0.02 * math.sin(2 * math.pi * tau / self.period_s)
-
-    def values(self, taus):
-        return 0.02 * np.sin(2 * np.pi * np.asarray(taus) / self.period_s)
-
-    def rate(self, tau):
-        return 0.02 * 2 * math.pi / self.period_s * math.cos(2 * math.pi * tau / self.period_s)
-
-    def peak(self, derivative=0):
-        return 0.02 * (2 * math.pi / self.period_s) ** derivative
