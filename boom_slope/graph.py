@@ -61,8 +61,9 @@ def sim_graph(preset_file: str | Path, scenario: str, duration: float | None = N
     with the loop unless `lockstep` is false); `inner_sensors`: the ids of the preset's height sensors
     between the outer two (sim.compose.preset_inner_sensor_ids), each with its own driver."""
     files = (str(preset_file), *map(str, extra_params_files))
+    # the whole loop is started here: the simulator waits for each of its stages from the start
     sim_params: dict = {"preset": str(preset_file), "scenario": scenario, "rate_factor": float(rate_factor),
-                        "lockstep": bool(lockstep)}
+                        "lockstep": bool(lockstep), "lockstep_expect": "estimator,controller,driver"}
     if duration is not None:
         sim_params["duration"] = float(duration)
     if seed is not None:

@@ -32,6 +32,8 @@
       <param name="duration" value="$(var duration)"/>
       <param name="seed" value="$(var seed)"/>
       <param name="autostart" value="$(var autostart)"/>
+      <!-- this file starts the whole loop: the simulator waits for each stage from the start -->
+      <param name="lockstep_expect" value="estimator,controller,driver"/>
     </node>
     <node pkg="boom_slope" exec="ultrasonic_driver" name="ultrasonic_left" output="screen">
       <param from="$(var params)"/>

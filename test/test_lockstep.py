@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from boom_slope.sim.lockstep import CONTROLLER, DRIVER, ESTIMATOR, Lockstep
+from boom_slope.sim.lockstep import CONTROLLER, DRIVER, ESTIMATOR, Lockstep, parse_stages
 
 
 def make(**kw) -> Lockstep:
@@ -65,6 +65,39 @@ def test_a_ticking_stage_is_waited_for_until_its_tick_at_or_before_the_clock():
     ls.status_received(0.02, 0.1)
     assert ls.blocking_b(0.02, 0.1) is None and ls.blocking_b(0.03, 0.1) is None
     assert ls.blocking_b(0.04, 0.1) == CONTROLLER
+
+
+def test_a_stage_expected_from_the_start_is_waited_for_from_its_first_tick():
+    # a controller slow to start: without its first tick waited for, the simulator would run ahead of
+    # it (what boom-slope sim saw under load: its first status at 0.34 s of sim time)
+    ls = make()
+    ls.expect(CONTROLLER)  # discovered at the start: from its first message on
+    assert ls.blocking_b(0.30, 0.0) is None
+    named = make()
+    named.expect(CONTROLLER, since=0.0)
+    assert named.blocking_b(0.01, 0.0) is None  # its first tick is at 0.02
+    assert named.blocking_b(0.02, 0.0) == CONTROLLER
+    named.status_received(0.02, 0.5)
+    assert named.blocking_b(0.03, 0.5) is None and named.blocking_b(0.04, 0.5) == CONTROLLER
+
+
+def test_a_named_stage_that_never_ticks_is_given_up_then_dead_as_any_other():
+    ls = make(timeout=1.0)
+    ls.expect(DRIVER, since=0.0)
+    assert ls.blocking_b(0.02, 0.0) == DRIVER
+    assert ls.blocking_b(0.02, 1.0) is None and ls.stages[DRIVER].gave_up == 1
+    assert ls.blocking_b(0.04, 1.0) == DRIVER
+    assert ls.blocking_b(0.04, 2.0) is None
+    assert "heard never" in ls.dead()[0]
+
+
+def test_the_stage_names_are_parsed_and_an_unknown_one_is_refused_by_name():
+    assert parse_stages(" Controller,estimator ,") == (ESTIMATOR, CONTROLLER)
+    assert parse_stages("") == ()
+    with pytest.raises(ValueError, match=r"unknown lockstep stage 'estimater' .*estimator, controller, driver"):
+        parse_stages("estimater,driver")
+    with pytest.raises(ValueError, match="unknown lockstep stage 'plant'"):
+        make().expect("plant")
 
 
 def test_the_tick_period_follows_a_change_of_the_nodes_rate():

@@ -140,10 +140,47 @@ def test_waits_for_start_then_runs(probe, start_node):
     wait_until(lambda: _sim_time(state) > 1.0, 60.0, "simulated time advancing after ~/start")
 
 
+def test_a_stage_named_in_lockstep_expect_is_waited_for_from_the_start(probe, start_node):
+    import time
+
+    from boom_slope_msgs.msg import ControllerStatus
+    from rosgraph_msgs.msg import Clock
+
+    from boom_slope.nodes.runtime import SENSOR_QOS, seconds_to_stamp
+
+    clock = probe.subscribe(Clock, "/clock", 10)
+
+    def now() -> float:
+        return clock[-1].clock.sec + clock[-1].clock.nanosec * 1e-9 if clock else -1.0
+
+    # no estimator, no driver: only the controller (this probe) is named, with a timeout the test
+    # cannot reach, so that nothing is given up
+    _start(start_node, "scenario:=slanted_step", "preset:=lab_cable", "autostart:=true", "rate_factor:=50.0",
+           "lockstep_expect:=controller", "lockstep_timeout:=120.0")
+    probe.wait_for_node(NODE, timeout=30.0)
+    wait_until(lambda: len(clock) >= 2, 30.0, "the simulator's t = 0 clock")
+    time.sleep(1.5)  # at 50x, 75 s of sim time, were it not waiting for a controller to appear
+    assert now() == 0.0
+    status = probe.node.create_publisher(ControllerStatus, "/boom/controller/status", SENSOR_QOS)
+    period = 0.02  # lab_cable's 50 Hz loop: its first tick is at 0.02 s
+    # there: it steps up to the controller's first tick and waits for it
+    wait_until(lambda: now() >= period - 1e-9, 30.0, "steps up to the first tick")
+    time.sleep(1.0)
+    assert now() <= period + 1e-9
+    for k in range(1, 6):  # five ticks answered: five periods, no more
+        msg = ControllerStatus()
+        msg.header.stamp = seconds_to_stamp(k * period)
+        status.publish(msg)
+        wait_until(lambda k=k: now() >= (k + 1) * period - 1e-9, 30.0, f"steps after tick {k}")
+    time.sleep(1.0)
+    assert now() <= 6 * period + 1e-9
+
+
 @pytest.mark.parametrize("param, words", [
     ("preset:=no_such_machine", ["unknown preset 'no_such_machine'", "lab_cable"]),
     ("scenario:=no_such_scenario", ["unknown scenario 'no_such_scenario'", "hill_drive"]),
     ("plant_rate:=5.0", ["plant_rate", "10.0"]),
+    ("lockstep_expect:=estimator,contoller", ["unknown lockstep stage 'contoller'", "controller"]),
 ])
 def test_bad_parameters_stop_the_node_with_the_reason(start_node, param, words):
     proc = _start(start_node, param)

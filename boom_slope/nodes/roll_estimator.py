@@ -92,12 +92,14 @@ class RollEstimatorNode(Node):
         self.imu_refused = 0
         self.gates = {}
         self._last_publish = -math.inf
-        self._pub = self.create_publisher(BoomRoll, ROLL_ESTIMATE, RELIABLE_QOS)
         for side in self.sensor_ids:
             self.create_subscription(Range, range_topic(side), lambda msg, s=side: self._on_range(s, msg),
                                      SENSOR_QOS)
         self._imu_subs = {}
         self._set_imus(self.params.values())
+        # Last: a simulator in lockstep that sees this publisher sees the subscriptions too (which IMU
+        # samples this node answers, boom_slope.nodes.suspension_sim)
+        self._pub = self.create_publisher(BoomRoll, ROLL_ESTIMATE, RELIABLE_QOS)
         self._timer = self.create_timer(1.0 / self.params["min_publish_rate"], self._on_timer)
         self.diagnostics = Diagnostics(self, hardware_id="roll_estimator")
         self.diagnostics.add("estimate", self._diagnose)

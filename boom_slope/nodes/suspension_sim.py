@@ -31,7 +31,11 @@ messages for the last one have arrived (`boom_slope.sim.lockstep`: the estimates
 sent, then of the frames sent, the controller's and the actuator driver's ticks), and never faster than `rate_factor`: a seed gives
 the same run on a quiet and on a loaded machine, only slower. A node of the loop that stops
 answering for `lockstep_timeout` wall seconds twice is declared dead (an error naming it, in the log and the
-diagnostics) and no longer waited for. Without `lockstep` (it can be switched off live, as
+diagnostics) and no longer waited for. The stages named in `lockstep_expect` (`boom-slope sim` and
+the sim launch file name all three) are waited for from the start: the first plant step waits until
+the simulator sees their publishers (and the height sensors' drivers its frames' subscribers), and
+their first ticks are waited for, so that a node slow to start on a loaded machine is not left
+behind; other stages are waited for once their publisher is seen. Without `lockstep` (it can be switched off live, as
 `boom-slope sim` does when a node dies) it runs on the wall clock alone (`rate_factor`), as fast as
 it can when it cannot keep up.
 """
@@ -75,6 +79,17 @@ from boom_slope.topics import (
     sonar_frame,
 )
 
+
+def _stages_problem(value: str) -> str | None:
+    from boom_slope.sim.lockstep import parse_stages
+
+    try:
+        parse_stages(value)
+    except ValueError as exc:
+        return f"lockstep_expect: {exc}"
+    return None
+
+
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("preset", "lab_cable", "machine preset name or parameter file", read_only=True),
     ParamSpec("scenario", "hill_drive", "scenario name or scenario file", read_only=True),
@@ -94,6 +109,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("autostart", False, "start the scenario at once instead of waiting for ~/start", read_only=True),
     ParamSpec("lockstep", True, "advance a plant step only when the loop's messages for the last one have arrived "
               "(results independent of the machine's load); false: pace on the wall clock alone"),
+    ParamSpec("lockstep_expect", "", "the loop's stages waited for from the start, comma separated: estimator, "
+              "controller, driver (empty: those whose publisher is there at the start)", read_only=True,
+              constraint=_stages_problem),
     ParamSpec("lockstep_timeout", 5.0, "wall seconds a lockstep wait may last before it is given up (a lost "
               "message); a node that keeps it waiting twice with nothing heard is dead, no longer waited for", "s",
               0.1, 600.0, read_only=True),
@@ -148,6 +166,8 @@ class SuspensionSimNode(Node):
         self._clock_pending = False  # lockstep: the last step's frames are out, its clock not yet
         self._frames_pending: list | None = None  # lockstep: the last step's frames, sent after its IMU samples
         self._answered_imus: set[str] = set()  # IMU topics the roll estimator takes (it answers each sample)
+        self._named_stages: tuple[str, ...] = ()  # lockstep_expect, read at the start
+        self._loop_wait_since: float | None = None  # lockstep: waiting for the named stages since (wall time)
         self._estimator_gave_up = 0
         self.create_subscription(BoomRoll, ROLL_ESTIMATE, self._on_estimate, SENSOR_QOS)
         self.create_subscription(ControllerStatus, CONTROLLER_STATUS, self._on_status, SENSOR_QOS)
@@ -171,6 +191,8 @@ class SuspensionSimNode(Node):
             f"{scenario.name} on {machine.name}: {self.sim.duration:g} s at {1.0 / self.sim.h:g} Hz, rate factor "
             f"{self._rate_factor:g}; the actuator driver's matching calibration: counts {cal['calibration_counts']} "
             f"<-> positions {cal['calibration_positions']}")
+        if self.started and self._lockstep_on:  # autostart: the loop is expected as by ~/start
+            self._expect_loop()
 
     def _apply(self, values: dict) -> None:
         # keep the simulated time continuous across a change of pace
@@ -226,13 +248,7 @@ class SuspensionSimNode(Node):
         if sim.finished:
             return
         if not self.started:
-            now = time.monotonic()
-            if now - self._last_waiting >= WAITING_PERIOD:
-                self._last_waiting = now
-                if self._publish_clock:
-                    self._clock_pub.publish(Clock(clock=seconds_to_stamp(sim.t)))
-                self._state_pub.publish(self._state_msg(sim.physics.truth()))
-            self._sim0, self._wall0 = sim.t, now
+            self._wait_at_start()
             return
         if self._lockstep_on:
             self._advance()
@@ -247,6 +263,16 @@ class SuspensionSimNode(Node):
             if self._publish_clock:
                 self._clock_pub.publish(Clock(clock=seconds_to_stamp(sim.t)))
         self._finish_if_done()
+
+    def _wait_at_start(self) -> None:
+        """Not stepping yet: the t = 0 clock and state now and then, so that the other nodes have a time."""
+        sim, now = self.sim, time.monotonic()
+        if now - self._last_waiting >= WAITING_PERIOD:
+            self._last_waiting = now
+            if self._publish_clock:
+                self._clock_pub.publish(Clock(clock=seconds_to_stamp(sim.t)))
+            self._state_pub.publish(self._state_msg(sim.physics.truth()))
+        self._sim0, self._wall0 = sim.t, now  # the pace starts with the first step
 
     def _step(self) -> tuple[int, list]:
         """One plant step: its IMU samples and state are published, its sensor frames returned (to be
@@ -288,19 +314,56 @@ class SuspensionSimNode(Node):
             self.get_logger().info(f"scenario finished at {sim.t:.3f} s")
 
     def _expect_loop(self) -> None:
-        """At the start: wait for every stage of the loop whose publisher is there already."""
+        """At the start: wait for the stages named in lockstep_expect from their first tick, and for
+        every other stage of the loop whose publisher is there already."""
         from boom_slope.sim import lockstep as ls
 
-        for stage, topic in ((ls.ESTIMATOR, ROLL_ESTIMATE), (ls.CONTROLLER, CONTROLLER_STATUS),
-                             (ls.DRIVER, SIM_ACTUATOR_RAW_IN)):
+        self._named_stages = ls.parse_stages(self.params["lockstep_expect"])
+        for stage in self._named_stages:
+            self.lockstep.expect(stage, since=self.sim.t)
+        for stage, topic in _STAGE_TOPICS.items():
             if self.count_publishers(self.resolve_topic_name(topic)):
                 self.lockstep.expect(stage)
+        self._loop_wait_since = time.monotonic() if self._named_stages else None
         self._find_answered_imus()
+
+    def _loop_missing(self) -> list[str]:
+        """What of the named stages this node does not see yet: their publishers, and the subscribers
+        of the bytes it sends them (the ultrasonic drivers feeding the estimator, the actuator driver)."""
+        from boom_slope.sim import lockstep as ls
+
+        missing = [f"a publisher of {_STAGE_TOPICS[stage]}" for stage in self._named_stages
+                   if not self.count_publishers(self.resolve_topic_name(_STAGE_TOPICS[stage]))]
+        if ls.ESTIMATOR in self._named_stages:
+            missing += [f"a subscriber of {sim_ultrasonic_raw_topic(side)}" for side, pub in self._raw_pubs.items()
+                        if not pub.get_subscription_count()]
+        if ls.DRIVER in self._named_stages and not self._out_pub.get_subscription_count():
+            missing.append(f"a subscriber of {SIM_ACTUATOR_RAW_OUT}")
+        return missing
+
+    def _loop_ready(self) -> bool:
+        """Lockstep, before the first step: the named stages are there (or, after two lockstep
+        timeouts, the run goes on without them, as the lockstep's own dead-node rule would)."""
+        if self._loop_wait_since is None:
+            return True
+        missing = self._loop_missing()
+        waited = time.monotonic() - self._loop_wait_since
+        if missing and waited < 2.0 * self.lockstep.timeout:
+            return False
+        if missing:
+            self.get_logger().warn(f"lockstep: starting without {', '.join(missing)} after {waited:.1f} s of waiting "
+                                   "(lockstep_expect names them: are those nodes running?)")
+        self._loop_wait_since = None
+        self._find_answered_imus()  # the estimator's subscriptions, now that it is there
+        return True
 
     def _advance(self) -> None:
         """Lockstep: as many plant steps as the loop's messages and `rate_factor` allow."""
         sim = self.sim
         if sim.finished or not self.started:
+            return
+        if not self._loop_ready():
+            self._wait_at_start()
             return
         now = time.monotonic()
         target = self._sim0 + self._rate_factor * (now - self._wall0)
@@ -413,6 +476,9 @@ class SuspensionSimNode(Node):
                   "jrk_error_flags_halting": getattr(jrk, "error_flags_halting", "")}
         values.update({k: str(v) for k, v in sim.calibration().items()})
         return OK, "emulating the sensors and the motor controller", values
+
+
+_STAGE_TOPICS = {"estimator": ROLL_ESTIMATE, "controller": CONTROLLER_STATUS, "driver": SIM_ACTUATOR_RAW_IN}
 
 
 def _loop_periods(preset: str, timing) -> tuple[float, float]:

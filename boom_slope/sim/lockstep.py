@@ -16,8 +16,10 @@ B. the clock is out: wait for the *controller* (its ControllerStatus stamped wit
    its period at or before the clock), the *actuator driver* (its bytes on sim/actuator/raw_in stamped
    likewise: its cycle ran, target out and feedback asked), then step.
 
-A stage is waited for once it is expected (its publisher was there when the scenario started) or
-seen (its first message). The tolerance is bounded and documented: a stage that keeps the
+A stage is waited for once it is expected or seen (its first message). Expected: named by the
+supervisor (`boom-slope sim`, the launch files: the simulator's `lockstep_expect`), whose first tick
+is then waited for too, so that a node slow to start on a loaded machine is not left behind by the
+simulator; or its publisher was there when the scenario started. The tolerance is bounded and documented: a stage that keeps the
 simulator waiting `timeout` seconds of wall time has lost a message (sensor-data QoS) or died: the
 wait is given up (counted in `gave_up`, its count re-based) and the simulation steps on, which makes
 a live node tick again; a stage that then keeps it waiting another `timeout` with nothing heard
@@ -53,6 +55,16 @@ WHAT = {ESTIMATOR: "roll estimates (roll/estimate) from the roll estimator, one 
         DRIVER: "actuator bytes (sim/actuator/raw_in) from the actuator driver"}
 
 
+def parse_stages(text: str) -> tuple[str, ...]:
+    """'estimator, controller' -> the stage names, in STAGES order; an unknown name is refused by name."""
+    names = [n.strip().lower() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in STAGES]
+    if unknown:
+        raise ValueError(f"unknown lockstep stage{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))} "
+                         f"(comma-separated, any of: {', '.join(STAGES)})")
+    return tuple(n for n in STAGES if n in names)
+
+
 @dataclass
 class _Stage:
     name: str
@@ -67,6 +79,7 @@ class _Stage:
     waiting_since: float | None = None
     gave_up: int = 0
     silent_gave_up: int = 0        # waits given up since its last message
+    first_tick: bool = False       # expected from the start: its first tick is waited for too
     dead: str = ""                 # why it is no longer waited for
     last_diff: float = math.nan
 
@@ -91,8 +104,16 @@ class Lockstep:
         self.stages[DRIVER].period = self.driver_period
 
     # -- events ----------------------------------------------------------------------------
-    def expect(self, stage: str) -> None:
-        self.stages[stage].active = True
+    def expect(self, stage: str, since: float | None = None) -> None:
+        """Wait for `stage` from now on; with `since` (the sim time it ticks from: the scenario's
+        start) its first tick after `since` is waited for too, not only those after its first message."""
+        if stage not in self.stages:
+            raise ValueError(f"unknown lockstep stage {stage!r} (one of: {', '.join(STAGES)})")
+        s = self.stages[stage]
+        s.active = True
+        if since is not None and s.received == 0:
+            s.first_tick = True
+            s.forgiven_until = max(s.forgiven_until, since)
 
     def frames_sent(self, count: int) -> None:
         """`count` sensor frames are out: each makes a range, which the estimator answers."""
@@ -138,7 +159,7 @@ class Lockstep:
             return True
         if s.name == ESTIMATOR:
             return s.owed == 0
-        if s.received == 0:
+        if s.received == 0 and not s.first_tick:
             return True  # not ticking yet: nothing to wait for
         # the latest tick at or before t is at most one period after the newest stamp seen
         return t - max(s.last_stamp, s.forgiven_until) < s.period - 0.5 * self.h
