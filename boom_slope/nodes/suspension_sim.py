@@ -353,6 +353,8 @@ class SuspensionSimNode(Node):
         if missing:
             self.get_logger().warn(f"lockstep: starting without {', '.join(missing)} after {waited:.1f} s of waiting "
                                    "(lockstep_expect names them: are those nodes running?)")
+        else:
+            self.get_logger().info(f"lockstep: {', '.join(self._named_stages)} there after {waited:.1f} s: stepping")
         self._loop_wait_since = None
         self._find_answered_imus()  # the estimator's subscriptions, now that it is there
         return True
