@@ -17,7 +17,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from boom_slope.topics import DEFAULT_NAMESPACE, NODE_ULTRASONIC
+from boom_slope.topics import DEFAULT_NAMESPACE, NODE_SLOPE_CONTROLLER, NODE_ULTRASONIC
 
 
 @dataclass(frozen=True)
@@ -64,6 +64,14 @@ def sim_graph(preset_file: str | Path, scenario: str, duration: float | None = N
     # the whole loop is started here: the simulator waits for each of its stages from the start
     sim_params: dict = {"preset": str(preset_file), "scenario": scenario, "rate_factor": float(rate_factor),
                         "lockstep": bool(lockstep), "lockstep_expect": "estimator,controller,driver"}
+    # the controller's rate as a controller file sets it (a design made for another loop rate, later
+    # files overriding earlier ones): the lockstep waits for its ticks from the first one
+    from boom_slope.config import node_parameters
+
+    for path in files[1:]:
+        rate = node_parameters(path, f"{DEFAULT_NAMESPACE}/{NODE_SLOPE_CONTROLLER}").get("loop_rate")
+        if rate is not None:
+            sim_params["lockstep_controller_rate"] = float(rate)
     if duration is not None:
         sim_params["duration"] = float(duration)
     if seed is not None:

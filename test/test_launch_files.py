@@ -79,9 +79,27 @@ def test_sim_launch_starts_the_graph_that_boom_slope_sim_starts():
     for n in graph:
         exe, params = launched[n.name]
         assert exe == n.executable
-        for key in ("side", "backend", "use_sim_time"):
+        for key in ("side", "backend", "use_sim_time", "lockstep_expect"):
             if key in n.parameters:
                 assert params[key] == str(n.parameters[key]).lower(), (n.name, key)
+
+
+def test_boom_slope_sim_tells_the_simulator_the_controller_files_loop_rate(tmp_path):
+    # a design made for another loop (boom-slope design --loop-rate 25): the lockstep waits for the
+    # controller's ticks at its rate from the first one (at the preset's 50 Hz it waited a
+    # lockstep_timeout for a tick at 0.02 s that came at 0.04 s)
+    def design(name: str, rate: float) -> Path:
+        path = tmp_path / name
+        path.write_text(f"/boom/slope_controller:\n  ros__parameters:\n    loop_rate: {rate}\n")
+        return path
+
+    def sim_params(*files):
+        nodes = sim_graph("config/lab_cable.yaml", "hill_drive", extra_params_files=files)
+        return next(n.parameters for n in nodes if n.name == "suspension_sim")
+
+    assert "lockstep_controller_rate" not in sim_params()
+    assert sim_params(design("a.yaml", 25.0))["lockstep_controller_rate"] == 25.0
+    assert sim_params(design("b.yaml", 25.0), design("c.yaml", 20.0))["lockstep_controller_rate"] == 20.0
 
 
 def test_machine_launch_starts_the_machine_graph():

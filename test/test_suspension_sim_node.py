@@ -140,7 +140,11 @@ def test_waits_for_start_then_runs(probe, start_node):
     wait_until(lambda: _sim_time(state) > 1.0, 60.0, "simulated time advancing after ~/start")
 
 
-def test_a_stage_named_in_lockstep_expect_is_waited_for_from_the_start(probe, start_node):
+@pytest.mark.parametrize("rate_param, period", [
+    (None, 0.02),  # lab_cable's 50 Hz loop: its first tick is at 0.02 s
+    ("lockstep_controller_rate:=25.0", 0.04),  # a controller file's other rate, as boom-slope sim passes it
+])
+def test_a_stage_named_in_lockstep_expect_is_waited_for_from_the_start(probe, start_node, rate_param, period):
     import time
 
     from boom_slope_msgs.msg import ControllerStatus
@@ -156,13 +160,12 @@ def test_a_stage_named_in_lockstep_expect_is_waited_for_from_the_start(probe, st
     # no estimator, no driver: only the controller (this probe) is named, with a timeout the test
     # cannot reach, so that nothing is given up
     _start(start_node, "scenario:=slanted_step", "preset:=lab_cable", "autostart:=true", "rate_factor:=50.0",
-           "lockstep_expect:=controller", "lockstep_timeout:=120.0")
+           "lockstep_expect:=controller", "lockstep_timeout:=120.0", *([rate_param] if rate_param else []))
     probe.wait_for_node(NODE, timeout=30.0)
     wait_until(lambda: len(clock) >= 2, 30.0, "the simulator's t = 0 clock")
     time.sleep(1.5)  # at 50x, 75 s of sim time, were it not waiting for a controller to appear
     assert now() == 0.0
     status = probe.node.create_publisher(ControllerStatus, "/boom/controller/status", SENSOR_QOS)
-    period = 0.02  # lab_cable's 50 Hz loop: its first tick is at 0.02 s
     # there: it steps up to the controller's first tick and waits for it
     wait_until(lambda: now() >= period - 1e-9, 30.0, "steps up to the first tick")
     time.sleep(1.0)

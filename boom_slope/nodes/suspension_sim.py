@@ -112,6 +112,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("lockstep_expect", "", "the loop's stages waited for from the start, comma separated: estimator, "
               "controller, driver (empty: those whose publisher is there at the start)", read_only=True,
               constraint=_stages_problem),
+    ParamSpec("lockstep_controller_rate", 0.0, "the slope controller's loop rate, whose ticks the lockstep waits for "
+              "(0: its loop_rate in the preset's file, else the scenario's loop; a live change is followed)", "Hz",
+              0.0, 1000.0, read_only=True),
     ParamSpec("lockstep_timeout", 5.0, "wall seconds a lockstep wait may last before it is given up (a lost "
               "message); a node that keeps it waiting twice with nothing heard is dead, no longer waited for", "s",
               0.1, 600.0, read_only=True),
@@ -159,7 +162,7 @@ class SuspensionSimNode(Node):
         self.create_service(Trigger, "~/start", self._on_start)
         from boom_slope.sim.lockstep import Lockstep
 
-        self.lockstep = Lockstep(self.sim.h, *_loop_periods(values["preset"], timing),
+        self.lockstep = Lockstep(self.sim.h, *_loop_periods(values["preset"], timing, values["lockstep_controller_rate"]),
                                  timeout=values["lockstep_timeout"])
         self._lockstep_on = values["lockstep"]
         self._deaths_logged = 0
@@ -483,10 +486,11 @@ class SuspensionSimNode(Node):
 _STAGE_TOPICS = {"estimator": ROLL_ESTIMATE, "controller": CONTROLLER_STATUS, "driver": SIM_ACTUATOR_RAW_IN}
 
 
-def _loop_periods(preset: str, timing) -> tuple[float, float]:
-    """(controller, actuator driver) tick periods [s]: the nodes' rates from the preset file, else the
-    controller at the scenario's loop rate (which its design is made for) and the driver at its own
-    default; the lockstep follows a live change of either."""
+def _loop_periods(preset: str, timing, given_rate: float = 0.0) -> tuple[float, float]:
+    """(controller, actuator driver) tick periods [s]: the controller at `given_rate` when given
+    (> 0), the nodes' rates from the preset file, else the controller at the scenario's loop rate
+    (which its design is made for) and the driver at its own default; the lockstep follows a live
+    change of either."""
     from boom_slope.config import node_parameters, preset_path
     from boom_slope.drivers.actuator import PARAMS as DRIVER_PARAMS
     from boom_slope.topics import NODE_ACTUATOR_DRIVER, NODE_SLOPE_CONTROLLER
@@ -497,7 +501,7 @@ def _loop_periods(preset: str, timing) -> tuple[float, float]:
     controller_rate = float(node_parameters(path, f"{DEFAULT_NAMESPACE}/{NODE_SLOPE_CONTROLLER}").get(
         "loop_rate", controller_rate))
     driver_rate = float(node_parameters(path, f"{DEFAULT_NAMESPACE}/{NODE_ACTUATOR_DRIVER}").get("rate", driver_rate))
-    return 1.0 / controller_rate, 1.0 / driver_rate
+    return 1.0 / (given_rate if given_rate > 0.0 else controller_rate), 1.0 / driver_rate
 
 
 def _timing_values(timing) -> dict:
