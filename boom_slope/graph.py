@@ -70,8 +70,8 @@ def sim_graph(preset_file: str | Path, scenario: str, duration: float | None = N
 
     for path in files[1:]:
         rate = node_parameters(path, f"{DEFAULT_NAMESPACE}/{NODE_SLOPE_CONTROLLER}").get("loop_rate")
-        if rate is not None:
-            sim_params["lockstep_controller_rate"] = float(rate)
+        if isinstance(rate, (int, float)) and not isinstance(rate, bool) and rate > 0:
+            sim_params["lockstep_controller_rate"] = float(rate)  # a bad one: the controller refuses it, named
     if duration is not None:
         sim_params["duration"] = float(duration)
     if seed is not None:

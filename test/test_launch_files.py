@@ -100,6 +100,8 @@ def test_boom_slope_sim_tells_the_simulator_the_controller_files_loop_rate(tmp_p
     assert "lockstep_controller_rate" not in sim_params()
     assert sim_params(design("a.yaml", 25.0))["lockstep_controller_rate"] == 25.0
     assert sim_params(design("b.yaml", 25.0), design("c.yaml", 20.0))["lockstep_controller_rate"] == 20.0
+    # a bad value is the controller's to refuse, by name, not a traceback here
+    assert "lockstep_controller_rate" not in sim_params(design("d.yaml", "fast"))
 
 
 def test_machine_launch_starts_the_machine_graph():
