@@ -142,6 +142,71 @@ def test_too_close_with_the_sensors_min_range_is_an_upper_bound_that_keeps_steer
             assert e.roll_to_ground == pytest.approx(math.atan2(0.3 - 0.8, baseline))
 
 
+def _tips_and_centre(left, right, min_range=0.3):
+    """Tips at +-10 m and a centre sensor (y = 0) at 0.5 m, 10 Hz, the tips' true ranges `left` and
+    `right` (lists), each answered -Inf below `min_range` as a real sensor does. Returns the
+    estimator and its estimate after the last sample."""
+    cfg = RollEstimatorConfig(y_left=10.0, y_right=-10.0, half_width=10.5, mount_z=0.0, timeout=0.5,
+                              inner_sensors=(("centre", 0.0),))
+    est = RollEstimator(cfg)
+    for k, sample in enumerate(zip(left, [0.5] * len(left), right)):
+        for j, (sid, h) in enumerate(zip(("left", "centre", "right"), sample)):
+            est.update(sid, -math.inf if h < min_range else h, 0.1 * k + 0.002 * j, min_range)
+    return est, est.estimate(0.1 * (len(left) - 1) + 0.005)
+
+
+def test_with_three_sensors_a_too_close_tip_bounds_the_line_instead_of_bending_it():
+    """The right tip sinks inside its sensor's 0.3 m minimum range while the centre and the left
+    sensor still measure the ground line: the too-close answers (at min_range, an upper bound) are
+    left out, so the roll to ground and the tips are those of the true line. Taken as a point at 0.3 m
+    the right tip would have bent the line to (0.8 - 0.3) / 20 = 0.025 against the true 0.03."""
+    slope = 0.03  # the right tip's sensor down to 0.5 - 0.3 = 0.2 m: inside its minimum range
+    ramp = [slope * k / 20 for k in range(21)] + [slope] * 10
+    est, e = _tips_and_centre([0.5 + 10.0 * b for b in ramp], [0.5 - 10.0 * b for b in ramp])
+    assert est.counters()["right"]["too_close"] >= 10 and est.sides["right"].last_accepted
+    assert e.valid and e.status == STATUS_OK and e.height_right == pytest.approx(0.3)
+    assert e.roll_to_ground == pytest.approx(math.atan(slope), abs=1e-12)
+    assert e.sensor_used == (True, True, False)
+    # the tips over the fitted line: the right one 0.5 - 10.5 x 0.03 = 0.185 m up, below the bound
+    assert e.tip_height_right == pytest.approx(0.5 - 10.5 * slope, abs=1e-12)
+    assert e.tip_height_left == pytest.approx(0.5 + 10.5 * slope, abs=1e-12)
+    # with the outer two alone the bound is all there is of the right side: the line goes through it
+    two = RollEstimator(RollEstimatorConfig(y_left=10.0, y_right=-10.0, timeout=0.5))
+    for k, b in enumerate(ramp):
+        two.update("left", 0.5 + 10.0 * b, 0.1 * k, 0.3)
+        two.update("right", 0.5 - 10.0 * b if b <= 0.02 else -math.inf, 0.1 * k + 0.002, 0.3)
+    assert math.tan(two.estimate(0.1 * k + 0.005).roll_to_ground) == pytest.approx((0.8 - 0.3) / 20.0, abs=1e-9)
+
+
+def test_a_bound_the_line_of_the_others_breaks_is_a_point_of_the_line_and_steps_nothing():
+    """Where the line of the measured sensors runs above a too-close sensor's bound (the others say it
+    should read beyond min_range, it says nearer: a ridge under it), the bound is a point of the line.
+    Swept 1 mm at a time through 7 cm the slope moves continuously: at the switch the bound lies on the
+    others' line, so taking it in moves nothing; beyond, each mm moves the slope by the bound's
+    least-squares pull on it (1/3 of the others' change of slope for these three sensors)."""
+    from boom_slope.estimation.roll import ground_fit
+
+    cfg = RollEstimatorConfig()
+    approach = [0.5 - 0.02 * k for k in range(10)] + [0.31]  # the right sensor's last ranges before -Inf
+    slopes, used, others = [], [], []
+    for k in range(71):  # the line of the left and the centre sensor at y = -10: 0.28 ... 0.35 m
+        right_line = 0.28 + 0.001 * k
+        left = [0.5 + (0.5 - right_line)] * (len(approach) + 1)
+        est, e = _tips_and_centre(left, [*approach, 0.0])
+        assert e.valid and est.sides["right"].bound and e.height_right == pytest.approx(0.3)
+        slopes.append(math.tan(e.roll_to_ground))
+        used.append(e.sensor_used[2])
+        others.append((0.5 - right_line) / 10.0)
+    assert used[:20] == [False] * 20 and all(used[21:])  # 0.300 m itself: on the bound, either way
+    assert slopes[:21] == pytest.approx(others[:21], abs=1e-12)  # a bound the line keeps: left out
+    points = {"left": (10.0, 0.65), "centre": (0.0, 0.5), "right": (-10.0, 0.3)}  # the line 0.05 above
+    assert slopes[-1] == pytest.approx(ground_fit(points, cfg.gate_min_deviation)[0], abs=1e-12)
+    # least squares through (10, h_left), (0, 0.5), (-10, 0.3): slope (h_left - 0.3) / 20, so each
+    # mm of h_left moves it 0.05 / m, against 0.1 / m of the others' line
+    assert np.max(np.abs(np.diff(slopes))) <= 1e-4 + 1e-12
+    assert np.max(np.abs(np.abs(np.diff(slopes)[21:]) - 0.5e-4)) <= 1e-12
+
+
 def test_too_close_far_from_the_track_goes_through_the_gate():
     """A false too-close (an echo off a leaf) from a boom 1 m up is an outlier like any other."""
     est = RollEstimator()

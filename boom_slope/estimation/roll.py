@@ -12,7 +12,9 @@ What the estimator does with the samples, per side:
   close) is counted and, when the sensor's `min_range` comes with it (the Range message's field),
   taken as a sample at min_range through the same gate: the side is at most that high, so a tip
   near the soil still steers the controller (upwards) instead of putting it in HOLD, which would
-  leave the tip on the soil. Without a min_range it is a dropout.
+  leave the tip on the soil. Without a min_range it is a dropout. With three or more sensors and two
+  measured heights besides it, such a sample is a bound on the ground line, not a point of it: it
+  pulls the line only where the line of the others breaks it (`RollEstimator._fit_inner`).
 * Outlier gate (a control window), per side: a constant-velocity tracker (a Kalman filter with
   white-noise acceleration of `height_acceleration`) predicts where the next sample should be, so
   a swinging boom or a gap of lost samples is not taken for an outlier: the tolerance widens with
@@ -256,9 +258,15 @@ def tip_heights(config: RollEstimatorConfig, height_left: float, height_right: f
     frame, small roll to ground): the line's height at y = +-half_width, plus the tips' height above the
     sensor faces (-mount_z)."""
     slope = (height_left - height_right) / config.baseline
+    return line_tip_heights(config, slope, height_right - slope * config.y_right)
+
+
+def line_tip_heights(config: RollEstimatorConfig, slope: float, intercept: float) -> tuple[float, float]:
+    """Heights of the left and right tip over the ground line h = intercept + slope y of the sensors'
+    heights (as `tip_heights`)."""
     rise = -config.mount_z
     w = config.half_width
-    return (height_right + slope * (w - config.y_right) + rise, height_right + slope * (-w - config.y_right) + rise)
+    return intercept + slope * w + rise, intercept - slope * w + rise
 
 
 def ground_fit(points: dict[str, tuple[float, float]], min_deviation: float,
@@ -399,6 +407,8 @@ class SideFilter:
         self.stamp: float | None = None  # its time
         self.last_input: float | None = None  # time of the latest sample of any kind
         self.last_accepted = False  # was the latest sample accepted?
+        # the latest accepted height is an upper bound (a -Inf taken at min_range), not a measurement
+        self.bound = False
         self._x = (0.0, 0.0)  # tracker state: height, rate
         self._p = (0.0, 0.0, 0.0)  # covariance: var h, cov, var rate
         self._t: float | None = None
@@ -452,7 +462,8 @@ class SideFilter:
         if range_m == math.inf:
             c.no_echo += 1
             return False
-        if range_m == -math.inf:
+        bound = range_m == -math.inf
+        if bound:
             c.too_close += 1
             if min_range is None or not math.isfinite(min_range):
                 return False
@@ -484,6 +495,7 @@ class SideFilter:
         c.accepted += 1
         self.height, self.stamp = height, stamp
         self.last_accepted = True
+        self.bound = bound
         return True
 
 
@@ -549,7 +561,8 @@ class RollEstimator:
         self.inner = {sensor_id: SideFilter(self.config, 0.0) for sensor_id, _ in self.config.inner_sensors}
         self.sides.update(self.inner)
         self.positions = {"left": self.config.y_left, **dict(self.config.inner_sensors), "right": self.config.y_right}
-        self._fit: tuple[float, dict[str, bool], float] = (math.nan, {}, 0.0)  # slope, used, residual
+        # roll to ground, used, RMS residual, the line's height at y = 0
+        self._fit: tuple[float, dict[str, bool], float, float] = (math.nan, {}, 0.0, math.nan)
         self._fit_version = -1
         # the used sensors' residuals about the fitted line over the last fits: the heights' own
         # scatter (a crop's texture), the fit's scale for what is an outlier (`ground_fit`)
@@ -647,21 +660,36 @@ class RollEstimator:
             self._fit_version = self._version
         return self._fit[0]
 
-    def _fit_inner(self) -> tuple[float, dict, float]:
+    def _fit_inner(self) -> tuple[float, dict, float, float]:
         cfg = self.config
         newest = max(f.stamp for f in self.sides.values() if f.stamp is not None)
         # a sensor stays in the line with its last height until it times out, as the outer pair
         # coasts through a dropout: a missing or rejected sample does not switch the set of points
         # (each switch would step the line by the sensors' own scatter times the change of weights)
-        points = {sid: (self.positions[sid], f.height) for sid, f in self.sides.items()
-                  if f.height is not None and newest - f.stamp <= cfg.timeout}
-        if len(points) < 2:  # the outermost two, whatever their age (they exist: checked by the caller)
-            points = {sid: (self.positions[sid], self.sides[sid].height) for sid in ("left", "right")}
-        slope, weights, residual = ground_fit_weights(points, cfg.gate_min_deviation, self._fit_scatter())
-        used = {i: w > 0.0 for i, w in weights.items()}
-        # the scatter's record: the points not judged outliers (within their tolerance: weight 1)
-        self._record_fit_residuals(points, [i for i, w in weights.items() if w == 1.0], slope)
-        return math.atan(slope), used, residual
+        fresh = {sid: (self.positions[sid], f.height) for sid, f in self.sides.items()
+                 if f.height is not None and newest - f.stamp <= cfg.timeout}
+        if len(fresh) < 2:  # the outermost two, whatever their age (they exist: checked by the caller)
+            fresh = {sid: (self.positions[sid], self.sides[sid].height) for sid in ("left", "right")}
+        scatter = self._fit_scatter()
+        bounds = [i for i in fresh if self.sides[i].bound]
+        measured = {i: p for i, p in fresh.items() if i not in bounds}
+        points = fresh
+        if bounds and len(measured) >= 2:
+            # A too-close reading (-Inf, taken at min_range) says only that the ground there is nearer
+            # than that: with two measured heights to define the line it is a bound on the line, not a
+            # point of it (a censored sample). It is left out while the line of the measured heights
+            # keeps it, and is a point of the line where that line breaks it (the others say it should
+            # read beyond min_range: a ridge under it). No step either way: at the switch the bound lies
+            # on the line. A tip on the soil then tilts the line as far as the other sensors see.
+            b, weights = ground_fit_weights(measured, cfg.gate_min_deviation, scatter)[:2]
+            a = _weighted_line(measured, {i: w for i, w in weights.items() if w > 0.0})[1]
+            points = {i: p for i, p in fresh.items() if i not in bounds or a + b * p[0] > p[1]}
+        slope, weights, residual = ground_fit_weights(points, cfg.gate_min_deviation, scatter)
+        intercept = _weighted_line(points, {i: w for i, w in weights.items() if w > 0.0})[1]
+        used = {i: weights.get(i, 0.0) > 0.0 for i in fresh}
+        # the scatter's record: the measured points not judged outliers (within their tolerance: weight 1)
+        self._record_fit_residuals(points, [i for i, w in weights.items() if w == 1.0 and i not in bounds], slope)
+        return math.atan(slope), used, residual, intercept
 
     def _fit_scatter(self) -> float:
         """The sensors' scatter about the ground line (m, robust), 0 until enough fits are recorded."""
@@ -779,7 +807,10 @@ class RollEstimator:
             roll_rate, height_rate = self._pair_rates()
             difference = left.height - right.height
             mean = 0.5 * (left.height + right.height)
-            tip_left, tip_right = tip_heights(cfg, left.height, right.height)
+            if self.inner:  # the tips over the fitted ground line (a bound's own height is not on it)
+                tip_left, tip_right = line_tip_heights(cfg, math.tan(self._fit[0]), self._fit[3])
+            else:
+                tip_left, tip_right = tip_heights(cfg, left.height, right.height)
             if fused:
                 # the gyro's fast roll about the ranges' slow ground line: the tips turn with the boom
                 turn = math.tan(self.fusion.roll) - math.tan(roll)
