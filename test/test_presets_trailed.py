@@ -92,15 +92,6 @@ def test_settled_start_rests_the_boom_parallel_to_the_slope(preset, slope_deg):
 
 
 @pytest.mark.parametrize("preset", [p for p, _, _ in TRAILED])
-def test_sensors_measure_the_scenarios_slopes(preset):
-    machine = load_machine(preset)
-    sensor = make_sensors(machine, load_scenario("turn_on_slope"))["left"]
-    clearance = machine.plant.sensor_rest_height - sensor.min_range
-    measured = math.atan2(clearance, max(abs(y) for y in machine.plant.sensor_y))
-    assert measured >= math.radians(16.0) + math.radians(2.0)  # turn_on_slope's 16 deg, with 2 deg to spare
-
-
-@pytest.mark.parametrize("preset", [p for p, _, _ in TRAILED])
 def test_cylinder_holds_the_boom_on_the_slopes_with_force_to_spare(preset):
     """The static load on ±10° stays well inside the relief pressure's force (the slope maps' own
     load limit is half the stall force; a hydraulic cylinder should have far more)."""

@@ -169,8 +169,9 @@ class Plant:
                rate damping closed inside (its plant-set variants vary the physical plant, then close it)
     rest_position: the actuator position (its own coordinate, as its driver reports it) about which
                the linear model is taken; the stroke limits above are deviations from it
-    roll_range: the largest roll to ground (rad) the two sensors measure, at rest over flat ground:
-               beyond it the lower sensor is inside its minimum range (None: not limited)
+    roll_range: the largest roll to ground (rad) the height sensors measure, at rest over flat ground:
+               beyond it fewer than two answer a range (sim.compose.measured_roll_range; None: not
+               limited)
     """
 
     name: str

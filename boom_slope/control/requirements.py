@@ -91,7 +91,7 @@ class DesignOptions:
             swing = passive_swing(plant.physical, step)  # the same step with a rate damping inside
             limits.append((plant.roll_range / swing, "the sensors measure {:.2f}° of slope (the "
                            f"passive boom swings {swing:.2f}x the step from the ground before the loop acts; "
-                           "beyond, one sensor is inside its minimum range)"))
+                           "beyond, fewer than two sensors answer a range)"))
         if not limits:
             return step, ""
         reach, why = min(limits)

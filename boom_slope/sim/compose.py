@@ -146,6 +146,48 @@ def preset_inner_sensor_ids(preset: str | Path) -> list[str]:
     return [sensor_id for sensor_id, _ in inner_sensors(load_machine(preset))]
 
 
+def measured_roll_range(sensor_y, rest_height: float, min_range: float, max_range: float) -> float | None:
+    """The largest roll to ground (rad, either way) at which at least two of the height sensors at
+    `sensor_y` still answer a range, on flat ground with the boom at rest: what the estimator's ground
+    line needs (a too-close sensor is a bound on it: roll.RollEstimator). The boom rolls by r (REP 103,
+    left up) about the point of its sensors' faces above y = 0, `rest_height` up; each beam points along
+    the boom's -z, so the sensor at y reads (rest_height + y sin r) / cos r, in range within
+    [min_range, max_range]. The line holds until the second-last sensor leaves: with two sensors the
+    lower reaching its minimum range (or the higher its maximum). None when two sensors never leave
+    (not limited); 0 when fewer than two answer at rest."""
+    if not min_range <= rest_height <= max_range or len(sensor_y) < 2:
+        return 0.0
+    limit = math.inf
+    for direction in (1.0, -1.0):
+        exits = sorted(_beam_exit(direction * y, rest_height, min_range, max_range) for y in sensor_y)
+        limit = min(limit, exits[-2])
+    return None if math.isinf(limit) else limit
+
+
+def _beam_exit(lever: float, height: float, min_range: float, max_range: float) -> float:
+    """The smallest roll r in (0, pi/2) at which (height + lever sin r) / cos r leaves [min_range,
+    max_range] (inf: never). It meets m where lever sin r - m cos r = -height, i.e.
+    hypot(lever, m) sin(r - atan2(m, lever)) = -height."""
+    first = math.inf
+    for m in (min_range, max_range):
+        radius = math.hypot(lever, m)
+        if height > radius:
+            continue
+        phase, angle = math.atan2(m, lever), math.asin(-height / radius)
+        for root in (phase + angle, phase + math.pi - angle):
+            root = math.remainder(root, 2.0 * math.pi)
+            if 0.0 < root < 0.5 * math.pi:
+                first = min(first, root)
+    return first
+
+
+def sensors_roll_range(machine: Machine, sensor: UltrasonicSensor) -> float | None:
+    """`measured_roll_range` of this machine's height sensors (the outer two and those between) with
+    `sensor`'s ranges."""
+    ys = [machine.plant.sensor_y[0], *(y for _, y in inner_sensors(machine)), machine.plant.sensor_y[1]]
+    return measured_roll_range(ys, machine.plant.sensor_rest_height, sensor.min_range, sensor.max_range)
+
+
 def evenly_spaced_inner(machine: Machine, count: int) -> str:
     """`sensors.inner` for `count` height sensors in all (2 to 6), evenly spaced between the left and
     the right one: ids `inner1`.. left to right ('' for two)."""

@@ -21,6 +21,7 @@ from boom_slope.sim.compose import (
     loop_timing,
     make_sensors,
     node_values,
+    sensors_roll_range,
 )
 from boom_slope.sim.loop import LoopTiming
 from boom_slope.sim.scenario import Scenario
@@ -101,9 +102,9 @@ def control_plant(machine: Machine, sensors: dict[str, UltrasonicSensor], timing
     estimate's error is reset by each range pair)."""
     sensor = sensors["left"]
     bandwidth, damping = servo_model(machine)
-    # the lower sensor reaches its minimum range at this roll to ground (flat ground, boom at rest)
-    clearance = machine.plant.sensor_rest_height - sensor.min_range
-    roll_range = math.atan2(clearance, max(abs(y) for y in machine.plant.sensor_y)) if clearance > 0 else None
+    # beyond this roll to ground fewer than two sensors answer a range (flat ground, boom at rest)
+    # (None when not limited, as when no sensor answers at rest: then nothing is known to limit it)
+    roll_range = sensors_roll_range(machine, sensor) or None
     fused = fused_estimate(machine, sensors, timing, imus)
     if fused is None:
         delay, noise, estimate = loop_delay(machine, sensors, timing), roll_noise(machine, sensor), "the ranges alone"
