@@ -82,13 +82,58 @@ def sim_graph(preset_file: str | Path, scenario: str, duration: float | None = N
     for side in ("left", "right"):
         nodes.append(NodeLaunch("ultrasonic_driver", NODE_ULTRASONIC[side], files,
                                 {**sim_time, "side": side, "backend": "sim"}))
-    for sensor_id in inner_sensors:  # one driver per height sensor
-        nodes.append(NodeLaunch("ultrasonic_driver", f"ultrasonic_{sensor_id}", files,
-                                {**sim_time, "sensor_id": sensor_id, "backend": "sim"}))
+    nodes += inner_sensor_drivers(files, inner_sensors, "sim", sim_time)
     nodes.append(NodeLaunch("actuator_driver", "actuator_driver", files, {**sim_time, "backend": "sim"}))
     nodes.append(NodeLaunch("roll_estimator", "roll_estimator", files, dict(sim_time)))
     nodes.append(NodeLaunch("slope_controller", "slope_controller", files, dict(sim_time)))
     return nodes
+
+
+def inner_sensor_drivers(params_files: Iterable[str | Path], inner_sensors: Iterable[str], backend: str,
+                         parameters: dict | None = None, devices: dict[str, str] | None = None) -> list[NodeLaunch]:
+    """One ultrasonic_driver per height sensor between the outer two (`inner_sensors`, their ids): named
+    ultrasonic_<id>, with sensor_id:=<id>, `backend` ('sim' or 'serial', then each its serial port from
+    `devices`, a missing one refused, named) and the `parameters` the graph's nodes share. What
+    sim_graph and machine_graph start and launch/inner_sensors.launch.py starts for `ros2 launch`."""
+    inner = list(inner_sensors)
+    missing = [i for i in inner if backend == "serial" and not (devices or {}).get(i)]
+    if missing:
+        raise ValueError(f"no serial device for the height sensor{'s' * (len(missing) > 1)} {', '.join(missing)} "
+                         f"(give each as ID=PORT)")
+    files = tuple(map(str, params_files))
+    return [NodeLaunch("ultrasonic_driver", f"ultrasonic_{sensor_id}", files,
+                       {**(parameters or {}), "sensor_id": sensor_id, "backend": backend,
+                        **({"device": devices[sensor_id]} if backend == "serial" and devices else {})})
+            for sensor_id in inner]
+
+
+def launched_inner_drivers(arguments: dict[str, str]) -> list[NodeLaunch]:
+    """What launch/inner_sensors.launch.py starts from its launch arguments (strings: params, preset,
+    backend, use_sim_time, inner_devices): `inner_sensor_drivers` of the parameter file's preset. A
+    file that does not exist starts none (the graph's other nodes refuse the preset by name)."""
+    from boom_slope.sim.compose import preset_inner_sensor_ids
+
+    params = Path(arguments["params"])
+    if not params.is_file():
+        return []
+    shared: dict = {"preset": arguments.get("preset", str(params))}
+    backend = arguments.get("backend", "sim")
+    if backend == "sim":
+        shared["use_sim_time"] = arguments.get("use_sim_time", "false").strip().lower() == "true"
+    return inner_sensor_drivers([params], preset_inner_sensor_ids(params), backend, shared,
+                                parse_devices(arguments.get("inner_devices", "")))
+
+
+def parse_devices(text: str) -> dict[str, str]:
+    """'centre=/dev/ttyUSB2,mid=/dev/ttyUSB3' -> {id: port} (the launch files' inner_devices argument);
+    empty text: none. A malformed entry is refused, named."""
+    devices: dict[str, str] = {}
+    for entry in filter(None, (e.strip() for e in text.split(","))):
+        sensor_id, sep, port = (part.strip() for part in entry.partition("="))
+        if not sep or not sensor_id or not port:
+            raise ValueError(f"inner_devices: {entry!r} is not ID=PORT (e.g. centre=/dev/ttyUSB2)")
+        devices[sensor_id] = port
+    return devices
 
 
 def machine_graph(preset_file: str | Path, devices: dict[str, str],
@@ -106,9 +151,7 @@ def machine_graph(preset_file: str | Path, devices: dict[str, str],
     nodes = [NodeLaunch("ultrasonic_driver", NODE_ULTRASONIC[side], files,
                         {**preset, "side": side, "backend": "serial", "device": devices[side]})
              for side in ("left", "right")]
-    nodes += [NodeLaunch("ultrasonic_driver", f"ultrasonic_{sensor_id}", files,
-                         {**preset, "sensor_id": sensor_id, "backend": "serial", "device": devices[sensor_id]})
-              for sensor_id in inner]
+    nodes += inner_sensor_drivers(files, inner, "serial", preset, devices)
     nodes.append(NodeLaunch("actuator_driver", "actuator_driver", files,
                             {**preset, "backend": "serial", "device": devices["actuator"]}))
     nodes.append(NodeLaunch("roll_estimator", "roll_estimator", files, dict(preset)))

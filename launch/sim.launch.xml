@@ -7,9 +7,9 @@
      `boom-slope sim` also records and analyses. The simulator waits for a call of
      /boom/suspension_sim/start when autostart:=false. When the simulator ends (or dies) the whole
      launch shuts down; a node that refuses its parameters (an unknown preset) says why on the console.
-     A preset with height sensors between the outer two (sensors.inner) needs one more
-     ultrasonic_driver per inner sensor (name ultrasonic_<id>, sensor_id:=<id>, backend:=sim), as
-     `boom-slope sim` starts them (boom_slope.graph); the shipped presets have none. -->
+     A preset with height sensors between the outer two (sensors.inner) runs one more ultrasonic_driver
+     per inner sensor (name ultrasonic_<id>, sensor_id:=<id>), started by inner_sensors.launch.py from
+     the preset, as `boom-slope sim` starts them (boom_slope.graph). -->
 <launch>
   <arg name="preset" default="lab_cable" description="machine preset (config/PRESET.yaml)"/>
   <arg name="scenario" default="hill_drive" description="scenario name (config/scenarios/)"/>
@@ -49,6 +49,13 @@
       <param name="side" value="right"/>
       <param name="backend" value="sim"/>
     </node>
+    <!-- one more driver per height sensor between the outer two: the preset's sensors.inner -->
+    <include file="$(find-pkg-share boom_slope)/launch/inner_sensors.launch.py">
+      <arg name="params" value="$(var params)"/>
+      <arg name="preset" value="$(var preset)"/>
+      <arg name="backend" value="sim"/>
+      <arg name="use_sim_time" value="true"/>
+    </include>
     <node pkg="boom_slope" exec="actuator_driver" name="actuator_driver" output="screen">
       <param from="$(var params)"/>
       <param name="preset" value="$(var preset)"/>

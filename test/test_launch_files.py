@@ -42,7 +42,7 @@ def resolve(text: str, args: dict[str, str], lets: dict[str, str]) -> str:
 
 def parse(path: Path):
     root = ET.parse(path).getroot()
-    args = {a.get("name"): a.get("default") for a in root.iter("arg")}
+    args = {a.get("name"): a.get("default") for a in root.findall("arg")}  # its own, not an include's
     lets: dict[str, str] = {}
     for let in root.iter("let"):
         lets[let.get("name")] = resolve(let.get("value"), args, lets)
@@ -144,6 +144,51 @@ def test_boom_slope_sim_starts_a_driver_per_height_sensor(tmp_path):
     assert centre.parameters["device"] == "/dev/d" and centre.parameters["sensor_id"] == "centre"
 
 
+def _inner_include(path: Path) -> dict[str, str]:
+    """The launch arguments the file gives inner_sensors.launch.py (which must exist and be installed)."""
+    root = ET.parse(path).getroot()
+    args = {a.get("name"): a.get("default") for a in root.findall("arg")}  # its own, not an include's
+    lets = {let.get("name"): resolve(let.get("value"), args, {}) for let in root.iter("let")}
+    (include,) = root.iter("include")
+    file = Path(resolve(include.get("file"), args, lets))
+    assert file.name == "inner_sensors.launch.py" and file.is_file()
+    assert 'glob("launch/*.launch.py")' in (REPO / "setup.py").read_text()  # installed
+    given = {a.get("name"): a.get("value") for a in include.findall("arg")}
+    declared = set(re.findall(r'^    "(\w+)": "', file.read_text(), re.M))  # its ARGUMENTS
+    assert set(given) <= declared, set(given) - declared
+    assert given["params"] == "$(var params)" and given["preset"] == "$(var preset)"
+    return given
+
+
+def test_the_launch_files_start_a_driver_per_height_sensor_of_the_preset(tmp_path):
+    """Both launch files include inner_sensors.launch.py, which starts from the preset the inner
+    drivers that boom_slope.graph starts (`graph.launched_inner_drivers` is what it runs)."""
+    from boom_slope.graph import launched_inner_drivers
+    from boom_slope.sim.compose import preset_inner_sensor_ids
+
+    preset = _with_inner_sensor(tmp_path)
+    inner = preset_inner_sensor_ids(preset)
+    sim_args = _inner_include(REPO / "launch" / "sim.launch.xml")
+    assert sim_args["backend"] == "sim" and sim_args["use_sim_time"] == "true"
+    launched = launched_inner_drivers({**sim_args, "params": str(preset), "preset": str(preset)})
+    expected = [n for n in sim_graph(preset, "hill_drive", inner_sensors=inner) if n.name == "ultrasonic_centre"]
+    assert launched == expected
+    # none for a preset without, and none for a file that does not exist (the nodes refuse it, named)
+    assert launched_inner_drivers({**sim_args, "params": str(REPO / "config" / "lab_cable.yaml")}) == []
+    assert launched_inner_drivers({**sim_args, "params": str(tmp_path / "nope.yaml")}) == []
+    machine_args = _inner_include(REPO / "launch" / "machine.launch.xml")
+    assert machine_args["backend"] == "serial" and machine_args["inner_devices"] == "$(var inner_devices)"
+    devices = {"left": "/dev/a", "right": "/dev/b", "centre": "/dev/d", "actuator": "/dev/c"}
+    expected = [n for n in machine_graph(preset, devices, inner_sensors=inner) if n.name == "ultrasonic_centre"]
+    launched = launched_inner_drivers({**machine_args, "params": str(preset), "preset": str(preset),
+                                       "inner_devices": "centre=/dev/d"})
+    assert launched == expected
+    with pytest.raises(ValueError, match="no serial device for the height sensor centre"):
+        launched_inner_drivers({**machine_args, "params": str(preset), "inner_devices": ""})
+    with pytest.raises(ValueError, match="'centre' is not ID=PORT"):
+        launched_inner_drivers({**machine_args, "params": str(preset), "inner_devices": "centre"})
+
+
 def _controller_params(path: Path):
     root = ET.parse(path).getroot()
     node = next(n for n in root.iter("node") if n.get("exec") == "slope_controller")
@@ -156,7 +201,7 @@ def test_the_controller_designs_from_the_preset_unless_controller_gives_a_design
     """boom-slope sim's controller: the preset's default design, or the design file given, which
     comes last so that it wins; the mode from the `mode` argument."""
     root, _, params = _controller_params(path)
-    args = {a.get("name"): a.get("default") for a in root.iter("arg")}
+    args = {a.get("name"): a.get("default") for a in root.findall("arg")}  # its own, not an include's
     assert args["mode"] == mode and args["controller"].endswith("/config/$(var preset).yaml")
     named = {p.get("name"): p.get("value") for p in params if p.get("name")}
     assert named["design.from_preset"] == "true" and named["mode_on_start"] == "$(var mode)"
