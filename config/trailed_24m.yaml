@@ -50,10 +50,15 @@
       max_force: 30000.0            # N; ASSUMED: 40 mm bore at 240 bar relief (30 kN), 8 times the static load
       position_resolution: 0.0005   # m; ASSUMED: a cylinder's position sensor (magnetostrictive or potentiometric)
     sensors:
-      # m; ASSUMED: a roll-sensing pair on the centre section, as the other presets: 0.6 m above the ground with a
-      # 0.3 m minimum range it measures atan(0.3 / 0.9) = 18.4 deg of roll to ground, the scenarios' 16 deg with margin
-      left_y: 0.9
-      right_y: -0.9
+      # m; ASSUMED: three sensors as on a Norac UC5 (2 to 6, normally 3): one near each tip, at 0.85 of the
+      # 12 m half width (inside the tip's breakaway section), one at the centre. Against a pair on the
+      # centre section the tips' lever is 11x longer, so the roll to ground is that much less noisy and
+      # is measured where the boom meets the soil. A tip sensor inside its 0.3 m minimum range is a bound on
+      # the ground line, which the other two still define (roll.RollEstimator): the line is measured to
+      # the high tip's maximum range, far beyond the roll that puts the low tip on the soil
+      left_y: 10.2
+      inner: "centre:0.0"
+      right_y: -10.2
       mount_z: -0.1
       field_of_view: 0.35
       min_range: 0.3

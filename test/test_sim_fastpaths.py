@@ -40,7 +40,7 @@ def composed_run(machine, scenario, variant: str, reference: bool) -> dict:
     timing = compose.loop_timing(machine, scenario)
     machine.reset()
     sensors = compose.make_sensors(machine, scenario)
-    streams = sig.random_streams(scenario.seed)
+    streams = compose.streams_for(machine, scenario.seed)  # with the inner sensors' streams
     ol = compose.open_loop(scenario, machine, sensors, timing.h, streams)
     estimator = compose.make_estimator(machine, sensors)
     controller = controllers.make_controller(machine, variant, timing, None, sensors)
@@ -90,7 +90,8 @@ def test_the_fast_loop_computes_what_the_reference_loop_computed(name, variant, 
         machine = compose.machine_from_plant(RotaryPendulum(mass=25.0, inertia=33.3, rod_length=0.5,
                                                             joint_damping=5.0))
     else:
-        machine = compose.load_machine(name)
+        # the reference loop predates the height sensors between the outer two: both run the outer pair
+        machine = compose.with_inner_sensors(compose.load_machine(name), "")
     scenario = load_scenario(scenario_name).with_(duration=20.0)
     fast = composed_run(machine, scenario, variant, reference=False)
     ref = composed_run(machine, scenario, variant, reference=True)
