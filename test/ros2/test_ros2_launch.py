@@ -95,6 +95,29 @@ def test_sim_launch_closes_the_loop_in_auto_like_boom_slope_sim(tool, tmp_path):
     assert abs(launched - expected) <= 0.2 * expected + 2e-4, (launched, expected)
 
 
+def test_sim_launch_starts_a_driver_for_each_height_sensor_of_the_preset(tool):
+    """trailed_24m has a third height sensor at the centre (sensors.inner): inner_sensors.launch.py,
+    included by sim.launch.xml, starts its driver from the preset, and its ranges reach the estimator."""
+    launch = tool.start("ros2", "launch", "boom_slope", "sim.launch.xml", "preset:=trailed_24m",
+                        f"scenario:={SCENARIO}", "autostart:=false")
+    wait_for_nodes(tool, [*GRAPH, "/boom/ultrasonic_centre"], timeout=180, watch=launch)
+    poll(lambda: "centre" in tool("ros2", "param", "get", "/boom/ultrasonic_centre", "sensor_id").stdout, 30,
+         "ultrasonic_centre's sensor_id")
+    echo = tool.start("ros2", "topic", "echo", "--once", "/boom/ultrasonic/centre/range")
+    estimate = tool.start("ros2", "topic", "echo", "--field", "sensor_ids", "/boom/roll/estimate")
+    time.sleep(5.0)  # both subscribed before the scenario starts
+    out = tool("ros2", "service", "call", "/boom/suspension_sim/start", "std_srvs/srv/Trigger", check=True).stdout
+    assert "success=True" in out, out
+    assert echo.wait(120) == 0, echo.output()
+    assert re.search(r"^range: \d", echo.output(), re.M) and "centre" in echo.output(), echo.output()
+    # the estimate's sensors, left to right, once it has ranges (before, a NO_DATA estimate lists none)
+    poll(lambda: re.search(r"\[.*left.*centre.*right.*\]", estimate.output()), 120,
+         f"the estimate with the centre sensor: {estimate.output()[-500:]}")
+    estimate.stop()
+    assert launch.alive(), launch.output()[-3000:]
+    assert launch.stop() == 0, launch.output()[-3000:]
+
+
 def test_sim_launch_shuts_down_when_the_simulator_dies(tool):
     launch = tool.start("ros2", "launch", "boom_slope", "sim.launch.xml", f"scenario:={SCENARIO}",
                         "autostart:=false")
