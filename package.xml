@@ -21,6 +21,10 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>boom_slope_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <!-- the launch files: XML, with one Python file they include (launch/inner_sensors.launch.py) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>launch_xml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
