@@ -149,3 +149,17 @@ def test_machine_launch_without_devices_says_so_on_the_console(tool, tmp_path):
         poll(lambda path=path: re.search(rf"ERROR.*{re.escape(path)}", launch.output()), 120,
              f"a console error naming {path}")
     assert launch.stop() == 0, launch.output()[-3000:]
+
+
+def test_machine_launch_of_a_preset_with_a_centre_sensor_wants_its_device(tool, tmp_path):
+    """trailed_24m's centre height sensor needs inner_devices:=centre=PORT: without it the launch
+    stops at once, naming the sensor, before any node touches a device."""
+    devices = {side: str(tmp_path / f"no-{side}") for side in ("left", "right", "actuator")}
+    launch = tool.start("ros2", "launch", "boom_slope", "machine.launch.xml", "preset:=trailed_24m",
+                        *(f"{k}:={v}" for k, v in devices.items()))
+    code = launch.wait(120)
+    log = launch.output()
+    assert code not in (None, 0), log[-3000:]
+    assert "no serial device for the height sensor centre" in log, log[-3000:]
+    assert not re.search(r"\[ultrasonic_driver-\d+\]", log), log[-3000:]  # nothing started
+
