@@ -324,7 +324,7 @@ class SuspensionSimNode(Node):
         self._named_stages = ls.parse_stages(self.params["lockstep_expect"])
         for stage in self._named_stages:
             self.lockstep.expect(stage, since=self.sim.t)
-        for stage, topic in _STAGE_TOPICS.items():
+        for stage, topic in _stage_topics().items():
             if self.count_publishers(self.resolve_topic_name(topic)):
                 self.lockstep.expect(stage)
         self._loop_wait_since = time.monotonic() if self._named_stages else None
@@ -335,8 +335,9 @@ class SuspensionSimNode(Node):
         of the bytes it sends them (the ultrasonic drivers feeding the estimator, the actuator driver)."""
         from boom_slope.sim import lockstep as ls
 
-        missing = [f"a publisher of {_STAGE_TOPICS[stage]}" for stage in self._named_stages
-                   if not self.count_publishers(self.resolve_topic_name(_STAGE_TOPICS[stage]))]
+        topics = _stage_topics()
+        missing = [f"a publisher of {topics[stage]}" for stage in self._named_stages
+                   if not self.count_publishers(self.resolve_topic_name(topics[stage]))]
         if ls.ESTIMATOR in self._named_stages:
             missing += [f"a subscriber of {sim_ultrasonic_raw_topic(side)}" for side, pub in self._raw_pubs.items()
                         if not pub.get_subscription_count()]
@@ -483,7 +484,12 @@ class SuspensionSimNode(Node):
         return OK, "emulating the sensors and the motor controller", values
 
 
-_STAGE_TOPICS = {"estimator": ROLL_ESTIMATE, "controller": CONTROLLER_STATUS, "driver": SIM_ACTUATOR_RAW_IN}
+def _stage_topics() -> dict[str, str]:
+    """Each lockstep stage's topic, the one whose publisher says the stage is in the graph (the sim
+    package is imported at first use: the node starts without it)."""
+    from boom_slope.sim import lockstep as ls
+
+    return {ls.ESTIMATOR: ROLL_ESTIMATE, ls.CONTROLLER: CONTROLLER_STATUS, ls.DRIVER: SIM_ACTUATOR_RAW_IN}
 
 
 def _loop_periods(preset: str, timing, given_rate: float = 0.0) -> tuple[float, float]:
