@@ -11,7 +11,13 @@ import math
 import pytest
 
 from boom_slope.config import list_presets
-from boom_slope.sim.compose import inner_sensors, load_machine, make_sensors, measured_roll_range, sensors_roll_range
+from boom_slope.sim.compose import (
+    inner_sensors,
+    load_machine,
+    make_sensors,
+    measured_roll_range,
+    sensors_roll_range,
+)
 from boom_slope.sim.scenario import load_scenario
 
 
@@ -21,8 +27,11 @@ def beam_ranges(sensor_y, face_height: float, roll: float) -> list[float]:
     return [(face_height + y * math.sin(roll)) / math.cos(roll) for y in sensor_y]
 
 
-def swept_roll_range(sensor_y, face_height, min_range, max_range, step=math.radians(0.01), limit=math.radians(40)):
-    """The smallest roll (either way) at which fewer than two beams give a range in [min, max]."""
+STEP, LIMIT = math.radians(0.01), math.radians(40.0)
+
+
+def swept_roll_range(sensor_y, face_height, min_range, max_range, step=STEP, limit=LIMIT):
+    """The smallest roll (either way) at which fewer than two beams give a range in [min, max], to `step`."""
     for k in range(1, int(limit / step) + 1):
         for roll in (k * step, -k * step):
             answering = [r for r in beam_ranges(sensor_y, face_height, roll) if min_range <= r <= max_range]

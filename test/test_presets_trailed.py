@@ -11,9 +11,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from boom_slope.models import Inputs, load_suspension
-from boom_slope.sim.compose import load_machine, make_sensors, settled_actuator
+from boom_slope.sim.compose import load_machine, settled_actuator
 from boom_slope.sim.physics import equilibrium
-from boom_slope.sim.scenario import load_scenario
 
 TRAILED = [("trailed_24m", 24.0, (600.0, 900.0)), ("trailed_36m", 36.0, (1200.0, 1800.0))]
 

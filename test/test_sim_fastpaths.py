@@ -19,7 +19,6 @@ from boom_slope.drivers.jrk_host import JrkHost
 from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
 from boom_slope.models import load_suspension
 from boom_slope.sim import compose
-from boom_slope.sim import signals as sig
 from boom_slope.sim.loop import ClosedLoop
 from boom_slope.sim.parts import MotorOff
 from boom_slope.sim.plant import POINT_ORDER, RotaryPendulum, SimPlant
