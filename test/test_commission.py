@@ -48,6 +48,31 @@ def test_sensors_plausible_silent_and_misplaced():
     assert not tilted.ok and "level" in tilted.detail
 
 
+def test_every_height_sensor_must_be_alive_not_only_the_outer_two():
+    """Tips and a centre sensor through the real estimator: with the centre one silent the estimate
+    stays valid (the outer two define the line), so only the per-sensor check catches it."""
+    from boom_slope.estimation.roll import RollEstimator, RollEstimatorConfig
+
+    def rest(centre):
+        est = RollEstimator(RollEstimatorConfig(y_left=10.0, y_right=-10.0, inner_sensors=(("centre", 0.0),)))
+        samples = []
+        for k in range(100):
+            t = 0.1 * k
+            est.update("left", 0.9, t)
+            est.update("right", 0.9, t + 0.002)
+            if centre is not None:
+                est.update("centre", centre, t + 0.004)
+            samples.append((t + 0.005, est.estimate(t + 0.005)))
+        return check_sensors(samples, GEOMETRY, 10.0)
+
+    ok = rest(0.9)
+    assert ok.ok and "all 3 alive" in ok.detail and "centre 0.900 m" in ok.detail, ok.detail
+    silent = rest(None)
+    assert not silent.ok and "the centre sensor is in the ground line in only 0 of" in silent.detail, silent.detail
+    low = rest(0.5)
+    assert not low.ok and "centre sensor reads 0.500 m" in low.detail, low.detail
+
+
 def test_stroke_refuses_moves_beyond_the_end_stops():
     assert check_stroke(GEOMETRY, 0.1, (-0.3, 0.3)).ok
     bad = check_stroke(GEOMETRY, 0.1, (-0.3, 0.95))

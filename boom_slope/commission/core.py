@@ -69,18 +69,32 @@ class Check:
 def check_sensors(samples: list[tuple[float, Any]], geometry: Geometry, rest_time: float,
                   height_tolerance: float = 0.25, max_roll: float = math.radians(3.0)) -> Check:
     """The sensors alive (valid estimates through the rest period) and plausible for the preset's
-    geometry: both heights within `height_tolerance` (share) of the rest height the geometry gives,
-    inside the sensors' range, the boom near level."""
+    geometry: every height sensor's height within `height_tolerance` (share) of the rest height the
+    geometry gives, inside the sensors' range, the boom near level. With more than two sensors
+    (BoomRoll's sensor_ids) each one must be in the ground line in most estimates: the line of the
+    others would hide a silent centre sensor from the estimate's validity."""
     valid = [e for _, e in samples if e is not None and e.valid]
-    values = {"estimates": len(samples), "valid": len(valid), "expected_height_m": geometry.sensor_height}
+    values: dict[str, Any] = {"estimates": len(samples), "valid": len(valid),
+                              "expected_height_m": geometry.sensor_height}
     if len(valid) < max(5, 0.5 * len(samples)) or not samples:
         return Check("sensors", False, f"only {len(valid)} valid roll estimates of {len(samples)} in "
                      f"{rest_time:g} s at rest: a sensor is silent or its echoes are refused", values)
-    left = sorted(e.height_left for e in valid)[len(valid) // 2]
-    right = sorted(e.height_right for e in valid)[len(valid) // 2]
-    roll = sorted(e.roll_to_ground for e in valid)[len(valid) // 2]
-    values.update(height_left_m=left, height_right_m=right, roll_deg=math.degrees(roll))
-    for side, h in (("left", left), ("right", right)):
+    heights = {"left": _median_of(e.height_left for e in valid), "right": _median_of(e.height_right for e in valid)}
+    ids = tuple(getattr(valid[-1], "sensor_ids", ()) or ())
+    for k, sensor_id in enumerate(ids):
+        if sensor_id in heights:
+            continue
+        used = [e for e in valid if len(e.sensor_used) > k and e.sensor_used[k]]
+        if len(used) < 0.5 * len(valid):
+            values["used_" + sensor_id] = len(used)
+            return Check("sensors", False, f"the {sensor_id} sensor is in the ground line in only {len(used)} "
+                         f"of {len(valid)} valid estimates at rest: it is silent or its echoes are refused", values)
+        heights[sensor_id] = _median_of(e.sensor_heights[k] for e in used)
+    roll = _median_of(e.roll_to_ground for e in valid)
+    values.update({f"height_{i}_m": h for i, h in heights.items()}, roll_deg=math.degrees(roll))
+    order = [i for i in ids if i in heights] or ["left", "right"]
+    for side in order:
+        h = heights[side]
         if not (geometry.min_range <= h <= geometry.max_range):
             return Check("sensors", False, f"the {side} sensor reads {h:.3f} m at rest, outside its range "
                          f"{geometry.min_range:g}..{geometry.max_range:g} m", values)
@@ -91,8 +105,15 @@ def check_sensors(samples: list[tuple[float, Any]], geometry: Geometry, rest_tim
     if abs(roll) > max_roll:
         return Check("sensors", False, f"the boom rests {math.degrees(roll):.2f}° to the ground (more than "
                      f"{math.degrees(max_roll):g}°): commissioning needs level, still ground", values)
-    return Check("sensors", True, f"both alive ({len(valid)}/{len(samples)} valid), left {left:.3f} m, right "
-                 f"{right:.3f} m (preset {geometry.sensor_height:.3f} m), roll {math.degrees(roll):.2f}°", values)
+    alive = "both" if len(order) == 2 else f"all {len(order)}"
+    read = ", ".join(f"{i} {heights[i]:.3f} m" for i in order)
+    return Check("sensors", True, f"{alive} alive ({len(valid)}/{len(samples)} valid), {read} (preset "
+                 f"{geometry.sensor_height:.3f} m), roll {math.degrees(roll):.2f}°", values)
+
+
+def _median_of(values) -> float:
+    ordered = sorted(values)
+    return ordered[len(ordered) // 2]
 
 
 def check_stroke(geometry: Geometry, amplitude: float, excitation_range: tuple[float, float] | None) -> Check:
