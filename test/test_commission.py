@@ -155,6 +155,26 @@ def test_commissioning_finds_a_machine_that_differs_from_its_preset(tmp_path):
 
 
 @pytest.mark.slow
+def test_commissioning_a_cylinder_machine_with_three_height_sensors(tmp_path):
+    """trailed_24m: a hydraulic cylinder (its coordinate in m) and a centre height sensor. Every sensor
+    is checked at rest, and the identified model is in the cylinder's m, so the design takes it (it
+    was said to be in rad, and the design step refused it: the run stopped)."""
+    from boom_slope.commission.run import commission
+    from boom_slope.commission.simlink import SimulatorLink, truth_machine
+    from boom_slope.identification.modelfile import read_model_file
+
+    machine, fn, _zeta, _ = truth_machine("trailed_24m", 0.85, 1.0)
+    out = tmp_path / "run"
+    outcome = commission("trailed_24m", SimulatorLink(machine), out, yes=False, scenarios=("hill_drive",),
+                         scenario_duration=30.0, say=lambda *_: None)
+    steps = {s["step"]: s for s in json.loads((out / "commission.json").read_text())["steps"]}
+    assert steps["check sensors"]["ok"] and "all 3 alive" in steps["check sensors"]["detail"], steps["check sensors"]
+    assert steps["identification"]["ok"] and steps["design"]["ok"], (steps.get("design"), outcome.stopped)
+    assert read_model_file(out / "model.yaml").input_unit == "m"
+    assert outcome.identification["natural_frequency_hz"] == pytest.approx(fn, rel=0.03)
+
+
+@pytest.mark.slow
 def test_an_abort_mid_excitation_returns_to_rest_and_loads_nothing(tmp_path):
     from boom_slope.commission.run import commission
     from boom_slope.commission.simlink import SimulatorLink, truth_machine

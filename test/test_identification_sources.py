@@ -11,6 +11,7 @@ from scipy import signal
 
 from boom_slope.cli import main
 from boom_slope.identification import IdentificationError
+from boom_slope.identification.measurement import read_measurement
 from boom_slope.identification.modelfile import read_model_file
 from boom_slope.identification.sources import is_bag, read_signals, read_table
 from boom_slope.identification.synthetic import second_order
@@ -124,6 +125,24 @@ def test_forced_orders_and_delay(tmp_path, capsys):
     assert doc["frf_csv"] is None and not list(tmp_path.glob("*.csv"))
     rc = main(["identify", str(paths[0]), "--delay", "soon", "-o", str(out)])
     assert rc == 2 and "--delay must be seconds or auto" in capsys.readouterr().err
+
+
+def test_an_input_the_records_do_not_unit_takes_the_presets_actuators_unit(tmp_path, capsys):
+    """A bag or table that does not name the actuator's unit is in the preset's actuator's: a
+    hydraulic cylinder's m (commissioning trailed_24m failed at its design on a model said to be in
+    rad); the records' own unit wins, and with neither it is rad."""
+    named = sweep_files(tmp_path, 1)[0]
+    bare = tmp_path / "bare.txt"
+    bare.write_text(named.read_text().replace("gamma [rad]", "gamma"))
+    assert read_measurement(bare).input_unit == "rad"
+    assert read_measurement(bare, default_unit="m").input_unit == "m"
+    assert read_measurement(named, default_unit="m").input_unit == "rad"
+    for source, preset, unit in ((bare, "trailed_24m", "m"), (bare, "lab_cable", "rad"), (named, "trailed_24m", "rad")):
+        out = tmp_path / f"{source.stem}_{preset}.yaml"
+        rc = main(["identify", str(source), "--preset", preset, "-o", str(out), "--json", "--no-plot", "--no-frf-csv"])
+        assert rc == 0, capsys.readouterr().err
+        capsys.readouterr()
+        assert read_model_file(out).input_unit == unit, (source.name, preset)
 
 
 def test_a_unit_the_model_file_cannot_take_is_refused(tmp_path, capsys):

@@ -166,7 +166,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     fit.add_argument("--preset", help="machine preset (or parameter file) whose actuator limits apply")
     fit.add_argument("--input-unit", choices=("rad", "m"),
                      help="unit of the actuator coordinate: rad (pulley) or m (cylinder) (default: the signal's "
-                     "unit when the table names it, else rad)")
+                     "unit when the table names it, else --preset's actuator's, else rad)")
 
 
 def _excitation_spec(args):
@@ -384,12 +384,17 @@ def run(args: argparse.Namespace) -> int:
                                        ("--max-roll", args.max_roll), ("--waveform", args.waveform)) if given]
     if unused:
         raise CommandError(f"{', '.join(unused)} belong(s) to --design-excitation")
+    # the actuator coordinate's unit where the records do not name it: the preset's actuator's (a
+    # hydraulic cylinder's m; before, rad, which made commissioning a cylinder machine fail at its design)
+    default_unit = "rad"
     if args.preset is not None:
-        from boom_slope.config import ConfigError, preset_path
+        from boom_slope.config import ConfigError, preset_path, shared_section
+        from boom_slope.identification.excitation import actuator_limits
+        from boom_slope.params import ParameterError
 
         try:
-            preset_path(args.preset)
-        except ConfigError as exc:
+            default_unit = actuator_limits(shared_section(preset_path(args.preset), "actuator")).unit
+        except (ConfigError, ParameterError, IdentificationError) as exc:
             raise CommandError(str(exc)) from exc
     period, harmonics = args.period, None
     if args.excitation:
@@ -414,7 +419,8 @@ def run(args: argparse.Namespace) -> int:
         pairing_correction=not args.no_pairing_correction, preset=args.preset,
         allow_closed_loop=args.allow_closed_loop)
     try:
-        measurement = read_measurement(sources, selection, input_unit=args.input_unit, input_column=args.input_column,
+        measurement = read_measurement(sources, selection, input_unit=args.input_unit, default_unit=default_unit,
+                                       input_column=args.input_column,
                              output_column=args.output_column, time_column=args.time_column,
                              header=False if args.no_header else None)
     except IdentificationError as exc:

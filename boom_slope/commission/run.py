@@ -241,9 +241,15 @@ def commission(preset: str, link, out_dir: Path, *, yes: bool = False, limits: L
          f"{ident['orders']}", resonance_hz=fn, damping_ratio=zeta)
 
     # -- 3b. robust design from the model (its identified delay added to the loop's) -------------
+    from boom_slope.control.plant import PlantError
     from boom_slope.tuning.plant import plant_from_model_file
 
-    plant = plant_from_model_file(model)
+    try:
+        plant = plant_from_model_file(model)
+    except PlantError as exc_:  # the model and the preset disagree: said in the report, not a traceback
+        step("design", False, str(exc_))
+        write_report(outcome)
+        return outcome
     delay = float(plant.delay) + max(0.0, float(ident.get("delay_s") or 0.0))
     controller = out_dir / "controller_candidate.yaml"
     try:

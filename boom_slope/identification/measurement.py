@@ -29,10 +29,11 @@ class Measurement:
 
 
 def read_measurement(sources, selection: BagSelection | None = None, *, input_unit: str | None = None,
-                     input_column: str | None = None, output_column: str | None = None,
+                     default_unit: str = "rad", input_column: str | None = None, output_column: str | None = None,
                      time_column: str | None = None, header: bool | None = None) -> Measurement:
     """Bags or tables (`sources.read_signals` each) as one Measurement. The input unit is
-    `input_unit` if given, else the records' own (they must agree, in rad or m), else rad."""
+    `input_unit` if given, else the records' own (they must agree, in rad or m), else `default_unit`
+    (the machine's actuator's, where known)."""
     selection = selection or BagSelection()
     paths = [Path(p) for p in ([sources] if isinstance(sources, (str, Path)) else sources)]
     if not paths:
@@ -43,7 +44,7 @@ def read_measurement(sources, selection: BagSelection | None = None, *, input_un
         units = {s.input_unit for s in signals if s.input_unit}
         if len(units) > 1:
             raise IdentificationError(f"the records' input units differ ({', '.join(sorted(units))})")
-        input_unit = units.pop() if units else "rad"
+        input_unit = units.pop() if units else default_unit
         if input_unit not in MODEL_INPUT_UNITS:
             raise IdentificationError(f"the input column is in '{input_unit}'; the model file (what design reads) "
                                       "needs rad or m: convert it, or give its unit (--input-unit, input_unit=) "
