@@ -107,12 +107,11 @@ def inner_sensor_drivers(params_files: Iterable[str | Path], inner_sensors: Iter
             for sensor_id in inner]
 
 
-def launched_inner_drivers(arguments: dict[str, str]) -> list[NodeLaunch]:
+def launched_inner_drivers(arguments: dict[str, str], inner_sensors: Iterable[str]) -> list[NodeLaunch]:
     """What launch/inner_sensors.launch.py starts from its launch arguments (strings: params, preset,
-    backend, use_sim_time, inner_devices): `inner_sensor_drivers` of the parameter file's preset. A
-    file that does not exist starts none (the graph's other nodes refuse the preset by name)."""
-    from boom_slope.sim.compose import preset_inner_sensor_ids
-
+    backend, use_sim_time, inner_devices): `inner_sensor_drivers` of the parameter file's inner
+    sensors (`inner_sensors`, sim.compose.preset_inner_sensor_ids, as for sim_graph). A file that does
+    not exist starts none (the graph's other nodes refuse the preset by name)."""
     params = Path(arguments["params"])
     if not params.is_file():
         return []
@@ -120,7 +119,7 @@ def launched_inner_drivers(arguments: dict[str, str]) -> list[NodeLaunch]:
     backend = arguments.get("backend", "sim")
     if backend == "sim":
         shared["use_sim_time"] = arguments.get("use_sim_time", "false").strip().lower() == "true"
-    return inner_sensor_drivers([params], preset_inner_sensor_ids(params), backend, shared,
+    return inner_sensor_drivers([params], inner_sensors, backend, shared,
                                 parse_devices(arguments.get("inner_devices", "")))
 
 

@@ -27,9 +27,15 @@ ARGUMENTS = {
 
 
 def _drivers(context):
-    from boom_slope.graph import launched_inner_drivers
+    from pathlib import Path
 
-    nodes = launched_inner_drivers({name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS})
+    from boom_slope.graph import launched_inner_drivers
+    from boom_slope.sim.compose import preset_inner_sensor_ids
+
+    arguments = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    params = Path(arguments["params"])
+    inner = preset_inner_sensor_ids(params) if params.is_file() else []
+    nodes = launched_inner_drivers(arguments, inner)
     return [Node(package="boom_slope", executable=n.executable, name=n.name, output="screen",
                  parameters=[*n.params_files, n.parameters]) for n in nodes]
 

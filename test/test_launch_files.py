@@ -162,7 +162,8 @@ def _inner_include(path: Path) -> dict[str, str]:
 
 def test_the_launch_files_start_a_driver_per_height_sensor_of_the_preset(tmp_path):
     """Both launch files include inner_sensors.launch.py, which starts from the preset the inner
-    drivers that boom_slope.graph starts (`graph.launched_inner_drivers` is what it runs)."""
+    drivers that boom_slope.graph starts (`graph.launched_inner_drivers` of the preset's
+    `preset_inner_sensor_ids` is what it runs)."""
     from boom_slope.graph import launched_inner_drivers
     from boom_slope.sim.compose import preset_inner_sensor_ids
 
@@ -170,23 +171,24 @@ def test_the_launch_files_start_a_driver_per_height_sensor_of_the_preset(tmp_pat
     inner = preset_inner_sensor_ids(preset)
     sim_args = _inner_include(REPO / "launch" / "sim.launch.xml")
     assert sim_args["backend"] == "sim" and sim_args["use_sim_time"] == "true"
-    launched = launched_inner_drivers({**sim_args, "params": str(preset), "preset": str(preset)})
+    launched = launched_inner_drivers({**sim_args, "params": str(preset), "preset": str(preset)}, inner)
     expected = [n for n in sim_graph(preset, "hill_drive", inner_sensors=inner) if n.name == "ultrasonic_centre"]
     assert launched == expected
     # none for a preset without, and none for a file that does not exist (the nodes refuse it, named)
-    assert launched_inner_drivers({**sim_args, "params": str(REPO / "config" / "lab_cable.yaml")}) == []
-    assert launched_inner_drivers({**sim_args, "params": str(tmp_path / "nope.yaml")}) == []
+    lab = REPO / "config" / "lab_cable.yaml"
+    assert launched_inner_drivers({**sim_args, "params": str(lab)}, preset_inner_sensor_ids(lab)) == []
+    assert launched_inner_drivers({**sim_args, "params": str(tmp_path / "nope.yaml")}, inner) == []
     machine_args = _inner_include(REPO / "launch" / "machine.launch.xml")
     assert machine_args["backend"] == "serial" and machine_args["inner_devices"] == "$(var inner_devices)"
     devices = {"left": "/dev/a", "right": "/dev/b", "centre": "/dev/d", "actuator": "/dev/c"}
     expected = [n for n in machine_graph(preset, devices, inner_sensors=inner) if n.name == "ultrasonic_centre"]
     launched = launched_inner_drivers({**machine_args, "params": str(preset), "preset": str(preset),
-                                       "inner_devices": "centre=/dev/d"})
+                                       "inner_devices": "centre=/dev/d"}, inner)
     assert launched == expected
     with pytest.raises(ValueError, match="no serial device for the height sensor centre"):
-        launched_inner_drivers({**machine_args, "params": str(preset), "inner_devices": ""})
+        launched_inner_drivers({**machine_args, "params": str(preset), "inner_devices": ""}, inner)
     with pytest.raises(ValueError, match="'centre' is not ID=PORT"):
-        launched_inner_drivers({**machine_args, "params": str(preset), "inner_devices": "centre"})
+        launched_inner_drivers({**machine_args, "params": str(preset), "inner_devices": "centre"}, inner)
 
 
 def _controller_params(path: Path):
