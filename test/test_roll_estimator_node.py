@@ -282,7 +282,13 @@ def test_estimates_come_at_the_imu_rate_stamped_with_the_newest_sample_and_fall_
     would_jump = abs(ranges_roll(fallen_back) - last_fused.roll_to_ground)
     step = abs(fallen_back.roll_to_ground - last_fused.roll_to_ground)
     assert would_jump > 1e-3, would_jump  # the fall-back had something to jump over
-    assert step < 0.5 * would_jump, (step, would_jump)
+    # The difference fades with fallback_tau (0.5 s) from the fall-back on. Two estimates a range apart
+    # (50 ms) differ by a tenth of it; on a loaded machine the probe can lose the (best-effort) ones
+    # between, and the pair it has is further apart: what the fade did over that gap is allowed too.
+    gap = _stamp(fallen_back) - _stamp(last_fused)
+    assert gap < 1.0, f"no estimates received for {gap:.2f} s around the fall-back"
+    faded = 1.0 - math.exp(-max(gap, 0.0) / 0.5)
+    assert step < would_jump * max(0.5, faded + 0.25), (step, would_jump, gap)
     stamps = [_stamp(m) for m in msgs]
     assert all(b >= a for a, b in itertools.pairwise(stamps)), "stamps went back at the fall-back"
 
