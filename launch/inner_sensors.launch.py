@@ -12,6 +12,8 @@ none here: the graph's other nodes then refuse the preset by name.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
@@ -27,8 +29,6 @@ ARGUMENTS = {
 
 
 def _drivers(context):
-    from pathlib import Path
-
     from boom_slope.graph import launched_inner_drivers
     from boom_slope.sim.compose import preset_inner_sensor_ids
 
