@@ -673,7 +673,7 @@ class RollEstimator:
         scatter = self._fit_scatter()
         bounds = [i for i in fresh if self.sides[i].bound]
         measured = {i: p for i, p in fresh.items() if i not in bounds}
-        points = fresh
+        points, fit = fresh, None
         if bounds and len(measured) >= 2:
             # A too-close reading (-Inf, taken at min_range) says only that the ground there is nearer
             # than that: with two measured heights to define the line it is a bound on the line, not a
@@ -681,10 +681,13 @@ class RollEstimator:
             # keeps it, and is a point of the line where that line breaks it (the others say it should
             # read beyond min_range: a ridge under it). No step either way: at the switch the bound lies
             # on the line. A tip on the soil then tilts the line as far as the other sensors see.
-            b, weights = ground_fit_weights(measured, cfg.gate_min_deviation, scatter)[:2]
+            fit = ground_fit_weights(measured, cfg.gate_min_deviation, scatter)
+            b, weights = fit[:2]
             a = _weighted_line(measured, {i: w for i, w in weights.items() if w > 0.0})[1]
             points = {i: p for i, p in fresh.items() if i not in bounds or a + b * p[0] > p[1]}
-        slope, weights, residual = ground_fit_weights(points, cfg.gate_min_deviation, scatter)
+            if len(points) > len(measured):  # a bound taken in: the line again, with it
+                fit = None
+        slope, weights, residual = fit or ground_fit_weights(points, cfg.gate_min_deviation, scatter)
         intercept = _weighted_line(points, {i: w for i, w in weights.items() if w > 0.0})[1]
         used = {i: weights.get(i, 0.0) > 0.0 for i in fresh}
         # the scatter's record: the measured points not judged outliers (within their tolerance: weight 1)
