@@ -614,3 +614,33 @@ def test_the_inner_sensors_parameter_gives_the_config_its_sensors_or_says_what_i
     # the geometry is checked with the outer two: inside them, left to right
     assert "left to right" in validate(defaults(PARAMS) | {"sensors.inner": "b:-0.5 a:0.5"})
     assert "left to right" in validate(defaults(PARAMS) | {"sensors.inner": "far:2.5"})
+
+
+def test_a_silent_inner_sensor_is_named_and_left_out_while_the_outer_pair_carries_on():
+    """The centre sensor of three goes quiet (its driver killed): after `timeout` it is named silent
+    with its age and left out of the fit, and the estimate stays valid on the tips' line; a silent
+    outer sensor is named too, and makes the estimate stale."""
+    cfg = RollEstimatorConfig(y_left=10.0, y_right=-10.0, half_width=10.0, timeout=0.5,
+                              inner_sensors=(("centre", 0.0),))
+    est = RollEstimator(cfg)
+    assert est.silent_sensors(0.0) == {"left": math.inf, "centre": math.inf, "right": math.inf}
+    t = 0.0
+    for k in range(20):  # a line of slope 0.02 under the boom: 0.7, 0.5, 0.3 m
+        t = 0.1 * k
+        for sid, y in (("left", 10.0), ("centre", 0.0), ("right", -10.0)):
+            est.update(sid, 0.5 + 0.02 * y, t)
+    assert est.silent_sensors(t + 0.4) == {}
+    last_centre = t
+    for k in range(20, 30):  # the centre sends nothing more; its last height was 0.5 m
+        t = 0.1 * k
+        est.update("left", 0.7, t)
+        est.update("right", 0.3, t)
+    e = est.estimate(t)
+    assert est.silent_sensors(t) == {"centre": pytest.approx(t - last_centre)}
+    assert e.valid and e.sensor_used == (True, False, True)
+    assert e.roll_to_ground == pytest.approx(math.atan(0.02), abs=1e-12)
+    # now the left one stops too: stale, and named
+    later = t + 0.6
+    assert set(est.silent_sensors(later)) == {"left", "centre", "right"}
+    assert not est.estimate(later).valid
+    assert set(est.silent_sensors(t + 0.3)) == {"centre"}

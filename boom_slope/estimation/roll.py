@@ -865,3 +865,16 @@ class RollEstimator:
 
     def counters(self) -> dict[str, dict[str, int]]:
         return {side: dict(f.counters.__dict__) for side, f in self.sides.items()}
+
+    def silent_sensors(self, t: float) -> dict[str, float]:
+        """The height sensors without an accepted sample within `timeout` at t: id -> seconds since
+        their last one (inf: none yet), left to right. An outer one makes the estimate stale; an
+        inner one is left out of the ground fit, and the estimate goes on from the others."""
+        timeout = self.config.timeout
+        silent = {}
+        for sensor_id in self.positions:
+            stamp = self.sides[sensor_id].stamp
+            age = math.inf if stamp is None else t - stamp
+            if age > timeout:
+                silent[sensor_id] = age
+        return silent

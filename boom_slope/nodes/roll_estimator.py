@@ -198,7 +198,8 @@ class RollEstimatorNode(Node):
         self._pub.publish(msg)
 
     def _diagnose(self):
-        est = self.estimator.estimate(now_seconds(self))
+        t = now_seconds(self)
+        est = self.estimator.estimate(t)
         counters = self.estimator.counters()
         values = {f"{side}_{k}": v for side, c in counters.items() for k, v in c.items()}
         values.update({f"{side}_out_of_limits": n for side, n in self.out_of_limits.items()})
@@ -209,6 +210,8 @@ class RollEstimatorNode(Node):
             values[f"{name}_imu_accepted"] = gate.accepted
             if gate.last_reason:
                 values[f"{name}_imu_last_refusal"] = gate.last_reason
+        silent = self.estimator.silent_sensors(t)
+        values["sensors_silent"] = " ".join(silent) or "none"
         fusion = self.estimator.fusion
         values["gyro_faults"] = fusion.faults
         if fusion.fault is not None:
@@ -217,19 +220,27 @@ class RollEstimatorNode(Node):
             values["roll_to_ground"] = f"{est.roll_to_ground:.4f}"
             text = f"{STATUS_NAMES[est.status]}: roll to ground {est.roll_to_ground:+.4f} rad"
             text += f" from {_sources_text(est.sources)}"
-            if fusion.fault is not None:
-                return WARN, text + f"; boom gyro left out: {fusion.fault}", values
-            t = now_seconds(self)
-            stopped = [f"{name} IMU stopped {t - c.stamp:.2f} s ago" for name, c in self.estimator.inertial.items()
+            stopped = [f"boom gyro left out: {fusion.fault}"] if fusion.fault is not None else []
+            stopped += [f"{name} IMU stopped {t - c.stamp:.2f} s ago" for name, c in self.estimator.inertial.items()
                        if c.stamp is not None and t - c.stamp > self.estimator.config.imu_timeout]
+            # an inner sensor gone quiet (dead driver, stalled or unplugged sensor, garbled line) leaves
+            # the fit silently otherwise: the estimate goes on from the others, and says so
+            stopped += [f"sensor {sid} silent {_age_text(age)}: left out of the ground fit"
+                        for sid, age in silent.items()]
             if stopped:
                 return WARN, text + "; " + ", ".join(stopped), values
             return (OK if est.status == 0 else WARN), text, values
         missing = [side for side in SIDES if self.estimator.sides[side].height is None]
         if missing:
             return ERROR, f"invalid: no accepted sample yet from {' and '.join(missing)}", values
-        return ERROR, (f"invalid ({STATUS_NAMES[est.status]}): last samples {est.age_left:.2f} s / "
-                       f"{est.age_right:.2f} s apart, newest {now_seconds(self) - est.stamp:.2f} s old"), values
+        outer = [f"{side} {_age_text(silent[side])}" for side in SIDES if side in silent]
+        why = f"no accepted sample from {' and '.join(outer)}; " if outer else ""
+        return ERROR, (f"invalid ({STATUS_NAMES[est.status]}): {why}last samples {est.age_left:.2f} s / "
+                       f"{est.age_right:.2f} s apart, newest {t - est.stamp:.2f} s old"), values
+
+
+def _age_text(age: float) -> str:
+    return "since start" if math.isinf(age) else f"for {age:.1f} s"
 
 
 def _sources_text(sources: int) -> str:
