@@ -318,3 +318,47 @@ def test_repeated_times_compare_without_a_warning(tmp_path):
     assert twice["sensors"]["left"]["rate_hz"] == pytest.approx(spec.range_rate)
     assert once["bag"]["topics"][left]["repeated_times"] == 0
     assert (tmp_path / "report" / "index.html").is_file()
+
+
+def test_with_three_sensors_each_ones_time_out_of_the_ground_fit_is_reported(tmp_path):
+    """The estimates of a three-sensor machine whose centre sensor left the fit for 2.0 s (its driver
+    killed) and once more for one estimate: its share of the fit and its longest time out are the
+    bag's, the tips' are 1 and 0; the summary has a row for it."""
+    from boom_slope.analysis.bag_writer import BagWriter
+    from boom_slope.analysis.report import rows_for
+    from boom_slope.analysis.synthetic import messages
+    from boom_slope.msgdefs import typestore
+
+    spec = SHORT.with_(topics=tuple(t for t in ALL_TOPICS if t != SIM_STATE))
+    store = typestore()
+    out = (5.0, 7.0)
+    used_flags = []
+    with BagWriter(tmp_path / "bag", store) as writer:
+        for rel in spec.topics:
+            writer.add_topic(spec.topic(rel), TYPES[rel])
+        for recv, topic, msgtype, msg in messages(spec):
+            if topic == spec.topic(ROLL_ESTIMATE):
+                t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+                centre = not (out[0] <= t < out[1]) and len(used_flags) != 20
+                msg.sensor_ids = ["left", "centre", "right"]
+                msg.sensor_y = np.array([1.8, 0.0, -1.8])
+                msg.sensor_heights = np.array([0.8, 0.8, 0.8])
+                msg.sensor_used = np.array([True, centre, True])
+                if msg.valid:
+                    used_flags.append((t, centre))
+            writer.write(topic, round(recv * 1e9), store.serialize_cdr(msg, msgtype))
+    a = analyze(tmp_path / "bag")
+    sensors = a.metrics["sensors"]
+    times = np.array([t for t, _ in used_flags])
+    used = np.array([u for _, u in used_flags])
+    # independently: the first estimate using it again after the stretch, less the first without it
+    first_out = times[~used & (times >= out[0])][0]
+    back = times[used & (times >= out[1])][0]
+    assert sensors["centre"]["in_fit_share"] == pytest.approx(np.mean(used))
+    assert sensors["centre"]["longest_out_of_fit_s"] == pytest.approx(back - first_out)
+    assert 2.0 <= sensors["centre"]["longest_out_of_fit_s"] < 2.2
+    assert sensors["left"]["in_fit_share"] == 1.0 and sensors["right"]["longest_out_of_fit_s"] == 0.0
+    keys = [row.key for row in rows_for([a])]
+    assert "sensors.centre.longest_out_of_fit_s" in keys
+    assert keys.index("sensors.left.longest_out_of_fit_s") < keys.index("sensors.centre.longest_out_of_fit_s") \
+        < keys.index("sensors.right.longest_out_of_fit_s")

@@ -195,6 +195,12 @@ def rows_for(analyses: list[Analysis]) -> tuple[Row, ...]:
                     if isinstance(a.metrics["sensors"][sid], dict) and sid not in ("left", "right")})
     extra = tuple(Row(f"sensors.{sid}.dropout_rate", f"Sensor {sid}: samples without a distance", "%", 100.0, "lower")
                   for sid in inner)
+    # with more than two sensors, how long each stayed out of the ground fit (all of them: a tip's too)
+    fitted = sorted({sid for a in analyses for sid, v in (a.metrics.get("sensors") or {}).items()
+                     if isinstance(v, dict) and "longest_out_of_fit_s" in v},
+                    key=lambda sid: (sid != "left", sid == "right", sid))
+    extra += tuple(Row(f"sensors.{sid}.longest_out_of_fit_s", f"Sensor {sid}: longest out of the ground fit", "s",
+                       1.0, "lower") for sid in fitted)
     at = next(i for i, row in enumerate(ROWS) if row.key == "sensors.right.dropout_rate") + 1
     return ROWS[:at] + extra + ROWS[at:]
 

@@ -94,7 +94,10 @@ def _row_sim(m):
 
 
 def _row_estimate(m):
-    return [getattr(m, f) for f in ESTIMATE_FIELDS], ()
+    # which height sensors entered the ground fit, as 'left=1 centre=0 right=1' (the arrays' lengths
+    # follow the machine's sensors)
+    used = " ".join(f"{sid}={int(bool(u))}" for sid, u in zip(m.sensor_ids, m.sensor_used))
+    return [getattr(m, f) for f in ESTIMATE_FIELDS], (used,)
 
 
 def _row_range(m):
@@ -115,7 +118,7 @@ def _row_status(m):
 
 EXTRACT = {
     "sim_state": (SIM_FIELDS, ("scenario",), _row_sim),
-    "estimate": (ESTIMATE_FIELDS, (), _row_estimate),
+    "estimate": (ESTIMATE_FIELDS, ("sensor_used",), _row_estimate),
     "range_left": (RANGE_FIELDS, (), _row_range),
     "range_right": (RANGE_FIELDS, (), _row_range),
     "command": (COMMAND_FIELDS, (), _row_command),
