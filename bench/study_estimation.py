@@ -11,7 +11,7 @@ boom, the estimate sampled every plant step, as in `bench_estimation.py`.
 * `frame`: whether the frame IMU's roll rate says how the ground line's slope under the boom changes
   (`frame.*`: RMS rates of the ground's slope, the frame's roll and their difference; what is left of
   the ground's rate after the frame's, low-passed with 0.2 to 4 s);
-* `trust`: both IMUs with the gyro's consistency check out of the way, `slope_rate_noise` swept, on
+* `trust`: both IMUs, `slope_rate_noise` swept (the gyro's faults counted: none is expected), on
   the crop and on the soil alone (`trust.<q>.<crop|soil>.error_rms_mrad`);
 * `bound`: the non-causal Wiener bound (any delay allowed) on the ground line's slope from the ranges'
   roll with a perfect gyro, through the ranges-only estimate's own error once shifted by its delay
@@ -167,7 +167,6 @@ def study_trust(scenario, machine) -> None:
     for q in TRUST_LEVELS:
         for label, scen in (("crop", scenario), ("soil", bare)):
             estimator = RollEstimator(dataclasses.replace(make_estimator(machine).config, slope_rate_noise=q))
-            estimator.fusion.consistency_limit = math.inf  # the check that calls a lagging filter's gyro biased
             s = _passive(scen, machine, be.SETS["both_imus"], estimator).series
             keep = (s["t"] > be.LEAD_IN) & (s["estimate_valid"] > 0.5)
             error = s["estimate_roll"][keep] - s["roll_to_ground"][keep]

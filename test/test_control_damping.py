@@ -182,7 +182,7 @@ def test_the_design_plant_of_a_fused_estimate_has_the_gyros_delay_and_the_filter
     rng = np.random.default_rng(3)
     pair_sigma = roll_noise(machine, sensor)
     f = RollFusion(v["slope_rate_noise"], v["gyro_noise"], bias_walk=1e-7, initial_bias_sigma=1e-6,
-                   stuck_count=10 ** 9, consistency_limit=1e9)
+                   stuck_count=10 ** 9, drift_limit=1e9)
     assumed = math.sqrt(2) * v["range_noise"] / baseline
     f.start(0.0, 0.0, assumed)
     out = []

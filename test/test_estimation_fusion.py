@@ -78,13 +78,16 @@ def test_a_gyro_bias_is_learnt_from_the_ranges():
 ])
 def test_a_faulty_gyro_is_detected_and_left_out_without_a_jump(fault, reason):
     est = RollEstimator(RollEstimatorConfig())
-    rows = drive(est, 20.0, gyro=fault)
+    rows = drive(est, 30.0, gyro=fault)
     assert est.fusion.fault is not None and reason in est.fusion.fault and est.fusion.faults == 1
-    late = rows[rows[:, 0] > 12.0]
+    # the bias twice the limit: the filter, tuned to trust the ranges, learns it slowly; its drift
+    # against the ranges (1 rad more in 20 s than the limit allows, 0.5 rad of slope change aside) is
+    # what says it, 15 s after it started
+    late = rows[rows[:, 0] > 22.0]
     assert set(late[:, 3]) == {SOURCE_RANGES}  # the ranges alone
     # never a step larger than the boom's own motion over a step plus the ranges' noise
     steps = np.abs(np.diff(rows[:, 1]))
-    clean = drive(RollEstimator(RollEstimatorConfig()), 20.0, imu=False)
+    clean = drive(RollEstimator(RollEstimatorConfig()), 30.0, imu=False)
     assert np.max(steps[rows[1:, 0] > 3.0]) <= np.max(np.abs(np.diff(clean[:, 1]))[clean[1:, 0] > 3.0]) + NOISE_MARGIN
 
 
@@ -125,7 +128,7 @@ def test_the_closed_form_model_predicts_the_filters_noise_and_crossover():
     rng = np.random.default_rng(5)
     slope_noise, gyro_noise, sigma = 0.05, 1e-3, math.sqrt(2) * 0.01 / 3.6
     f = RollFusion(slope_noise, gyro_noise, bias_walk=1e-7, initial_bias_sigma=1e-6, stuck_count=10 ** 9,
-                   consistency_limit=1e9)
+                   drift_limit=1e9)
     f.start(0.0, 0.0, sigma)
     out = []
     for k in range(1, 200_001):  # ending on an update
@@ -139,3 +142,31 @@ def test_the_closed_form_model_predicts_the_filters_noise_and_crossover():
     gain = (f.p[0][0] + (slope_noise ** 2 + gyro_noise ** 2) * 0.05) / (
         f.p[0][0] + (slope_noise ** 2 + gyro_noise ** 2) * 0.05 + sigma ** 2)  # the next update's gain
     assert -math.log(1.0 - gain) * 20.0 == pytest.approx(model.crossover, rel=0.05)
+
+
+def test_a_filter_tuned_for_smooth_ground_does_not_call_a_slope_change_a_gyro_fault():
+    """A small slope_rate_noise makes the filter lag a real change of the ground's slope (the
+    innovations are one-sided while it catches up, as with a biased gyro); a sound gyro over a
+    slope change of 0.3 rad in 3 s is not faulted, while the same filter still catches a gyro whose
+    roll drifts from the ranges' by more than a bias at the limit and any slope change explain."""
+    def ramp(t):  # the ground under the boom tilts 0.3 rad between 10 and 13 s: roll to ground
+        return -0.3 * min(max((t - 10.0) / 3.0, 0.0), 1.0)
+
+    def run(bias: float) -> RollEstimator:
+        est = RollEstimator(RollEstimatorConfig(slope_rate_noise=0.003))
+        rng = np.random.default_rng(1)
+        for k in range(4000):  # 40 s; the boom itself is still: the gyro reads its bias and noise
+            t = k * 0.01
+            r = ramp(t)
+            est.update_inertial("boom", bias + rng.normal(0.0, 1e-3), 0.0, G, t)
+            if k % 10 == 0:
+                est.update("left", 0.8 + Y * math.tan(r) + rng.normal(0, 0.005), t)
+            if k % 10 == 5:
+                est.update("right", 0.8 - Y * math.tan(r) + rng.normal(0, 0.005), t)
+        return est
+
+    sound = run(0.0)
+    assert sound.fusion.fault is None, sound.fusion.fault
+    assert sound.estimate(40.0).roll_to_ground == pytest.approx(-0.3, abs=0.01)
+    faulty = run(0.1)  # twice the bias limit
+    assert faulty.fusion.fault is not None and "bias" in faulty.fusion.fault

@@ -17,8 +17,16 @@ from the gyro, slow part from the ranges) with the crossover set by the ratio of
         so the ranges' delay does not delay the estimate: their information corrects the present.
 
 Faults, detected against the ranges: a bias estimate beyond `bias_limit` (a biased gyro, or one
-stuck at a non-zero value: the ranges say the boom is not turning), or `stuck_count` identical
-samples in a row (stuck at any value, zero included). A faulted gyro is no longer fused (latched,
+stuck at a non-zero value: the ranges say the boom is not turning), `stuck_count` identical samples
+in a row (stuck at any value, zero included), or a drift: over `drift_window` the gyro's own
+integrated roll moves more than the ranges' roll than `bias_limit` over that time and a change of
+the ground's slope under the boom of `drift_limit` together explain. The ranges' roll is the boom's
+roll less the ground line's slope, so that difference is exactly the gyro's bias times the window
+plus how much the ground's slope changed, and no field changes it as much as `drift_limit`. This
+catches a bias beyond the limit that the filter is slow to learn (it is tuned to trust the ranges)
+and does not depend on the filter's tuning: a check on the innovations alone (one-sided innovations) also
+fires when a filter tuned for smooth ground (a small `slope_rate_noise`) lags a real slope change,
+which a biased gyro and a changing slope both look like over a few seconds. A faulted gyro is no longer fused (latched,
 counted) and the estimate falls back to the ranges without a jump (`RollFusion.handover`).
 """
 from __future__ import annotations
@@ -34,7 +42,7 @@ class RollFusion:
 
     def __init__(self, slope_rate_noise: float = 0.05, gyro_noise: float = 1e-3, bias_walk: float = 1e-4,
                  initial_bias_sigma: float = 0.01, bias_limit: float = 0.05, stuck_count: int = 25,
-                 history: float = 1.0, consistency_window: int = 40, consistency_limit: float = 1.5):
+                 history: float = 1.0, drift_window: float = 20.0, drift_limit: float = 0.5):
         self.q_r = slope_rate_noise ** 2
         self.q_g = gyro_noise ** 2
         self.q_b = bias_walk ** 2
@@ -42,8 +50,8 @@ class RollFusion:
         self.bias_limit = bias_limit
         self.stuck_count = stuck_count
         self.history_span = history
-        self.consistency_window = consistency_window
-        self.consistency_limit = consistency_limit
+        self.drift_window = drift_window
+        self.drift_limit = drift_limit
         self.reset()
         self.faults = 0
         self.fault: str | None = None
@@ -54,10 +62,13 @@ class RollFusion:
         self.rate = 0.0
         self.stamp: float | None = None
         self.p = [[0.0, 0.0], [0.0, 0.0]]
-        self.history: deque[tuple[float, float]] = deque()
+        # (stamp, roll, the raw gyro's integrated angle): the filter's past, for late measurements
+        self.history: deque[tuple[float, float, float]] = deque()
+        self.gyro_angle = 0.0
         self._last_gyro: float | None = None
         self._same = 0
-        self._normalised: deque[float] = deque(maxlen=self.consistency_window)
+        # (t_z, the ranges' roll, the gyro's angle at t_z) over the drift window
+        self._drift: deque[tuple[float, float, float]] = deque()
 
     @property
     def started(self) -> bool:
@@ -66,7 +77,7 @@ class RollFusion:
     def start(self, roll: float, stamp: float, sigma: float) -> None:
         self.roll, self.stamp = float(roll), float(stamp)
         self.p = [[sigma * sigma, 0.0], [0.0, self.initial_bias_sigma ** 2]]
-        self.history = deque([(self.stamp, self.roll)])
+        self.history = deque([(self.stamp, self.roll, self.gyro_angle)])
 
     def _set_fault(self, reason: str) -> None:
         if self.fault is None:
@@ -88,6 +99,7 @@ class RollFusion:
         dt = min(stamp - self.stamp, 0.2)  # a gap: do not integrate across it blindly
         rate = gyro - self.bias
         self.roll += rate * dt
+        self.gyro_angle += gyro * dt
         self.rate = rate
         (p00, p01), (p10, p11) = self.p
         # F = [[1, -dt], [0, 1]]
@@ -96,23 +108,26 @@ class RollFusion:
         p11 = p11 + self.q_b * dt
         self.p = [[p00, p01], [p01, p11]]
         self.stamp = stamp
-        self.history.append((stamp, self.roll))
+        self.history.append((stamp, self.roll, self.gyro_angle))
         horizon = stamp - self.history_span
         while len(self.history) > 2 and self.history[0][0] < horizon:
             self.history.popleft()
 
     def roll_at(self, t: float) -> float:
         """The filter's own estimate at a past time t (linear between its samples)."""
+        return self._at(t, 1)
+
+    def _at(self, t: float, column: int) -> float:
         h = self.history
         if t >= h[-1][0]:
-            return h[-1][1]
+            return h[-1][column]
         if t <= h[0][0]:
-            return h[0][1]
+            return h[0][column]
         hi = len(h) - 1
         while hi > 0 and h[hi - 1][0] > t:
             hi -= 1
-        (t0, r0), (t1, r1) = h[hi - 1], h[hi]
-        return r0 + (r1 - r0) * (t - t0) / (t1 - t0) if t1 > t0 else r1
+        t0, v0, t1, v1 = h[hi - 1][0], h[hi - 1][column], h[hi][0], h[hi][column]
+        return v0 + (v1 - v0) * (t - t0) / (t1 - t0) if t1 > t0 else v1
 
     def update(self, z: float, t_z: float, sigma: float) -> float:
         """A range pair's roll z measured at t_z with noise sigma; returns the innovation."""
@@ -123,23 +138,30 @@ class RollFusion:
         self.roll += k0 * innovation
         self.bias += k1 * innovation
         # shift the kept history with the correction, so a later, older measurement sees it
-        self.history = deque((t, r + k0 * innovation) for t, r in self.history)
+        self.history = deque((t, r + k0 * innovation, a) for t, r, a in self.history)
         self.p = [[(1 - k0) * p00, (1 - k0) * p01], [(1 - k0) * p01, p11 - k1 * p01]]
         if abs(self.bias) > self.bias_limit:
             self._set_fault(f"gyro bias {self.bias:+.4f} rad/s beyond {self.bias_limit:g} rad/s against the ranges")
-        # a gyro that disagrees with the ranges makes the innovations one-sided: over the window their
-        # mean dwarfs their spread, which a gyro that agrees (zero-mean innovations, even over a rough
-        # ground or a crop) does not do
-        window = self._normalised
-        window.append(innovation)
-        if len(window) == window.maxlen:
-            n = len(window)
-            mean = sum(window) / n
-            spread = math.sqrt(sum((x - mean) ** 2 for x in window) / (n - 1))
-            if abs(mean) > self.consistency_limit * spread:
-                self._set_fault(f"gyro bias against the ranges: the last {n} innovations are one-sided "
-                                f"(mean {mean:+.4f} rad, {abs(mean) / max(spread, 1e-12):.1f}x their spread)")
+        self._check_drift(z, t_z)
         return innovation
+
+    def _check_drift(self, z: float, t_z: float) -> None:
+        """The gyro's integrated roll against the ranges' over the last drift_window (module docstring)."""
+        window = self._drift
+        window.append((t_z, z, self._at(t_z, 2)))
+        while len(window) > 2 and window[1][0] <= t_z - self.drift_window:
+            window.popleft()
+        t0, z0, a0 = window[0]
+        if t_z - t0 <= 0.0:
+            return
+        drift = (window[-1][2] - a0) - (z - z0)
+        span = t_z - t0
+        if abs(drift) > self.drift_limit + self.bias_limit * span:
+            least = (abs(drift) - self.drift_limit) / span
+            self._set_fault(f"gyro drift against the ranges: its roll moved {drift:+.3f} rad more than theirs in "
+                            f"{span:.1f} s, a bias of at least {math.copysign(least, drift):+.4f} rad/s (limit "
+                            f"{self.bias_limit:g}) whatever the ground's slope did under the boom (up to "
+                            f"{self.drift_limit:g} rad)")
 
     @property
     def sigma(self) -> float:
