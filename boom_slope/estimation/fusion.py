@@ -19,15 +19,16 @@ from the gyro, slow part from the ranges) with the crossover set by the ratio of
 Faults, detected against the ranges: a bias estimate beyond `bias_limit` (a biased gyro, or one
 stuck at a non-zero value: the ranges say the boom is not turning), `stuck_count` identical samples
 in a row (stuck at any value, zero included), or a drift: over `drift_window` the gyro's own
-integrated roll moves more than the ranges' roll than `bias_limit` over that time and a change of
+integrated roll parts from the ranges' roll by more than `bias_limit` over that time and a change of
 the ground's slope under the boom of `drift_limit` together explain. The ranges' roll is the boom's
 roll less the ground line's slope, so that difference is exactly the gyro's bias times the window
-plus how much the ground's slope changed, and no field changes it as much as `drift_limit`. This
-catches a bias beyond the limit that the filter is slow to learn (it is tuned to trust the ranges)
-and does not depend on the filter's tuning: a check on the innovations alone (one-sided innovations) also
-fires when a filter tuned for smooth ground (a small `slope_rate_noise`) lags a real slope change,
-which a biased gyro and a changing slope both look like over a few seconds. A faulted gyro is no longer fused (latched,
-counted) and the estimate falls back to the ranges without a jump (`RollFusion.handover`).
+plus how much the ground's slope changed, and no field changes it by as much as `drift_limit`. It
+catches a bias beyond the limit that the filter is slow to learn (tuned to trust the ranges), and
+it does not depend on the filter's tuning. A check on the innovations alone (one-sided innovations,
+used before) also fired when a filter tuned for smooth ground (a small `slope_rate_noise`) lagged
+a real slope change: over a few seconds a biased gyro and a changing slope look the same. A
+faulted gyro is no longer fused (latched, counted) and the estimate falls back to the ranges
+without a jump (`RollFusion.handover`).
 """
 from __future__ import annotations
 
