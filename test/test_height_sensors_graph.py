@@ -152,7 +152,10 @@ def test_a_faulty_centre_sensor_is_counted_named_and_left_out_a_dead_tip_sensor_
         # frame that still parses (a flipped digit) is gated out of the centre's height or outweighed
         assert all(abs(m.roll_to_ground - truth) < 1e-3 for m in first if m.valid), \
             [m.roll_to_ground for m in first if m.valid and abs(m.roll_to_ground - truth) >= 1e-3]
-        assert all(abs(m.sensor_heights[1] - heights["centre"]) < 0.03 for m in first if m.valid)
+        # the centre's own height: a wrong first frame it cannot tell (nothing to gate it against) is
+        # replaced when the next ones agree on the true height (relock_count)
+        settled = [m.sensor_heights[1] for m in first[-10:] if m.valid]
+        assert settled and all(abs(h - heights["centre"]) < 0.03 for h in settled), settled
 
         # 2. the centre sensor stalls (powered, sends nothing), then 3. its driver is killed
         for fault in ("stall", "kill"):
