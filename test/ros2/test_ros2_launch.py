@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import signal
@@ -163,3 +164,38 @@ def test_machine_launch_of_a_preset_with_a_centre_sensor_wants_its_device(tool, 
     assert "no serial device for the height sensor centre" in log, log[-3000:]
     assert not re.search(r"\[ultrasonic_driver-\d+\]", log), log[-3000:]  # nothing started
 
+
+
+def test_machine_launch_runs_three_serial_height_sensors_into_one_estimate(tool, tmp_path):
+    """The real-machine launch of trailed_24m with its three height sensors on serial lines (MaxSonar
+    emulators on pseudo-terminals: the tips and the centre over a ground line of slope 0.02) and no
+    motor controller: inner_devices:=centre=PORT gives the centre its port, every driver reads its
+    line, and the estimate fits the line through all three."""
+    from boom_slope.drivers.maxsonar_emulator import MaxSonarEmulator
+
+    y = {"left": 10.2, "centre": 0.0, "right": -10.2}  # trailed_24m's sensors.left_y, inner, right_y
+    ranges = {sid: round(1.0 + 0.02 * y[sid], 3) for sid in y}  # 1.204, 1.000, 0.796 m
+    emulators = {sid: MaxSonarEmulator(lambda t, h=ranges[sid]: h, link=tmp_path / f"sonar_{sid}", rate=10.0)
+                 for sid in y}
+    for emulator in emulators.values():
+        emulator.start()
+    try:
+        launch = tool.start("ros2", "launch", "boom_slope", "machine.launch.xml", "preset:=trailed_24m",
+                            f"left:={emulators['left'].path}", f"right:={emulators['right'].path}",
+                            f"inner_devices:=centre={emulators['centre'].path}",
+                            f"actuator:={tmp_path / 'no-actuator'}")
+        wait_for_nodes(tool, ["/boom/ultrasonic_left", "/boom/ultrasonic_centre", "/boom/ultrasonic_right",
+                              "/boom/roll_estimator"], timeout=180, watch=launch)
+        used = tool.start("ros2", "topic", "echo", "--field", "sensor_used", "/boom/roll/estimate")
+        poll(lambda: re.search(r"\[\s*True,\s*True,\s*True\s*\]", used.output()), 120,
+             f"an estimate using all three sensors: {used.output()[-500:]}")
+        used.stop()
+        roll = tool("ros2", "topic", "echo", "--once", "--field", "roll_to_ground", "/boom/roll/estimate",
+                    "boom_slope_msgs/msg/BoomRoll", timeout=60, check=True).stdout
+        # the line through the three (mm ranges over the 20 m between the tips)
+        assert abs(float(roll.split()[0]) - math.atan(0.02)) < 2e-4, roll
+        assert launch.alive(), launch.output()[-3000:]
+        assert launch.stop() == 0, launch.output()[-3000:]
+    finally:
+        for emulator in emulators.values():
+            emulator.stop()
