@@ -133,7 +133,9 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("gyro_bias_walk", 1e-4, "random walk of the boom gyro's bias", unit="rad/s/sqrt(s)",
               minimum=1e-7, maximum=1.0),
     ParamSpec("gyro_bias_limit", 0.05, "a boom gyro whose bias, estimated against the ranges, exceeds this is "
-              "faulty (not fused again until the estimator restarts)", unit="rad/s", minimum=1e-3, maximum=10.0),
+              "faulty (not fused again until the estimator restarts); so is one whose integrated roll parts from "
+              "the ranges' over 20 s by more than this bias and a 0.5 rad change of the ground's slope explain",
+              unit="rad/s", minimum=1e-3, maximum=10.0),
     ParamSpec("gyro_stuck_count", 25, "this many identical boom gyro samples in a row: the gyro is stuck (faulty)",
               minimum=3, maximum=100000),
     ParamSpec("fallback_tau", 0.5, "when the gyro leaves the estimate, the difference to the ranges' roll "
