@@ -241,29 +241,42 @@ def test_a_late_recorder_is_not_taken_for_another_clock(tmp_path):
         assert b == pytest.approx(a, rel=1e-9, abs=1e-12), path
 
 
-def test_an_invalid_estimate_span_is_a_gap_in_the_metrics(tmp_path):
-    """Without the simulator's truth the roll comes from the valid estimates; a 3 s invalid span is a
-    gap (issue 17: it was filled with the last valid value). Checked against the bag read directly:
-    each valid sample weighs its own step of the estimate's time axis."""
-    from rosbags.highlevel import AnyReader
-
+def _write_editing_estimates(path, edit) -> None:
+    """SHORT without the simulator's truth, written to a bag at `path`, each roll estimate passed
+    through edit(msg, t) (t its stamp, s) before it is written."""
     from boom_slope.analysis.bag_writer import BagWriter
     from boom_slope.analysis.synthetic import messages
     from boom_slope.msgdefs import typestore
 
     spec = SHORT.with_(topics=tuple(t for t in ALL_TOPICS if t != SIM_STATE))
     store = typestore()
-    gap = (5.0, 8.0)
-    with BagWriter(tmp_path / "bag", store) as writer:
+    with BagWriter(path, store) as writer:
         for rel in spec.topics:
             writer.add_topic(spec.topic(rel), TYPES[rel])
         for recv, topic, msgtype, msg in messages(spec):
             if topic == spec.topic(ROLL_ESTIMATE):
-                t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-                if gap[0] <= t < gap[1]:
-                    msg.valid = False
-                    msg.roll_to_ground = 0.2  # what an invalid estimate may hold: must not count
+                edit(msg, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
             writer.write(topic, round(recv * 1e9), store.serialize_cdr(msg, msgtype))
+
+
+def test_an_invalid_estimate_span_is_a_gap_in_the_metrics(tmp_path):
+    """Without the simulator's truth the roll comes from the valid estimates; a 3 s invalid span is a
+    gap (issue 17: it was filled with the last valid value). Checked against the bag read directly:
+    each valid sample weighs its own step of the estimate's time axis."""
+    from rosbags.highlevel import AnyReader
+
+    from boom_slope.msgdefs import typestore
+
+    spec = SHORT.with_(topics=tuple(t for t in ALL_TOPICS if t != SIM_STATE))
+    store = typestore()
+    gap = (5.0, 8.0)
+
+    def invalid_in_the_gap(msg, t):
+        if gap[0] <= t < gap[1]:
+            msg.valid = False
+            msg.roll_to_ground = 0.2  # what an invalid estimate may hold: must not count
+
+    _write_editing_estimates(tmp_path / "bag", invalid_in_the_gap)
     a = analyze(tmp_path / "bag")
     w0, w1 = a.metrics["window"]["start"], a.metrics["window"]["end"]
     rows = []
@@ -324,29 +337,21 @@ def test_with_three_sensors_each_ones_time_out_of_the_ground_fit_is_reported(tmp
     """The estimates of a three-sensor machine whose centre sensor left the fit for 2.0 s (its driver
     killed) and once more for one estimate: its share of the fit and its longest time out are the
     bag's, the tips' are 1 and 0; the summary has a row for it."""
-    from boom_slope.analysis.bag_writer import BagWriter
     from boom_slope.analysis.report import rows_for
-    from boom_slope.analysis.synthetic import messages
-    from boom_slope.msgdefs import typestore
 
-    spec = SHORT.with_(topics=tuple(t for t in ALL_TOPICS if t != SIM_STATE))
-    store = typestore()
     out = (5.0, 7.0)
     used_flags = []
-    with BagWriter(tmp_path / "bag", store) as writer:
-        for rel in spec.topics:
-            writer.add_topic(spec.topic(rel), TYPES[rel])
-        for recv, topic, msgtype, msg in messages(spec):
-            if topic == spec.topic(ROLL_ESTIMATE):
-                t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-                centre = not (out[0] <= t < out[1]) and len(used_flags) != 20
-                msg.sensor_ids = ["left", "centre", "right"]
-                msg.sensor_y = np.array([1.8, 0.0, -1.8])
-                msg.sensor_heights = np.array([0.8, 0.8, 0.8])
-                msg.sensor_used = np.array([True, centre, True])
-                if msg.valid:
-                    used_flags.append((t, centre))
-            writer.write(topic, round(recv * 1e9), store.serialize_cdr(msg, msgtype))
+
+    def three_sensors(msg, t):
+        centre = not (out[0] <= t < out[1]) and len(used_flags) != 20
+        msg.sensor_ids = ["left", "centre", "right"]
+        msg.sensor_y = np.array([1.8, 0.0, -1.8])
+        msg.sensor_heights = np.array([0.8, 0.8, 0.8])
+        msg.sensor_used = np.array([True, centre, True])
+        if msg.valid:
+            used_flags.append((t, centre))
+
+    _write_editing_estimates(tmp_path / "bag", three_sensors)
     a = analyze(tmp_path / "bag")
     sensors = a.metrics["sensors"]
     times = np.array([t for t, _ in used_flags])
