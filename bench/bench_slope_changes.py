@@ -70,6 +70,10 @@ class TrueFrameRoll:
         self._rate = np.asarray(ol.half["frame_roll_rate"], float)
         self.delay = delay
         self.update = inner.update
+        # the IMUs' raw samples too: without them the boom gyro is never fused and the loop runs its
+        # fallback (the simulator hands IMU samples only to an estimator that has `update_inertial`)
+        if hasattr(inner, "update_inertial"):
+            self.update_inertial = inner.update_inertial
 
     def estimate(self, t: float):
         e = self.inner.estimate(t)

@@ -64,7 +64,9 @@ def _instant_variants():
             points, prior = self.heights(newest)
             slope, weights, residual = r.ground_fit_weights(points, cfg.gate_min_deviation, self._fit_scatter(), prior)
             self._record_fit_residuals(points, [i for i, w in weights.items() if w == (prior or {}).get(i, 1.0)], slope)
-            return math.atan(slope), {i: w > 0.0 for i, w in weights.items()}, residual
+            # the line's intercept too: the estimate's tip heights are taken over the fitted line
+            intercept = r._weighted_line(points, {i: w for i, w in weights.items() if w > 0.0})[1]
+            return math.atan(slope), {i: w > 0.0 for i, w in weights.items()}, residual, intercept
 
         def fresh(self, newest: float):
             return {sid: f for sid, f in self.sides.items()

@@ -243,3 +243,23 @@ def test_tip_heights_in_the_loop_follow_the_true_tips_over_a_plane(preset):
         tolerance = 0.002 + swing * 0.2  # mm resolution and the other side's sample up to 0.1 s older
         assert np.max(np.abs(rows[:, column] - expected)) < tolerance
     assert np.ptp(truth["tip_height_left"]) > 0.05  # the boom really swung
+
+
+def test_an_estimator_that_takes_no_imu_samples_is_said_to_get_none():
+    """A plug-in estimator without `update_inertial` is handed no IMU sample; the run says so rather
+    than naming IMUs that nothing read (the slope bench's ideal-frame wrapper once dropped them)."""
+    from boom_slope.sim.compose import make_estimator
+
+    class RangesOnly:
+        def __init__(self, inner):
+            self.inner = inner
+            self.update = inner.update
+            self.estimate = inner.estimate
+
+    machine = load_machine("lab_cable")
+    scenario = load_scenario("hill_drive").with_(duration=2.0)
+    estimator = RangesOnly(make_estimator(machine))
+    result = run_variant(scenario, machine, "controller", controller=SpyController(), estimator=estimator,
+                         imus={"frame": True, "boom": True})
+    assert result.parts["imus"].startswith("frame IMU, boom IMU (not delivered")
+    assert estimator.inner.estimate(2.0).sources & 2 == 0  # SOURCE_BOOM_IMU: nothing fused

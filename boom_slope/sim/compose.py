@@ -553,7 +553,9 @@ def run_variant(scenario: Scenario, machine: Machine, variant: str = "controller
     parts = {"ranges": _name(range_drivers["left"]), "estimator": _name(estimator),
              "controller": _name(controller), "driver": _name(driver), "device": _name(device),
              "plant": type(machine.plant.model).__name__,
-             "imus": ", ".join(f"{name} IMU" for name in units) or "none"}
+             "imus": (", ".join(f"{name} IMU" for name in units) or "none")
+             + (" (not delivered: the estimator takes no raw IMU samples, no update_inertial)"
+                if units and not hasattr(estimator, "update_inertial") else "")}
     result = SimResult(
         scenario=scenario.name, variant=variant, preset=machine.name, seed=seed, h=timing.h,
         duration=ol.duration, series=out["series"], pings=out["pings"], integrator=out["integrator"],

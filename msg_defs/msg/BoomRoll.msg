@@ -12,7 +12,9 @@ std_msgs/Header header        # stamp: newest sample taken (range or IMU); frame
 bool valid                    # false: never control on this estimate
 uint8 status                  # one of STATUS_*
 float64 roll_to_ground        # rad, atan2(height_left - height_right, y_left - y_right)
-float64 roll_to_ground_rate   # rad/s, filtered time derivative of roll_to_ground
+float64 roll_to_ground_rate   # rad/s; ranges only: filtered time derivative of roll_to_ground; boom
+                              # gyro fused: the gyro's rate less its estimated bias, i.e. the boom's own
+                              # roll rate (a turning ground under a still boom is not in it)
 float64 height_left           # m, left sensor to the ground, vertical in the boom frame
 float64 height_right          # m, right sensor to the ground
 float64 height_difference     # m, height_left - height_right
