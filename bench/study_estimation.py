@@ -17,7 +17,12 @@ boom, the estimate sampled every plant step, as in `bench_estimation.py`.
   roll with a perfect gyro, through the ranges-only estimate's own error once shifted by its delay
   (what is left when the boom's motion is known) and that error's spectrum (`bound.<crop|soil>.*`;
   `with_mean_mrad` adds the error's mean, which no filter removes; `with_mean_ratio` over the
-  ranges-only estimate's error RMS).
+  ranges-only estimate's error RMS);
+* `gravity`: the frame's and the boom's absolute roll from their raw IMUs (the complementary filter,
+  `imu_gravity_tau` swept) against the simulated truth, on hill_drive and turn_on_slope
+  (`gravity.<tau>.<scenario>.<frame|boom>_roll_error_rms_mrad`): a short tau lets the lateral
+  acceleration of the mounting point (the tractor rocking on its tyres, the turn's centripetal
+  acceleration) tilt the apparent gravity; a long one lets the gyro's bias offset the roll by bias x tau.
 
     python bench/study_estimation.py [--only instant,frame,trust,bound] [--duration 120]
 
@@ -35,7 +40,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_estimation as be  # the same scenario helpers and figures
 
-STUDIES = ("instant", "frame", "trust", "bound")
+STUDIES = ("instant", "frame", "trust", "bound", "gravity")
+GRAVITY_TAUS = (0.5, 1.0, 2.0, 4.0, 8.0)
 AGE_TAU = 0.45  # s: hill_drive's canopy texture correlation length (1.5 m) at 12 km/h
 TRUST_LEVELS = (0.05, 0.02, 0.01, 0.005, 0.003)
 LOW_PASS = (0.2, 0.5, 1.0, 2.0, 4.0)  # s
@@ -203,6 +209,40 @@ def study_bound(scenario, machine) -> None:
         print(f"bound.{label}.wiener_bound_mrad: {1e3 * bound:.3f}")
         print(f"bound.{label}.with_mean_mrad: {1e3 * with_mean:.3f}")
         print(f"bound.{label}.with_mean_ratio: {with_mean / rms:.3f}", flush=True)
+
+
+class _AbsoluteRolls:
+    """The estimator, its absolute frame and boom rolls kept (t, frame, boom) at every estimate."""
+
+    def __init__(self, inner):
+        self.inner, self.update, self.update_inertial = inner, inner.update, inner.update_inertial
+        self.rows: list[tuple[float, float, float]] = []
+
+    def estimate(self, t):
+        e = self.inner.estimate(t)
+        if e is not None:
+            self.rows.append((t, e.frame_roll, e.boom_roll))
+        return e
+
+
+def study_gravity(scenario, machine) -> None:
+    import dataclasses
+
+    from boom_slope.estimation.roll import RollEstimator
+    from boom_slope.sim.compose import make_estimator
+    from boom_slope.sim.scenario import load_scenario
+
+    turn = load_scenario("turn_on_slope")
+    for tau in GRAVITY_TAUS:
+        for scen in (scenario, turn):
+            spy = _AbsoluteRolls(RollEstimator(dataclasses.replace(make_estimator(machine).config, imu_gravity_tau=tau)))
+            s = _passive(scen, machine, be.SETS["both_imus"], spy).series
+            rows = np.array(spy.rows)
+            keep = (rows[:, 0] > 2 * be.LEAD_IN) & np.isfinite(rows[:, 1]) & np.isfinite(rows[:, 2])
+            for column, name in ((1, "frame"), (2, "boom")):
+                truth = np.interp(rows[keep, 0], s["t"], s[f"{name}_roll"])
+                error = 1e3 * float(np.sqrt(np.mean((rows[keep, column] - truth) ** 2)))
+                print(f"gravity.{tau:g}.{scen.name}.{name}_roll_error_rms_mrad: {error:.2f}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

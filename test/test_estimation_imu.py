@@ -54,3 +54,26 @@ def test_complementary_filter_trusts_the_gyro_for_fast_motion_and_gravity_for_th
         a = at_rest + np.array([0.0, rng.normal(0.0, 1.0), 0.0])
         raw.append(accelerometer_roll(a[1], a[2]) - 0.1)
     assert np.std(errors) < 0.25 * np.std(raw)  # much better than the accelerometer alone
+
+
+@pytest.mark.parametrize("tau", [1.0, 4.0])
+def test_complementary_filter_trade_between_lateral_sway_and_gyro_bias_in_closed_form(tau):
+    """What `imu_gravity_tau` trades (its default's reason): a level IMU swaying sideways at 1 Hz
+    (the tractor rocking on its tyres) tilts the apparent gravity by atan(a_y / g), of which the filter
+    passes 1 / sqrt(1 + (w tau)^2), a first-order low-pass; a gyro bias b offsets the roll by b tau."""
+    w, sway, g, dt = 2 * math.pi * 1.0, 1.0, 9.81, 0.001
+    f = ComplementaryRollFilter(tau)
+    out = []
+    n = round((10 * tau + 20.0) / dt)
+    for k in range(n):
+        t = k * dt
+        est = f.update(0.0, sway * math.sin(w * t), g, t)
+        if t > n * dt - 5.0:  # the last five periods, settled
+            out.append(est)
+    amplitude = 0.5 * (max(out) - min(out))
+    assert amplitude == pytest.approx(math.atan(sway / g) / math.hypot(1.0, w * tau), rel=0.02)
+    bias = 2e-3  # rad/s: the presets' gyro_initial_bias
+    f = ComplementaryRollFilter(tau)
+    for k in range(round((10 * tau + 5.0) / dt)):
+        est = f.update(bias, 0.0, g, k * dt)
+    assert est == pytest.approx(bias * tau, rel=0.01)

@@ -140,7 +140,11 @@ PARAMS: tuple[ParamSpec, ...] = (
               minimum=3, maximum=100000),
     ParamSpec("fallback_tau", 0.5, "when the gyro leaves the estimate, the difference to the ranges' roll "
               "fades with this time constant (no jump)", unit="s", minimum=0.01, maximum=60.0),
-    ParamSpec("imu_gravity_tau", 1.0, "time constant pulling a raw IMU's integrated roll rate towards its "
+    # 4 s: the lateral acceleration of the IMU's mounting point (the tractor rocking on its tyres at 1-3 Hz,
+    # a turn's centripetal pull) tilts the apparent gravity, and a longer tau lets less of it in; a longer one
+    # still lets the gyro's bias offset the roll by bias x tau (`study_estimation.py --only gravity`: frame
+    # roll error on lab_cable's hill_drive 21.6 mrad at 1 s, 9.8 at 4 s, 10.5 at 8 s; the boom's 18.0, 7.7, 12.3)
+    ParamSpec("imu_gravity_tau", 4.0, "time constant pulling a raw IMU's integrated roll rate towards its "
               "accelerometer's gravity direction (complementary filter)", unit="s", minimum=0.01, maximum=100.0),
 )
 # parameter name -> RollEstimatorConfig field, where they differ
@@ -195,7 +199,7 @@ class RollEstimatorConfig:
     relock_count: int = 3
     rate_window: float = 0.3
     imu_timeout: float = 0.2
-    imu_gravity_tau: float = 1.0
+    imu_gravity_tau: float = 4.0
     echo_mode: str = "crop"
     echo_window: float = 2.0
     soil_percentile: float = 90.0
