@@ -248,6 +248,7 @@ def test_tip_heights_in_the_loop_follow_the_true_tips_over_a_plane(preset):
 def test_an_estimator_that_takes_no_imu_samples_is_said_to_get_none():
     """A plug-in estimator without `update_inertial` is handed no IMU sample; the run says so rather
     than naming IMUs that nothing read (the slope bench's ideal-frame wrapper once dropped them)."""
+    from boom_slope.estimation.imu import SOURCE_BOOM_IMU
     from boom_slope.sim.compose import make_estimator
 
     class RangesOnly:
@@ -262,4 +263,4 @@ def test_an_estimator_that_takes_no_imu_samples_is_said_to_get_none():
     result = run_variant(scenario, machine, "controller", controller=SpyController(), estimator=estimator,
                          imus={"frame": True, "boom": True})
     assert result.parts["imus"].startswith("frame IMU, boom IMU (not delivered")
-    assert estimator.inner.estimate(2.0).sources & 2 == 0  # SOURCE_BOOM_IMU: nothing fused
+    assert not estimator.inner.estimate(2.0).sources & SOURCE_BOOM_IMU  # the gyro never fused

@@ -141,9 +141,10 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("fallback_tau", 0.5, "when the gyro leaves the estimate, the difference to the ranges' roll "
               "fades with this time constant (no jump)", unit="s", minimum=0.01, maximum=60.0),
     # 4 s: the lateral acceleration of the IMU's mounting point (the tractor rocking on its tyres at 1-3 Hz,
-    # a turn's centripetal pull) tilts the apparent gravity, and a longer tau lets less of it in; a longer one
-    # still lets the gyro's bias offset the roll by bias x tau (`study_estimation.py --only gravity`: frame
-    # roll error on lab_cable's hill_drive 21.6 mrad at 1 s, 9.8 at 4 s, 10.5 at 8 s; the boom's 18.0, 7.7, 12.3)
+    # a turn's centripetal pull) tilts the apparent gravity, and a longer tau lets less of it in; but the
+    # gyro's bias offsets the roll by bias x tau, which beyond 4 s costs more than it saves
+    # (`study_estimation.py --only gravity`: frame roll error on lab_cable's hill_drive 21.6 mrad at 1 s,
+    # 9.8 at 4 s, 10.5 at 8 s; the boom's 18.0, 7.7, 12.3)
     ParamSpec("imu_gravity_tau", 4.0, "time constant pulling a raw IMU's integrated roll rate towards its "
               "accelerometer's gravity direction (complementary filter)", unit="s", minimum=0.01, maximum=100.0),
 )
