@@ -24,7 +24,7 @@ boom, the estimate sampled every plant step, as in `bench_estimation.py`.
   acceleration of the mounting point (the tractor rocking on its tyres, the turn's centripetal
   acceleration) tilt the apparent gravity; a long one lets the gyro's bias offset the roll by bias x tau.
 
-    python bench/study_estimation.py [--only instant,frame,trust,bound] [--duration 120]
+    python bench/study_estimation.py [--only instant,frame,trust,bound,gravity] [--duration 120]
 
 Prints `name: value` lines. Experiments, not the product: the variants live here as subclasses.
 """

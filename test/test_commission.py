@@ -368,3 +368,27 @@ def test_an_abort_on_a_link_a_lead_behind_holds_only_once_the_actuator_is_measur
     # and from the speed window the run measured it still over to the hold sent a lead ahead, at rest
     window = round(seq.plan.speed_window / h)
     assert max(abs(x) for x in actual[finished_tick - window:]) <= 2e-3 * 1.8
+
+
+def test_a_ctrl_c_during_a_graph_run_is_counted_not_raised_inside_the_executor():
+    """GraphLink.run's Ctrl-C: a real SIGINT to this process, inside CountedInterrupts, raises nothing
+    (rclpy would be left waiting on nothing, see its docstring) and is counted; outside it, Python's
+    own handler is back (a KeyboardInterrupt)."""
+    import os
+    import signal
+    import time
+
+    from boom_slope.nodes.commission_link import CountedInterrupts
+
+    before = signal.getsignal(signal.SIGINT)
+    with CountedInterrupts() as interrupts:
+        for expected in (1, 2):
+            os.kill(os.getpid(), signal.SIGINT)
+            deadline = time.monotonic() + 5.0
+            while interrupts.count < expected and time.monotonic() < deadline:
+                time.sleep(0.01)  # the handler runs between bytecodes of the main thread
+            assert interrupts.count == expected
+    assert signal.getsignal(signal.SIGINT) is before
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1.0)

@@ -28,7 +28,11 @@ class Sensors:
         self.left, self.right = left, right
         self.running = True
         self.published = 0  # Range messages sent
-        self.wobble = 0.0  # added to the left range with alternating sign: a rough ground's scatter
+        # added to the left range with a random sign (seeded): a rough ground's scatter. Random, not
+        # alternating: a loaded machine drops best-effort samples, and what survives of an alternating
+        # pattern can be of one sign for a while
+        self.wobble = 0.0
+        self.signs = np.random.default_rng(11)
         self.pubs = {side: probe.node.create_publisher(Range, f"/boom/ultrasonic/{side}/range",
                                                        qos_profile_sensor_data) for side in ("left", "right")}
         self.timer = probe.node.create_timer(0.05, self._tick)
@@ -37,7 +41,7 @@ class Sensors:
         if not self.running:
             return
         stamp = self.probe.node.get_clock().now().to_msg()
-        left = self.left + (self.wobble if self.published % 4 else -self.wobble)
+        left = self.left + self.wobble * (1.0 if self.signs.random() < 0.5 else -1.0)
         for side, value in (("left", left), ("right", self.right)):
             msg = Range(radiation_type=Range.ULTRASOUND, min_range=0.3, max_range=4.999, range=value)
             msg.header.stamp = stamp
@@ -230,7 +234,12 @@ def test_estimates_come_at_the_imu_rate_stamped_with_the_newest_sample_and_fall_
     fused roll reaching the controller at the gyro's rate), stamped with that sample, stamps never going
     back; when the IMU stops, the estimate returns to the ranges' roll without a step."""
     out = probe.subscribe(BoomRoll, "/boom/roll/estimate", qos_profile_sensor_data)
-    start_node("roll_estimator")
+    # a filter that averages the rough ground below (a slow ground slope: gain ~0.1 per range pair),
+    # so the fused roll sits near the ranges' mean and the ranges' own roll of a sample ~5.6 mrad off
+    # it (2.2 at the least, measured over 210 estimates). With the default slope_rate_noise (gain ~0.9)
+    # it followed every sample, and whether the two estimates straddling the fall-back differed was
+    # down to which samples a loaded machine dropped (seen once in CI: 0.4 mrad apart)
+    start_node("roll_estimator", "--ros-args", "-p", "slope_rate_noise:=0.002")
     sensors = Sensors(probe, left=0.9, right=0.7)
     wait_until(lambda: any(m.valid for m in out), TIMEOUT, "a valid estimate")
 
@@ -261,10 +270,10 @@ def test_estimates_come_at_the_imu_rate_stamped_with_the_newest_sample_and_fall_
     assert imu_share > 0.2, imu_share  # the IMU did run through the window
     assert len(newer) >= 0.7 * imu_share * len(valid), (len(newer), len(valid), imu_share)
 
-    # a rough ground: each left range 1 cm off its mean, alternately up and down. The fused roll is the
-    # mean (the gyro says the boom is still), the ranges' own roll of a sample ~2.8 mrad away from it:
-    # what a fall-back that took the ranges' roll at once would jump by
-    sensors.wobble = 0.01
+    # a rough ground: each left range 2 cm off its mean, up or down at random. The fused roll is near
+    # the mean (the gyro says the boom is still), the ranges' own roll of a sample ~5.6 mrad away from
+    # it: what a fall-back that took the ranges' roll at once would jump by
+    sensors.wobble = 0.02
     n0 = len(out)
     wait_until(lambda: len(out) - n0 > 200, TIMEOUT, "fused estimates over the rough ground")
     imu.running = False

@@ -90,6 +90,34 @@ def same_value(a, b) -> bool:
     return a == b
 
 
+class CountedInterrupts:
+    """Within it, a Ctrl-C (SIGINT) is counted, not raised: the caller looks at `count` between its
+    executor's turns. A KeyboardInterrupt raised asynchronously inside rclpy's executor can land after
+    it has marked a subscription as being taken and before it has taken it; rclpy then never waits on
+    that subscription again and its callback group stays busy (seen once in CI: no controller/status for
+    10 s after the Ctrl-C, the run failed instead of going back to rest). Outside the main thread (where
+    no signal handler can be installed) it does nothing and a Ctrl-C raises as before."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self._previous = None
+
+    def _on_sigint(self, signum, frame) -> None:
+        self.count += 1
+
+    def __enter__(self) -> CountedInterrupts:
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._on_sigint)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
+
 class GraphLink:
     """Runs a Sequencer on the running graph in `namespace`; `load(values)` puts a design live on its
     slope_controller. `use_sim_time` (the recorder's; None: when /clock is published) says how the
@@ -292,60 +320,63 @@ class GraphLink:
         pub = node.create_publisher(ActuatorCommand, self._name(CONTROLLER_EXTERNAL_COMMAND), every_tick)
         recorder = None
         rows: list[tuple] = []
-        try:
-            # the graph is there: the controller ticking, estimates and the actuator's position coming
-            deadline = time.monotonic() + self.connect_timeout
-            while time.monotonic() < deadline and not (latest["statuses"] and latest["estimate"] is not None
-                                                       and latest["position"] is not None
-                                                       and pub.get_subscription_count() > 0):
-                executor.spin_once(timeout_sec=0.1)
-            missing = [what for what, ok in (("controller/status", latest["statuses"]),
-                                             ("roll/estimate", latest["estimate"] is not None),
-                                             ("actuator/state", latest["position"] is not None),
-                                             ("a slope_controller taking controller/external_command",
-                                              pub.get_subscription_count() > 0)) if not ok]
-            if missing:
-                raise GraphLinkError(f"no {', '.join(missing)} in {self.namespace} within {self.connect_timeout:g} s: "
-                                     "is the graph running (boom-slope sim, or the machine's launch) on this "
-                                     "ROS_DOMAIN_ID?")
-            self.previous_mode = int(latest["statuses"][-1].requested_mode)
-            if bag is not None and self.record:
-                recorder = self._start_recorder(bag)
-            ok, message = self.set_mode(MODE_OFF)
-            if not ok:
-                raise GraphLinkError(f"the slope_controller refused OFF: {message}")
-            self.say(f"[commission] controller {MODE_NAMES.get(self.previous_mode, self.previous_mode)} -> OFF; "
-                     f"driving the actuator through controller/external_command ({'simulated' if self.use_sim_time else 'wall'} time)")
-            latest["last_status_wall"] = time.monotonic()
-            state["active"] = True
-            t_finished = None
-            interrupted = 0
-            # until the sequencer is finished (back at rest, held) and a second more is recorded
-            while t_finished is None or not rows or rows[-1][0] - t_finished < 1.0:
-                if t_finished is None and sequencer.finished and rows:
-                    t_finished = rows[-1][0]
-                try:
+        # a Ctrl-C is acted on between the executor's turns, never raised inside rclpy
+        with CountedInterrupts() as interrupts:
+            try:
+                # the graph is there: the controller ticking, estimates and the actuator's position coming
+                deadline = time.monotonic() + self.connect_timeout
+                while time.monotonic() < deadline and not (latest["statuses"] and latest["estimate"] is not None
+                                                           and latest["position"] is not None
+                                                           and pub.get_subscription_count() > 0):
+                    executor.spin_once(timeout_sec=0.1)
+                    if interrupts.count:
+                        raise KeyboardInterrupt
+                missing = [what for what, ok in (("controller/status", latest["statuses"]),
+                                                 ("roll/estimate", latest["estimate"] is not None),
+                                                 ("actuator/state", latest["position"] is not None),
+                                                 ("a slope_controller taking controller/external_command",
+                                                  pub.get_subscription_count() > 0)) if not ok]
+                if missing:
+                    raise GraphLinkError(f"no {', '.join(missing)} in {self.namespace} within {self.connect_timeout:g} s: "
+                                         "is the graph running (boom-slope sim, or the machine's launch) on this "
+                                         "ROS_DOMAIN_ID?")
+                self.previous_mode = int(latest["statuses"][-1].requested_mode)
+                if bag is not None and self.record:
+                    recorder = self._start_recorder(bag)
+                ok, message = self.set_mode(MODE_OFF)
+                if not ok:
+                    raise GraphLinkError(f"the slope_controller refused OFF: {message}")
+                self.say(f"[commission] controller {MODE_NAMES.get(self.previous_mode, self.previous_mode)} -> OFF; "
+                         f"driving the actuator through controller/external_command ({'simulated' if self.use_sim_time else 'wall'} time)")
+                latest["last_status_wall"] = time.monotonic()
+                state["active"] = True
+                t_finished = None
+                handled = 0  # the Ctrl-Cs acted on
+                # until the sequencer is finished (back at rest, held) and a second more is recorded
+                while t_finished is None or not rows or rows[-1][0] - t_finished < 1.0:
+                    if t_finished is None and sequencer.finished and rows:
+                        t_finished = rows[-1][0]
                     latest["statuses"].clear()
                     executor.spin_once(timeout_sec=0.1)
+                    if interrupts.count > handled:
+                        handled = interrupts.count
+                        if handled > 1 or not rows:
+                            raise KeyboardInterrupt
+                        self.say("[commission] Ctrl-C: back to rest at the safe speed (Ctrl-C again: hold where it is)")
+                        sequencer._abort(rows[-1][0] + self.lead, "interrupted (Ctrl-C)")
                     if time.monotonic() - latest["last_status_wall"] > self.silence_timeout:
                         raise GraphLinkError(f"no controller/status for {self.silence_timeout:g} s: the slope_controller "
                                              "(or the simulated clock) stopped; the actuator driver's watchdog holds "
                                              "the actuator")
-                except KeyboardInterrupt:
-                    interrupted += 1
-                    if interrupted > 1 or not rows:
-                        raise
-                    self.say("[commission] Ctrl-C: back to rest at the safe speed (Ctrl-C again: hold where it is)")
-                    sequencer._abort(rows[-1][0] + self.lead, "interrupted (Ctrl-C)")
-        finally:
-            state["active"] = False
-            for sub in subs:
-                node.destroy_subscription(sub)
-            node.destroy_publisher(pub)
-            self.restored = self._restore()
-            if recorder is not None:
-                self._stop_recorder(recorder, bag)
-            self.result = self._series(rows)
+            finally:
+                state["active"] = False
+                for sub in subs:
+                    node.destroy_subscription(sub)
+                node.destroy_publisher(pub)
+                self.restored = self._restore()
+                if recorder is not None:
+                    self._stop_recorder(recorder, bag)
+                self.result = self._series(rows)
         return self.result
 
     def _restore(self) -> str:
