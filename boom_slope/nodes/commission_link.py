@@ -30,6 +30,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 
 class GraphLinkError(RuntimeError):
@@ -100,7 +101,8 @@ class CountedInterrupts:
 
     def __init__(self) -> None:
         self.count = 0
-        self._previous = None
+        self._installed = False
+        self._previous: Any = None  # the handler to restore
 
     def _on_sigint(self, signum, frame) -> None:
         self.count += 1
@@ -110,12 +112,14 @@ class CountedInterrupts:
 
         if threading.current_thread() is threading.main_thread():
             self._previous = signal.signal(signal.SIGINT, self._on_sigint)
+            self._installed = True
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
+        if self._installed:
+            # None: the handler before was not Python's (set from C); Python's default is the nearest
+            signal.signal(signal.SIGINT, signal.default_int_handler if self._previous is None else self._previous)
+            self._installed = False
 
 
 class GraphLink:
