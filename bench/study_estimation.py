@@ -22,9 +22,12 @@ boom, the estimate sampled every plant step, as in `bench_estimation.py`.
   `imu_gravity_tau` swept) against the simulated truth, on hill_drive and turn_on_slope
   (`gravity.<tau>.<scenario>.<frame|boom>_roll_error_rms_mrad`): a short tau lets the lateral
   acceleration of the mounting point (the tractor rocking on its tyres, the turn's centripetal
-  acceleration) tilt the apparent gravity; a long one lets the gyro's bias offset the roll by bias x tau.
+  acceleration) tilt the apparent gravity; a long one lets the gyro's bias offset the roll by bias x tau;
+* `lever`: the frame IMU's absolute roll with and without its lever arm about the frame's roll axis taken
+  out of its accelerometer (`frame_imu_lever_arm`), `imu_gravity_tau` 1, 2 and 4 s, on hill_drive and
+  turn_on_slope (`lever.<on|off>.<tau>.<scenario>.frame_roll_error_rms_mrad`).
 
-    python bench/study_estimation.py [--only instant,frame,trust,bound,gravity] [--duration 120]
+    python bench/study_estimation.py [--only instant,frame,trust,bound,gravity,lever] [--duration 120]
 
 Prints `name: value` lines. Experiments, not the product: the variants live here as subclasses.
 """
@@ -40,8 +43,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_estimation as be  # the same scenario helpers and figures
 
-STUDIES = ("instant", "frame", "trust", "bound", "gravity")
+STUDIES = ("instant", "frame", "trust", "bound", "gravity", "lever")
 GRAVITY_TAUS = (0.5, 1.0, 2.0, 4.0, 8.0)
+LEVER_TAUS = (1.0, 2.0, 4.0)
 AGE_TAU = 0.45  # s: hill_drive's canopy texture correlation length (1.5 m) at 12 km/h
 TRUST_LEVELS = (0.05, 0.02, 0.01, 0.005, 0.003)
 LOW_PASS = (0.2, 0.5, 1.0, 2.0, 4.0)  # s
@@ -243,6 +247,30 @@ def study_gravity(scenario, machine) -> None:
                 truth = np.interp(rows[keep, 0], s["t"], s[f"{name}_roll"])
                 error = 1e3 * float(np.sqrt(np.mean((rows[keep, column] - truth) ** 2)))
                 print(f"gravity.{tau:g}.{scen.name}.{name}_roll_error_rms_mrad: {error:.2f}", flush=True)
+
+
+def study_lever(scenario, machine) -> None:
+    import dataclasses
+
+    from boom_slope.estimation.roll import RollEstimator
+    from boom_slope.sim.compose import make_estimator
+    from boom_slope.sim.scenario import load_scenario
+
+    turn = load_scenario("turn_on_slope")
+    config = make_estimator(machine).config
+    print(f"lever.frame_imu_lever_m: {list(dataclasses.replace(config, frame_imu_lever_arm=True).frame_imu_lever)}")
+    for tau in LEVER_TAUS:
+        for on in (False, True):
+            for scen in (scenario, turn):
+                spy = _AbsoluteRolls(RollEstimator(dataclasses.replace(config, imu_gravity_tau=tau,
+                                                                       frame_imu_lever_arm=on)))
+                s = _passive(scen, machine, be.SETS["both_imus"], spy).series
+                rows = np.array(spy.rows)
+                keep = (rows[:, 0] > 2 * be.LEAD_IN) & np.isfinite(rows[:, 1])
+                truth = np.interp(rows[keep, 0], s["t"], s["frame_roll"])
+                error = 1e3 * float(np.sqrt(np.mean((rows[keep, 1] - truth) ** 2)))
+                print(f"lever.{'on' if on else 'off'}.{tau:g}.{scen.name}.frame_roll_error_rms_mrad: {error:.2f}",
+                      flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

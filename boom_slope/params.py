@@ -79,8 +79,12 @@ class ParamSpec:
         is guessed."""
         if self.kind is float and isinstance(value, int) and not isinstance(value, bool):
             return float(value)
-        if self.kind is list and isinstance(value, (tuple, array.array)):
-            return list(value)  # rclpy hands array parameters over as array.array
+        if self.kind is list and isinstance(value, (list, tuple, array.array)):
+            value = list(value)  # rclpy hands array parameters over as array.array
+            if (self.default and all(isinstance(d, float) for d in self.default)
+                    and all(isinstance(v, int) and not isinstance(v, bool) for v in value)):
+                value = [float(v) for v in value]  # `-p imu.frame_mount:=[0, 1]` for an array of floats
+            return value
         if self.kind is str and self.choices:
             return self._choice(value)
         return value

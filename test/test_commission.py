@@ -1,5 +1,5 @@
 """Commissioning (issue 20): the pure core's checks and watch against hand-made inputs, then the whole
-run against the in-process simulator of a machine that differs from its preset (resonance x0.8,
+run against the in-process simulator of a machine that differs from its preset (resonance x0.7,
 damping x1.2): the resonance recovered within 3 % of that machine's own linearisation, the new design
 holding the robustness floors on the identified plant set and, independently, on the true machine's
 plant set; and an abort (a limit crossed mid-excitation: back to rest, nothing loaded, the report says
@@ -123,9 +123,13 @@ def test_commissioning_finds_a_machine_that_differs_from_its_preset(tmp_path):
     from boom_slope.sim.compose import load_machine
     from boom_slope.tuning.plant import design_plant
 
-    machine, fn, zeta, _ = truth_machine("lab_cable", 0.8, 1.2)
+    # x0.7: a machine the preset's own design does worse on than the one commissioning makes for it, so
+    # that the run goes through to the switch-over. At x0.8 it no longer is, since the frame IMU's lever
+    # arm is taken out of its roll (the feedforward's input cleaner): hill_drive's 30 s, RMS 2.07 deg
+    # the preset's design against 2.33 the new one (2.59 against 2.40 before); at x0.7 2.37 against 2.21
+    machine, fn, zeta, _ = truth_machine("lab_cable", 0.7, 1.2)
     nominal = load_machine("lab_cable").linear
-    assert fn == pytest.approx(0.8 * nominal.natural_frequency / (2 * math.pi), rel=1e-3)
+    assert fn == pytest.approx(0.7 * nominal.natural_frequency / (2 * math.pi), rel=1e-3)
     assert zeta == pytest.approx(1.2 * nominal.damping_ratio, rel=1e-3)
     out = tmp_path / "run"
     outcome = commission("lab_cable", SimulatorLink(machine), out, yes=True, scenarios=("hill_drive",),

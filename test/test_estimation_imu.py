@@ -77,3 +77,55 @@ def test_complementary_filter_trade_between_lateral_sway_and_gyro_bias_in_closed
     for k in range(round((10 * tau + 5.0) / dt)):
         est = f.update(bias, 0.0, g, k * dt)
     assert est == pytest.approx(bias * tau, rel=0.01)
+
+
+@pytest.mark.parametrize("lever", [(0.0, 1.5), (0.4, 2.2)])
+def test_lever_arm_taken_out_leaves_the_rocking_frames_true_roll(lever):
+    """A frame rocking about a ground-level axis, phi = A sin(w t) at 1.5 Hz, its IMU at `lever` from
+    that axis. The accelerometer reads gravity plus the mounting point's tangential and centripetal
+    acceleration, computed here in world axes from the point's own path (independently of the filter's
+    body-axes correction). Uncorrected, the apparent gravity's rocking (about lever_z w^2 / g = 14x
+    the roll for 1.5 m) leaks through the filter's low-pass; with the lever given, the filter gives what
+    it gives an IMU on the axis itself (the same gyro, gravity alone), to within a small part of that."""
+    amplitude, w, g, dt, tau = 0.01, 2 * math.pi * 1.5, 9.80665, 0.005, 2.0
+    r_y, r_z = lever
+
+    def sample(t):
+        phi, rate, acc = amplitude * math.sin(w * t), amplitude * w * math.cos(w * t), -amplitude * w * w * math.sin(w * t)
+        s, c = math.sin(phi), math.cos(phi)
+        # the point's world position p = R(phi) r; its acceleration d2p/dt2 = R'' r, in world axes
+        d2y = (-c * rate * rate - s * acc) * r_y + (s * rate * rate - c * acc) * r_z
+        d2z = (-s * rate * rate + c * acc) * r_y + (-c * rate * rate - s * acc) * r_z
+        up = d2z + g
+        # specific force (acceleration minus gravity) in body axes
+        return phi, rate, d2y * c + up * s, -d2y * s + up * c
+
+    runs = {}
+    for name, given_lever in (("on_the_axis", None), ("without", (0.0, 0.0)), ("with", lever)):
+        f = ComplementaryRollFilter(tau, given_lever or (0.0, 0.0))
+        out = []
+        for k in range(round((5 * tau + 10.0) / dt)):
+            phi, rate, a_y, a_z = sample(k * dt)
+            if given_lever is None:
+                a_y, a_z = g * math.sin(phi), g * math.cos(phi)
+            out.append(f.update(rate, a_y, a_z, k * dt))
+        runs[name] = np.array(out[round(5 * tau / dt):])
+    on_axis = runs["on_the_axis"]
+    without = float(np.max(np.abs(runs["without"] - on_axis)))
+    with_lever = float(np.max(np.abs(runs["with"] - on_axis)))
+    # uncorrected: the tilt's rocking (its tangential part, r_z w^2 / g of the roll), low-passed; a
+    # lateral lever adds a vertical part whose product with the tilt has a mean (3.6 mrad here) on top
+    leak = amplitude * (r_z * w * w / g) / math.hypot(1.0, w * tau)
+    if r_y == 0.0:
+        assert without == pytest.approx(leak, rel=0.05)
+    else:
+        assert without > leak
+    assert with_lever < 0.01 * without
+
+
+def test_a_zero_lever_is_the_plain_filter():
+    plain, zero = ComplementaryRollFilter(1.0), ComplementaryRollFilter(1.0, (0.0, 0.0))
+    for k in range(200):
+        t = 0.01 * k
+        args = (0.1 * math.sin(3 * t), 9.81 * math.sin(0.05 * math.cos(t)), 9.81, t)
+        assert plain.update(*args) == zero.update(*args)

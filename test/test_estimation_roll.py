@@ -644,3 +644,26 @@ def test_a_silent_inner_sensor_is_named_and_left_out_while_the_outer_pair_carrie
     assert set(est.silent_sensors(later)) == {"left", "centre", "right"}
     assert not est.estimate(later).valid
     assert set(est.silent_sensors(t + 0.3)) == {"centre"}
+
+
+def test_the_frame_imus_lever_arm_comes_from_the_presets_geometry_and_refuses_a_bad_mount():
+    """The estimator reads the frame IMU's lever about the frame's roll axis from the same shared
+    `machine.frame_height` and `imu.frame_mount` the simulator's IMU is placed by: lab_cable's IMU at
+    its pivot 1.5 m above the ground; a roll axis raised 0.3 m shortens it; switched off it is none;
+    a mount that is not [y, z] is refused, naming what is wrong."""
+    from dataclasses import replace
+
+    from boom_slope.estimation.roll import PARAMS, RollEstimatorConfig
+    from boom_slope.sim.compose import estimator_values, load_machine
+
+    values = estimator_values(load_machine("lab_cable"))
+    assert values["machine.frame_height"] == 1.5 and list(values["imu.frame_mount"]) == [0.0, 0.0]
+    config = RollEstimatorConfig.from_params(values)
+    assert config.frame_imu_lever == (0.0, 1.5)
+    assert replace(config, frame_roll_axis_height=0.3, frame_imu_mount=(0.2, 0.1)).frame_imu_lever == \
+        pytest.approx((0.2, 1.3))
+    assert replace(config, frame_imu_lever_arm=False).frame_imu_lever == (0.0, 0.0)
+    spec = next(s for s in PARAMS if s.name == "imu.frame_mount")
+    assert "is not [y, z] in metres" in spec.check([0.0, 0.1, 0.2])
+    assert "is not [y, z] in metres" in spec.check([0.0, float("nan")])
+    assert spec.check([0.1, -0.2]) is None

@@ -1,5 +1,5 @@
 """Commissioning against the running graph (issue 20): `boom-slope sim` runs every node as its own
-process on the commissioning scenario with a suspension that differs from the preset (resonance x0.8,
+process on the commissioning scenario with a suspension that differs from the preset (resonance x0.7,
 damping x1.2: a preset file of its own given to the simulated graph), and `boom-slope commission
 --preset lab_cable` (no --sim) drives it through the slope_controller's relay in OFF, records the bag,
 identifies, designs and loads the design live through the controller's parameters. And an abort: a
@@ -100,7 +100,7 @@ def test_commissioning_the_running_graph_finds_its_machine_and_loads_the_design_
     from boom_slope.control.params import read_param_file
     from boom_slope.sim.compose import load_machine
 
-    preset, fn, zeta = truth_preset(tmp_path, 0.8, 1.2)
+    preset, fn, zeta = truth_preset(tmp_path, 0.7, 1.2)  # x0.7: see test_commission's (x0.8 keeps the preset's design)
     sim = start_graph(tmp_path, preset, "off")
     try:
         statuses = wait_for_graph(probe, "the graph's controller ticking")

@@ -26,6 +26,11 @@ def test_spec_checks_name_the_problem():
     with pytest.raises(ParameterError, match="parameter 'nope': unknown parameter"):
         check_values(SPECS, {"nope": 1})
     assert check_values(SPECS, {"gain": 2}) == {"gain": 2.0}
+    # an array of floats takes integers (`-p mount:=[0, 1]`); one of integers keeps them, no bool is a number
+    floats, ints = ParamSpec("mount", [0.0, 0.0], "m"), ParamSpec("counts", [410, 3685], "counts")
+    assert floats.coerce([0, 1]) == [0.0, 1.0] and all(type(v) is float for v in floats.coerce((0, 1)))
+    assert ints.coerce([1, 2]) == [1, 2] and all(type(v) is int for v in ints.coerce([1, 2]))
+    assert floats.coerce([True, 1]) == [True, 1]
 
 
 @pytest.fixture

@@ -129,6 +129,34 @@ def test_parameters_are_validated(probe, start_node):
     assert not result.successful and "REP 103" in result.reason
 
 
+
+def test_an_array_of_floats_takes_integers_at_start_up_and_when_set(probe, start_node):
+    """`-p imu.frame_mount:=[0, 1]` is an INTEGER_ARRAY to rclpy, the parameter a DOUBLE_ARRAY: taken
+    as [0.0, 1.0], at start-up and by a later set; a mount that is not [y, z] is refused, unchanged."""
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import Parameter as RclpyParameter
+
+    start_node("roll_estimator", "--ros-args", "-p", "imu.frame_mount:=[0, 1]")
+    probe.wait_for_node(NODE, timeout=TIMEOUT)
+
+    def get():
+        res = probe.call(GetParameters, f"{NODE}/get_parameters", GetParameters.Request(names=["imu.frame_mount"]),
+                         30.0)
+        return RclpyParameter.from_parameter_msg(ParameterMsg(name="imu.frame_mount", value=res.values[0])).value
+
+    def set_(value):
+        req = SetParameters.Request(parameters=[RclpyParameter("imu.frame_mount", value=value).to_parameter_msg()])
+        return probe.call(SetParameters, f"{NODE}/set_parameters", req, 30.0).results[0]
+
+    assert list(get()) == [0.0, 1.0] and all(isinstance(v, float) for v in get())
+    result = set_([1, 2])
+    assert result.successful, result.reason
+    assert list(get()) == [1.0, 2.0]
+    result = set_([0.0, 1.0, 2.0])
+    assert not result.successful and "imu.frame_mount" in result.reason and "[y, z]" in result.reason, result.reason
+    assert list(get()) == [1.0, 2.0]
+
 class RawImu:
     """Publishes raw samples (no orientation, REP 145) of one IMU at 100 Hz, stamped now + `offset`,
     rolled by `roll` and turning at `rate` about x (plus a real gyro's noise: a gyro reading the same

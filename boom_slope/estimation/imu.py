@@ -28,16 +28,35 @@ def accelerometer_roll(a_y: float, a_z: float) -> float:
 
 
 class ComplementaryRollFilter:
-    """Roll from gyro x-rate and accelerometer (y, z); `update` returns the roll after the sample."""
+    """Roll from gyro x-rate and accelerometer (y, z); `update` returns the roll after the sample.
 
-    def __init__(self, tau: float = 1.0):
+    `lever` (y, z) [m, body axes] is where the IMU sits from the axis its body rolls about. Rolling
+    there moves the IMU: its accelerometer adds the tangential (roll acceleration x lever) and the
+    centripetal (-rate^2 lever) acceleration to gravity, which tilts the apparent gravity by
+    lever_z roll''/g (a frame IMU 1.5 m above a tractor's tyres, rocking by 1 mrad at 1 Hz, reads
+    6 mrad). Both are taken out with the gyro's rate and its difference between samples: that
+    difference is the roll acceleration half a sample back, so the accelerometer is read there too
+    (the mean of its last two samples; a half-sample delay of the slow gravity pull, nothing else)."""
+
+    def __init__(self, tau: float = 1.0, lever: tuple[float, float] = (0.0, 0.0)):
         if not tau > 0:
             raise ValueError(f"tau must be > 0 s, got {tau!r}")
         self.tau = tau
+        self.lever = (float(lever[0]), float(lever[1]))
         self.roll: float | None = None
         self.stamp: float | None = None
+        self._previous: tuple[float, float, float] | None = None  # the last sample's gyro x, a_y, a_z
 
     def update(self, gyro_x: float, a_y: float, a_z: float, stamp: float) -> float:
+        r_y, r_z = self.lever
+        previous, self._previous = self._previous, (gyro_x, a_y, a_z)
+        if (r_y or r_z) and previous is not None and self.stamp is not None and stamp > self.stamp:
+            # half a sample back: the roll acceleration's difference, the rate's and the forces' means
+            rate0, a_y0, a_z0 = previous
+            roll_acc = (gyro_x - rate0) / (stamp - self.stamp)
+            rate = 0.5 * (gyro_x + rate0)
+            a_y = 0.5 * (a_y + a_y0) + roll_acc * r_z + rate * rate * r_y
+            a_z = 0.5 * (a_z + a_z0) - roll_acc * r_y + rate * rate * r_z
         measured = accelerometer_roll(a_y, a_z)
         if self.roll is None or self.stamp is None or stamp <= self.stamp:
             if self.roll is None:
@@ -64,8 +83,8 @@ class InertialChannel:
     A sample is refused (counted, nothing changes) when a value is not finite or its stamp is older
     than the latest accepted one."""
 
-    def __init__(self, tau: float = 1.0):
-        self.filter = ComplementaryRollFilter(tau)
+    def __init__(self, tau: float = 1.0, lever: tuple[float, float] = (0.0, 0.0)):
+        self.filter = ComplementaryRollFilter(tau, lever)
         self.rate: float | None = None
         self.roll: float | None = None
         self.stamp: float | None = None

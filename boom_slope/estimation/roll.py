@@ -144,13 +144,37 @@ PARAMS: tuple[ParamSpec, ...] = (
     # a turn's centripetal pull) tilts the apparent gravity, and a longer tau lets less of it in; but the
     # gyro's bias offsets the roll by bias x tau, which beyond 4 s costs more than it saves
     # (`study_estimation.py --only gravity`: frame roll error on lab_cable's hill_drive 21.6 mrad at 1 s,
-    # 9.8 at 4 s, 10.5 at 8 s; the boom's 18.0, 7.7, 12.3)
+    # 9.8 at 4 s, 10.5 at 8 s; the boom's 18.0, 7.7, 12.3). With the frame IMU's lever arm taken out
+    # (below) the frame's is 1.55, 1.34, 2.60 at 1, 2, 4 s, but on turn_on_slope 19.8, 18.8, 16.7 (a
+    # turn's pull, which no tau removes; `--only lever`): 4 s stays, for the turns and for the boom
     ParamSpec("imu_gravity_tau", 4.0, "time constant pulling a raw IMU's integrated roll rate towards its "
               "accelerometer's gravity direction (complementary filter)", unit="s", minimum=0.01, maximum=100.0),
+    # Where the frame IMU sits from the axis the frame rolls about, so that its accelerometer's share
+    # of that rolling (the tangential and centripetal acceleration of its mounting point, from its own
+    # gyro) is taken out before the gravity direction is read: a frame IMU 1.5 m above a tractor
+    # rocking on its tyres reads a roll 6x the true one at 1 Hz. From the shared `machine:` and `imu:`
+    # entries the simulator's IMU reads. `study_estimation.py --only lever`: the frame roll's error on
+    # lab_cable's hill_drive 9.8 -> 2.6 mrad
+    ParamSpec("machine.frame_height", 1.5, "height of the boom's pivot point on the frame above the ground",
+              unit="m", minimum=0.0, maximum=20.0),
+    ParamSpec("imu.frame_mount", [0.0, 0.0], "the frame IMU's position [y, z] from the boom's pivot point on "
+              "the frame, frame axes", unit="m", constraint=lambda v: _pair_problem(v)),
+    ParamSpec("frame_roll_axis_height", 0.0, "height above the ground of the axis the frame rolls about "
+              "(0: a tractor or trailer rocking on its tyres)", unit="m", minimum=-5.0, maximum=20.0),
+    ParamSpec("frame_imu_lever_arm", True, "take the frame IMU's own rolling about that axis (its mounting "
+              "point's tangential and centripetal acceleration, from its gyro) out of its accelerometer; "
+              "false: its accelerometer as it reads"),
 )
 # parameter name -> RollEstimatorConfig field, where they differ
 PARAM_FIELDS = {"sensors.left_y": "y_left", "sensors.right_y": "y_right", "machine.boom_half_width": "half_width",
-                "sensors.mount_z": "mount_z", "sensors.inner": "inner_sensors"}
+                "sensors.mount_z": "mount_z", "sensors.inner": "inner_sensors", "machine.frame_height": "frame_height",
+                "imu.frame_mount": "frame_imu_mount"}
+
+
+def _pair_problem(value) -> str | None:
+    if len(value) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in value):
+        return f"{list(value)!r} is not [y, z] in metres"
+    return None
 
 
 def parse_inner_sensors(text: str) -> tuple[tuple[str, float], ...]:
@@ -212,6 +236,10 @@ class RollEstimatorConfig:
     gyro_bias_limit: float = 0.05
     gyro_stuck_count: int = 25
     fallback_tau: float = 0.5
+    frame_height: float = 1.5
+    frame_imu_mount: tuple[float, float] = (0.0, 0.0)
+    frame_roll_axis_height: float = 0.0
+    frame_imu_lever_arm: bool = True
     # height sensors between the outermost two (2 to 6 in all): (id, lateral position y), left to right
     inner_sensors: tuple[tuple[str, float], ...] = ()
 
@@ -224,12 +252,23 @@ class RollEstimatorConfig:
     def baseline(self) -> float:
         return self.y_left - self.y_right
 
+    @property
+    def frame_imu_lever(self) -> tuple[float, float]:
+        """The frame IMU's position [y, z] from the frame's roll axis (m, frame axes); (0, 0) when its
+        lever arm is not taken out."""
+        if not self.frame_imu_lever_arm:
+            return (0.0, 0.0)
+        y, z = self.frame_imu_mount
+        return (y, self.frame_height - self.frame_roll_axis_height + z)
+
     @classmethod
     def from_params(cls, values: dict[str, Any]) -> RollEstimatorConfig:
         names = cls.__dataclass_fields__
         renamed = {PARAM_FIELDS.get(k, k): v for k, v in values.items()}
         if isinstance(renamed.get("inner_sensors"), str):
             renamed["inner_sensors"] = parse_inner_sensors(renamed["inner_sensors"])
+        if "frame_imu_mount" in renamed:
+            renamed["frame_imu_mount"] = tuple(float(v) for v in renamed["frame_imu_mount"])
         return cls(**{k: v for k, v in renamed.items() if k in names})
 
 
@@ -579,7 +618,9 @@ class RollEstimator:
         self._imu: tuple[float, float] | None = None  # (stamp, boom roll)
         self._newest_imu = -math.inf  # stamp of the newest IMU sample taken (the estimate's stamp, with the ranges')
         # raw IMUs (gyro + accelerometer): the boom's and the frame's
-        self.inertial = {name: InertialChannel(self.config.imu_gravity_tau) for name in IMU_SOURCES}
+        levers = {"frame": self.config.frame_imu_lever}
+        self.inertial = {name: InertialChannel(self.config.imu_gravity_tau, levers.get(name, (0.0, 0.0)))
+                         for name in IMU_SOURCES}
         cfg = self.config
         self.fusion = RollFusion(cfg.slope_rate_noise, cfg.gyro_noise, cfg.gyro_bias_walk, bias_limit=cfg.gyro_bias_limit,
                                  stuck_count=cfg.gyro_stuck_count)

@@ -233,7 +233,8 @@ class ValidatedParameters:
             spec = self._specs.get(p.name)
             if spec is not None and p.type_ != Parameter.Type.NOT_SET:
                 value = spec.coerce(p.value)
-                if type(value) is not type(p.value) or (isinstance(value, str) and value != p.value):
+                if (type(value) is not type(p.value) or (isinstance(value, str) and value != p.value)
+                        or (isinstance(value, list) and _parameter_type(value) != p.type_)):  # [0, 1] -> [0.0, 1.0]
                     try:
                         p = Parameter(p.name, value=value)
                     except TypeError:

@@ -308,6 +308,11 @@ def estimator_values(machine: Machine) -> dict[str, Any]:
         values["machine.boom_half_width"] = 0.5 * (machine.plant.tip_y[0] - machine.plant.tip_y[1])
     if "sensors.mount_z" not in given:
         values["sensors.mount_z"] = 0.5 * sum(machine.plant.sensor_z)
+    # the frame IMU's mounting of the machine's own geometry (its lever arm about the frame's roll axis)
+    if "machine.frame_height" not in given:
+        values["machine.frame_height"] = float(machine.plant.frame_height)
+    if "imu.frame_mount" not in given:
+        values["imu.frame_mount"] = [float(v) for v in imu_spec(machine).frame_mount]
     # the machine's own height sensors (its preset's, or an override: with_inner_sensors)
     values["sensors.inner"] = " ".join(f"{i}:{y!r}" for i, y in inner_sensors(machine))
     return values
