@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -41,15 +40,14 @@ def lever_machine(preset: str, directory: Path, lever: bool):
 
 
 def report(preset: str, tmp: Path, args) -> None:
-    from boom_slope.control.requirements import DesignOptions
-    from boom_slope.sim.compose import imu_spec, load_machine, make_estimator
+    from boom_slope.sim.compose import load_machine, make_estimator
     from boom_slope.sim.scenario import load_scenario
     from boom_slope.tuning.plant import design_plant
     from boom_slope.tuning.simulated import SimulatorEvaluator, design_machine
 
     shipped = load_machine(preset)
     plant = design_plant(shipped)
-    chosen = design_machine(shipped, plant, replace(DesignOptions(), rate_damping=bool(imu_spec(shipped).boom))).design()
+    chosen = design_machine(shipped, plant).design()  # rate damping where the preset fits a boom IMU
     if chosen.feedforward is None:
         print(f"{preset}: the design runs no frame-roll feedforward (nothing to compare)")
         return

@@ -229,30 +229,40 @@ class _AbsoluteRolls:
         return e
 
 
+def _absolute_roll_errors(scenario, machine, config) -> dict[str, float]:
+    """The frame's and the boom's absolute roll error RMS [mrad] of an estimator with `config`, both
+    IMUs fitted, passive boom, after the lead-in, against the simulated truth."""
+    from boom_slope.estimation.roll import RollEstimator
+
+    spy = _AbsoluteRolls(RollEstimator(config))
+    s = _passive(scenario, machine, be.SETS["both_imus"], spy).series
+    rows = np.array(spy.rows)
+    keep = (rows[:, 0] > 2 * be.LEAD_IN) & np.isfinite(rows[:, 1]) & np.isfinite(rows[:, 2])
+    out = {}
+    for column, name in ((1, "frame"), (2, "boom")):
+        truth = np.interp(rows[keep, 0], s["t"], s[f"{name}_roll"])
+        out[name] = 1e3 * float(np.sqrt(np.mean((rows[keep, column] - truth) ** 2)))
+    return out
+
+
 def study_gravity(scenario, machine) -> None:
     import dataclasses
 
-    from boom_slope.estimation.roll import RollEstimator
     from boom_slope.sim.compose import make_estimator
     from boom_slope.sim.scenario import load_scenario
 
     turn = load_scenario("turn_on_slope")
+    config = make_estimator(machine).config
     for tau in GRAVITY_TAUS:
         for scen in (scenario, turn):
-            spy = _AbsoluteRolls(RollEstimator(dataclasses.replace(make_estimator(machine).config, imu_gravity_tau=tau)))
-            s = _passive(scen, machine, be.SETS["both_imus"], spy).series
-            rows = np.array(spy.rows)
-            keep = (rows[:, 0] > 2 * be.LEAD_IN) & np.isfinite(rows[:, 1]) & np.isfinite(rows[:, 2])
-            for column, name in ((1, "frame"), (2, "boom")):
-                truth = np.interp(rows[keep, 0], s["t"], s[f"{name}_roll"])
-                error = 1e3 * float(np.sqrt(np.mean((rows[keep, column] - truth) ** 2)))
+            errors = _absolute_roll_errors(scen, machine, dataclasses.replace(config, imu_gravity_tau=tau))
+            for name, error in errors.items():
                 print(f"gravity.{tau:g}.{scen.name}.{name}_roll_error_rms_mrad: {error:.2f}", flush=True)
 
 
 def study_lever(scenario, machine) -> None:
     import dataclasses
 
-    from boom_slope.estimation.roll import RollEstimator
     from boom_slope.sim.compose import make_estimator
     from boom_slope.sim.scenario import load_scenario
 
@@ -262,15 +272,10 @@ def study_lever(scenario, machine) -> None:
     for tau in LEVER_TAUS:
         for on in (False, True):
             for scen in (scenario, turn):
-                spy = _AbsoluteRolls(RollEstimator(dataclasses.replace(config, imu_gravity_tau=tau,
-                                                                       frame_imu_lever_arm=on)))
-                s = _passive(scen, machine, be.SETS["both_imus"], spy).series
-                rows = np.array(spy.rows)
-                keep = (rows[:, 0] > 2 * be.LEAD_IN) & np.isfinite(rows[:, 1])
-                truth = np.interp(rows[keep, 0], s["t"], s["frame_roll"])
-                error = 1e3 * float(np.sqrt(np.mean((rows[keep, 1] - truth) ** 2)))
-                print(f"lever.{'on' if on else 'off'}.{tau:g}.{scen.name}.frame_roll_error_rms_mrad: {error:.2f}",
-                      flush=True)
+                errors = _absolute_roll_errors(scen, machine,
+                                               dataclasses.replace(config, imu_gravity_tau=tau, frame_imu_lever_arm=on))
+                print(f"lever.{'on' if on else 'off'}.{tau:g}.{scen.name}.frame_roll_error_rms_mrad: "
+                      f"{errors['frame']:.2f}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -145,7 +145,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     # gyro's bias offsets the roll by bias x tau, which beyond 4 s costs more than it saves
     # (`study_estimation.py --only gravity`: frame roll error on lab_cable's hill_drive 21.6 mrad at 1 s,
     # 9.8 at 4 s, 10.5 at 8 s; the boom's 18.0, 7.7, 12.3). With the frame IMU's lever arm taken out
-    # (below) the frame's is 1.55, 1.34, 2.60 at 1, 2, 4 s, but on turn_on_slope 19.8, 18.8, 16.7 (a
+    # (below) the frame's is 0.65, 1.02, 2.50 at 1, 2, 4 s, but on turn_on_slope 19.9, 18.9, 16.7 (a
     # turn's pull, which no tau removes; `--only lever`): 4 s stays, for the turns and for the boom
     ParamSpec("imu_gravity_tau", 4.0, "time constant pulling a raw IMU's integrated roll rate towards its "
               "accelerometer's gravity direction (complementary filter)", unit="s", minimum=0.01, maximum=100.0),
@@ -154,7 +154,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     # gyro) is taken out before the gravity direction is read: a frame IMU 1.5 m above a tractor
     # rocking on its tyres reads a roll 6x the true one at 1 Hz. From the shared `machine:` and `imu:`
     # entries the simulator's IMU reads. `study_estimation.py --only lever`: the frame roll's error on
-    # lab_cable's hill_drive 9.8 -> 2.6 mrad
+    # lab_cable's hill_drive 9.8 -> 2.5 mrad
     ParamSpec("machine.frame_height", 1.5, "height of the boom's pivot point on the frame above the ground",
               unit="m", minimum=0.0, maximum=20.0),
     ParamSpec("imu.frame_mount", [0.0, 0.0], "the frame IMU's position [y, z] from the boom's pivot point on "
